@@ -1,0 +1,31 @@
+# Two commands for a newcomer: `make run` and `make test`. Each creates or
+# updates the local virtual environment first (a no-op when it is current).
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: run test test-fast bench venv clean
+
+$(STAMP): setup.cfg pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[test]"
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+run: $(STAMP)
+	$(PY) -m runs.cartpole $(ARGS)
+
+test: $(STAMP)
+	$(PY) -m pytest $(ARGS)
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -m "not slow and not long" $(ARGS)
+
+bench: $(STAMP)
+	$(PY) -m runs.bench $(ARGS)
+
+clean:
+	rm -rf $(VENV) *.egg-info

@@ -1,0 +1,70 @@
+"""The ``DynamicsModel`` protocol: an epistemic neural network ``f(x, z)`` seen by the planner.
+
+Both models behind it are ENNs (DESIGN.md section 1): the ensemble's epistemic index ``z`` is a
+member id in ``{0..B-1}``, the epinet's a vector ``z ~ N(0, I_d)``. The planner draws indices with
+:meth:`DynamicsModel.sample_index`, keeps them for the whole plan (TS-infinity) or redraws them every
+step (TS1), and never looks inside them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import torch
+from torch import Tensor
+
+
+@dataclass(frozen=True)
+class FitReport:
+    """What one call of :meth:`DynamicsModel.fit` did."""
+
+    train_loss: float
+    """Mean training loss of the last epoch (Gaussian NLL form, plus penalties)."""
+    holdout_mse: float | None
+    """Mean squared error of the mean on the holdout set; ``None`` without holdout."""
+    epochs: int
+    """Epochs actually run (fewer than asked when early stopping fired)."""
+    seconds: float
+    """Wall time of the call."""
+
+
+@runtime_checkable
+class DynamicsModel(Protocol):
+    """A Gaussian one-step model ``p(target | x, z)`` with an epistemic index ``z``.
+
+    ``x`` is the model input ``concat(obs_preproc(obs), act)`` of size ``in_dim``; outputs are the
+    mean and log-variance of the target, each ``[N, out_dim]``.
+    """
+
+    in_dim: int
+    out_dim: int
+
+    def fit(self, inputs: Tensor, targets: Tensor, generator: torch.Generator) -> FitReport:
+        """Train on all data ``inputs [M, in]``, ``targets [M, out]`` (refits normalisation)."""
+        ...
+
+    def sample_index(
+        self, num_candidates: int, num_particles: int, generator: torch.Generator
+    ) -> Any:
+        """Draw epistemic indices for ``num_candidates * num_particles`` particles.
+
+        Particle ``n = c * P + p`` (candidate-major). An ensemble gives each member exactly
+        ``P / B`` particles of every candidate.
+        """
+        ...
+
+    def predict(self, inputs: Tensor, index: Any) -> tuple[Tensor, Tensor]:
+        """``inputs [N, in]`` with per-particle index -> ``(mean, logvar)``, each ``[N, out]``."""
+        ...
+
+    def predict_expectation(self, inputs: Tensor) -> tuple[Tensor, Tensor]:
+        """Mean over the index distribution: ``(E_z mu, log E_z var)``, each ``[N, out]``."""
+        ...
+
+    def predict_all(self, inputs: Tensor, num_indices: int, generator: torch.Generator) -> tuple[Tensor, Tensor]:
+        """``K`` indices at the same inputs: ``(mean, logvar)`` each ``[K, N, out]``.
+
+        For an ensemble ``K = B`` (``num_indices`` is ignored); for an epinet ``K`` index samples
+        with the base network computed once. Used by the uncertainty measures.
+        """
+        ...
