@@ -1,0 +1,264 @@
+"""The probabilistic ensemble of PETS (Chua et al. 2018): B Gaussian MLPs computed together."""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from pets_torch.dynamics import FitReport
+from pets_torch.normalizer import Normalizer
+
+
+@dataclass(frozen=True)
+class EnsembleConfig:
+    """Hyperparameters of :class:`ProbabilisticEnsemble` (defaults: PETS cartpole, DESIGN.md 3)."""
+
+    num_members: int = 5
+    """B, the number of bootstrapped members."""
+    hidden: tuple[int, ...] = (500, 500, 500)
+    """Hidden layer widths of each member."""
+    weight_decays: tuple[float, ...] = (1e-4, 2.5e-4, 2.5e-4, 5e-4)
+    """Per-layer L2 coefficient, ``wd * sum(W^2) / 2``; one per hidden layer plus the output."""
+    learning_rate: float = 1e-3
+    """Adam step size."""
+    epochs: int = 5
+    """Passes over the (bootstrapped) data per :meth:`fit` call."""
+    batch_size: int = 32
+    """Minibatch size per member."""
+    holdout_fraction: float = 0.0
+    """Share of data held out for early stopping; 0 disables it (the paper's setting)."""
+    patience: int = 5
+    """Epochs without holdout improvement before stopping (only with holdout)."""
+    max_logvar_init: float = 0.5
+    """Initial soft upper bound of the log-variance."""
+    min_logvar_init: float = -10.0
+    """Initial soft lower bound of the log-variance."""
+    logvar_bound_penalty: float = 0.01
+    """Coefficient of ``sum(max_logvar) - sum(min_logvar)`` in the loss."""
+    inference_dtype: str = "float32"
+    """dtype of the network passes when planning: ``float32`` or ``bfloat16`` (about 4x the matmul
+    throughput on CPUs with AMX and on GPUs; the state, noise and rewards stay float32). Training
+    is always float32."""
+
+    def __post_init__(self) -> None:
+        if self.inference_dtype not in ("float32", "bfloat16"):
+            raise ValueError(f"inference_dtype '{self.inference_dtype}' is not one of float32, bfloat16")
+        if len(self.weight_decays) != len(self.hidden) + 1:
+            raise ValueError(
+                f"weight_decays has {len(self.weight_decays)} entries; need {len(self.hidden) + 1} "
+                "(one per hidden layer plus the output layer)"
+            )
+
+
+class EnsembleIndex:
+    """Member id per particle, plus the permutation that groups particles by member.
+
+    ``members [N]`` with every member used exactly N/B times; ``order`` sorts particles by member
+    so one batched matmul serves all members, ``inverse`` undoes it.
+    """
+
+    def __init__(self, members: Tensor, num_members: int) -> None:
+        self.members = members
+        self.order = torch.argsort(members, stable=True)
+        self.inverse = torch.argsort(self.order)
+        self.per_member = members.numel() // num_members
+
+
+def _truncated_normal_(w: Tensor, std: float, generator: torch.Generator) -> None:
+    nn.init.trunc_normal_(w, std=std, a=-2 * std, b=2 * std, generator=generator)
+
+
+class ProbabilisticEnsemble(nn.Module):
+    """B Gaussian MLPs with swish, bounded log-variance, evaluated as batched matmuls.
+
+    A :class:`~pets_torch.dynamics.DynamicsModel` whose epistemic index is the member id.
+    """
+
+    def __init__(
+        self,
+        in_dim: int,
+        out_dim: int,
+        config: EnsembleConfig = EnsembleConfig(),
+        generator: torch.Generator | None = None,
+        device: torch.device | str = "cpu",
+    ) -> None:
+        super().__init__()
+        self.in_dim, self.out_dim, self.config = in_dim, out_dim, config
+        gen = generator if generator is not None else torch.Generator().manual_seed(0)
+        b = config.num_members
+        sizes = [in_dim, *config.hidden, 2 * out_dim]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+            w = torch.empty(b, fan_in, fan_out)
+            _truncated_normal_(w, 1.0 / (2.0 * math.sqrt(fan_in)), gen)
+            self.weights.append(nn.Parameter(w))
+            self.biases.append(nn.Parameter(torch.zeros(b, 1, fan_out)))
+        self.max_logvar = nn.Parameter(torch.full((1, 1, out_dim), config.max_logvar_init))
+        self.min_logvar = nn.Parameter(torch.full((1, 1, out_dim), config.min_logvar_init))
+        self.to(device)
+        self.normalizer = Normalizer(in_dim, device)
+        self.optimizer = torch.optim.Adam(self.parameters(), lr=config.learning_rate)
+        self._infer_dtype = getattr(torch, config.inference_dtype)
+        self._infer_cache: tuple[list[Tensor], list[Tensor]] | None = None
+
+    @property
+    def device(self) -> torch.device:
+        return self.max_logvar.device
+
+    @property
+    def num_members(self) -> int:
+        return self.config.num_members
+
+    # -- forward ---------------------------------------------------------------------------------
+    def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """``x [B, n, in]`` (member-major, normalised inside) -> ``(mean, logvar)`` ``[B, n, out]``."""
+        return self._head(self._mlp(self.normalizer(x), list(self.weights), list(self.biases)))
+
+    @staticmethod
+    def _mlp(h: Tensor, weights: list[Tensor], biases: list[Tensor]) -> Tensor:
+        last = len(weights) - 1
+        for i, (w, b) in enumerate(zip(weights, biases)):
+            h = torch.baddbmm(b, h, w)
+            if i < last:
+                h = F.silu(h)
+        return h
+
+    def _head(self, h: Tensor) -> tuple[Tensor, Tensor]:
+        mean, raw = h[..., : self.out_dim], h[..., self.out_dim :]
+        logvar = self.max_logvar - F.softplus(self.max_logvar - raw)
+        logvar = self.min_logvar + F.softplus(logvar - self.min_logvar)
+        return mean, logvar
+
+    @torch.no_grad()
+    def _infer(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """Planning-time forward in ``inference_dtype`` (weights cast once per fit)."""
+        if self._infer_dtype == torch.float32:
+            return self.forward(x)
+        if self._infer_cache is None:
+            self._infer_cache = (
+                [w.detach().to(self._infer_dtype) for w in self.weights],
+                [b.detach().to(self._infer_dtype) for b in self.biases],
+            )
+        h = self.normalizer(x).to(self._infer_dtype)
+        return self._head(self._mlp(h, *self._infer_cache).float())
+
+    # -- DynamicsModel ---------------------------------------------------------------------------
+    def sample_index(
+        self, num_candidates: int, num_particles: int, generator: torch.Generator
+    ) -> EnsembleIndex:
+        """A random balanced member assignment: each candidate's P particles are a permutation of
+        ``[0]*(P/B) + [1]*(P/B) + ...``, so every member serves P/B particles of every candidate."""
+        b = self.num_members
+        if num_particles % b:
+            raise ValueError(f"num_particles={num_particles} must be a multiple of num_members={b}")
+        keys = torch.rand(num_candidates, num_particles, generator=generator, device=generator.device)
+        perm = torch.argsort(keys, dim=1)
+        members = (perm // (num_particles // b)).reshape(-1).to(self.device)
+        return EnsembleIndex(members, b)
+
+    def fixed_index(self, num_candidates: int, num_particles: int) -> EnsembleIndex:
+        """The original TS-infinity assignment: particle p of every candidate uses member
+        ``p // (P/B)``."""
+        b = self.num_members
+        members = (torch.arange(num_particles, device=self.device) // (num_particles // b))
+        return EnsembleIndex(members.repeat(num_candidates), b)
+
+    def predict(self, inputs: Tensor, index: EnsembleIndex) -> tuple[Tensor, Tensor]:
+        """``inputs [N, in]``, member per row -> ``(mean, logvar)`` each ``[N, out]``."""
+        grouped = inputs[index.order].view(self.num_members, index.per_member, -1)
+        mean, logvar = self._infer(grouped)
+        inv = index.inverse
+        return mean.reshape(-1, self.out_dim)[inv], logvar.reshape(-1, self.out_dim)[inv]
+
+    def predict_all(
+        self, inputs: Tensor, num_indices: int | None = None, generator: torch.Generator | None = None
+    ) -> tuple[Tensor, Tensor]:
+        """Every member at the same inputs: ``inputs [N, in]`` -> ``[B, N, out]`` each."""
+        return self._infer(inputs.unsqueeze(0).expand(self.num_members, -1, -1))
+
+    def predict_expectation(self, inputs: Tensor) -> tuple[Tensor, Tensor]:
+        """Mixture moments over members: ``(mean_b mu_b, log mean_b var_b)``, each ``[N, out]``."""
+        mean, logvar = self.predict_all(inputs)
+        return mean.mean(0), torch.logsumexp(logvar, 0) - math.log(self.num_members)
+
+    # -- training --------------------------------------------------------------------------------
+    def _loss(self, x: Tensor, y: Tensor) -> Tensor:
+        """Gaussian NLL (up to constants) summed over members, plus weight decay and bound penalty."""
+        mean, logvar = self.forward(x)
+        nll = ((mean - y) ** 2 * torch.exp(-logvar) + logvar).mean(dim=(1, 2)).sum()
+        decay = sum(wd * 0.5 * (w**2).sum() for wd, w in zip(self.config.weight_decays, self.weights))
+        bounds = self.config.logvar_bound_penalty * (self.max_logvar.sum() - self.min_logvar.sum())
+        return nll + decay + bounds
+
+    @torch.no_grad()
+    def _mse(self, x: Tensor, y: Tensor) -> float:
+        mean, _ = self.predict_all(x)
+        return float(((mean - y) ** 2).mean())
+
+    def fit(self, inputs: Tensor, targets: Tensor, generator: torch.Generator) -> FitReport:
+        """Train on all data: ``inputs [M, in]``, ``targets [M, out]``.
+
+        Refits the normaliser, draws one bootstrap sample per member, runs ``epochs`` epochs of
+        minibatch Adam (holdout split and early stopping when ``holdout_fraction > 0``).
+        """
+        start = time.perf_counter()
+        self._infer_cache = None
+        cfg, b = self.config, self.num_members
+        inputs, targets = inputs.to(self.device), targets.to(self.device)
+        m = inputs.shape[0]
+        dev = generator.device
+        n_hold = int(round(cfg.holdout_fraction * m)) if cfg.holdout_fraction > 0 else 0
+        perm = torch.randperm(m, generator=generator, device=dev).to(self.device)
+        hold_idx, train_idx = perm[:n_hold], perm[n_hold:]
+        self.normalizer.fit(inputs[train_idx])
+        m_train = train_idx.numel()
+        boot = train_idx[torch.randint(m_train, (b, m_train), generator=generator, device=dev).to(self.device)]
+        best_mse, best_state, bad_epochs = math.inf, None, 0
+        epochs_run, epoch_loss, hold_mse = 0, math.nan, None
+        for _ in range(cfg.epochs):
+            shuffle = torch.argsort(torch.rand(b, m_train, generator=generator, device=dev), dim=1)
+            order = torch.gather(boot, 1, shuffle.to(self.device))
+            total, batches = 0.0, 0
+            for s in range(0, m_train, cfg.batch_size):
+                idx = order[:, s : s + cfg.batch_size]
+                loss = self._loss(inputs[idx], targets[idx])
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                self.optimizer.step()
+                total += float(loss.detach())
+                batches += 1
+            epochs_run += 1
+            epoch_loss = total / max(batches, 1) / b
+            if n_hold:
+                hold_mse = self._mse(inputs[hold_idx], targets[hold_idx])
+                if hold_mse < best_mse - 1e-9:
+                    best_mse, bad_epochs = hold_mse, 0
+                    best_state = {k: v.detach().clone() for k, v in self.state_dict().items()}
+                else:
+                    bad_epochs += 1
+                    if bad_epochs >= cfg.patience:
+                        break
+        if best_state is not None:
+            self.load_state_dict(best_state)
+            hold_mse = best_mse
+        return FitReport(epoch_loss, hold_mse, epochs_run, time.perf_counter() - start)
+
+    # -- checkpointing ---------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """Parameters, normaliser and optimiser state (for resuming a run)."""
+        return {
+            "params": {k: v.detach().clone() for k, v in self.state_dict().items()},
+            "normalizer": self.normalizer.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+        }
+
+    def set_state(self, state: dict) -> None:
+        self._infer_cache = None
+        self.load_state_dict(state["params"])
+        self.normalizer.load_state_dict(state["normalizer"])
+        self.optimizer.load_state_dict(state["optimizer"])

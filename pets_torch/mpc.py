@@ -1,0 +1,122 @@
+"""Model-predictive control: CEM over action sequences scored by trajectory sampling."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from pets_torch.cem import CEMConfig, cem_optimize
+from pets_torch.dynamics import DynamicsModel
+from pets_torch.tasks.task import Task
+
+PROPAGATIONS = ("ts1", "tsinf", "expectation")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """How each action is planned."""
+
+    horizon: int = 25
+    """Plan length H in steps."""
+    num_particles: int = 20
+    """P particles per candidate; a multiple of the ensemble size for TS1/TS-infinity."""
+    propagation: str = "tsinf"
+    """``ts1`` (index redrawn every step), ``tsinf`` (index fixed per plan) or ``expectation``
+    (deterministic mean over the index distribution, one particle per candidate)."""
+    cem: CEMConfig = field(default_factory=CEMConfig)
+    """The optimiser's settings."""
+
+    def __post_init__(self) -> None:
+        if self.propagation not in PROPAGATIONS:
+            raise ValueError(f"propagation '{self.propagation}' is not one of {', '.join(PROPAGATIONS)}")
+        if self.horizon < 1 or self.num_particles < 1:
+            raise ValueError(f"horizon={self.horizon} and num_particles={self.num_particles} must be >= 1")
+
+
+def rollout_returns(
+    task: Task,
+    model: DynamicsModel,
+    obs: Tensor,
+    actions: Tensor,
+    num_particles: int,
+    propagation: str,
+    generator: torch.Generator,
+) -> Tensor:
+    """Sum of predicted rewards per particle: ``obs [o]``, ``actions [C, H, a]`` -> ``[C, P]``.
+
+    Particle ``n = c * P + p`` follows candidate ``c``. The epistemic index is drawn once (TS-inf)
+    or every step (TS1); aleatoric noise is sampled every step; under ``expectation`` P is 1 and
+    the mean over indices is propagated without noise. Rewards stop after a predicted termination.
+    """
+    c, h, _ = actions.shape
+    p = 1 if propagation == "expectation" else num_particles
+    n = c * p
+    state = obs.expand(n, -1)
+    acts = actions.repeat_interleave(p, dim=0)  # [N, H, a]
+    total = torch.zeros(n, device=obs.device)
+    alive = torch.ones(n, dtype=torch.bool, device=obs.device)
+    index = model.sample_index(c, p, generator) if propagation == "tsinf" else None
+    for t in range(h):
+        act = acts[:, t]
+        x = torch.cat([task.obs_preproc(state), act], dim=-1)
+        if propagation == "expectation":
+            pred, _ = model.predict_expectation(x)
+        else:
+            if propagation == "ts1":
+                index = model.sample_index(c, p, generator)
+            mean, logvar = model.predict(x, index)
+            noise = torch.randn(mean.shape, generator=generator, device=mean.device)
+            pred = mean + noise * torch.exp(0.5 * logvar)
+        next_state = task.obs_postproc(state, pred)
+        reward = task.reward_fn(state, act, next_state)
+        total = total + torch.where(alive, reward, torch.zeros_like(reward))
+        alive = alive & ~task.termination_fn(state, act, next_state)
+        state = next_state
+    return total.view(c, p)
+
+
+class MPCPlanner:
+    """Replans every step with CEM; warm-starts from the previous plan shifted by one."""
+
+    def __init__(
+        self,
+        task: Task,
+        model: DynamicsModel,
+        config: PlannerConfig,
+        generator: torch.Generator,
+        device: torch.device | str = "cpu",
+    ) -> None:
+        self.task, self.model, self.config, self.generator = task, model, config, generator
+        self.device = torch.device(device)
+        self.low, self.high = task.action_bounds(self.device)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous plan (start of an episode)."""
+        mid = (self.low + self.high) / 2
+        self.plan = mid.expand(self.config.horizon, -1).clone()
+
+    def cost(self, obs: Tensor, actions: Tensor) -> Tensor:
+        """Mean negative predicted return over particles: ``actions [C, H, a]`` -> ``[C]``.
+
+        A NaN particle counts as the worst cost, not as missing."""
+        returns = rollout_returns(
+            self.task, self.model, obs, actions, self.config.num_particles,
+            self.config.propagation, self.generator,
+        )
+        costs = torch.nan_to_num(-returns, nan=float("inf"))
+        return costs.mean(dim=1)
+
+    @torch.inference_mode()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Plan from ``obs [o]`` and return the first action ``[a]``."""
+        o = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
+        plan = cem_optimize(
+            lambda a: self.cost(o, a), self.plan, self.low, self.high, self.config.cem, self.generator
+        )
+        # Warm start: shift the plan one step and append the middle of the action range.
+        mid = ((self.low + self.high) / 2).unsqueeze(0)
+        self.plan = torch.cat([plan[1:], mid])
+        return plan[0].cpu().numpy()

@@ -1,0 +1,158 @@
+"""The shared command line of the task launchers (``python -m runs.cartpole`` and siblings)."""
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Sequence
+
+import torch
+
+from pets_torch.dynamics import DynamicsModel
+from pets_torch.ensemble import ProbabilisticEnsemble
+from pets_torch.loop import Streams, run_pets
+from pets_torch.mpc import PROPAGATIONS
+from pets_torch.tasks import make_task
+from pets_torch.tasks.task import Task
+from runs.presets import PRESET_NAMES, Preset, get_preset
+from runs.results import TrialLog, new_run_dir, plot_learning_curve, write_config
+
+MODELS = ("ensemble",)
+
+
+class CleanParser(argparse.ArgumentParser):
+    """argparse whose errors are one line on stderr and exit code 2 (no usage dump)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    return value
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
+    return value
+
+
+def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanParser:
+    """The launcher flags; ``envs`` maps task names to one-line descriptions."""
+    env_help = "; ".join(f"{k}: {v}" for k, v in envs.items())
+    p = CleanParser(prog=prog, description="Run PETS (probabilistic ensembles with trajectory "
+                    "sampling) and write trials.csv, config.json and learning_curve.png.")
+    p.add_argument("--model", default="ensemble", choices=MODELS,
+                   help="dynamics model: ensemble = PyTorch probabilistic ensemble (default: %(default)s)")
+    p.add_argument("--propagation", default=None, choices=PROPAGATIONS,
+                   help="trajectory sampling: ts1 redraws each particle's epistemic index every step, "
+                   "tsinf keeps it for the whole plan, expectation propagates the mean over indices "
+                   "(default: the preset's, tsinf)")
+    p.add_argument("--trials", type=_positive_int, default=None,
+                   help="MPC trials after the random-action rollout (default: the preset's)")
+    p.add_argument("--seed", type=_nonnegative_int, default=0,
+                   help="one seed for env, model init, training and planning (default: %(default)s)")
+    p.add_argument("--preset", default="fast", choices=PRESET_NAMES,
+                   help="fast: tuned for a 2-core CPU; paper: the PETS paper's hyperparameters "
+                   "(GPU-sized) (default: %(default)s)")
+    p.add_argument("--env", default=default_env, choices=tuple(envs),
+                   help=f"task variant ({env_help}) (default: %(default)s)")
+    p.add_argument("--out", type=Path, default=Path("results"),
+                   help="parent directory; each run makes a fresh subdirectory (default: %(default)s)")
+    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"),
+                   help="torch device for model and planner (default: %(default)s)")
+    p.add_argument("--population", type=_positive_int, default=None,
+                   help="CEM candidates per iteration (elites stay a tenth) (default: the preset's)")
+    p.add_argument("--particles", type=_positive_int, default=None,
+                   help="particles per candidate, a multiple of the ensemble size (default: the preset's)")
+    p.add_argument("--horizon", type=_positive_int, default=None,
+                   help="planning horizon in steps (default: the preset's)")
+    p.add_argument("--episode-length", type=_positive_int, default=None,
+                   help="override the task's episode length (for quick tries)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    return p
+
+
+def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
+    """Apply command-line overrides to a preset."""
+    planner, cem = preset.planner, preset.planner.cem
+    if args.population is not None:
+        cem = replace(cem, population=args.population, elites=max(1, args.population // 10))
+    planner = replace(
+        planner,
+        cem=cem,
+        propagation=args.propagation or planner.propagation,
+        num_particles=args.particles or planner.num_particles,
+        horizon=args.horizon or planner.horizon,
+    )
+    return replace(preset, planner=planner, trials=args.trials or preset.trials)
+
+
+def make_model(name: str, task: Task, preset: Preset, streams: Streams, device: str) -> DynamicsModel:
+    """The dynamics model ``name`` sized for ``task``."""
+    if name == "ensemble":
+        return ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim, preset.ensemble,
+                                     streams.init, device)
+    raise ValueError(f"model '{name}' is not one of {', '.join(MODELS)}")
+
+
+def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] | None = None) -> Path:
+    """Parse flags, run PETS, write the run directory; returns its path."""
+    parser = build_parser(prog, envs, default_env)
+    args = parser.parse_args(argv)
+    if args.device == "cuda" and not torch.cuda.is_available():
+        parser.error("--device cuda: no CUDA device is available here; use --device cpu")
+    try:
+        task = make_task(args.env)
+        if args.episode_length is not None:
+            task = replace(task, episode_length=args.episode_length)
+        preset = resolve_preset(args, get_preset(args.env, args.preset))
+        streams = Streams.from_seed(args.seed, args.device)
+        model = make_model(args.model, task, preset, streams, args.device)
+    except ValueError as err:  # configs validate themselves; report as a CLI error
+        parser.error(str(err))
+
+    name = f"{task.name}-{args.model}-{preset.planner.propagation}-{args.preset}-s{args.seed}"
+    run_dir = new_run_dir(args.out, name)
+    write_config(run_dir, {"task": task.name, "env_id": task.env_id, "model": args.model,
+                           "preset": args.preset, "seed": args.seed, "device": args.device,
+                           "episode_length": task.episode_length, "trials": preset.trials,
+                           "planner": preset.planner,
+                           "model_config": preset.ensemble if args.model == "ensemble" else None})
+    log = TrialLog(run_dir)
+    total_steps = task.episode_length * (preset.trials + 1)
+    bar = _progress(total_steps, disable=args.no_progress)
+
+    def on_trial(r) -> None:
+        log(r)
+        bar.set_postfix_str(f"trial {r.trial}/{preset.trials} return {r.ret:.1f}")
+
+    try:
+        run_pets(task, model, preset.planner, preset.trials, streams, args.device,
+                 on_trial=on_trial, on_step=lambda: bar.update(1))
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"interrupted; finished trials are in {run_dir / 'trials.csv'}", file=sys.stderr)
+        plot_learning_curve(run_dir, name)
+        raise SystemExit(130)
+    bar.close()
+    plot_learning_curve(run_dir, name)
+    print(f"results: {run_dir}")
+    return run_dir
+
+
+def _progress(total: int, disable: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="step", disable=disable, dynamic_ncols=True)
