@@ -80,6 +80,8 @@ def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanPars
                    help="planning horizon in steps (default: the preset's)")
     p.add_argument("--episode-length", type=_positive_int, default=None,
                    help="override the task's episode length (for quick tries)")
+    p.add_argument("--threads", type=_positive_int, default=None,
+                   help="CPU threads for torch (default: torch's choice, all cores)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
 
@@ -111,6 +113,8 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
     """Parse flags, run PETS, write the run directory; returns its path."""
     parser = build_parser(prog, envs, default_env)
     args = parser.parse_args(argv)
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     if args.device == "cuda" and not torch.cuda.is_available():
         parser.error("--device cuda: no CUDA device is available here; use --device cpu")
     try:
@@ -120,6 +124,8 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
         preset = resolve_preset(args, get_preset(args.env, args.preset))
         streams = Streams.from_seed(args.seed, args.device)
         model = make_model(args.model, task, preset, streams, args.device)
+        if preset.planner.propagation != "expectation":  # fail now, not at the first plan
+            model.sample_index(1, preset.planner.num_particles, torch.Generator(args.device))
     except ValueError as err:  # configs validate themselves; report as a CLI error
         parser.error(str(err))
 

@@ -1,0 +1,41 @@
+"""CEM finds known optima and respects bounds; NaN costs rank worst."""
+import torch
+
+from pets_torch.cem import CEMConfig, cem_optimize, truncated_normal
+
+
+def test_finds_quadratic_optimum():
+    target = torch.tensor([[0.5, -1.0], [1.5, 0.2], [-0.3, 0.9]])
+    cost = lambda a: ((a - target) ** 2).sum(dim=(1, 2))  # noqa: E731
+    low, high = torch.tensor([-2.0, -2.0]), torch.tensor([2.0, 2.0])
+    cfg = CEMConfig(population=300, elites=30, iterations=30, alpha=0.1, min_variance=1e-6)
+    best = cem_optimize(cost, torch.zeros(3, 2), low, high, cfg, torch.Generator().manual_seed(0))
+    torch.testing.assert_close(best, target, atol=0.05, rtol=0)
+
+
+def test_optimum_on_the_bound_stays_inside():
+    cost = lambda a: -a.sum(dim=(1, 2))  # noqa: E731  best at the upper bound
+    low, high = torch.tensor([-1.0]), torch.tensor([1.0])
+    cfg = CEMConfig(population=200, elites=20, iterations=20)
+    best = cem_optimize(cost, torch.zeros(4, 1), low, high, cfg, torch.Generator().manual_seed(0))
+    assert float(best.max()) <= 1.0 and float(best.min()) > 0.8
+
+
+def test_nan_costs_are_worst():
+    # The half-space a > 0 returns NaN; a NaN-ranked-as-good bug would drive the mean positive.
+    def cost(a):
+        c = (a[:, 0, 0] - 0.5) ** 2
+        return torch.where(a[:, 0, 0] > 0, torch.full_like(c, float("nan")), c)
+
+    low, high = torch.tensor([-1.0]), torch.tensor([1.0])
+    cfg = CEMConfig(population=200, elites=20, iterations=10)
+    best = cem_optimize(cost, torch.zeros(1, 1), low, high, cfg, torch.Generator().manual_seed(0))
+    assert float(best) <= 0.0
+
+
+def test_truncated_normal_is_truncated_and_seeded():
+    a = truncated_normal((10000,), torch.Generator().manual_seed(1), torch.device("cpu"))
+    b = truncated_normal((10000,), torch.Generator().manual_seed(1), torch.device("cpu"))
+    assert float(a.abs().max()) <= 2.0
+    torch.testing.assert_close(a, b)
+    assert 0.85 < float(a.std()) < 0.9  # std of N(0,1) truncated at 2 is 0.880

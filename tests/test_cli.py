@@ -1,0 +1,70 @@
+"""The launcher: one-line errors with exit code 2, run directories, and same-seed determinism."""
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from runs.results import TRIAL_COLUMNS, read_trials
+
+TINY = ["--trials", "2", "--episode-length", "15", "--population", "20", "--particles", "5",
+        "--horizon", "5", "--no-progress", "--threads", "1"]
+
+
+def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "runs.cartpole", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--model", "mlp"], "invalid choice: 'mlp'"),
+        (["--propagation", "ts2"], "invalid choice: 'ts2'"),
+        (["--preset", "slow"], "invalid choice: 'slow'"),
+        (["--env", "pong"], "invalid choice: 'pong'"),
+        (["--trials", "0"], "0 must be >= 1"),
+        (["--seed", "x"], "'x' is not an integer"),
+        (["--particles", "7"], "must be a multiple of num_members=5"),
+        (["--frobnicate"], "unrecognized arguments: --frobnicate"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(args, needle):
+    proc = _run(*args)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert needle in lines[0]
+    assert "Traceback" not in proc.stderr
+
+
+def test_help_explains_flags():
+    proc = _run("--help")
+    assert proc.returncode == 0
+    for flag in ("--model", "--propagation", "--trials", "--seed", "--preset", "--env", "--out",
+                 "--device"):
+        assert flag in proc.stdout
+
+
+@pytest.mark.slow
+def test_run_writes_outputs_and_same_seed_gives_same_returns(tmp_path):
+    runs = []
+    for _ in range(2):
+        proc = _run(*TINY, "--seed", "3", "--out", str(tmp_path))
+        assert proc.returncode == 0, proc.stderr
+        run_dir = Path(proc.stdout.strip().splitlines()[-1].removeprefix("results: "))
+        runs.append(run_dir)
+    assert runs[0] != runs[1] and runs[0].parent == runs[1].parent == tmp_path  # no overwrite
+    for run_dir in runs:
+        assert (run_dir / "config.json").is_file()
+        assert (run_dir / "learning_curve.png").stat().st_size > 1000
+        with (run_dir / "trials.csv").open() as f:
+            assert tuple(f.readline().strip().split(",")) == TRIAL_COLUMNS
+    rows = [read_trials(r / "trials.csv") for r in runs]
+    assert [r["trial"] for r in rows[0]] == ["0", "1", "2"]
+    assert [r["holdout_mse"] for r in rows[0]] == ["", "", ""]
+    assert [r["return"] for r in rows[0]] == [r["return"] for r in rows[1]]
+    assert [r["model_loss"] for r in rows[0]] == [r["model_loss"] for r in rows[1]]
+    other = _run(*TINY, "--seed", "4", "--out", str(tmp_path))
+    other_dir = Path(other.stdout.strip().splitlines()[-1].removeprefix("results: "))
+    assert read_trials(other_dir / "trials.csv")[1]["return"] != rows[0][1]["return"]

@@ -1,0 +1,121 @@
+"""ProbabilisticEnsemble: shapes, batched == looped, fitting a known noisy function, bounds."""
+import math
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from pets_torch.dynamics import DynamicsModel
+from pets_torch.ensemble import EnsembleConfig, ProbabilisticEnsemble
+
+SMALL = EnsembleConfig(num_members=5, hidden=(32, 32), weight_decays=(1e-5, 1e-5, 1e-5))
+
+
+def _model(cfg=SMALL, in_dim=3, out_dim=2, seed=0):
+    return ProbabilisticEnsemble(in_dim, out_dim, cfg, torch.Generator().manual_seed(seed))
+
+
+def test_shapes_and_protocol():
+    m = _model()
+    assert isinstance(m, DynamicsModel)
+    g = torch.Generator().manual_seed(1)
+    x = torch.randn(7 * 10, 3)
+    idx = m.sample_index(7, 10, g)
+    mean, logvar = m.predict(x, idx)
+    assert mean.shape == logvar.shape == (70, 2)
+    allm, alllv = m.predict_all(x)
+    assert allm.shape == alllv.shape == (5, 70, 2)
+    em, elv = m.predict_expectation(x)
+    assert em.shape == elv.shape == (70, 2)
+    torch.testing.assert_close(em, allm.mean(0))
+
+
+def test_batched_forward_equals_loop_over_members():
+    m = _model()
+    m.normalizer.fit(torch.randn(100, 3) * 3 + 1)
+    x = torch.randn(5, 11, 3)
+    mean, logvar = m.forward(x)
+    for b in range(5):
+        h = m.normalizer(x[b])
+        for i, (w, bias) in enumerate(zip(m.weights, m.biases)):
+            h = h @ w[b] + bias[b]
+            if i < len(m.weights) - 1:
+                h = h * torch.sigmoid(h)
+        mu, raw = h[:, :2], h[:, 2:]
+        lv = m.max_logvar[0] - F.softplus(m.max_logvar[0] - raw)
+        lv = m.min_logvar[0] + F.softplus(lv - m.min_logvar[0])
+        torch.testing.assert_close(mean[b], mu, rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(logvar[b], lv, rtol=1e-5, atol=1e-5)
+
+
+def test_predict_routes_each_row_to_its_member():
+    m = _model()
+    g = torch.Generator().manual_seed(3)
+    x = torch.randn(4 * 5, 3)
+    idx = m.sample_index(4, 5, g)
+    mean, _ = m.predict(x, idx)
+    allm, _ = m.predict_all(x)
+    expected = allm[idx.members, torch.arange(20)]
+    torch.testing.assert_close(mean, expected)
+
+
+def test_fits_noisy_sine_and_learns_the_noise_level():
+    """y = sin(2x) + N(0, 0.1^2): the mean fits and the predicted variance is near 0.01."""
+    g = torch.Generator().manual_seed(0)
+    x = torch.rand(1000, 1, generator=g) * 4 - 2
+    y = torch.sin(2 * x) + 0.1 * torch.randn(1000, 1, generator=g)
+    cfg = EnsembleConfig(num_members=3, hidden=(64, 64), weight_decays=(1e-5,) * 3, epochs=1,
+                         batch_size=100, learning_rate=3e-3)
+    m = _model(cfg, in_dim=1, out_dim=1)
+    first = m.fit(x, y, g).train_loss
+    for _ in range(60):
+        last = m.fit(x, y, g).train_loss
+    assert last < first - 1.0
+    xt = torch.linspace(-1.8, 1.8, 200).unsqueeze(1)
+    mean, logvar = m.predict_all(xt)
+    assert float(((mean.mean(0) - torch.sin(2 * xt)) ** 2).mean()) < 0.003
+    var = float(logvar.exp().mean())
+    assert 0.005 < var < 0.02, var
+
+
+def test_logvar_bounds_hold():
+    m = _model()
+    with torch.no_grad():
+        m.weights[-1].mul_(1e3)  # push raw log-variance far out of range
+    with torch.no_grad():
+        mean, logvar = m.forward(torch.randn(5, 50, 3) * 10)
+    # Soft bounds: the outer softplus may overshoot the max by log(1 + e^-(max - min)) ~ 3e-5.
+    assert float(logvar.max()) <= 0.5 + 1e-4
+    assert float(logvar.min()) >= -10.0 - 1e-4
+    assert float(logvar.max()) > 0.4 and float(logvar.min()) < -9.9  # both bounds were reached
+
+
+def test_holdout_and_early_stopping_report():
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(300, 3, generator=g)
+    y = x[:, :2] * 0.5
+    cfg = EnsembleConfig(num_members=5, hidden=(16,), weight_decays=(0.0, 0.0), epochs=50,
+                         holdout_fraction=0.2, patience=2)
+    report = _model(cfg).fit(x, y, g)
+    assert report.holdout_mse is not None and math.isfinite(report.holdout_mse)
+    assert 1 <= report.epochs <= 50
+    assert _model().fit(x, y, g).holdout_mse is None
+
+
+def test_bfloat16_inference_close_to_float32():
+    m32 = _model()
+    m16 = _model(EnsembleConfig(**{**SMALL.__dict__, "inference_dtype": "bfloat16"}))
+    m16.load_state_dict(m32.state_dict())
+    x = torch.randn(5, 64, 3)
+    a, _ = m32._infer(x)
+    b, _ = m16._infer(x)
+    assert float((a - b).abs().max()) < 0.05 * float(a.abs().max()) + 1e-3
+
+
+def test_bad_config_is_rejected():
+    with pytest.raises(ValueError, match="weight_decays"):
+        EnsembleConfig(hidden=(10, 10), weight_decays=(1.0,))
+    with pytest.raises(ValueError, match="inference_dtype"):
+        EnsembleConfig(inference_dtype="float16")
+    with pytest.raises(ValueError, match="multiple"):
+        _model().sample_index(2, 7, torch.Generator())

@@ -1,0 +1,98 @@
+"""Trajectory sampling means what it says: TS-inf keeps a particle's member, TS1 reshuffles it."""
+import torch
+
+from pets_torch.ensemble import EnsembleConfig, ProbabilisticEnsemble
+from pets_torch.mpc import MPCPlanner, PlannerConfig, rollout_returns
+from pets_torch.cem import CEMConfig
+from pets_torch.tasks import make_task
+
+B, P, C, H = 5, 10, 6, 7
+
+
+class IndexSpy:
+    """Wraps a real ensemble and records the member id of every particle at every step."""
+
+    def __init__(self, model: ProbabilisticEnsemble) -> None:
+        self.model, self.members, self.expectation_calls = model, [], 0
+
+    def __getattr__(self, name):
+        return getattr(self.model, name)
+
+    def predict(self, inputs, index):
+        self.members.append(index.members.clone())
+        return self.model.predict(inputs, index)
+
+    def predict_expectation(self, inputs):
+        self.expectation_calls += 1
+        return self.model.predict_expectation(inputs)
+
+
+def _spy_rollout(propagation: str) -> tuple[IndexSpy, torch.Tensor]:
+    task = make_task("cartpole")
+    model = ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim,
+                                  EnsembleConfig(hidden=(16,), weight_decays=(0.0, 0.0)),
+                                  torch.Generator().manual_seed(0))
+    spy = IndexSpy(model)
+    g = torch.Generator().manual_seed(1)
+    actions = torch.rand(C, H, 1, generator=g) * 6 - 3
+    out = rollout_returns(task, spy, torch.zeros(4), actions, P, propagation, g)
+    return spy, out
+
+
+def _per_candidate_counts(members: torch.Tensor) -> torch.Tensor:
+    m = members.view(C, P)
+    return torch.stack([torch.bincount(row, minlength=B) for row in m])
+
+
+def test_tsinf_keeps_each_particle_on_one_member():
+    spy, out = _spy_rollout("tsinf")
+    assert out.shape == (C, P)
+    assert len(spy.members) == H
+    for step in spy.members[1:]:
+        assert torch.equal(step, spy.members[0])
+    assert torch.all(_per_candidate_counts(spy.members[0]) == P // B)
+
+
+def test_ts1_redraws_members_but_keeps_them_balanced():
+    spy, _ = _spy_rollout("ts1")
+    assert len(spy.members) == H
+    changed = sum(not torch.equal(a, b) for a, b in zip(spy.members[:-1], spy.members[1:]))
+    assert changed == H - 1
+    # A particle's member changes over the horizon (not just a relabelling of whole candidates).
+    per_particle = torch.stack(spy.members)  # [H, C*P]
+    assert bool((per_particle != per_particle[0]).any(dim=0).float().mean() > 0.5)
+    for step in spy.members:
+        assert torch.all(_per_candidate_counts(step) == P // B)
+
+
+def test_expectation_uses_one_deterministic_particle():
+    spy, out = _spy_rollout("expectation")
+    assert out.shape == (C, 1)
+    assert spy.expectation_calls == H and spy.members == []
+    _, again = _spy_rollout("expectation")
+    torch.testing.assert_close(out, again)
+
+
+def test_ensemble_predict_matches_member_outputs_in_rollout_order():
+    """predict(x, index) row n equals member index.members[n] evaluated at x[n]."""
+    task = make_task("cartpole")
+    model = ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim,
+                                  EnsembleConfig(hidden=(16,), weight_decays=(0.0, 0.0)))
+    idx = model.sample_index(C, P, torch.Generator().manual_seed(0))
+    x = torch.randn(C * P, task.model_in_dim)
+    mean, logvar = model.predict(x, idx)
+    all_mean, all_lv = model.predict_all(x)
+    rows = torch.arange(C * P)
+    torch.testing.assert_close(mean, all_mean[idx.members, rows])
+    torch.testing.assert_close(logvar, all_lv[idx.members, rows])
+
+
+def test_planner_returns_bounded_action_and_shifts_plan():
+    task = make_task("cartpole")
+    model = ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim,
+                                  EnsembleConfig(hidden=(16,), weight_decays=(0.0, 0.0)))
+    cfg = PlannerConfig(horizon=5, num_particles=5, cem=CEMConfig(population=20, elites=4))
+    planner = MPCPlanner(task, model, cfg, torch.Generator().manual_seed(0))
+    a = planner.act(torch.zeros(4).numpy())
+    assert a.shape == (1,) and -3 <= float(a[0]) <= 3
+    assert planner.plan.shape == (5, 1) and float(planner.plan[-1, 0]) == 0.0
