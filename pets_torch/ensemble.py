@@ -136,16 +136,22 @@ class ProbabilisticEnsemble(nn.Module):
 
     @torch.no_grad()
     def _infer(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        """Planning-time forward in ``inference_dtype`` (weights cast once per fit)."""
-        if self._infer_dtype == torch.float32:
-            return self.forward(x)
+        """Planning-time forward in ``inference_dtype``, raw ``x [B, n, in]``.
+
+        The weights are cast once per fit, with the input standardisation folded into the first
+        layer (``W / std``, ``b - (mean / std) W``) so the hot path skips two elementwise passes.
+        """
         if self._infer_cache is None:
+            w0 = self.weights[0] / self.normalizer.std[:, None]
+            b0 = self.biases[0] - ((self.normalizer.mean / self.normalizer.std) @ self.weights[0]).unsqueeze(1)
+            ws = [w0, *self.weights[1:]]
+            bs = [b0, *self.biases[1:]]
             self._infer_cache = (
-                [w.detach().to(self._infer_dtype) for w in self.weights],
-                [b.detach().to(self._infer_dtype) for b in self.biases],
+                [w.detach().to(self._infer_dtype) for w in ws],
+                [b.detach().to(self._infer_dtype) for b in bs],
             )
-        h = self.normalizer(x).to(self._infer_dtype)
-        return self._head(self._mlp(h, *self._infer_cache).float())
+        h = self._mlp(x.to(self._infer_dtype), *self._infer_cache)
+        return self._head(h.float())
 
     # -- DynamicsModel ---------------------------------------------------------------------------
     def sample_index(

@@ -78,6 +78,8 @@ def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanPars
                    help="particles per candidate, a multiple of the ensemble size (default: the preset's)")
     p.add_argument("--horizon", type=_positive_int, default=None,
                    help="planning horizon in steps (default: the preset's)")
+    p.add_argument("--epochs", type=_positive_int, default=None,
+                   help="model training epochs per trial (default: the preset's)")
     p.add_argument("--episode-length", type=_positive_int, default=None,
                    help="override the task's episode length (for quick tries)")
     p.add_argument("--threads", type=_positive_int, default=None,
@@ -98,7 +100,10 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
         num_particles=args.particles or planner.num_particles,
         horizon=args.horizon or planner.horizon,
     )
-    return replace(preset, planner=planner, trials=args.trials or preset.trials)
+    ensemble = preset.ensemble
+    if args.epochs is not None:
+        ensemble = replace(ensemble, epochs=args.epochs)
+    return replace(preset, planner=planner, ensemble=ensemble, trials=args.trials or preset.trials)
 
 
 def make_model(name: str, task: Task, preset: Preset, streams: Streams, device: str) -> DynamicsModel:
