@@ -29,10 +29,12 @@ _CARTPOLE_PAPER = Preset(
     trials=50,
 )
 
-# fast: narrower members, a fifth of the paper's particle-candidate evaluations and bfloat16
-# network passes (AMX). Chosen by measured learning on seeds 0-2 (README).
+# fast: narrower members; 25 epochs per trial, because 5 leave the model far from converged on
+# the little data of early trials (seed 0 reached 73 by trial 4 with 5 epochs, 177 with 25);
+# an eighth of the paper's candidate x particle rollouts; bfloat16 network passes (AMX).
 _CARTPOLE_FAST = Preset(
-    ensemble=replace(_CARTPOLE_PAPER.ensemble, hidden=(200, 200, 200), inference_dtype="bfloat16"),
+    ensemble=replace(_CARTPOLE_PAPER.ensemble, hidden=(200, 200, 200), epochs=25,
+                     inference_dtype="bfloat16"),
     planner=PlannerConfig(horizon=25, num_particles=5, cem=CEMConfig(population=200, elites=20)),
     trials=15,
 )

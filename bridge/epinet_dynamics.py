@@ -1,0 +1,156 @@
+"""``EpinetDynamics``: the JAX epinet behind pets_torch's ``DynamicsModel`` protocol.
+
+Tensors cross by DLPack both ways (zero-copy for contiguous float32). Each ``predict`` is one jitted
+JAX call, compiled once per batch size; the only host synchronisation is DLPack's wait for the
+result. The epistemic index is a float32 tensor ``[N, index_dim]`` of N(0, 1) draws made with the
+caller's ``torch.Generator``, so one ``--seed`` drives both frameworks.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import numpy as np
+import torch
+from torch import Tensor
+
+import epinet_jax
+from bridge.dlpack import jax_device_for, jax_to_torch, torch_to_jax
+from epinet_jax import Epinet, EpinetConfig, EpinetState
+from pets_torch.dynamics import FitReport
+
+
+def jax_key_from_generator(generator: torch.Generator) -> jax.Array:
+    """A jax PRNG key drawn from ``generator`` (advances it by one draw)."""
+    seed = int(torch.randint(2**31, (1,), generator=generator, device=generator.device))
+    return jax.random.PRNGKey(seed)
+
+
+def _to_numpy(tree: Any) -> Any:
+    return jax.tree.map(lambda a: np.array(a), tree)
+
+
+class EpinetDynamics:
+    """Gaussian epinet dynamics model ``p(target | x, z)``, ``z ~ N(0, I_index_dim)``.
+
+    Holds parameters, the fixed prior and the adam state (all jax arrays on the jax twin of
+    ``device``); holds no random key: ``fit``/``sample_index``/``predict_all`` take a generator.
+    """
+
+    def __init__(self, in_dim: int, out_dim: int, config: EpinetConfig = EpinetConfig(),
+                 seed: int | jax.Array = 0, device: torch.device | str = "cpu"):
+        """``seed``: an int or a jax PRNG key for the initial weights (prior included)."""
+        self.in_dim = in_dim
+        self.out_dim = out_dim
+        self.config = config
+        self.device = torch.device(device)
+        self._jax_device = jax_device_for(self.device)
+        self._net = Epinet(in_dim, out_dim, config)
+        key = jax.random.PRNGKey(seed) if isinstance(seed, int) else seed
+        params, state = self._net.init(key)
+        self._params = jax.device_put(params, self._jax_device)
+        self._state = jax.device_put(state, self._jax_device)
+        self._opt_state = jax.device_put(
+            epinet_jax.init_opt_state(self._net, self._params), self._jax_device)
+
+    @property
+    def index_dim(self) -> int:
+        """Size of one epistemic index vector."""
+        return self.config.index_dim
+
+    @property
+    def network(self) -> Epinet:
+        """The JAX network spec (for calling :mod:`epinet_jax` directly)."""
+        return self._net
+
+    @property
+    def params(self) -> tuple[epinet_jax.Params, EpinetState]:
+        """Current ``(params, state)`` jax pytrees (read-only use)."""
+        return self._params, self._state
+
+    def fit(self, inputs: Tensor, targets: Tensor, generator: torch.Generator) -> FitReport:
+        """Train on all data ``inputs [M, in]``, ``targets [M, out]`` (float64 is cast to float32).
+
+        Refits the input normaliser; params and adam state carry over from the previous call.
+        """
+        self._check_rows(inputs, "inputs", self.in_dim)
+        self._check_rows(targets, "targets", self.out_dim)
+        key = jax_key_from_generator(generator)
+        result = epinet_jax.fit(
+            self._net, self._params, self._state, self._opt_state,
+            torch_to_jax(inputs, allow_cast=True), torch_to_jax(targets, allow_cast=True), key)
+        self._params, self._state, self._opt_state = result.params, result.state, result.opt_state
+        return FitReport(train_loss=result.train_loss, holdout_mse=result.holdout_mse,
+                         epochs=result.epochs, seconds=result.seconds)
+
+    def sample_index(self, num_candidates: int, num_particles: int,
+                     generator: torch.Generator) -> Tensor:
+        """``[C * P, index_dim]`` float32 N(0, 1) indices on ``device`` (particle ``c * P + p``)."""
+        z = torch.randn(num_candidates * num_particles, self.index_dim, generator=generator,
+                        device=generator.device)
+        return z.to(self.device)
+
+    def predict(self, inputs: Tensor, index: Tensor) -> tuple[Tensor, Tensor]:
+        """``inputs [N, in]`` float32, ``index [N, index_dim]`` -> ``(mean, logvar)`` ``[N, out]``."""
+        self._check_rows(inputs, "inputs", self.in_dim)
+        if index.shape != (inputs.shape[0], self.index_dim):
+            raise ValueError(f"index must be [N={inputs.shape[0]}, {self.index_dim}], "
+                             f"got {tuple(index.shape)}")
+        mean, logvar = epinet_jax.predict(self._net, self._params, self._state,
+                                          torch_to_jax(inputs), torch_to_jax(index))
+        return jax_to_torch(mean), jax_to_torch(logvar)
+
+    def predict_expectation(self, inputs: Tensor) -> tuple[Tensor, Tensor]:
+        """Index-free base output ``(mean, logvar)``, each ``[N, out]`` (the ``z = 0`` prediction)."""
+        self._check_rows(inputs, "inputs", self.in_dim)
+        mean, logvar = epinet_jax.predict_base(self._net, self._params, self._state,
+                                               torch_to_jax(inputs))
+        return jax_to_torch(mean), jax_to_torch(logvar)
+
+    def predict_all(self, inputs: Tensor, num_indices: int, generator: torch.Generator
+                    ) -> tuple[Tensor, Tensor]:
+        """``num_indices`` fresh indices at the same inputs, base computed once:
+        ``(mean, logvar)``, each ``[K, N, out]`` (logvar identical across ``K``)."""
+        self._check_rows(inputs, "inputs", self.in_dim)
+        z = torch.randn(num_indices, self.index_dim, generator=generator, device=generator.device)
+        mean, logvar = epinet_jax.predict_many_broadcast(
+            self._net, self._params, self._state, torch_to_jax(inputs),
+            torch_to_jax(z.to(self.device)))
+        return jax_to_torch(mean), jax_to_torch(logvar)
+
+    def get_state(self) -> dict[str, Any]:
+        """Picklable checkpoint: numpy copies of params, prior, normaliser and adam state."""
+        return {
+            "in_dim": self.in_dim,
+            "out_dim": self.out_dim,
+            "config": dataclasses.asdict(self.config),
+            "params": _to_numpy(self._params),
+            "state": _to_numpy(self._state._asdict()),
+            "opt_state": [np.array(leaf) for leaf in jax.tree.leaves(self._opt_state)],
+        }
+
+    def set_state(self, checkpoint: dict[str, Any]) -> None:
+        """Restore a :meth:`get_state` checkpoint taken from a model of the same shape and config."""
+        if (checkpoint["in_dim"], checkpoint["out_dim"]) != (self.in_dim, self.out_dim):
+            raise ValueError("checkpoint dims differ from this model's")
+        saved_config = EpinetConfig(**{
+            k: tuple(v) if isinstance(v, list) else v for k, v in checkpoint["config"].items()})
+        if saved_config != self.config:
+            raise ValueError(f"checkpoint config {saved_config} differs from {self.config}")
+
+        def restore(saved: Any, like: Any) -> Any:
+            leaves, treedef = jax.tree.flatten(like)
+            saved_leaves = jax.tree.leaves(saved)
+            if [np.shape(s) for s in saved_leaves] != [np.shape(l) for l in leaves]:
+                raise ValueError("checkpoint array shapes differ from this model's")
+            return jax.device_put(jax.tree.unflatten(treedef, saved_leaves), self._jax_device)
+
+        self._params = restore(checkpoint["params"], self._params)
+        self._state = restore(EpinetState(**checkpoint["state"]), self._state)
+        self._opt_state = restore(checkpoint["opt_state"], self._opt_state)
+
+    @staticmethod
+    def _check_rows(t: Tensor, name: str, width: int) -> None:
+        if t.ndim != 2 or t.shape[1] != width:
+            raise ValueError(f"{name} must be [N, {width}], got {tuple(t.shape)}")

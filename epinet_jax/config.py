@@ -1,0 +1,56 @@
+"""Hyperparameters of the epinet dynamics model and its training."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class EpinetConfig:
+    """Architecture and training settings; frozen so a network spec can be a jit static argument."""
+
+    hidden: tuple[int, ...] = (200, 200, 200)
+    """Hidden layer sizes of the base Gaussian MLP (swish activations)."""
+    index_dim: int = 8
+    """Dimension ``d`` of the epistemic index ``z ~ N(0, I_d)``."""
+    epinet_hidden: tuple[int, ...] = (15, 15)
+    """Hidden layer sizes of the learnable epinet and of its fixed prior (relu activations)."""
+    prior_scale: float = 1.0
+    """Multiplier of the fixed prior network's output; sets the epistemic spread off the data."""
+    prior_sees_index: bool = False
+    """Whether the prior's hidden layers also take ``z`` (``mlp_P([f, z])^T z``, the learnable
+    net's form) instead of only the final dot product (``mlp_P(f)^T z``, an ensemble of ``d``
+    random heads on shared hidden units). The learnable net cannot cancel a prior that is
+    nonlinear in ``z``: on the 1-D test (noise std 0.1) the in-data epistemic std stayed ~0.1 and
+    the predicted noise variance ~0.025 with True, against ~0.013 and ~0.011 with False."""
+    num_index_samples: int = 8
+    """Index samples ``z`` per training batch; the loss is averaged over them."""
+    learning_rate: float = 1e-3
+    """Adam step size."""
+    weight_decays: tuple[float, ...] = (1e-4, 2.5e-4, 2.5e-4, 5e-4)
+    """L2 coefficient ``wd * sum(W^2) / 2`` per base layer, last entry = output layer.
+    Must have ``len(hidden) + 1`` entries."""
+    epinet_weight_decay: float = 1e-4
+    """L2 coefficient on the learnable epinet's weights (the prior is never decayed)."""
+    epochs: int = 5
+    """Passes over the data per ``fit`` call (an upper bound when early stopping is on)."""
+    batch_size: int = 32
+    """Rows per optimiser step."""
+    holdout_fraction: float = 0.0
+    """Fraction of each ``fit`` call's data held out for early stopping; 0 disables holdout."""
+    patience: int = 5
+    """Epochs without holdout improvement before stopping (only used with holdout)."""
+    max_logvar_init: float = 0.5
+    """Initial value of the learnable soft upper bound on the log-variance."""
+    min_logvar_init: float = -10.0
+    """Initial value of the learnable soft lower bound on the log-variance."""
+
+    def __post_init__(self) -> None:
+        if len(self.weight_decays) != len(self.hidden) + 1:
+            raise ValueError(
+                f"weight_decays needs len(hidden) + 1 = {len(self.hidden) + 1} entries "
+                f"(one per base layer, last = output), got {len(self.weight_decays)}"
+            )
+        if not 0.0 <= self.holdout_fraction < 1.0:
+            raise ValueError(f"holdout_fraction must be in [0, 1), got {self.holdout_fraction}")
+        if self.index_dim < 1 or self.num_index_samples < 1 or self.batch_size < 1:
+            raise ValueError("index_dim, num_index_samples and batch_size must be >= 1")

@@ -1,0 +1,185 @@
+"""The epinet dynamics network: a Gaussian MLP base plus an index-dependent epinet and fixed prior.
+
+Design after Osband et al., "Epistemic Neural Networks" (NeurIPS 2023) and DeepMind's ``enn``
+library: the base exposes stop-gradient features ``[x, h_last]``; a small learnable MLP maps
+``[features, z]`` and a prior MLP of the same hidden sizes with fixed random weights maps
+``features`` (by default; ``[features, z]`` with ``EpinetConfig.prior_sees_index``) to
+``out_dim x index_dim`` numbers, each dotted with ``z``. For a Gaussian dynamics model the index term goes on the mean; the
+log-variance comes from the base alone (DESIGN.md section 4).
+
+Parameters are split by who may change them: ``params`` (base + learnable epinet) is exactly what the
+optimiser updates; :class:`EpinetState` (prior weights + input normaliser) it never sees.
+"""
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import haiku as hk
+import jax
+import jax.numpy as jnp
+
+from epinet_jax.config import EpinetConfig
+
+Params = dict
+"""``{"base": haiku params, "epinet": haiku params}``: the trainable parameters."""
+
+
+class EpinetState(NamedTuple):
+    """What the network uses but the optimiser never updates."""
+
+    prior: hk.Params
+    """Fixed random weights of the prior network (bit-identical for the model's lifetime)."""
+    input_mean: jax.Array
+    """``[in]`` input mean, refit on all data before each training call."""
+    input_std: jax.Array
+    """``[in]`` input std (entries below 1e-12 replaced by 1)."""
+
+
+def _pets_init(fan_in: int) -> hk.initializers.Initializer:
+    # PETS initialisation: truncated normal (at 2 std) with std 1 / (2 sqrt(fan_in)).
+    return hk.initializers.TruncatedNormal(stddev=1.0 / (2.0 * math.sqrt(fan_in)))
+
+
+class GaussianMLP(hk.Module):
+    """Swish MLP to ``(mean, log-variance)`` with PETS' learnable soft log-variance bounds."""
+
+    def __init__(self, hidden: tuple[int, ...], out_dim: int, max_logvar_init: float,
+                 min_logvar_init: float, name: str = "base"):
+        super().__init__(name=name)
+        self.hidden = hidden
+        self.out_dim = out_dim
+        self.max_logvar_init = max_logvar_init
+        self.min_logvar_init = min_logvar_init
+
+    def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """``x [N, in]`` (normalised) -> ``mean [N, out]``, ``logvar [N, out]``, ``features [N, in+h]``."""
+        h = x
+        for i, size in enumerate(self.hidden):
+            h = jax.nn.swish(hk.Linear(size, w_init=_pets_init(h.shape[-1]), name=f"layer_{i}")(h))
+        out = hk.Linear(2 * self.out_dim, w_init=_pets_init(h.shape[-1]),
+                        name=f"layer_{len(self.hidden)}")(h)
+        mean, raw_logvar = out[..., : self.out_dim], out[..., self.out_dim:]
+        max_lv = hk.get_parameter("max_logvar", [self.out_dim],
+                                  init=hk.initializers.Constant(self.max_logvar_init))
+        min_lv = hk.get_parameter("min_logvar", [self.out_dim],
+                                  init=hk.initializers.Constant(self.min_logvar_init))
+        logvar = max_lv - jax.nn.softplus(max_lv - raw_logvar)
+        logvar = min_lv + jax.nn.softplus(logvar - min_lv)
+        features = jax.lax.stop_gradient(jnp.concatenate([x, h], axis=-1))
+        return mean, logvar, features
+
+
+class IndexMLP(hk.Module):
+    """Relu MLP over ``[features, z]`` (or ``features`` alone) whose ``[out, index_dim]`` output
+    is dotted with ``z``.
+
+    Relu (as in ``enn``) makes the prior grow linearly away from the data, which is where the
+    epistemic spread should grow.
+    """
+
+    def __init__(self, hidden: tuple[int, ...], out_dim: int, index_dim: int,
+                 index_in_hidden: bool, name: str):
+        super().__init__(name=name)
+        self.hidden = hidden
+        self.out_dim = out_dim
+        self.index_dim = index_dim
+        self.index_in_hidden = index_in_hidden
+
+    def __call__(self, features: jax.Array, z: jax.Array) -> jax.Array:
+        """``features [N, F]``, ``z [N, d]`` or ``[d]`` (shared) -> ``[N, out]``."""
+        num_features = features.shape[-1]
+        sizes = (*self.hidden, self.out_dim * self.index_dim)
+        fan_in = num_features + (self.index_dim if self.index_in_hidden else 0)
+        w0 = hk.get_parameter("w_in", [fan_in, sizes[0]],
+                              init=hk.initializers.VarianceScaling(1.0, "fan_in", "truncated_normal"))
+        b0 = hk.get_parameter("b_in", [sizes[0]], init=jnp.zeros)
+        # The first layer on [features, z] is written as two matmuls so that under vmap over z the
+        # features half is computed once instead of once per index.
+        h = features @ w0[:num_features] + b0
+        if self.index_in_hidden:
+            h = h + z @ w0[num_features:]
+        for i, size in enumerate(sizes[1:]):
+            h = hk.Linear(size, name=f"layer_{i + 1}")(jax.nn.relu(h))
+        h = h.reshape(*h.shape[:-1], self.out_dim, self.index_dim)
+        return jnp.einsum("...od,...d->...o", h, z)
+
+
+@functools.lru_cache(maxsize=None)
+def _transforms(in_dim: int, out_dim: int, config: EpinetConfig):
+    base = hk.without_apply_rng(hk.transform(
+        lambda x: GaussianMLP(config.hidden, out_dim, config.max_logvar_init,
+                              config.min_logvar_init)(x)))
+
+    def index_mlp(name: str, index_in_hidden: bool) -> hk.Transformed:
+        return hk.without_apply_rng(hk.transform(
+            lambda f, z: IndexMLP(config.epinet_hidden, out_dim, config.index_dim,
+                                  index_in_hidden, name=name)(f, z)))
+
+    return base, index_mlp("epinet", True), index_mlp("prior", config.prior_sees_index)
+
+
+@dataclass(frozen=True)
+class Epinet:
+    """Network spec (hashable, so it is the static argument of the jitted functions).
+
+    Holds no parameters and no random keys: those are passed explicitly.
+    """
+
+    in_dim: int
+    """Model input size."""
+    out_dim: int
+    """Target size (mean and log-variance each)."""
+    config: EpinetConfig
+    """Architecture and training settings."""
+
+    @property
+    def feature_dim(self) -> int:
+        """Size of the base features ``[x, h_last]``."""
+        return self.in_dim + self.config.hidden[-1]
+
+    def base_weights(self, params: Params) -> list[jax.Array]:
+        """Weight matrices of the base layers in order (last = output layer)."""
+        by_layer = {name.rsplit("/", 1)[-1]: leaves for name, leaves in params["base"].items()}
+        return [by_layer[f"layer_{i}"]["w"] for i in range(len(self.config.hidden) + 1)]
+
+    def init(self, key: jax.Array) -> tuple[Params, EpinetState]:
+        """Fresh ``(params, state)``; the prior weights drawn here never change afterwards."""
+        base_t, epinet_t, prior_t = _transforms(self.in_dim, self.out_dim, self.config)
+        k_base, k_epinet, k_prior = jax.random.split(key, 3)
+        x = jnp.zeros((1, self.in_dim), jnp.float32)
+        f = jnp.zeros((1, self.feature_dim), jnp.float32)
+        z = jnp.zeros((1, self.config.index_dim), jnp.float32)
+        params = {"base": base_t.init(k_base, x), "epinet": epinet_t.init(k_epinet, f, z)}
+        state = EpinetState(
+            prior=prior_t.init(k_prior, f, z),
+            input_mean=jnp.zeros((self.in_dim,), jnp.float32),
+            input_std=jnp.ones((self.in_dim,), jnp.float32),
+        )
+        return params, state
+
+    def base(self, params: Params, state: EpinetState, x: jax.Array
+             ) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """Raw ``x [N, in]`` -> base ``mean [N, out]``, ``logvar [N, out]``, ``features [N, F]``."""
+        base_t, _, _ = _transforms(self.in_dim, self.out_dim, self.config)
+        x = (x - state.input_mean) / state.input_std
+        return base_t.apply(params["base"], x)
+
+    def index_term(self, params: Params, state: EpinetState, features: jax.Array, z: jax.Array
+                   ) -> jax.Array:
+        """Epinet mean offset: ``learnable(f, z) + prior_scale * sg(prior(f, z))``, ``[N, out]``.
+
+        ``z`` is ``[N, d]`` (one index per row) or ``[d]`` (one index shared by all rows).
+        """
+        _, epinet_t, prior_t = _transforms(self.in_dim, self.out_dim, self.config)
+        learnable = epinet_t.apply(params["epinet"], features, z)
+        prior = jax.lax.stop_gradient(prior_t.apply(state.prior, features, z))
+        return learnable + self.config.prior_scale * prior
+
+    def apply(self, params: Params, state: EpinetState, x: jax.Array, z: jax.Array
+              ) -> tuple[jax.Array, jax.Array]:
+        """``x [N, in]``, ``z [N, d]`` -> ``(mean, logvar)``, each ``[N, out]``."""
+        mean, logvar, features = self.base(params, state, x)
+        return mean + self.index_term(params, state, features, z), logvar
