@@ -3,11 +3,8 @@ InvertedPendulum-v5 balance task with ``--env inverted_pendulum``)."""
 from __future__ import annotations
 
 from runs.cli import main
-
-ENVS = {
-    "cartpole": "the PETS paper's swing-up, MuJoCo model in this repo, 200 steps",
-    "inverted_pendulum": "gymnasium InvertedPendulum-v5, balance, terminates",
-}
+from runs.launchers import LAUNCHERS
 
 if __name__ == "__main__":
-    main("python -m runs.cartpole", ENVS, "cartpole")
+    launcher = LAUNCHERS["cartpole"]
+    main(launcher.prog, launcher.envs, launcher.default_env)

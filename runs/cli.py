@@ -5,7 +5,7 @@ import argparse
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import torch
 
@@ -114,8 +114,11 @@ def make_model(name: str, task: Task, preset: Preset, streams: Streams, device: 
     raise ValueError(f"model '{name}' is not one of {', '.join(MODELS)}")
 
 
-def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] | None = None) -> Path:
-    """Parse flags, run PETS, write the run directory; returns its path."""
+def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] | None = None,
+         on_start: Callable[[Path], None] | None = None) -> Path:
+    """Parse flags, run PETS, write the run directory; returns its path.
+
+    ``on_start(run_dir)`` runs once the directory exists (the compare tool tags its runs)."""
     parser = build_parser(prog, envs, default_env)
     args = parser.parse_args(argv)
     if args.threads is not None:
@@ -141,6 +144,8 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
                            "episode_length": task.episode_length, "trials": preset.trials,
                            "planner": preset.planner,
                            "model_config": preset.ensemble if args.model == "ensemble" else None})
+    if on_start is not None:
+        on_start(run_dir)
     log = TrialLog(run_dir)
     total_steps = task.episode_length * (preset.trials + 1)
     bar = _progress(total_steps, disable=args.no_progress)

@@ -1,0 +1,166 @@
+"""``python -m runs.compare``: run models over seeds and tabulate and plot their learning.
+
+Writes ``summary.csv``, ``summary.md`` and ``learning_curves.png`` (mean and min-max band over
+seeds per model) under ``--out``; each (model, seed) run lives in ``--out/runs`` and a finished
+run with the same settings is reused, not rerun.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import statistics
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from runs import cli
+from runs.launchers import LAUNCHERS
+from runs.results import read_trials
+
+TARGETS = {"cartpole": 170.0}
+"""Return that counts as solved, per task (the PETS paper's cartpole figure is about 180)."""
+
+
+def _csv_list(text: str) -> list[str]:
+    return [t for t in text.split(",") if t]
+
+
+def find_finished_run(runs_dir: Path, argv: list[str], trials: int) -> Path | None:
+    """A run in ``runs_dir`` launched with exactly ``argv`` whose trials all finished."""
+    if not runs_dir.is_dir():
+        return None
+    for run in sorted(runs_dir.iterdir()):
+        meta, trials_csv = run / "compare_argv.json", run / "trials.csv"
+        if meta.is_file() and trials_csv.is_file() and json.loads(meta.read_text()) == argv:
+            if len(read_trials(trials_csv)) >= trials + 1:
+                return run
+    return None
+
+
+def _mean_std(values: list[float]) -> str:
+    if not values:
+        return "n/a"
+    if len(values) == 1:
+        return f"{values[0]:.1f}"
+    return f"{statistics.mean(values):.1f} ± {statistics.stdev(values):.1f}"
+
+
+def summarise(model: str, runs: list[Path], target: float) -> dict[str, str]:
+    """One table row: best/final return, trials and wall time to target, costs."""
+    best, final, reach, reach_s, wall, train, plan = [], [], [], [], [], [], []
+    for run in runs:
+        rows = read_trials(run / "trials.csv")
+        mpc = rows[1:]
+        rets = [float(r["return"]) for r in mpc]
+        best.append(max(rets))
+        final.append(rets[-1])
+        hit = next((r for r in mpc if float(r["return"]) >= target), None)
+        if hit is not None:
+            reach.append(float(hit["trial"]))
+            reach_s.append(float(hit["wall_s"]))
+        wall.append(float(rows[-1]["wall_s"]))
+        train.append(sum(float(r["train_s"]) for r in mpc))
+        plan.append(statistics.mean(float(r["plan_ms_per_step"]) for r in mpc))
+    return {
+        "model": model, "seeds": str(len(runs)),
+        "best_return": _mean_std(best), "final_return": _mean_std(final),
+        f"trials_to_{target:g}": _mean_std(reach) + f" ({len(reach)}/{len(runs)} reached)",
+        f"wall_s_to_{target:g}": _mean_std(reach_s),
+        "wall_s": _mean_std(wall), "train_s": _mean_std(train),
+        "plan_ms_per_step": _mean_std(plan),
+    }
+
+
+def write_tables(out: Path, rows: list[dict[str, str]]) -> None:
+    """``summary.csv`` and ``summary.md``."""
+    cols = list(rows[0])
+    with (out / "summary.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, cols)
+        w.writeheader()
+        w.writerows(rows)
+    lines = ["| " + " | ".join(cols) + " |", "|" + " --- |" * len(cols)]
+    lines += ["| " + " | ".join(r[c] for c in cols) + " |" for r in rows]
+    (out / "summary.md").write_text("\n".join(lines) + "\n")
+
+
+def plot_curves(out: Path, runs: dict[str, list[Path]], title: str) -> Path:
+    """``learning_curves.png``: mean return per trial with the min-max band over seeds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for label, dirs in runs.items():
+        curves = [[float(r["return"]) for r in read_trials(d / "trials.csv")] for d in dirs]
+        n = min(len(c) for c in curves)
+        arr = np.array([c[:n] for c in curves])
+        x = np.arange(n)
+        ax.plot(x, arr.mean(0), label=f"{label} (mean of {len(dirs)})")
+        ax.fill_between(x, arr.min(0), arr.max(0), alpha=0.2)
+    ax.set_xlabel("trial (0 = random actions)")
+    ax.set_ylabel("return")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    path = out / "learning_curves.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    p = cli.CleanParser(prog="python -m runs.compare", description=__doc__.split("\n\n")[0])
+    p.add_argument("--env", default="cartpole", help="task name (default: %(default)s)")
+    p.add_argument("--models", type=_csv_list, default=["ensemble"],
+                   help=f"comma-separated, from: {', '.join(cli.MODELS)} (default: ensemble)")
+    p.add_argument("--seeds", type=_csv_list, default=["0", "1", "2"], help="default: 0,1,2")
+    p.add_argument("--preset", default="fast", choices=("fast", "paper"))
+    p.add_argument("--trials", type=int, default=15)
+    p.add_argument("--target", type=float, default=None,
+                   help="return counted as reached (default: per task, cartpole 170)")
+    p.add_argument("--out", type=Path, default=None, help="default: results/compare-<env>")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads per run")
+    p.add_argument("extra", nargs="*", help="further launcher flags after --, passed to every run")
+    args = p.parse_args(argv)
+    launcher = next((l for l in LAUNCHERS.values() if args.env in l.envs), None)
+    if launcher is None:
+        known = sorted(e for l in LAUNCHERS.values() for e in l.envs)
+        p.error(f"--env '{args.env}' is not one of {', '.join(known)}")
+    for m in args.models:
+        if m not in cli.MODELS:
+            p.error(f"model '{m}' is not one of {', '.join(cli.MODELS)}")
+    for s in args.seeds:
+        if not s.isdigit():
+            p.error(f"seed '{s}' is not a non-negative integer")
+    target = args.target if args.target is not None else TARGETS.get(args.env, float("inf"))
+    out = args.out or Path("results") / f"compare-{args.env}"
+    runs_dir = out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    runs: dict[str, list[Path]] = {}
+    for model in args.models:
+        for seed in args.seeds:
+            run_argv = ["--env", args.env, "--model", model, "--seed", seed, "--preset",
+                        args.preset, "--trials", str(args.trials), *args.extra]
+            if args.threads:
+                run_argv += ["--threads", str(args.threads)]
+            done = find_finished_run(runs_dir, run_argv, args.trials)
+            if done is None:
+                print(f"running {model} seed {seed}", file=sys.stderr)
+                done = cli.main(launcher.prog, launcher.envs, launcher.default_env,
+                                [*run_argv, "--out", str(runs_dir), "--no-progress"],
+                                on_start=lambda d, a=run_argv: (d / "compare_argv.json").write_text(json.dumps(a)))
+            else:
+                print(f"reusing {done}", file=sys.stderr)
+            runs.setdefault(model, []).append(done)
+    rows = [summarise(m, dirs, target) for m, dirs in runs.items()]
+    write_tables(out, rows)
+    plot_curves(out, runs, f"{args.env} ({args.preset} preset)")
+    print((out / "summary.md").read_text())
+    print(f"results: {out}")
+
+
+if __name__ == "__main__":
+    main()
