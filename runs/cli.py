@@ -18,7 +18,7 @@ from pets_torch.tasks.task import Task
 from runs.presets import PRESET_NAMES, Preset, get_preset
 from runs.results import TrialLog, new_run_dir, plot_learning_curve, write_config
 
-MODELS = ("ensemble",)
+MODELS = ("ensemble", "epinet")
 
 
 class CleanParser(argparse.ArgumentParser):
@@ -48,13 +48,35 @@ def _nonnegative_int(text: str) -> int:
     return value
 
 
+def _nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
+    return value
+
+
+def _int_tuple(text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(t) for t in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a comma-separated list of integers") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"'{text}' must list widths >= 1")
+    return values
+
+
 def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanParser:
     """The launcher flags; ``envs`` maps task names to one-line descriptions."""
     env_help = "; ".join(f"{k}: {v}" for k, v in envs.items())
     p = CleanParser(prog=prog, description="Run PETS (probabilistic ensembles with trajectory "
                     "sampling) and write trials.csv, config.json and learning_curve.png.")
     p.add_argument("--model", default="ensemble", choices=MODELS,
-                   help="dynamics model: ensemble = PyTorch probabilistic ensemble (default: %(default)s)")
+                   help="dynamics model: ensemble = PyTorch probabilistic ensemble of B members; "
+                   "epinet = JAX epinet (one base network plus an index-conditioned epinet) called "
+                   "through the DLPack bridge (default: %(default)s)")
     p.add_argument("--propagation", default=None, choices=PROPAGATIONS,
                    help="trajectory sampling: ts1 redraws each particle's epistemic index every step, "
                    "tsinf keeps it for the whole plan, expectation propagates the mean over indices "
@@ -80,6 +102,13 @@ def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanPars
                    help="planning horizon in steps (default: the preset's)")
     p.add_argument("--epochs", type=_positive_int, default=None,
                    help="model training epochs per trial (default: the preset's)")
+    p.add_argument("--index-dim", type=_positive_int, default=None,
+                   help="epinet: dimension d of the epistemic index z ~ N(0, I_d) (default: the preset's, 8)")
+    p.add_argument("--prior-scale", type=_nonnegative_float, default=None,
+                   help="epinet: scale of the fixed random prior network; sets the epistemic spread "
+                   "away from the data (default: the preset's, 1.0)")
+    p.add_argument("--epinet-hidden", type=_int_tuple, default=None,
+                   help="epinet: hidden widths of the epinet and its prior, e.g. 15,15 (default: the preset's)")
     p.add_argument("--episode-length", type=_positive_int, default=None,
                    help="override the task's episode length (for quick tries)")
     p.add_argument("--threads", type=_positive_int, default=None,
@@ -100,10 +129,17 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
         num_particles=args.particles or planner.num_particles,
         horizon=args.horizon or planner.horizon,
     )
-    ensemble = preset.ensemble
+    ensemble, epinet = preset.ensemble, preset.epinet
     if args.epochs is not None:
-        ensemble = replace(ensemble, epochs=args.epochs)
-    return replace(preset, planner=planner, ensemble=ensemble, trials=args.trials or preset.trials)
+        ensemble, epinet = replace(ensemble, epochs=args.epochs), replace(epinet, epochs=args.epochs)
+    epinet = replace(
+        epinet,
+        index_dim=args.index_dim or epinet.index_dim,
+        prior_scale=epinet.prior_scale if args.prior_scale is None else args.prior_scale,
+        epinet_hidden=args.epinet_hidden or epinet.epinet_hidden,
+    )
+    return replace(preset, planner=planner, ensemble=ensemble, epinet=epinet,
+                   trials=args.trials or preset.trials)
 
 
 def make_model(name: str, task: Task, preset: Preset, streams: Streams, device: str) -> DynamicsModel:
@@ -111,6 +147,11 @@ def make_model(name: str, task: Task, preset: Preset, streams: Streams, device: 
     if name == "ensemble":
         return ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim, preset.ensemble,
                                      streams.init, device)
+    if name == "epinet":
+        from bridge import EpinetDynamics  # imports jax: only when asked for
+
+        seed = int(torch.randint(2**31, (1,), generator=streams.init, device=streams.init.device))
+        return EpinetDynamics(task.model_in_dim, task.model_out_dim, preset.epinet, seed, device)
     raise ValueError(f"model '{name}' is not one of {', '.join(MODELS)}")
 
 
@@ -143,7 +184,7 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
                            "preset": args.preset, "seed": args.seed, "device": args.device,
                            "episode_length": task.episode_length, "trials": preset.trials,
                            "planner": preset.planner,
-                           "model_config": preset.ensemble if args.model == "ensemble" else None})
+                           "model_config": preset.ensemble if args.model == "ensemble" else preset.epinet})
     if on_start is not None:
         on_start(run_dir)
     log = TrialLog(run_dir)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from epinet_jax import EpinetConfig
 from pets_torch.cem import CEMConfig
 from pets_torch.ensemble import EnsembleConfig
 from pets_torch.mpc import PlannerConfig
@@ -17,6 +18,8 @@ class Preset:
 
     ensemble: EnsembleConfig
     """Model settings for ``--model ensemble``."""
+    epinet: EpinetConfig
+    """Model settings for ``--model epinet`` (same base network as one ensemble member)."""
     planner: PlannerConfig
     """CEM-MPC settings."""
     trials: int
@@ -25,6 +28,7 @@ class Preset:
 
 _CARTPOLE_PAPER = Preset(
     ensemble=EnsembleConfig(hidden=(500, 500, 500), weight_decays=(1e-4, 2.5e-4, 2.5e-4, 5e-4)),
+    epinet=EpinetConfig(hidden=(500, 500, 500), weight_decays=(1e-4, 2.5e-4, 2.5e-4, 5e-4)),
     planner=PlannerConfig(horizon=25, num_particles=20, cem=CEMConfig(population=400, elites=40)),
     trials=50,
 )
@@ -35,6 +39,7 @@ _CARTPOLE_PAPER = Preset(
 _CARTPOLE_FAST = Preset(
     ensemble=replace(_CARTPOLE_PAPER.ensemble, hidden=(200, 200, 200), epochs=25,
                      inference_dtype="bfloat16"),
+    epinet=replace(_CARTPOLE_PAPER.epinet, hidden=(200, 200, 200), epochs=25),
     planner=PlannerConfig(horizon=25, num_particles=5, cem=CEMConfig(population=200, elites=20)),
     trials=15,
 )
