@@ -1,29 +1,31 @@
-"""``python -m runs.bench``: milliseconds per MPC action and the share of the machine's matmul
-throughput the planner achieves, both measured in this one run.
+"""``python -m runs.bench``: milliseconds per MPC action for each model, the share of the machine's
+matmul throughput the planner achieves, and the share of planning time spent outside the network
+passes (gathers, sampling, rewards, bridge crossings, dispatch), all measured in this one run.
 
 FLOPs per action = (network passes) x 2 * sum(in * out over layers), with passes =
-population x particles x horizon x CEM iterations (x B under ``expectation`` for the ensemble).
-The peak is the GFLOP/s of a large square matmul in the same dtype, timed here just before.
+population x particles x horizon x CEM iterations (x B under ``expectation`` for the ensemble;
+the epinet adds its epinet and prior MLPs). The peak is the GFLOP/s of a large square matmul
+in the same dtype, timed in the same run.
 """
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 from dataclasses import replace
+from typing import Callable
 
 import numpy as np
 import torch
 
+from pets_torch.loop import Streams
 from pets_torch.mpc import MPCPlanner
 from pets_torch.tasks import make_task
-from runs.cli import CleanParser, make_model
-from runs.presets import PRESET_NAMES, get_preset
-from pets_torch.loop import Streams
+from runs.cli import MODELS, CleanParser, make_model
+from runs.presets import PRESET_NAMES, Preset, get_preset
 
 
 def matmul_gflops(dtype: torch.dtype, n: int = 2048, repeats: int = 10) -> float:
-    """Throughput of an ``n x n`` matmul in ``dtype`` on this machine, GFLOP/s."""
+    """Throughput of an ``n x n`` torch matmul in ``dtype`` on this machine, GFLOP/s."""
     a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
     for _ in range(2):
         a @ b
@@ -38,67 +40,117 @@ def mlp_flops(sizes: list[int]) -> int:
     return 2 * sum(i * o for i, o in zip(sizes[:-1], sizes[1:]))
 
 
-def time_actions(planner: MPCPlanner, obs: np.ndarray, warmup: int, repeats: int) -> float:
-    """Median seconds per ``planner.act``."""
+def median_seconds(fn: Callable[[], object], warmup: int, repeats: int) -> float:
+    """Median wall seconds of ``fn()``."""
     for _ in range(warmup):
-        planner.act(obs)
+        fn()
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        planner.act(obs)
+        fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
 
-def bench_ensemble(task_name: str, preset_name: str, repeats: int) -> dict[str, float]:
-    """Time one MPC action of the ensemble under a preset; returns the figures."""
+def _flops_per_pass(model_name: str, preset: Preset, in_dim: int, out_dim: int) -> int:
+    if model_name == "ensemble":
+        return mlp_flops([in_dim, *preset.ensemble.hidden, 2 * out_dim])
+    cfg = preset.epinet
+    base = mlp_flops([in_dim, *cfg.hidden, 2 * out_dim])
+    head_in = in_dim + cfg.hidden[-1] + cfg.index_dim
+    head = mlp_flops([head_in, *cfg.epinet_hidden, out_dim * cfg.index_dim])
+    return base + 2 * head  # learnable epinet and prior
+
+
+def network_seconds(model_name: str, model, n: int, in_dim: int) -> float:
+    """Median seconds of one bare network evaluation on ``n`` particles (no planner around it)."""
+    x = torch.randn(n, in_dim)
+    index = model.sample_index(1, n, torch.Generator().manual_seed(0))
+    if model_name == "ensemble":
+        grouped = x.view(model.num_members, n // model.num_members, in_dim)
+        return median_seconds(lambda: model._infer(grouped), 5, 30)
+    import epinet_jax
+    from bridge import torch_to_jax
+
+    net, (params, state) = model.network, model.params
+    xj, zj = torch_to_jax(x), torch_to_jax(index)
+    return median_seconds(
+        lambda: epinet_jax.predict(net, params, state, xj, zj)[0].block_until_ready(), 5, 30)
+
+
+def bench(model_name: str, task_name: str, preset_name: str, repeats: int) -> dict[str, float]:
+    """Time one MPC action of ``model_name`` under a preset."""
     task = make_task(task_name)
     preset = get_preset(task_name, preset_name)
-    cem = replace(preset.planner.cem, min_variance=0.0)  # always run every iteration
-    planner_cfg = replace(preset.planner, cem=cem)
+    cfg = replace(preset.planner, cem=replace(preset.planner.cem, min_variance=0.0))
     streams = Streams.from_seed(0)
-    model = make_model("ensemble", task, preset, streams, "cpu")
-    model.normalizer.fit(torch.randn(1000, task.model_in_dim))
-    planner = MPCPlanner(task, model, planner_cfg, streams.plan)
+    model = make_model(model_name, task, preset, streams, "cpu")
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(256, task.model_in_dim, generator=g)
+    model.fit(x, 0.1 * torch.randn(256, task.model_out_dim, generator=g), g)  # real weights
+    planner = MPCPlanner(task, model, cfg, streams.plan)
     obs = np.zeros(task.obs_dim, dtype=np.float32)
-    seconds = time_actions(planner, obs, warmup=2, repeats=repeats)
-    c = planner_cfg
-    particles = 1 if c.propagation == "expectation" else c.num_particles
-    members = preset.ensemble.num_members if c.propagation == "expectation" else 1
-    passes = c.cem.population * particles * members * c.horizon * c.cem.iterations
-    flops = passes * mlp_flops([task.model_in_dim, *preset.ensemble.hidden, 2 * task.model_out_dim])
-    dtype = getattr(torch, preset.ensemble.inference_dtype)
-    peak = matmul_gflops(dtype)
-    peak32 = peak if dtype == torch.float32 else matmul_gflops(torch.float32)
+    seconds = median_seconds(lambda: planner.act(obs), 2, repeats)
+    particles = 1 if cfg.propagation == "expectation" else cfg.num_particles
+    n = cfg.cem.population * particles
+    calls = cfg.horizon * cfg.cem.iterations
+    net_s = calls * network_seconds(model_name, model, n, task.model_in_dim)
+    flops = calls * n * _flops_per_pass(model_name, preset, task.model_in_dim, task.model_out_dim)
+    dtype_name = preset.ensemble.inference_dtype if model_name == "ensemble" else "float32"
+    peak = matmul_gflops(getattr(torch, dtype_name))
     achieved = flops / seconds / 1e9
-    return {"ms_per_action": 1000 * seconds, "gflop_per_action": flops / 1e9,
-            "achieved_gflops": achieved, "peak_gflops": peak, "fraction_of_peak": achieved / peak,
-            "peak_fp32_gflops": peak32, "fraction_of_fp32_peak": achieved / peak32}
+    return {"ms_per_action": 1000 * seconds, "network_ms_per_action": 1000 * net_s,
+            "outside_network_share": max(0.0, 1 - net_s / seconds),
+            "gflop_per_action": flops / 1e9, "achieved_gflops": achieved, "dtype": dtype_name,
+            "peak_gflops": peak, "fraction_of_peak": achieved / peak}
+
+
+def bench_training(model_name: str, task_name: str, preset_name: str, rows: int) -> float:
+    """Seconds of one ``fit`` call (the preset's epochs) on ``rows`` transitions."""
+    task = make_task(task_name)
+    preset = get_preset(task_name, preset_name)
+    model = make_model(model_name, task, preset, Streams.from_seed(0), "cpu")
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(rows, task.model_in_dim, generator=g)
+    y = 0.1 * torch.randn(rows, task.model_out_dim, generator=g)
+    model.fit(x[:64], y[:64], g)  # compile / warm up
+    return model.fit(x, y, g).seconds
 
 
 def main() -> None:
     p = CleanParser(prog="python -m runs.bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--task", default="cartpole", choices=("cartpole", "inverted_pendulum"))
-    p.add_argument("--presets", default="fast,paper",
-                   help="comma-separated presets to time (default: %(default)s)")
-    p.add_argument("--repeats", type=int, default=5, help="timed actions per preset")
+    p.add_argument("--presets", default="fast,paper", help="comma-separated (default: %(default)s)")
+    p.add_argument("--models", default="ensemble,epinet", help="comma-separated (default: %(default)s)")
+    p.add_argument("--repeats", type=int, default=5, help="timed actions per setting")
+    p.add_argument("--train-rows", type=int, default=2000,
+                   help="transitions for the training-time figure (default: %(default)s)")
     args = p.parse_args()
-    presets = args.presets.split(",")
+    presets, models = args.presets.split(","), args.models.split(",")
     for name in presets:
         if name not in PRESET_NAMES:
             p.error(f"preset '{name}' is not one of {', '.join(PRESET_NAMES)}")
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
-    for name in presets:
-        preset = get_preset(args.task, name)
-        c = preset.planner
-        r = bench_ensemble(args.task, name, args.repeats)
-        print(f"{args.task} {name} ensemble hidden={preset.ensemble.hidden} "
-              f"{preset.ensemble.inference_dtype} pop={c.cem.population} P={c.num_particles} "
-              f"H={c.horizon} iters={c.cem.iterations} {c.propagation}: "
-              f"{r['ms_per_action']:.1f} ms/action, {r['gflop_per_action']:.1f} GFLOP/action, "
-              f"{r['achieved_gflops']:.0f} GFLOP/s = {100 * r['fraction_of_peak']:.0f}% of "
-              f"{r['peak_gflops']:.0f} GFLOP/s {preset.ensemble.inference_dtype} matmul peak "
-              f"({100 * r['fraction_of_fp32_peak']:.0f}% of fp32 peak {r['peak_fp32_gflops']:.0f})")
+    for name in models:
+        if name not in MODELS:
+            p.error(f"model '{name}' is not one of {', '.join(MODELS)}")
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; task {args.task}")
+    for preset_name in presets:
+        c = get_preset(args.task, preset_name).planner
+        print(f"\n[{preset_name}] pop={c.cem.population} P={c.num_particles} H={c.horizon} "
+              f"iters={c.cem.iterations} {c.propagation}")
+        results = {}
+        for model_name in models:
+            r = results[model_name] = bench(model_name, args.task, preset_name, args.repeats)
+            print(f"  {model_name:8s} {r['ms_per_action']:8.1f} ms/action  "
+                  f"{r['gflop_per_action']:7.1f} GFLOP/action  {r['achieved_gflops']:5.0f} GFLOP/s = "
+                  f"{100 * r['fraction_of_peak']:3.0f}% of {r['peak_gflops']:.0f} GFLOP/s "
+                  f"{r['dtype']} matmul  outside network: {100 * r['outside_network_share']:.0f}%")
+        if len(results) == 2:
+            ratio = results["epinet"]["ms_per_action"] / results["ensemble"]["ms_per_action"]
+            print(f"  epinet / ensemble planning time: {ratio:.2f}x")
+        for model_name in models:
+            s = bench_training(model_name, args.task, preset_name, args.train_rows)
+            print(f"  {model_name:8s} training: {s:.2f} s per fit on {args.train_rows} transitions")
 
 
 if __name__ == "__main__":
