@@ -47,7 +47,7 @@ class EpinetDynamics:
         self.device = torch.device(device)
         self._jax_device = jax_device_for(self.device)
         self._net = Epinet(in_dim, out_dim, config)
-        key = jax.random.PRNGKey(seed) if isinstance(seed, int) else seed
+        key = jax.random.PRNGKey(int(seed)) if isinstance(seed, (int, np.integer)) else seed
         params, state = self._net.init(key)
         self._params = jax.device_put(params, self._jax_device)
         self._state = jax.device_put(state, self._jax_device)

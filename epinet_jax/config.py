@@ -20,8 +20,9 @@ class EpinetConfig:
     """Whether the prior's hidden layers also take ``z`` (``mlp_P([f, z])^T z``, the learnable
     net's form) instead of only the final dot product (``mlp_P(f)^T z``, an ensemble of ``d``
     random heads on shared hidden units). The learnable net cannot cancel a prior that is
-    nonlinear in ``z``: on the 1-D test (noise std 0.1) the in-data epistemic std stayed ~0.1 and
-    the predicted noise variance ~0.025 with True, against ~0.013 and ~0.011 with False."""
+    nonlinear in ``z`` inside the data, and the leftover spread leaks into the variance: on the
+    1-D sine test of tests/test_epinet_jax.py (noise variance 0.01) True gave in-data epistemic
+    std 0.17, out/in ratio 3.6, predicted variance 0.065; False gave 0.021, 31 and 0.0108."""
     num_index_samples: int = 8
     """Index samples ``z`` per training batch; the loss is averaged over them."""
     learning_rate: float = 1e-3

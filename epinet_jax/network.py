@@ -145,6 +145,11 @@ class Epinet:
         by_layer = {name.rsplit("/", 1)[-1]: leaves for name, leaves in params["base"].items()}
         return [by_layer[f"layer_{i}"]["w"] for i in range(len(self.config.hidden) + 1)]
 
+    def logvar_bounds(self, params: Params) -> tuple[jax.Array, jax.Array]:
+        """The learnable soft bounds ``(max_logvar [out], min_logvar [out])``."""
+        own = params["base"]["base"]
+        return own["max_logvar"], own["min_logvar"]
+
     def init(self, key: jax.Array) -> tuple[Params, EpinetState]:
         """Fresh ``(params, state)``; the prior weights drawn here never change afterwards."""
         base_t, epinet_t, prior_t = _transforms(self.in_dim, self.out_dim, self.config)

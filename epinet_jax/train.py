@@ -86,8 +86,8 @@ def loss_fn(net: Epinet, params: Params, state: EpinetState, x: jax.Array, y: ja
     offsets = jax.vmap(lambda zk: net.index_term(params, state, features, zk))(z)
     mu = mean[None] + offsets
     nll = jnp.mean(jnp.square(mu - y[None]) * jnp.exp(-logvar)[None] + logvar[None])
-    base = params["base"]["base"]
-    bounds = 0.01 * jnp.sum(base["max_logvar"]) - 0.01 * jnp.sum(base["min_logvar"])
+    max_logvar, min_logvar = net.logvar_bounds(params)
+    bounds = 0.01 * jnp.sum(max_logvar) - 0.01 * jnp.sum(min_logvar)
     return nll + weight_decay(net, params) + bounds, nll
 
 
@@ -167,8 +167,12 @@ def fit(net: Epinet, params: Params, state: EpinetState, opt_state: OptState,
     cfg = net.config
     # Host views (zero-copy for CPU arrays); batches are cut here and fed to the jitted step.
     x, y = np.asarray(x, np.float32), np.asarray(y, np.float32)
+    if x.ndim != 2 or y.ndim != 2 or x.shape[0] != y.shape[0] or x.shape[0] == 0:
+        raise ValueError(f"fit needs x [M, in] and y [M, out] with M > 0, got {x.shape}, {y.shape}")
     mean, std = fit_normaliser(x)
-    state = state._replace(input_mean=jnp.asarray(mean), input_std=jnp.asarray(std))
+    placement = state.input_mean.sharding  # keep the statistics on the model's device
+    state = state._replace(input_mean=jax.device_put(mean, placement),
+                           input_std=jax.device_put(std, placement))
     split_key, key = jax.random.split(key)
     train_rows, hold_rows = split_holdout(split_key, x.shape[0], cfg.holdout_fraction)
     x_train, y_train = x[train_rows], y[train_rows]

@@ -1,0 +1,207 @@
+"""epinet_jax on its own: shapes, the fixed prior, training, uncertainty that means something."""
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import epinet_jax
+from epinet_jax import Epinet, EpinetConfig
+
+TINY = EpinetConfig(hidden=(16, 16), weight_decays=(1e-4, 2.5e-4, 5e-4), index_dim=4,
+                    epinet_hidden=(8,), num_index_samples=4, epochs=8, batch_size=16)
+
+
+def _leaves_bytes(tree) -> list[bytes]:
+    return [np.asarray(leaf).tobytes() for leaf in jax.tree.leaves(tree)]
+
+
+def _toy_data(m: int, in_dim: int, out_dim: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(m, in_dim)).astype(np.float32)
+    w = rng.normal(size=(in_dim, out_dim)).astype(np.float32)
+    return x, (np.tanh(x @ w) + 0.05 * rng.normal(size=(m, out_dim))).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    net = Epinet(3, 2, TINY)
+    params, state = net.init(jax.random.PRNGKey(0))
+    return net, params, state
+
+
+def test_config_checks_weight_decay_length():
+    with pytest.raises(ValueError, match="weight_decays"):
+        EpinetConfig(hidden=(8, 8), weight_decays=(1e-4,))
+
+
+def test_shapes(tiny):
+    net, params, state = tiny
+    x = jnp.ones((5, 3))
+    z = jnp.ones((5, TINY.index_dim))
+    mean, logvar = epinet_jax.predict(net, params, state, x, z)
+    assert mean.shape == logvar.shape == (5, 2) and mean.dtype == jnp.float32
+    bmean, blogvar = epinet_jax.predict_base(net, params, state, x)
+    assert bmean.shape == blogvar.shape == (5, 2)
+    many_mean, many_logvar = epinet_jax.predict_many(net, params, state, x, jnp.ones((7, 4)))
+    assert many_mean.shape == (7, 5, 2) and many_logvar.shape == (5, 2)
+    bc_mean, bc_logvar = epinet_jax.predict_many_broadcast(net, params, state, x, jnp.ones((7, 4)))
+    assert bc_logvar.shape == (7, 5, 2)
+    np.testing.assert_array_equal(bc_logvar[3], many_logvar)
+    assert state.prior  # the prior lives in the state, not in the trainable params
+    assert not any("prior" in module for module in params["epinet"])
+
+
+def test_index_term_vanishes_at_zero_and_logvar_is_index_free(tiny):
+    net, params, state = tiny
+    x = jax.random.normal(jax.random.PRNGKey(1), (6, 3))
+    z = jax.random.normal(jax.random.PRNGKey(2), (6, 4))
+    mean0, logvar0 = epinet_jax.predict(net, params, state, x, jnp.zeros((6, 4)))
+    bmean, blogvar = epinet_jax.predict_base(net, params, state, x)
+    np.testing.assert_allclose(mean0, bmean, atol=1e-6)
+    _, logvar = epinet_jax.predict(net, params, state, x, z)
+    np.testing.assert_array_equal(logvar, blogvar)
+    np.testing.assert_array_equal(logvar0, blogvar)
+    assert float(jnp.abs(epinet_jax.predict(net, params, state, x, z)[0] - bmean).max()) > 1e-3
+
+
+def test_logvar_respects_soft_bounds(tiny):
+    net, params, state = tiny
+    x = 100.0 * jax.random.normal(jax.random.PRNGKey(3), (50, 3))
+    _, logvar = epinet_jax.predict_base(net, params, state, x)
+    assert float(logvar.max()) <= TINY.max_logvar_init + 1e-6
+    assert float(logvar.min()) >= TINY.min_logvar_init - 1e-6
+
+
+def test_predict_many_equals_looping_predict(tiny):
+    net, params, state = tiny
+    x = jax.random.normal(jax.random.PRNGKey(4), (9, 3))
+    zs = jax.random.normal(jax.random.PRNGKey(5), (6, 4))
+    many_mean, many_logvar = epinet_jax.predict_many(net, params, state, x, zs)
+    for k in range(zs.shape[0]):
+        mean, logvar = epinet_jax.predict(net, params, state, x, jnp.broadcast_to(zs[k], (9, 4)))
+        np.testing.assert_allclose(many_mean[k], mean, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(many_logvar, logvar, rtol=1e-6, atol=1e-6)
+
+
+def test_prior_that_sees_the_index_has_the_same_interface():
+    net = Epinet(3, 2, dataclasses.replace(TINY, prior_sees_index=True))
+    params, state = net.init(jax.random.PRNGKey(12))
+    assert state.prior["prior"]["w_in"].shape == (net.feature_dim + TINY.index_dim, 8)
+    x = jax.random.normal(jax.random.PRNGKey(13), (5, 3))
+    zs = jax.random.normal(jax.random.PRNGKey(14), (3, 4))
+    many_mean, _ = epinet_jax.predict_many(net, params, state, x, zs)
+    mean, _ = epinet_jax.predict(net, params, state, x, jnp.broadcast_to(zs[1], (5, 4)))
+    np.testing.assert_allclose(many_mean[1], mean, rtol=1e-5, atol=1e-6)
+
+
+def test_weight_decay_counts_base_and_learnable_weights_only(tiny):
+    net, params, _ = tiny
+    expected = sum(wd * 0.5 * float(jnp.sum(w * w))
+                   for wd, w in zip(TINY.weight_decays, net.base_weights(params)))
+    expected += sum(TINY.epinet_weight_decay * 0.5 * float(jnp.sum(leaf * leaf))
+                    for leaves in params["epinet"].values()
+                    for name, leaf in leaves.items() if name.startswith("w"))
+    assert float(epinet_jax.weight_decay(net, params)) == pytest.approx(expected, rel=1e-5)
+
+
+def test_normaliser_guards_constant_columns():
+    x = np.stack([np.arange(10.0), np.full(10, 3.0)], axis=1).astype(np.float32)
+    mean, std = epinet_jax.fit_normaliser(x)
+    np.testing.assert_allclose(mean, [4.5, 3.0])
+    np.testing.assert_allclose(std, [np.std(np.arange(10.0)), 1.0], rtol=1e-6)
+
+
+def test_training_lowers_loss_and_never_touches_prior(tiny):
+    net, params, state = tiny
+    prior_before = _leaves_bytes(state.prior)
+    x, y = _toy_data(400, 3, 2)
+    result = epinet_jax.fit(net, params, state, epinet_jax.init_opt_state(net, params), x, y,
+                            jax.random.PRNGKey(6))
+    assert result.epochs == 8 and len(result.epoch_losses) == 8
+    assert result.epoch_losses[-1] < result.epoch_losses[0] - 0.5
+    assert result.holdout_mse is None
+    assert _leaves_bytes(result.state.prior) == prior_before
+    assert _leaves_bytes(state.prior) == prior_before
+    np.testing.assert_allclose(result.state.input_mean, x.mean(0), atol=1e-5)
+    # the optimiser state mirrors the trainable params only: the prior has no moments to update
+    assert len(jax.tree.leaves(result.opt_state)) == 2 * len(jax.tree.leaves(params)) + 1
+
+
+def test_same_key_same_result_and_no_retrace_when_data_grows(tiny):
+    net, params, state = tiny
+    x, y = _toy_data(100, 3, 2)
+    opt = epinet_jax.init_opt_state(net, params)
+    a = epinet_jax.fit(net, params, state, opt, x, y, jax.random.PRNGKey(7))
+    b = epinet_jax.fit(net, params, state, opt, x, y, jax.random.PRNGKey(7))
+    c = epinet_jax.fit(net, params, state, opt, x, y, jax.random.PRNGKey(8))
+    assert _leaves_bytes(a.params) == _leaves_bytes(b.params)
+    assert _leaves_bytes(a.params) != _leaves_bytes(c.params)
+    compiled = epinet_jax.train_step._cache_size()
+    x2, y2 = _toy_data(137, 3, 2, seed=1)  # the next "trial": more rows
+    epinet_jax.fit(net, a.params, a.state, a.opt_state, x2, y2, jax.random.PRNGKey(9))
+    assert epinet_jax.train_step._cache_size() == compiled
+
+
+def test_holdout_early_stopping_keeps_best():
+    cfg = dataclasses.replace(TINY, holdout_fraction=0.25, epochs=40, patience=2,
+                              learning_rate=3e-2)
+    net = Epinet(3, 2, cfg)
+    params, state = net.init(jax.random.PRNGKey(10))
+    x, y = _toy_data(120, 3, 2)
+    result = epinet_jax.fit(net, params, state, epinet_jax.init_opt_state(net, params), x, y,
+                            jax.random.PRNGKey(11))
+    assert result.holdout_mse is not None and 1 <= result.epochs <= 40
+    _, hold = epinet_jax.train.split_holdout(
+        jax.random.split(jax.random.PRNGKey(11))[0], 120, 0.25)
+    assert hold.size == 30
+    mse = epinet_jax.train.holdout_mse(net, result.params, result.state, x[hold], y[hold])
+    assert mse == pytest.approx(result.holdout_mse, rel=1e-5)
+
+
+@pytest.fixture(scope="module")
+def sine_fit():
+    """1-D regression ``y = sin(3x) + N(0, 0.1^2)``, 1000 points in ``[-1, 1]`` (about 5 s)."""
+    cfg = EpinetConfig(hidden=(64, 64), weight_decays=(1e-4, 2.5e-4, 5e-4), index_dim=8,
+                       epinet_hidden=(15, 15), prior_scale=1.0, learning_rate=1e-3,
+                       epochs=100, batch_size=100)
+    net = Epinet(1, 1, cfg)
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, (1000, 1)).astype(np.float32)
+    y = (np.sin(3 * x) + 0.1 * rng.standard_normal((1000, 1))).astype(np.float32)
+    params, state = net.init(jax.random.PRNGKey(0))
+    result = epinet_jax.fit(net, params, state, epinet_jax.init_opt_state(net, params), x, y,
+                            jax.random.PRNGKey(1))
+    return net, result
+
+
+@pytest.mark.slow
+def test_epistemic_spread_grows_off_the_data(sine_fit):
+    """Std over 64 indices of the mean at |x| = 3 vs inside [-1, 1]: measured ratio ~31
+    (0.67 / 0.021) on CPU with these seeds."""
+    net, result = sine_fit
+    z = jax.random.normal(jax.random.PRNGKey(2), (64, 8))
+    inside = np.linspace(-1, 1, 41, dtype=np.float32)[:, None]
+    outside = np.array([[-3.0], [3.0]], np.float32)
+    spread_in = float(epinet_jax.predict_many(net, result.params, result.state, inside, z)[0]
+                      .std(axis=0).mean())
+    spread_out = float(epinet_jax.predict_many(net, result.params, result.state, outside, z)[0]
+                       .std(axis=0).min())
+    print(f"epistemic std inside {spread_in:.4f}, at |x|=3 {spread_out:.4f}, "
+          f"ratio {spread_out / spread_in:.1f}")
+    assert spread_out >= 5.0 * spread_in
+
+
+@pytest.mark.slow
+def test_aleatoric_variance_tracks_noise_and_mean_fits(sine_fit):
+    """Predicted variance inside the data vs the true 0.01: measured ~0.0108."""
+    net, result = sine_fit
+    inside = np.linspace(-0.9, 0.9, 37, dtype=np.float32)[:, None]
+    mean, logvar = epinet_jax.predict_base(net, result.params, result.state, inside)
+    variance = float(jnp.exp(logvar).mean())
+    print(f"predicted noise variance {variance:.4f} (true 0.01)")
+    assert 0.005 <= variance <= 0.02
+    assert float(jnp.mean((mean - np.sin(3 * inside)) ** 2)) < 0.005
