@@ -36,6 +36,10 @@ class EpinetState(NamedTuple):
     """``[in]`` input mean, refit on all data before each training call."""
     input_std: jax.Array
     """``[in]`` input std (entries below 1e-12 replaced by 1)."""
+    target_std: jax.Array
+    """``[out]`` target std, refit with the inputs: the index term is scaled by it so that
+    ``prior_scale`` is relative to each output's spread (dynamics deltas differ by orders of
+    magnitude between state dimensions; an unscaled unit prior swamps the small ones)."""
 
 
 def _pets_init(fan_in: int) -> hk.initializers.Initializer:
@@ -162,6 +166,7 @@ class Epinet:
             prior=prior_t.init(k_prior, f, z),
             input_mean=jnp.zeros((self.in_dim,), jnp.float32),
             input_std=jnp.ones((self.in_dim,), jnp.float32),
+            target_std=jnp.ones((self.out_dim,), jnp.float32),
         )
         return params, state
 
@@ -174,14 +179,15 @@ class Epinet:
 
     def index_term(self, params: Params, state: EpinetState, features: jax.Array, z: jax.Array
                    ) -> jax.Array:
-        """Epinet mean offset: ``learnable(f, z) + prior_scale * sg(prior(f, z))``, ``[N, out]``.
+        """Epinet mean offset ``(learnable(f, z) + prior_scale * sg(prior(f, z))) * target_std``,
+        ``[N, out]``.
 
         ``z`` is ``[N, d]`` (one index per row) or ``[d]`` (one index shared by all rows).
         """
         _, epinet_t, prior_t = _transforms(self.in_dim, self.out_dim, self.config)
         learnable = epinet_t.apply(params["epinet"], features, z)
         prior = jax.lax.stop_gradient(prior_t.apply(state.prior, features, z))
-        return learnable + self.config.prior_scale * prior
+        return (learnable + self.config.prior_scale * prior) * state.target_std
 
     def apply(self, params: Params, state: EpinetState, x: jax.Array, z: jax.Array
               ) -> tuple[jax.Array, jax.Array]:

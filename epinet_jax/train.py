@@ -171,8 +171,10 @@ def fit(net: Epinet, params: Params, state: EpinetState, opt_state: OptState,
         raise ValueError(f"fit needs x [M, in] and y [M, out] with M > 0, got {x.shape}, {y.shape}")
     mean, std = fit_normaliser(x)
     placement = state.input_mean.sharding  # keep the statistics on the model's device
+    _, target_std = fit_normaliser(y)
     state = state._replace(input_mean=jax.device_put(mean, placement),
-                           input_std=jax.device_put(std, placement))
+                           input_std=jax.device_put(std, placement),
+                           target_std=jax.device_put(target_std, placement))
     split_key, key = jax.random.split(key)
     train_rows, hold_rows = split_holdout(split_key, x.shape[0], cfg.holdout_fraction)
     x_train, y_train = x[train_rows], y[train_rows]

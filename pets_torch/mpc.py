@@ -10,6 +10,7 @@ from torch import Tensor
 from pets_torch.cem import CEMConfig, cem_optimize
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.tasks.task import Task
+from pets_torch.uncertainty import epistemic_jsd
 
 PROPAGATIONS = ("ts1", "tsinf", "expectation")
 
@@ -27,6 +28,12 @@ class PlannerConfig:
     (deterministic mean over the index distribution, one particle per candidate)."""
     cem: CEMConfig = field(default_factory=CEMConfig)
     """The optimiser's settings."""
+    epistemic_bonus: float = 0.0
+    """beta: adds ``beta * JSD`` (the epistemic uncertainty of the model at each particle's
+    state-action, :func:`pets_torch.uncertainty.epistemic_jsd`) to the reward at every step of
+    every particle; > 0 explores, < 0 is risk-averse, 0 is plain PETS."""
+    bonus_indices: int = 8
+    """K, the epistemic indices the bonus compares (an ensemble always uses its B members)."""
 
     def __post_init__(self) -> None:
         if self.propagation not in PROPAGATIONS:
@@ -43,12 +50,16 @@ def rollout_returns(
     num_particles: int,
     propagation: str,
     generator: torch.Generator,
+    epistemic_bonus: float = 0.0,
+    bonus_indices: int = 8,
 ) -> Tensor:
     """Sum of predicted rewards per particle: ``obs [o]``, ``actions [C, H, a]`` -> ``[C, P]``.
 
     Particle ``n = c * P + p`` follows candidate ``c``. The epistemic index is drawn once (TS-inf)
     or every step (TS1); aleatoric noise is sampled every step; under ``expectation`` P is 1 and
     the mean over indices is propagated without noise. Rewards stop after a predicted termination.
+    With ``epistemic_bonus`` beta, each step's reward gains ``beta * JSD`` of ``bonus_indices``
+    predictions at the particle's model input.
     """
     c, h, _ = actions.shape
     p = 1 if propagation == "expectation" else num_particles
@@ -71,6 +82,9 @@ def rollout_returns(
             pred = mean + noise * torch.exp(0.5 * logvar)
         next_state = task.obs_postproc(state, pred)
         reward = task.reward_fn(state, act, next_state)
+        if epistemic_bonus:
+            k_mean, k_logvar = model.predict_all(x, bonus_indices, generator)
+            reward = reward + epistemic_bonus * epistemic_jsd(k_mean, k_logvar)
         total = total + torch.where(alive, reward, torch.zeros_like(reward))
         alive = alive & ~task.termination_fn(state, act, next_state)
         state = next_state
@@ -104,7 +118,8 @@ class MPCPlanner:
         A NaN particle counts as the worst cost, not as missing."""
         returns = rollout_returns(
             self.task, self.model, obs, actions, self.config.num_particles,
-            self.config.propagation, self.generator,
+            self.config.propagation, self.generator, self.config.epistemic_bonus,
+            self.config.bonus_indices,
         )
         costs = torch.nan_to_num(-returns, nan=float("inf"))
         return costs.mean(dim=1)
