@@ -35,6 +35,12 @@ def matmul_gflops(dtype: torch.dtype, n: int = 2048, repeats: int = 10) -> float
     return 2 * n**3 * repeats / (time.perf_counter() - t0) / 1e9
 
 
+def _cores() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0))
+
+
 def mlp_flops(sizes: list[int]) -> int:
     """FLOPs of one pass of an MLP with layer sizes ``[in, h1, ..., out]``."""
     return 2 * sum(i * o for i, o in zip(sizes[:-1], sizes[1:]))
@@ -97,7 +103,10 @@ def bench(model_name: str, task_name: str, preset_name: str, repeats: int) -> di
     net_s = calls * network_seconds(model_name, model, n, task.model_in_dim)
     flops = calls * n * _flops_per_pass(model_name, preset, task.model_in_dim, task.model_out_dim)
     dtype_name = preset.ensemble.inference_dtype if model_name == "ensemble" else "float32"
-    peak = matmul_gflops(getattr(torch, dtype_name))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(_cores())
+    peak = matmul_gflops(getattr(torch, dtype_name))  # the machine's peak, all cores
+    torch.set_num_threads(threads)
     achieved = flops / seconds / 1e9
     return {"ms_per_action": 1000 * seconds, "network_ms_per_action": 1000 * net_s,
             "outside_network_share": max(0.0, 1 - net_s / seconds),
@@ -140,7 +149,11 @@ def main() -> None:
               f"iters={c.cem.iterations} {c.propagation}")
         results = {}
         for model_name in models:
+            threads = torch.get_num_threads()
+            if model_name == "epinet":
+                torch.set_num_threads(1)  # as the launcher does: leave the cores to XLA
             r = results[model_name] = bench(model_name, args.task, preset_name, args.repeats)
+            torch.set_num_threads(threads)
             print(f"  {model_name:8s} {r['ms_per_action']:8.1f} ms/action  "
                   f"{r['gflop_per_action']:7.1f} GFLOP/action  {r['achieved_gflops']:5.0f} GFLOP/s = "
                   f"{100 * r['fraction_of_peak']:3.0f}% of {r['peak_gflops']:.0f} GFLOP/s "

@@ -112,7 +112,9 @@ def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanPars
     p.add_argument("--episode-length", type=_positive_int, default=None,
                    help="override the task's episode length (for quick tries)")
     p.add_argument("--threads", type=_positive_int, default=None,
-                   help="CPU threads for torch (default: torch's choice, all cores)")
+                   help="CPU threads for torch (default: all cores for the ensemble; 1 for the "
+                   "epinet, whose torch side is only small elementwise work and whose spinning "
+                   "OpenMP threads would otherwise steal the cores from XLA's pool)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
 
@@ -162,8 +164,9 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
     ``on_start(run_dir)`` runs once the directory exists (the compare tool tags its runs)."""
     parser = build_parser(prog, envs, default_env)
     args = parser.parse_args(argv)
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
+    threads = args.threads if args.threads is not None else (1 if args.model == "epinet" else None)
+    if threads is not None:
+        torch.set_num_threads(threads)
     if args.device == "cuda" and not torch.cuda.is_available():
         parser.error("--device cuda: no CUDA device is available here; use --device cpu")
     try:
