@@ -68,3 +68,11 @@ class DynamicsModel(Protocol):
         with the base network computed once. Used by the uncertainty measures.
         """
         ...
+
+    def get_state(self) -> dict[str, Any]:
+        """Everything needed to continue training and planning identically (for checkpoints)."""
+        ...
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a :meth:`get_state` dict."""
+        ...

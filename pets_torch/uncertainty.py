@@ -74,3 +74,21 @@ def epistemic_jsd_monte_carlo(mean: Tensor, logvar: Tensor, samples: int,
     h_mix = -log_mix.mean(dim=(0, 1))
     h_comp = 0.5 * (logvar + math.log(2 * math.pi * math.e)).sum(-1).mean(0)
     return h_mix - h_comp
+
+
+def predictive_nll(mean: Tensor, logvar: Tensor, targets: Tensor) -> Tensor:
+    """Negative log-likelihood of ``targets [N, d]`` under the equal-weight mixture of the K
+    predicted Gaussians ``mean, logvar [K, N, d]``: ``[N]`` (nats, summed over d)."""
+    logp = -0.5 * ((targets - mean) ** 2 / logvar.exp() + logvar + math.log(2 * math.pi)).sum(-1)
+    return -(torch.logsumexp(logp, dim=0) - math.log(mean.shape[0]))
+
+
+@torch.no_grad()
+def measure(model, inputs: Tensor, targets: Tensor, num_indices: int,
+            generator: torch.Generator) -> tuple[float, float, float]:
+    """Mean aleatoric variance, mean epistemic JSD and mean predictive NLL of a
+    :class:`~pets_torch.dynamics.DynamicsModel` on transitions ``inputs [N, in]``,
+    ``targets [N, out]``; K = ``num_indices`` (B for an ensemble)."""
+    mean, logvar = model.predict_all(inputs, num_indices, generator)
+    return (float(aleatoric(logvar).mean()), float(epistemic_jsd(mean, logvar).mean()),
+            float(predictive_nll(mean, logvar, targets).mean()))

@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -19,6 +21,8 @@ from runs.presets import PRESET_NAMES, Preset, get_preset
 from runs.results import TrialLog, new_run_dir, plot_learning_curve, write_config
 
 MODELS = ("ensemble", "epinet")
+CHECKPOINT = "checkpoint.pt"
+"""Saved after every trial in the run directory; what ``--resume`` continues from."""
 
 
 class CleanParser(argparse.ArgumentParser):
@@ -55,6 +59,16 @@ def _nonnegative_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
     if not value >= 0:
         raise argparse.ArgumentTypeError(f"{value} must be >= 0")
+    return value
+
+
+def _float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if value != value or value in (float("inf"), float("-inf")):
+        raise argparse.ArgumentTypeError(f"'{text}' must be finite")
     return value
 
 
@@ -102,6 +116,13 @@ def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanPars
                    help="planning horizon in steps (default: the preset's)")
     p.add_argument("--epochs", type=_positive_int, default=None,
                    help="model training epochs per trial (default: the preset's)")
+    p.add_argument("--epistemic-bonus", type=_float, default=0.0, metavar="BETA",
+                   help="add BETA * epistemic uncertainty (JSD over the model's indices) to the "
+                   "planning reward at every step of every particle; > 0 explores, < 0 is "
+                   "risk-averse (default: %(default)s, plain PETS)")
+    p.add_argument("--eval-every", type=_nonnegative_int, default=0, metavar="N",
+                   help="every N trials also run an evaluation episode planned without the bonus, "
+                   "logged as eval_return and not added to the data (default: 0, never)")
     p.add_argument("--index-dim", type=_positive_int, default=None,
                    help="epinet: dimension d of the epistemic index z ~ N(0, I_d) (default: the preset's, 8)")
     p.add_argument("--prior-scale", type=_nonnegative_float, default=None,
@@ -115,6 +136,9 @@ def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanPars
                    help="CPU threads for torch (default: all cores for the ensemble; 1 for the "
                    "epinet, whose torch side is only small elementwise work and whose spinning "
                    "OpenMP threads would otherwise steal the cores from XLA's pool)")
+    p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
+                   help="continue a killed run from its last finished trial, with its own saved "
+                   "flags (other flags are ignored); same results as an uninterrupted run on CPU")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
 
@@ -130,6 +154,7 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
         propagation=args.propagation or planner.propagation,
         num_particles=args.particles or planner.num_particles,
         horizon=args.horizon or planner.horizon,
+        epistemic_bonus=args.epistemic_bonus,
     )
     ensemble, epinet = preset.ensemble, preset.epinet
     if args.epochs is not None:
@@ -164,6 +189,16 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
     ``on_start(run_dir)`` runs once the directory exists (the compare tool tags its runs)."""
     parser = build_parser(prog, envs, default_env)
     args = parser.parse_args(argv)
+    resume_dir, checkpoint = args.resume, None
+    if resume_dir is not None:
+        saved = resume_dir / "argv.json"
+        ckpt = resume_dir / CHECKPOINT
+        if not saved.is_file() or not ckpt.is_file():
+            parser.error(f"--resume {resume_dir}: not a run directory with argv.json and {CHECKPOINT}")
+        no_progress = args.no_progress
+        args = parser.parse_args(json.loads(saved.read_text()))
+        args.no_progress = no_progress or args.no_progress
+        checkpoint = torch.load(ckpt, weights_only=False)
     threads = args.threads if args.threads is not None else (1 if args.model == "epinet" else None)
     if threads is not None:
         torch.set_num_threads(threads)
@@ -181,16 +216,22 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
     except ValueError as err:  # configs validate themselves; report as a CLI error
         parser.error(str(err))
 
-    name = f"{task.name}-{args.model}-{preset.planner.propagation}-{args.preset}-s{args.seed}"
-    run_dir = new_run_dir(args.out, name)
+    bonus = f"-bonus{args.epistemic_bonus:g}" if args.epistemic_bonus else ""
+    name = f"{task.name}-{args.model}-{preset.planner.propagation}{bonus}-{args.preset}-s{args.seed}"
+    if resume_dir is not None:
+        run_dir = resume_dir
+    else:
+        run_dir = new_run_dir(args.out, name)
+        (run_dir / "argv.json").write_text(json.dumps(_given_argv(argv)))
     write_config(run_dir, {"task": task.name, "env_id": task.env_id, "model": args.model,
                            "preset": args.preset, "seed": args.seed, "device": args.device,
                            "episode_length": task.episode_length, "trials": preset.trials,
+                           "eval_every": args.eval_every,
                            "planner": preset.planner,
                            "model_config": preset.ensemble if args.model == "ensemble" else preset.epinet})
     if on_start is not None:
         on_start(run_dir)
-    log = TrialLog(run_dir)
+    log = TrialLog(run_dir, None if checkpoint is None else checkpoint["trial"])
     total_steps = task.episode_length * (preset.trials + 1)
     bar = _progress(total_steps, disable=args.no_progress)
 
@@ -198,9 +239,19 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
         log(r)
         bar.set_postfix_str(f"trial {r.trial}/{preset.trials} return {r.ret:.1f}")
 
+    if checkpoint is not None:
+        bar.update(task.episode_length * (checkpoint["trial"] + 1))
+
+    def save(state: dict) -> None:
+        # Write then rename: a kill during the save leaves the previous checkpoint intact.
+        tmp = run_dir / (CHECKPOINT + ".tmp")
+        torch.save(state, tmp)
+        os.replace(tmp, run_dir / CHECKPOINT)
+
     try:
         run_pets(task, model, preset.planner, preset.trials, streams, args.device,
-                 on_trial=on_trial, on_step=lambda: bar.update(1))
+                 on_trial=on_trial, on_step=lambda: bar.update(1), eval_every=args.eval_every,
+                 save_checkpoint=save, resume=checkpoint)
     except KeyboardInterrupt:
         bar.close()
         print(f"interrupted; finished trials are in {run_dir / 'trials.csv'}", file=sys.stderr)
@@ -210,6 +261,10 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
     plot_learning_curve(run_dir, name)
     print(f"results: {run_dir}")
     return run_dir
+
+
+def _given_argv(argv: Sequence[str] | None) -> list[str]:
+    return list(sys.argv[1:] if argv is None else argv)
 
 
 def _progress(total: int, disable: bool):

@@ -7,6 +7,7 @@ run with the same settings is reused, not rerun.
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import statistics
 import sys
@@ -117,6 +118,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--models", type=_csv_list, default=["ensemble"],
                    help=f"comma-separated, from: {', '.join(cli.MODELS)} (default: ensemble)")
     p.add_argument("--seeds", type=_csv_list, default=["0", "1", "2"], help="default: 0,1,2")
+    p.add_argument("--epistemic-bonus", type=_csv_list, default=["0"],
+                   help="comma-separated BETA values; each model runs with each (default: 0)")
+    p.add_argument("--eval-every", type=int, default=0,
+                   help="passed to the runs: evaluation episodes without the bonus every N trials")
     p.add_argument("--preset", default="fast", choices=("fast", "paper"))
     p.add_argument("--trials", type=int, default=15)
     p.add_argument("--target", type=float, default=None,
@@ -135,26 +140,36 @@ def main(argv: Sequence[str] | None = None) -> None:
     for s in args.seeds:
         if not s.isdigit():
             p.error(f"seed '{s}' is not a non-negative integer")
+    for b in args.epistemic_bonus:
+        try:
+            float(b)
+        except ValueError:
+            p.error(f"--epistemic-bonus value '{b}' is not a number")
     target = args.target if args.target is not None else TARGETS.get(args.env, float("inf"))
     out = args.out or Path("results") / f"compare-{args.env}"
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     runs: dict[str, list[Path]] = {}
-    for model in args.models:
-        for seed in args.seeds:
-            run_argv = ["--env", args.env, "--model", model, "--seed", seed, "--preset",
-                        args.preset, "--trials", str(args.trials), *args.extra]
-            if args.threads:
-                run_argv += ["--threads", str(args.threads)]
-            done = find_finished_run(runs_dir, run_argv, args.trials)
-            if done is None:
-                print(f"running {model} seed {seed}", file=sys.stderr)
-                done = cli.main(launcher.prog, launcher.envs, launcher.default_env,
-                                [*run_argv, "--out", str(runs_dir), "--no-progress"],
-                                on_start=lambda d, a=run_argv: (d / "compare_argv.json").write_text(json.dumps(a)))
-            else:
-                print(f"reusing {done}", file=sys.stderr)
-            runs.setdefault(model, []).append(done)
+    plain = args.epistemic_bonus == ["0"]
+    for model, bonus, seed in itertools.product(args.models, args.epistemic_bonus, args.seeds):
+        label = model if plain else f"{model} β={bonus}"
+        run_argv = ["--env", args.env, "--model", model, "--seed", seed, "--preset",
+                    args.preset, "--trials", str(args.trials), *args.extra]
+        if float(bonus):
+            run_argv += ["--epistemic-bonus", bonus]
+        if args.eval_every:
+            run_argv += ["--eval-every", str(args.eval_every)]
+        if args.threads:
+            run_argv += ["--threads", str(args.threads)]
+        done = find_finished_run(runs_dir, run_argv, args.trials)
+        if done is None:
+            print(f"running {label} seed {seed}", file=sys.stderr)
+            tag = lambda d, a=run_argv: (d / "compare_argv.json").write_text(json.dumps(a))  # noqa: E731
+            done = cli.main(launcher.prog, launcher.envs, launcher.default_env,
+                            [*run_argv, "--out", str(runs_dir), "--no-progress"], on_start=tag)
+        else:
+            print(f"reusing {done}", file=sys.stderr)
+        runs.setdefault(label, []).append(done)
     rows = [summarise(m, dirs, target) for m, dirs in runs.items()]
     write_tables(out, rows)
     plot_curves(out, runs, f"{args.env} ({args.preset} preset)")

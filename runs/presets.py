@@ -44,12 +44,47 @@ _CARTPOLE_FAST = Preset(
     trials=15,
 )
 
+def _paper(hidden: tuple[int, ...], decays: tuple[float, ...], lr: float, horizon: int,
+           population: int, trials: int) -> Preset:
+    """A task's paper preset from the columns of DESIGN.md section 3's table."""
+    return Preset(
+        ensemble=EnsembleConfig(hidden=hidden, weight_decays=decays, learning_rate=lr),
+        epinet=EpinetConfig(hidden=hidden, weight_decays=decays, learning_rate=lr),
+        planner=PlannerConfig(horizon=horizon, num_particles=20,
+                              cem=CEMConfig(population=population, elites=population // 10)),
+        trials=trials,
+    )
+
+
+def _fast(paper: Preset, trials: int, horizon: int | None = None) -> Preset:
+    """The CPU variant of a paper preset, made the way the cartpole's fast preset is."""
+    return replace(
+        paper,
+        ensemble=replace(paper.ensemble, epochs=25, inference_dtype="bfloat16"),
+        epinet=replace(paper.epinet, epochs=25),
+        planner=PlannerConfig(horizon=horizon or paper.planner.horizon, num_particles=5,
+                              cem=CEMConfig(population=200, elites=20)),
+        trials=trials,
+    )
+
+
+_REACHER_PAPER = _paper((200,) * 4, (2.5e-4, 5e-4, 5e-4, 5e-4, 7.5e-4), 7.5e-4, 25, 400, 100)
+_PUSHER_PAPER = _paper((200,) * 3, (2.5e-4, 5e-4, 5e-4, 7.5e-4), 1e-3, 25, 500, 100)
+_CHEETAH_PAPER = _paper((200,) * 4, (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4), 1e-3, 30, 500, 300)
+# Mountain car has no paper column; its model is the cartpole's small one and its horizon the
+# paper's default. Plain PETS rarely reaches the goal: the epistemic reward's test bed.
+_MOUNTAIN_PAPER = replace(_CARTPOLE_PAPER, trials=30)
+
 PRESETS: dict[str, dict[str, Preset]] = {
     "cartpole": {"paper": _CARTPOLE_PAPER, "fast": _CARTPOLE_FAST},
-    "inverted_pendulum": {
-        "paper": _CARTPOLE_PAPER,
-        "fast": replace(_CARTPOLE_FAST, trials=10),
-    },
+    "inverted_pendulum": {"paper": _CARTPOLE_PAPER, "fast": replace(_CARTPOLE_FAST, trials=10)},
+    "reacher3d": {"paper": _REACHER_PAPER, "fast": _fast(_REACHER_PAPER, 30)},
+    "reacher_gym": {"paper": _REACHER_PAPER, "fast": _fast(_REACHER_PAPER, 30)},
+    "pusher": {"paper": _PUSHER_PAPER, "fast": _fast(_PUSHER_PAPER, 30)},
+    "pusher_gym": {"paper": _PUSHER_PAPER, "fast": _fast(_PUSHER_PAPER, 30)},
+    "halfcheetah": {"paper": _CHEETAH_PAPER, "fast": _fast(_CHEETAH_PAPER, 20)},
+    "halfcheetah_gym": {"paper": _CHEETAH_PAPER, "fast": _fast(_CHEETAH_PAPER, 20)},
+    "mountain_car": {"paper": _MOUNTAIN_PAPER, "fast": replace(_CARTPOLE_FAST, trials=15)},
 }
 
 

@@ -11,7 +11,8 @@ from typing import Any
 from pets_torch.loop import TrialResult
 
 TRIAL_COLUMNS = ("trial", "env_steps", "return", "model_loss", "holdout_mse", "train_s",
-                 "plan_ms_per_step", "episode_s", "wall_s")
+                 "plan_ms_per_step", "episode_s", "wall_s", "aleatoric", "epistemic",
+                 "heldout_nll", "eval_return")
 
 
 def new_run_dir(root: Path, name: str) -> Path:
@@ -43,14 +44,25 @@ def write_config(run_dir: Path, config: dict[str, Any]) -> None:
 
 
 class TrialLog:
-    """Appends one row per finished trial to ``trials.csv`` and flushes it at once."""
+    """Appends one row per finished trial to ``trials.csv`` and flushes it at once.
 
-    def __init__(self, run_dir: Path) -> None:
+    ``resume_after=k`` continues an existing file: rows after trial k (written after the last
+    checkpoint) are dropped and ``wall_s`` goes on from the last kept row.
+    """
+
+    def __init__(self, run_dir: Path, resume_after: int | None = None) -> None:
         self.path = run_dir / "trials.csv"
         self.start = time.perf_counter()
-        self.rows: list[dict[str, Any]] = []
+        kept: list[dict[str, str]] = []
+        if resume_after is not None:
+            kept = [r for r in read_trials(self.path) if int(r["trial"]) <= resume_after]
+            if kept:
+                self.start -= float(kept[-1]["wall_s"])
+        self.rows: list[dict[str, Any]] = list(kept)
         with self.path.open("w", newline="") as f:
-            csv.writer(f).writerow(TRIAL_COLUMNS)
+            w = csv.writer(f)
+            w.writerow(TRIAL_COLUMNS)
+            w.writerows([[r.get(c, "") for c in TRIAL_COLUMNS] for r in kept])
 
     def __call__(self, r: TrialResult) -> None:
         fmt = lambda v, p=6: "" if v is None else f"{v:.{p}g}"  # noqa: E731
@@ -59,6 +71,8 @@ class TrialLog:
             "model_loss": fmt(r.model_loss), "holdout_mse": fmt(r.holdout_mse),
             "train_s": fmt(r.train_s, 4), "plan_ms_per_step": fmt(r.plan_ms_per_step, 4),
             "episode_s": fmt(r.episode_s, 4), "wall_s": f"{time.perf_counter() - self.start:.2f}",
+            "aleatoric": fmt(r.aleatoric), "epistemic": fmt(r.epistemic),
+            "heldout_nll": fmt(r.heldout_nll), "eval_return": fmt(r.eval_return, 8),
         }
         self.rows.append(row)
         with self.path.open("a", newline="") as f:

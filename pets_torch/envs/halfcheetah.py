@@ -1,0 +1,88 @@
+"""The PETS half-cheetah as a gymnasium MuJoCo env (``PETSHalfCheetah-v0``).
+
+The model is gymnasium's own ``half_cheetah.xml`` (loaded from the installed gymnasium package,
+unedited), stepped with frame skip 5 (dt 0.05). The observation puts the forward velocity
+measured over the step first::
+
+    obs = [(x_t - x_{t-1}) / dt, qpos[1:] (8), qvel (9)]            # 18, float64
+
+and the reward reads it off the post-step observation, with the clipped action ``a``::
+
+    r = obs[0] - 0.1 * sum(a^2)
+
+This is the same forward reward gymnasium's ``HalfCheetah-v5`` pays, but computable from the
+observation alone. At reset ``x_{t-1} = x_t``, so ``obs[0] = 0``. Reset noise is
+``N(0, 0.001^2)`` on qpos and qvel, drawn from ``self.np_random``. Never terminates.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import utils
+from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+from gymnasium.spaces import Box
+from numpy.typing import NDArray
+
+ACTION_BOUND = 1.0
+ACTION_COST = 0.1
+
+
+def halfcheetah_reward(obs: NDArray[np.float64], act: NDArray[np.floating]) -> float:
+    """Reward of one transition from the post-step ``obs [18]`` and applied ``act [6]``."""
+    a = np.asarray(act, dtype=np.float64)
+    return float(obs[0] - ACTION_COST * np.sum(a**2))
+
+
+class PETSHalfCheetahEnv(MujocoEnv, utils.EzPickle):
+    """Half-cheetah with the velocity observation of PETS; TimeLimit truncates at 1000."""
+
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"]}
+
+    def __init__(
+        self,
+        frame_skip: int = 5,
+        reset_noise_scale: float = 0.001,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        utils.EzPickle.__init__(self, frame_skip, reset_noise_scale, render_mode, **kwargs)
+        self._reset_noise_scale = reset_noise_scale
+        self._prev_x = 0.0
+        observation_space = Box(low=-np.inf, high=np.inf, shape=(18,), dtype=np.float64)
+        MujocoEnv.__init__(
+            self,
+            "half_cheetah.xml",  # resolved to gymnasium's bundled asset
+            frame_skip,
+            observation_space=observation_space,
+            render_mode=render_mode,
+            default_camera_config={"distance": 4.0},
+            **kwargs,
+        )
+        self.metadata = {**self.metadata, "render_fps": int(np.round(1.0 / self.dt))}
+
+    def step(
+        self, action: NDArray[np.floating]
+    ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
+        """Apply the clipped action for ``frame_skip`` steps; reward on the result."""
+        act = np.clip(np.asarray(action, dtype=np.float64).reshape(6), -ACTION_BOUND, ACTION_BOUND)
+        self._prev_x = float(self.data.qpos[0])
+        self.do_simulation(act, self.frame_skip)
+        obs = self._get_obs()
+        reward = halfcheetah_reward(obs, act)
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, False, False, {"x_position": float(self.data.qpos[0]), "action_applied": act}
+
+    def reset_model(self) -> NDArray[np.float64]:
+        """Gaussian noise (std ``reset_noise_scale``) on qpos and qvel, from ``self.np_random``."""
+        s = self._reset_noise_scale
+        qpos = self.init_qpos + self.np_random.normal(0.0, s, size=self.model.nq)
+        qvel = self.init_qvel + self.np_random.normal(0.0, s, size=self.model.nv)
+        self.set_state(qpos, qvel)
+        self._prev_x = float(self.data.qpos[0])
+        return self._get_obs()
+
+    def _get_obs(self) -> NDArray[np.float64]:
+        velocity = (float(self.data.qpos[0]) - self._prev_x) / self.dt
+        return np.concatenate([[velocity], self.data.qpos[1:], self.data.qvel]).astype(np.float64)

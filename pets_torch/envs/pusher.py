@@ -1,0 +1,145 @@
+"""The PETS pusher as a gymnasium MuJoCo env (``PETSPusher-v0``).
+
+The model is gymnasium's own ``pusher.xml`` (the PR2-style 7-DOF arm, a table and a cylinder
+on two slide joints), loaded from the installed gymnasium package and edited at runtime with
+``mujoco.MjSpec``: the only change is the shoulder-pan range, widened to ``[-2.2854, 2.0]`` as
+in the PETS pusher. Euler integration at 0.01 s, zero gravity, frame skip 4 (dt 0.04), actions
+in ``[-2, 2]``.
+
+Observation (20, float64)::
+
+    [qpos[:7], qvel[:7], tip xyz, object xyz]
+
+where the tip is the ``tips_arm`` body (the wrist) and all positions are recomputed from the
+current qpos after each step (``mj_kinematics``), so the obs is a function of the state.
+The goal is not in the observation: its slide joints stay at 0, so it sits at its body's rest
+position ``GOAL_POS = (0.45, -0.05, -0.323)`` (the env reads it from the model). The reward is
+paid on the PRE-step state, i.e. on the observation the action was chosen from, with the
+clipped action ``a``::
+
+    r = -1.25 |obj - goal|_1 - 0.5 |obj - tip|_1 - 0.1 sum(a^2)
+
+Reset: arm at rest with velocities ``U(-0.005, 0.005)``; the cylinder's slide joints
+``(y, x) = (-0.25, 0.15) + N(0, 0.025^2)``; all noise from ``self.np_random``.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+from gymnasium import utils
+from gymnasium.envs.mujoco import mujoco_env
+from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+from gymnasium.spaces import Box
+from numpy.typing import NDArray
+
+ACTION_BOUND = 2.0
+ACTION_COST = 0.1
+OBJ_GOAL_WEIGHT = 1.25
+OBJ_TIP_WEIGHT = 0.5
+GOAL_POS = (0.45, -0.05, -0.323)
+"""Rest position of pusher.xml's goal body (documentation; the env reads the model's)."""
+CYLINDER_MEAN = (-0.25, 0.15)
+CYLINDER_STD = 0.025
+ARM_VEL_NOISE = 0.005
+SHOULDER_PAN_RANGE = (-2.2854, 2.0)
+
+
+def gymnasium_asset(name: str) -> str:
+    """Path of one of the MuJoCo models bundled with the installed gymnasium."""
+    path = Path(mujoco_env.__file__).parent / "assets" / name
+    if not path.exists():
+        raise FileNotFoundError(f"gymnasium asset {name!r} not found at {path}")
+    return str(path)
+
+
+def pusher_spec() -> mujoco.MjSpec:
+    """gymnasium's ``pusher.xml`` with the PETS shoulder-pan range and explicit options."""
+    spec = mujoco.MjSpec.from_file(gymnasium_asset("pusher.xml"))
+    spec.joint("r_shoulder_pan_joint").range = list(SHOULDER_PAN_RANGE)
+    spec.option.timestep = 0.01
+    spec.option.gravity = [0.0, 0.0, 0.0]
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    for actuator in spec.actuators:
+        actuator.ctrlrange = [-ACTION_BOUND, ACTION_BOUND]
+    return spec
+
+
+def pusher_reward(
+    obs: NDArray[np.float64], act: NDArray[np.floating], goal: NDArray[np.float64]
+) -> float:
+    """Reward of one transition from the PRE-step ``obs [20]``, applied ``act [7]``, ``goal [3]``."""
+    tip, obj = obs[14:17], obs[17:20]
+    a = np.asarray(act, dtype=np.float64)
+    return float(
+        -OBJ_GOAL_WEIGHT * np.abs(obj - goal).sum()
+        - OBJ_TIP_WEIGHT * np.abs(obj - tip).sum()
+        - ACTION_COST * np.sum(a**2)
+    )
+
+
+def _initialize_from_spec(env: MujocoEnv, spec: mujoco.MjSpec) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """What ``MujocoEnv._initialize_simulation`` does, for a model compiled from a spec."""
+    model = spec.compile()
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, env.width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, env.height)
+    return model, mujoco.MjData(model)
+
+
+class PETSPusherEnv(MujocoEnv, utils.EzPickle):
+    """The PETS pusher; never terminates (TimeLimit truncates at 150)."""
+
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"]}
+
+    def __init__(
+        self, frame_skip: int = 4, render_mode: str | None = None, **kwargs: Any
+    ) -> None:
+        utils.EzPickle.__init__(self, frame_skip, render_mode, **kwargs)
+        observation_space = Box(low=-np.inf, high=np.inf, shape=(20,), dtype=np.float64)
+        MujocoEnv.__init__(
+            self,
+            gymnasium_asset("pusher.xml"),  # MujocoEnv checks it exists; the spec edits it
+            frame_skip,
+            observation_space=observation_space,
+            render_mode=render_mode,
+            default_camera_config={"trackbodyid": -1, "distance": 4.0},
+            **kwargs,
+        )
+        self.metadata = {**self.metadata, "render_fps": int(np.round(1.0 / self.dt))}
+
+    def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        return _initialize_from_spec(self, pusher_spec())
+
+    def step(
+        self, action: NDArray[np.floating]
+    ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
+        """Reward on the current state and clipped action, then simulate ``frame_skip`` steps."""
+        act = np.clip(np.asarray(action, dtype=np.float64).reshape(7), -ACTION_BOUND, ACTION_BOUND)
+        reward = pusher_reward(self._get_obs(), act, self.data.body("goal").xpos)
+        self.do_simulation(act, self.frame_skip)
+        mujoco.mj_kinematics(self.model, self.data)  # positions of the post-step qpos
+        obs = self._get_obs()
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, False, False, {"action_applied": act}
+
+    def reset_model(self) -> NDArray[np.float64]:
+        qpos = self.init_qpos.copy()
+        qpos[7:9] = np.asarray(CYLINDER_MEAN) + self.np_random.normal(0.0, CYLINDER_STD, size=2)
+        qpos[9:11] = 0.0  # goal slide joints: the goal stays at GOAL_POS
+        qvel = self.init_qvel + self.np_random.uniform(-ARM_VEL_NOISE, ARM_VEL_NOISE, size=self.model.nv)
+        qvel[7:] = 0.0
+        self.set_state(qpos, qvel)
+        return self._get_obs()
+
+    def _get_obs(self) -> NDArray[np.float64]:
+        return np.concatenate(
+            [
+                self.data.qpos[:7],
+                self.data.qvel[:7],
+                self.data.body("tips_arm").xpos,
+                self.data.body("object").xpos,
+            ]
+        ).astype(np.float64)

@@ -1,0 +1,9 @@
+"""``python -m runs.halfcheetah``: PETS on the halfcheetah task (``--env`` picks the variant; see --help)."""
+from __future__ import annotations
+
+from runs.cli import main
+from runs.launchers import LAUNCHERS
+
+if __name__ == "__main__":
+    launcher = LAUNCHERS["halfcheetah"]
+    main(launcher.prog, launcher.envs, launcher.default_env)

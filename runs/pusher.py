@@ -1,0 +1,9 @@
+"""``python -m runs.pusher``: PETS on the pusher task (``--env`` picks the variant; see --help)."""
+from __future__ import annotations
+
+from runs.cli import main
+from runs.launchers import LAUNCHERS
+
+if __name__ == "__main__":
+    launcher = LAUNCHERS["pusher"]
+    main(launcher.prog, launcher.envs, launcher.default_env)

@@ -1,0 +1,9 @@
+"""``python -m runs.reacher``: PETS on the reacher task (``--env`` picks the variant; see --help)."""
+from __future__ import annotations
+
+from runs.cli import main
+from runs.launchers import LAUNCHERS
+
+if __name__ == "__main__":
+    launcher = LAUNCHERS["reacher"]
+    main(launcher.prog, launcher.envs, launcher.default_env)

@@ -1,0 +1,54 @@
+"""``python -m runs.reproduce --task cartpole --model ensemble``: run a task (paper preset by
+default) and print its best return beside the published PETS figure (tests/data)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from runs import cli
+from runs.launchers import LAUNCHERS
+from runs.results import read_trials
+
+PUBLISHED = Path(__file__).resolve().parent.parent / "tests" / "data" / "published_pets.json"
+
+
+def published() -> dict[str, dict]:
+    """The published figures by task (figure readings; see the file's ``_note``)."""
+    data = json.loads(PUBLISHED.read_text())
+    return {k: v for k, v in data.items() if not k.startswith("_")}
+
+
+def best_return(run_dir: Path, trials: int | None = None) -> float:
+    """Best MPC return of a run (trials 1..``trials``)."""
+    rows = [r for r in read_trials(run_dir / "trials.csv")[1:]
+            if trials is None or int(r["trial"]) <= trials]
+    return max(float(r["return"]) for r in rows)
+
+
+def main() -> None:
+    figures = published()
+    p = cli.CleanParser(prog="python -m runs.reproduce", description=__doc__.split("\n\n")[0])
+    p.add_argument("--task", required=True, choices=tuple(figures))
+    p.add_argument("--model", default="ensemble", choices=cli.MODELS)
+    p.add_argument("--preset", default="paper", choices=("fast", "paper"))
+    p.add_argument("--trials", type=int, default=None, help="default: the published figure's")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
+    p.add_argument("--out", type=Path, default=Path("results") / "reproduce")
+    args = p.parse_args()
+    fig = figures[args.task]
+    launcher = next(l for l in LAUNCHERS.values() if args.task in l.envs)
+    trials = args.trials or fig["trials"]
+    run_dir = cli.main(launcher.prog, launcher.envs, launcher.default_env,
+                       ["--env", args.task, "--model", args.model, "--preset", args.preset,
+                        "--trials", str(trials), "--seed", str(args.seed), "--device", args.device,
+                        "--out", str(args.out)])
+    best = best_return(run_dir)
+    ok = best >= fig["return"] - fig["tolerance"]
+    print(f"{args.task} {args.model} {args.preset}: best return {best:.1f} in {trials} trials; "
+          f"published about {fig['return']:g} within {fig['trials']} trials "
+          f"(tolerance {fig['tolerance']:g}): {'reached' if ok else 'not reached'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,57 @@
+"""--resume: a run killed midway continues to the same results as an uninterrupted run (CPU)."""
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from runs.results import read_trials
+
+TINY = ["--trials", "3", "--episode-length", "25", "--population", "20", "--particles", "5",
+        "--horizon", "5", "--no-progress", "--threads", "1", "--seed", "7"]
+CMD = [sys.executable, "-m", "runs.cartpole"]
+
+
+def _run_dir(stdout: str) -> Path:
+    return Path(stdout.strip().splitlines()[-1].removeprefix("results: "))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model", ["ensemble", "epinet"])
+def test_killed_run_resumes_to_identical_results(tmp_path, model):
+    flags = [*TINY, "--model", model]
+    full = subprocess.run([*CMD, *flags, "--out", str(tmp_path / "full")], capture_output=True,
+                          text=True, timeout=600)
+    assert full.returncode == 0, full.stderr
+    reference = read_trials(_run_dir(full.stdout) / "trials.csv")
+
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([*CMD, *flags, "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        dirs = list(out.glob("*/trials.csv"))
+        if dirs and len(read_trials(dirs[0])) >= 2 and (dirs[0].parent / "checkpoint.pt").exists():
+            break  # trial 1 is written; trials 2-3 are not
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    run_dir = dirs[0].parent
+    assert len(read_trials(run_dir / "trials.csv")) < len(reference)  # it really was cut short
+
+    resumed = subprocess.run([*CMD, "--resume", str(run_dir)], capture_output=True, text=True,
+                             timeout=600)
+    assert resumed.returncode == 0, resumed.stderr
+    assert _run_dir(resumed.stdout) == run_dir
+    rows = read_trials(run_dir / "trials.csv")
+    assert [r["trial"] for r in rows] == ["0", "1", "2", "3"]
+    for col in ("return", "model_loss", "epistemic", "heldout_nll"):
+        assert [r[col] for r in rows] == [r[col] for r in reference], col
+
+
+def test_resume_of_a_non_run_is_a_clean_error(tmp_path):
+    proc = subprocess.run([*CMD, "--resume", str(tmp_path)], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "not a run directory" in proc.stderr
