@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 import torch
 
-from pets_torch.tasks import TASKS, Task, make_task
+from pets_torch.tasks import Task, make_task
 from pets_torch.tasks.cartpole import cartpole_swingup_task
 from pets_torch.tasks.inverted_pendulum import inverted_pendulum_task
 
 MIN_TRANSITIONS = 1000
+ORIGINAL_TASKS = ("cartpole", "inverted_pendulum")  # the others: tests/test_tasks_more.py
 
 
 @dataclass
@@ -56,7 +57,7 @@ def _collect(task: Task, seed: int) -> Rollout:
     )
 
 
-@pytest.fixture(scope="module", params=sorted(TASKS))
+@pytest.fixture(scope="module", params=ORIGINAL_TASKS)
 def task_and_rollout(request: pytest.FixtureRequest) -> tuple[Task, Rollout]:
     task = make_task(request.param)
     return task, _collect(task, seed=100)
@@ -127,7 +128,7 @@ def test_make_task_unknown_name() -> None:
     assert make_task("inverted_pendulum") == inverted_pendulum_task()
 
 
-@pytest.mark.parametrize("name", sorted(TASKS))
+@pytest.mark.parametrize("name", ORIGINAL_TASKS)
 def test_seeded_reset_is_reproducible(name: str) -> None:
     task = make_task(name)
     env_a, env_b = task.make_env(), task.make_env()
@@ -204,7 +205,7 @@ _DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
 
 @pytest.mark.parametrize("device", _DEVICES)
-@pytest.mark.parametrize("name", sorted(TASKS))
+@pytest.mark.parametrize("name", ORIGINAL_TASKS)
 def test_task_fns_stay_on_device(name: str, device: str) -> None:
     task = make_task(name)
     obs = torch.randn(8, 4, device=device) * 0.1

@@ -59,7 +59,9 @@ class Rollout:
     truncated: np.ndarray  # [N] bool
 
 
-def _collect(task: Task, seed: int, min_steps: int = MIN_TRANSITIONS, float64_actions: bool = True) -> Rollout:
+def _collect(
+    task: Task, seed: int, min_steps: int = MIN_TRANSITIONS, float64_actions: bool = True
+) -> Rollout:
     """Random-action episodes, each reset with its own seed, until ``min_steps`` are had."""
     env = task.make_env()
     env.action_space.seed(seed)
@@ -183,7 +185,9 @@ def test_registry_names() -> None:
         ("halfcheetah", 0.01, 5, mujoco.mjtIntegrator.mjINT_EULER),
     ],
 )
-def test_pets_env_physics_settings(name: str, timestep: float, frame_skip: int, integrator: int) -> None:
+def test_pets_env_physics_settings(
+    name: str, timestep: float, frame_skip: int, integrator: int
+) -> None:
     env = make_task(name).make_env()
     sim = env.unwrapped
     assert sim.model.opt.timestep == pytest.approx(timestep) and sim.frame_skip == frame_skip
@@ -204,7 +208,8 @@ def test_seeded_reset_is_reproducible(name: str) -> None:
     obs_b, _ = env_b.reset(seed=7)
     np.testing.assert_array_equal(obs_a, obs_b)
     low, high = task.action_low, task.action_high
-    actions = np.random.default_rng(0).uniform(low, high, size=(20, task.act_dim)).astype(np.float32)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(low, high, size=(20, task.act_dim)).astype(np.float32)
     for act in actions:
         step_a, step_b = env_a.step(act), env_b.step(act)
         np.testing.assert_array_equal(step_a[0], step_b[0])
@@ -296,7 +301,53 @@ def test_pusher_reward_is_on_the_pre_step_state() -> None:
     env.close()
 
 
+def test_pusher_fork_pushes_the_object() -> None:
+    """Sweep the fork (kinematically, by shoulder pan) through the object: it is carried along
+    without sinking in. (With pusher.xml's 1.3e-8 kg object MuJoCo >= 3 lets the fork pass.)"""
+    env = make_task("pusher").make_env()
+    sim = env.unwrapped
+    model, data = sim.model, sim.data
+    env.reset(seed=0)
+    qpos = np.zeros(model.nq)
+    qpos[:2] = -0.3, 0.34  # pan, and lift the wrist down to the object's height
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    tip = data.body("tips_arm").xpos.copy()
+    rest = model.body("object").pos[:2]
+    qpos[7:9] = tip[1] + 0.25 - rest[1], tip[0] + 0.05 - rest[0]  # slide y, slide x
+    sim.set_state(qpos, np.zeros(model.nv))
+    start = data.body("object").xpos.copy()
+    obj_geom = model.body("object").id
+    deepest = 0.0
+    for i in range(100):
+        data.qpos[0] = -0.3 + 0.5 * model.opt.timestep * i
+        data.qvel[:7] = 0.0
+        data.qvel[0] = 0.5
+        mujoco.mj_step(model, data)
+        for c in data.contact[: data.ncon]:
+            bodies = {model.geom_bodyid[c.geom1], model.geom_bodyid[c.geom2]}
+            if obj_geom in bodies and 0 not in bodies:  # object vs arm, not vs table
+                deepest = min(deepest, c.dist)
+    moved = data.body("object").xpos - start
+    assert moved[1] > 0.2 and abs(moved[2]) < 1e-9
+    assert deepest > -0.005
+    env.close()
+
+
 # --- halfcheetah -----------------------------------------------------------------------------
+
+
+def test_pets_halfcheetah_model_is_gymnasiums() -> None:
+    """Total mass applied after compiling (not by the deprecated attribute): same model."""
+    pets = make_task("halfcheetah").make_env()
+    gym_env = make_task("halfcheetah_gym").make_env()
+    a, b = pets.unwrapped.model, gym_env.unwrapped.model
+    assert a.body_mass.sum() == pytest.approx(14.0)
+    for field in ("body_mass", "body_inertia", "body_invweight0", "dof_invweight0", "geom_size",
+                  "actuator_gear", "dof_damping", "jnt_stiffness"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+    pets.close()
+    gym_env.close()
 
 
 def test_halfcheetah_velocity_observations() -> None:
@@ -361,7 +412,8 @@ def test_mountain_car_goal_bonus_and_termination() -> None:
     np.testing.assert_array_equal(reward[term] > 90, True)
     for dtype, atol in ((torch.float64, 1e-10), (torch.float32, 1e-5)):
         o, a, n = (torch.as_tensor(x).to(dtype) for x in (obs, act, nxt))
-        np.testing.assert_allclose(task.reward_fn(o, a, n).double().numpy(), reward, rtol=0, atol=atol)
+        got = task.reward_fn(o, a, n).double().numpy()
+        np.testing.assert_allclose(got, reward, rtol=0, atol=atol)
         np.testing.assert_array_equal(task.termination_fn(o, a, n).numpy(), term)
     # Exactly at the threshold: float64 0.45 terminates; float32's 0.45 (just below) does not.
     at = torch.tensor([[0.45, 0.0]], dtype=torch.float64)
@@ -413,7 +465,8 @@ def test_importing_tasks_defers_new_envs() -> None:
         "import sys, pets_torch.tasks, gymnasium as gym;"
         "ids = ('PETSHalfCheetah-v0', 'PETSReacher3D-v0', 'PETSPusher-v0');"
         "assert all(i in gym.registry for i in ids);"
-        "mods = ('pets_torch.envs.halfcheetah', 'pets_torch.envs.reacher3d', 'pets_torch.envs.pusher');"
+        "mods = ('pets_torch.envs.halfcheetah', 'pets_torch.envs.reacher3d',"
+        " 'pets_torch.envs.pusher');"
         "assert not any(m in sys.modules for m in mods);"
         "assert 'mujoco' not in sys.modules"
     )
@@ -423,7 +476,8 @@ def test_importing_tasks_defers_new_envs() -> None:
 def test_gym_make_directly() -> None:
     import pets_torch.envs  # noqa: F401
 
-    for env_id, dim in (("PETSHalfCheetah-v0", 18), ("PETSReacher3D-v0", 17), ("PETSPusher-v0", 20)):
+    ids_and_dims = (("PETSHalfCheetah-v0", 18), ("PETSReacher3D-v0", 17), ("PETSPusher-v0", 20))
+    for env_id, dim in ids_and_dims:
         env = gym.make(env_id)
         obs, _ = env.reset(seed=0)
         assert obs.shape == (dim,) and obs.dtype == np.float64

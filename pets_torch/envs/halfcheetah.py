@@ -1,8 +1,10 @@
 """The PETS half-cheetah as a gymnasium MuJoCo env (``PETSHalfCheetah-v0``).
 
-The model is gymnasium's own ``half_cheetah.xml`` (loaded from the installed gymnasium package,
-unedited), stepped with frame skip 5 (dt 0.05). The observation puts the forward velocity
-measured over the step first::
+The model is gymnasium's own ``half_cheetah.xml`` (loaded from the installed gymnasium package),
+stepped with frame skip 5 (dt 0.05). Its deprecated ``settotalmass="14"`` compiler attribute is
+applied after compiling instead (``mj_setTotalmass`` + ``mj_setConst``), which gives a
+bit-identical model without MuJoCo's deprecation warning, and keeps working once the attribute
+is gone. The observation puts the forward velocity measured over the step first::
 
     obs = [(x_t - x_{t-1}) / dt, qpos[1:] (8), qvel (9)]            # 18, float64
 
@@ -16,16 +18,32 @@ observation alone. At reset ``x_{t-1} = x_t``, so ``obs[0] = 0``. Reset noise is
 """
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 from gymnasium import utils
+from gymnasium.envs.mujoco import mujoco_env
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 from numpy.typing import NDArray
 
 ACTION_BOUND = 1.0
 ACTION_COST = 0.1
+TOTAL_MASS = 14.0
+"""half_cheetah.xml's ``settotalmass``."""
+
+
+def halfcheetah_model() -> mujoco.MjModel:
+    """gymnasium's ``half_cheetah.xml``, its total mass set to 14 after compiling."""
+    path = Path(mujoco_env.__file__).parent / "assets" / "half_cheetah.xml"
+    spec = mujoco.MjSpec.from_file(str(path))
+    spec.compiler.settotalmass = -1.0  # off; applied below, as MuJoCo's deprecation advises
+    model = spec.compile()
+    mujoco.mj_setTotalmass(model, TOTAL_MASS)
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+    return model
 
 
 def halfcheetah_reward(obs: NDArray[np.float64], act: NDArray[np.floating]) -> float:
@@ -61,6 +79,12 @@ class PETSHalfCheetahEnv(MujocoEnv, utils.EzPickle):
         )
         self.metadata = {**self.metadata, "render_fps": int(np.round(1.0 / self.dt))}
 
+    def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        model = halfcheetah_model()
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        return model, mujoco.MjData(model)
+
     def step(
         self, action: NDArray[np.floating]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
@@ -72,7 +96,8 @@ class PETSHalfCheetahEnv(MujocoEnv, utils.EzPickle):
         reward = halfcheetah_reward(obs, act)
         if self.render_mode == "human":
             self.render()
-        return obs, reward, False, False, {"x_position": float(self.data.qpos[0]), "action_applied": act}
+        info = {"x_position": float(self.data.qpos[0]), "action_applied": act}
+        return obs, reward, False, False, info
 
     def reset_model(self) -> NDArray[np.float64]:
         """Gaussian noise (std ``reset_noise_scale``) on qpos and qvel, from ``self.np_random``."""

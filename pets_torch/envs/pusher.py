@@ -2,9 +2,19 @@
 
 The model is gymnasium's own ``pusher.xml`` (the PR2-style 7-DOF arm, a table and a cylinder
 on two slide joints), loaded from the installed gymnasium package and edited at runtime with
-``mujoco.MjSpec``: the only change is the shoulder-pan range, widened to ``[-2.2854, 2.0]`` as
-in the PETS pusher. Euler integration at 0.01 s, zero gravity, frame skip 4 (dt 0.04), actions
-in ``[-2, 2]``.
+``mujoco.MjSpec``:
+
+- the shoulder-pan range is widened to ``[-2.2854, 2.0]``, as in the PETS pusher;
+- the object is made pushable again. In pusher.xml it weighs 1.3e-8 kg and its slide joints
+  carry the default armature 0.04, so its inertia along x and y is ~0.04. MuJoCo >= 3 sets the
+  contact softness from the bodies' own masses (``body_invweight0`` leaves armature out), so
+  such a light object is a ghost: the fork passes through it (Gymnasium issue #950, fixed in
+  ``pusher_v5.xml`` with a heavier but still very light 7.9e-6 kg cylinder, which the fork
+  still sinks ~5 cm into). Here the cylinder weighs 0.04 kg and its slide joints have no
+  armature: the same 0.04 inertia and 0.5 damping as before, so unobstructed motion is
+  unchanged, but contacts are stiff. The invisible, non-colliding sphere is dropped.
+
+Euler integration at 0.01 s, zero gravity, frame skip 4 (dt 0.04), actions in ``[-2, 2]``.
 
 Observation (20, float64)::
 
@@ -45,6 +55,8 @@ CYLINDER_MEAN = (-0.25, 0.15)
 CYLINDER_STD = 0.025
 ARM_VEL_NOISE = 0.005
 SHOULDER_PAN_RANGE = (-2.2854, 2.0)
+OBJECT_MASS = 0.04
+"""The object's inertia along its slide joints in pusher.xml (all armature), now as mass."""
 
 
 def gymnasium_asset(name: str) -> str:
@@ -56,9 +68,17 @@ def gymnasium_asset(name: str) -> str:
 
 
 def pusher_spec() -> mujoco.MjSpec:
-    """gymnasium's ``pusher.xml`` with the PETS shoulder-pan range and explicit options."""
+    """gymnasium's ``pusher.xml``, PETS shoulder-pan range, a pushable object, explicit options."""
     spec = mujoco.MjSpec.from_file(gymnasium_asset("pusher.xml"))
     spec.joint("r_shoulder_pan_joint").range = list(SHOULDER_PAN_RANGE)
+    obj = spec.body("object")
+    for geom in list(obj.geoms):
+        if geom.type == mujoco.mjtGeom.mjGEOM_SPHERE:
+            spec.delete(geom)
+    (cylinder,) = obj.geoms
+    cylinder.mass = OBJECT_MASS
+    for joint in obj.joints:
+        joint.armature = 0.0
     spec.option.timestep = 0.01
     spec.option.gravity = [0.0, 0.0, 0.0]
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
@@ -70,7 +90,7 @@ def pusher_spec() -> mujoco.MjSpec:
 def pusher_reward(
     obs: NDArray[np.float64], act: NDArray[np.floating], goal: NDArray[np.float64]
 ) -> float:
-    """Reward of one transition from the PRE-step ``obs [20]``, applied ``act [7]``, ``goal [3]``."""
+    """One transition's reward from the PRE-step ``obs [20]``, applied ``act [7]``, ``goal [3]``."""
     tip, obj = obs[14:17], obs[17:20]
     a = np.asarray(act, dtype=np.float64)
     return float(
@@ -80,7 +100,9 @@ def pusher_reward(
     )
 
 
-def _initialize_from_spec(env: MujocoEnv, spec: mujoco.MjSpec) -> tuple[mujoco.MjModel, mujoco.MjData]:
+def _initialize_from_spec(
+    env: MujocoEnv, spec: mujoco.MjSpec
+) -> tuple[mujoco.MjModel, mujoco.MjData]:
     """What ``MujocoEnv._initialize_simulation`` does, for a model compiled from a spec."""
     model = spec.compile()
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, env.width)
@@ -129,7 +151,8 @@ class PETSPusherEnv(MujocoEnv, utils.EzPickle):
         qpos = self.init_qpos.copy()
         qpos[7:9] = np.asarray(CYLINDER_MEAN) + self.np_random.normal(0.0, CYLINDER_STD, size=2)
         qpos[9:11] = 0.0  # goal slide joints: the goal stays at GOAL_POS
-        qvel = self.init_qvel + self.np_random.uniform(-ARM_VEL_NOISE, ARM_VEL_NOISE, size=self.model.nv)
+        noise = self.np_random.uniform(-ARM_VEL_NOISE, ARM_VEL_NOISE, size=self.model.nv)
+        qvel = self.init_qvel + noise
         qvel[7:] = 0.0
         self.set_state(qpos, qvel)
         return self._get_obs()

@@ -96,7 +96,9 @@ def reacher3d_spec() -> mujoco.MjSpec:
     return spec
 
 
-def reacher3d_reward(ee: NDArray[np.float64], goal: NDArray[np.float64], act: NDArray[np.floating]) -> float:
+def reacher3d_reward(
+    ee: NDArray[np.float64], goal: NDArray[np.float64], act: NDArray[np.floating]
+) -> float:
     """``-|ee - goal|^2 - 0.01 |a|^2`` for one transition."""
     a = np.asarray(act, dtype=np.float64)
     return float(-np.sum((ee - goal) ** 2) - ACTION_COST * np.sum(a**2))
@@ -118,7 +120,9 @@ class Reacher3DEnv(MujocoEnv, utils.EzPickle):
             frame_skip,
             observation_space=observation_space,
             render_mode=render_mode,
-            default_camera_config={"trackbodyid": 1, "distance": 2.5, "elevation": -30.0, "azimuth": 270.0},
+            default_camera_config={
+                "trackbodyid": 1, "distance": 2.5, "elevation": -30.0, "azimuth": 270.0,
+            },
             **kwargs,
         )
         self.metadata = {**self.metadata, "render_fps": int(np.round(1.0 / self.dt))}
