@@ -9,10 +9,11 @@ in the same dtype, timed in the same run.
 """
 from __future__ import annotations
 
+import contextlib
 import statistics
 import time
 from dataclasses import replace
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 import torch
@@ -20,7 +21,7 @@ import torch
 from pets_torch.loop import Streams
 from pets_torch.mpc import MPCPlanner
 from pets_torch.tasks import make_task
-from runs.cli import MODELS, CleanParser, make_model
+from runs.cli import MODELS, CleanParser, default_threads, make_model
 from runs.presets import PRESET_NAMES, Preset, get_preset
 
 
@@ -33,6 +34,18 @@ def matmul_gflops(dtype: torch.dtype, n: int = 2048, repeats: int = 10) -> float
     for _ in range(repeats):
         a @ b
     return 2 * n**3 * repeats / (time.perf_counter() - t0) / 1e9
+
+
+@contextlib.contextmanager
+def launcher_threads(model_name: str) -> Iterator[None]:
+    """torch threads as the launcher sets them (:func:`runs.cli.default_threads`)."""
+    threads = torch.get_num_threads()
+    if default_threads(model_name) is not None:
+        torch.set_num_threads(default_threads(model_name))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
 
 
 def _cores() -> int:
@@ -84,11 +97,13 @@ def network_seconds(model_name: str, model, n: int, in_dim: int) -> float:
         lambda: epinet_jax.predict(net, params, state, xj, zj)[0].block_until_ready(), 5, 30)
 
 
-def bench(model_name: str, task_name: str, preset_name: str, repeats: int) -> dict[str, float]:
-    """Time one MPC action of ``model_name`` under a preset."""
+def bench(model_name: str, task_name: str, preset_name: str, repeats: int, warmup: int = 2,
+          bonus: float = 0.0) -> dict[str, float]:
+    """Time one MPC action of ``model_name`` under a preset (with epistemic bonus ``bonus``)."""
     task = make_task(task_name)
     preset = get_preset(task_name, preset_name)
-    cfg = replace(preset.planner, cem=replace(preset.planner.cem, min_variance=0.0))
+    cfg = replace(preset.planner, cem=replace(preset.planner.cem, min_variance=0.0),
+                  epistemic_bonus=bonus)
     streams = Streams.from_seed(0)
     model = make_model(model_name, task, preset, streams, "cpu")
     g = torch.Generator().manual_seed(0)
@@ -96,7 +111,7 @@ def bench(model_name: str, task_name: str, preset_name: str, repeats: int) -> di
     model.fit(x, 0.1 * torch.randn(256, task.model_out_dim, generator=g), g)  # real weights
     planner = MPCPlanner(task, model, cfg, streams.plan)
     obs = np.zeros(task.obs_dim, dtype=np.float32)
-    seconds = median_seconds(lambda: planner.act(obs), 2, repeats)
+    seconds = median_seconds(lambda: planner.act(obs), warmup, repeats)
     particles = 1 if cfg.propagation == "expectation" else cfg.num_particles
     n = cfg.cem.population * particles
     calls = cfg.horizon * cfg.cem.iterations
@@ -132,6 +147,9 @@ def main() -> None:
     p.add_argument("--presets", default="fast,paper", help="comma-separated (default: %(default)s)")
     p.add_argument("--models", default="ensemble,epinet", help="comma-separated (default: %(default)s)")
     p.add_argument("--repeats", type=int, default=5, help="timed actions per setting")
+    p.add_argument("--warmup", type=int, default=2, help="untimed actions first (compilation)")
+    p.add_argument("--bonus", type=float, default=0.0,
+                   help="also time planning with this epistemic bonus beta and print the cost ratio")
     p.add_argument("--train-rows", type=int, default=2000,
                    help="transitions for the training-time figure (default: %(default)s)")
     args = p.parse_args()
@@ -149,11 +167,9 @@ def main() -> None:
               f"iters={c.cem.iterations} {c.propagation}")
         results = {}
         for model_name in models:
-            threads = torch.get_num_threads()
-            if model_name == "epinet":
-                torch.set_num_threads(1)  # as the launcher does: leave the cores to XLA
-            r = results[model_name] = bench(model_name, args.task, preset_name, args.repeats)
-            torch.set_num_threads(threads)
+            with launcher_threads(model_name):
+                r = results[model_name] = bench(model_name, args.task, preset_name, args.repeats,
+                                                args.warmup)
             print(f"  {model_name:8s} {r['ms_per_action']:8.1f} ms/action  "
                   f"{r['gflop_per_action']:7.1f} GFLOP/action  {r['achieved_gflops']:5.0f} GFLOP/s = "
                   f"{100 * r['fraction_of_peak']:3.0f}% of {r['peak_gflops']:.0f} GFLOP/s "
@@ -161,6 +177,14 @@ def main() -> None:
         if len(results) == 2:
             ratio = results["epinet"]["ms_per_action"] / results["ensemble"]["ms_per_action"]
             print(f"  epinet / ensemble planning time: {ratio:.2f}x")
+        if args.bonus:
+            for model_name in models:
+                with launcher_threads(model_name):
+                    r = bench(model_name, args.task, preset_name, args.repeats, args.warmup,
+                              args.bonus)
+                base = results[model_name]["ms_per_action"]
+                print(f"  {model_name:8s} with bonus {args.bonus:g}: {r['ms_per_action']:.1f} ms/action "
+                      f"= {r['ms_per_action'] / base:.2f}x without")
         for model_name in models:
             s = bench_training(model_name, args.task, preset_name, args.train_rows)
             print(f"  {model_name:8s} training: {s:.2f} s per fit on {args.train_rows} transitions")

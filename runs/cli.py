@@ -169,6 +169,13 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
                    trials=args.trials or preset.trials)
 
 
+def default_threads(model_name: str) -> int | None:
+    """torch threads for a model when ``--threads`` is not given: one for the epinet, whose
+    torch side is small elementwise work (spinning OpenMP threads would take the cores from
+    XLA's pool: 310 vs 380 ms per fast-preset action here); all cores otherwise."""
+    return 1 if model_name == "epinet" else None
+
+
 def make_model(name: str, task: Task, preset: Preset, streams: Streams, device: str) -> DynamicsModel:
     """The dynamics model ``name`` sized for ``task``."""
     if name == "ensemble":
@@ -199,7 +206,7 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
         args = parser.parse_args(json.loads(saved.read_text()))
         args.no_progress = no_progress or args.no_progress
         checkpoint = torch.load(ckpt, weights_only=False)
-    threads = args.threads if args.threads is not None else (1 if args.model == "epinet" else None)
+    threads = args.threads if args.threads is not None else default_threads(args.model)
     if threads is not None:
         torch.set_num_threads(threads)
     if args.device == "cuda" and not torch.cuda.is_available():

@@ -18,8 +18,14 @@ from runs import cli
 from runs.launchers import LAUNCHERS
 from runs.results import read_trials
 
-TARGETS = {"cartpole": 170.0}
-"""Return that counts as solved, per task (the PETS paper's cartpole figure is about 180)."""
+TARGETS = {
+    "cartpole": 170.0,  # the project's bar; the paper's figure is about 180
+    "reacher3d": -40.0,  # published figures (tests/data/published_pets.json)
+    "pusher": -67.0,
+    "halfcheetah": 7000.0,
+    "mountain_car": 1.0,  # every step costs -0.1 a^2 <= 0, so a return > 0 means the goal's +100
+}
+"""Return that counts as reached, per task, for the ``trials_to_*`` and ``wall_s_to_*`` columns."""
 
 
 def _csv_list(text: str) -> list[str]:

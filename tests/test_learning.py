@@ -4,28 +4,36 @@ import torch
 
 from pets_torch.loop import Streams, run_pets
 from pets_torch.tasks import make_task
-from runs.cli import make_model
+from runs.cli import default_threads, make_model
 from runs.presets import get_preset
 
-CARTPOLE_TRIALS = 6
+CARTPOLE_TRIALS = 5
 CARTPOLE_THRESHOLD = 150.0
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("model_name", ["ensemble", "epinet"])
 def test_learns_cartpole_swingup_fast_preset(model_name):
-    """Fast preset, seed 0, 6 MPC trials: the best return must reach 150 (of at most 200).
+    """Fast preset, seed 0, 5 MPC trials: the best return must reach 150 (of at most 200).
 
-    Why these numbers: with the fast preset seed 0 passes 170 at trial 4 for the ensemble and
-    trial TBD for the epinet (README); random actions score about -5 and a model that has not
-    learnt the swing-up scores under ~90 (trials 1-3), so 150 within 6 trials catches a real
-    regression in the model, the planner or the task, at a few minutes of CI per model.
+    Why these numbers: on seed 0 the ensemble scores 20, 64, 163, 179, 179 in trials 1-5 and
+    the epinet 3, 55, 142, 122, 167 (README; the full runs pass 170 at trials 4 and 6). Random
+    actions score about -5 and a controller that has not learnt the swing-up stays under ~100,
+    so 150 within 5 trials catches a real regression in the model, planner or task, with
+    margin for float differences between machines, at about 2.5 (ensemble) and 6 (epinet)
+    minutes of CI.
     """
     torch.manual_seed(0)  # nothing may depend on it; guards against hidden global RNG use
+    threads = torch.get_num_threads()
+    if default_threads(model_name) is not None:  # as the launcher runs it
+        torch.set_num_threads(default_threads(model_name))
     task = make_task("cartpole")
     preset = get_preset("cartpole", "fast")
     streams = Streams.from_seed(0)
     model = make_model(model_name, task, preset, streams, "cpu")
-    results = run_pets(task, model, preset.planner, CARTPOLE_TRIALS, streams)
+    try:
+        results = run_pets(task, model, preset.planner, CARTPOLE_TRIALS, streams)
+    finally:
+        torch.set_num_threads(threads)
     best = max(r.ret for r in results[1:])
     assert best >= CARTPOLE_THRESHOLD, [round(r.ret, 1) for r in results]

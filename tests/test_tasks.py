@@ -5,13 +5,13 @@ obs, act and next_obs to float32 (what the model pipeline uses, to atol 1e-5).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 
+from rollouts import Rollout, collect
 from pets_torch.tasks import Task, make_task
 from pets_torch.tasks.cartpole import cartpole_swingup_task
 from pets_torch.tasks.inverted_pendulum import inverted_pendulum_task
@@ -20,47 +20,10 @@ MIN_TRANSITIONS = 1000
 ORIGINAL_TASKS = ("cartpole", "inverted_pendulum")  # the others: tests/test_tasks_more.py
 
 
-@dataclass
-class Rollout:
-    obs: np.ndarray  # [N, o] float64
-    act: np.ndarray  # [N, a] float32, as sampled from action_space
-    next_obs: np.ndarray  # [N, o] float64
-    reward: np.ndarray  # [N] float64
-    terminated: np.ndarray  # [N] bool
-    truncated: np.ndarray  # [N] bool
-
-
-def _collect(task: Task, seed: int) -> Rollout:
-    """Random-action episodes, each reset with its own seed, until MIN_TRANSITIONS are had."""
-    env = task.make_env()
-    env.action_space.seed(seed)
-    rows: dict[str, list] = {k: [] for k in ("obs", "act", "next_obs", "reward", "term", "trunc")}
-    episode = 0
-    while len(rows["obs"]) < MIN_TRANSITIONS:
-        obs, _ = env.reset(seed=seed + episode)
-        episode += 1
-        done = False
-        while not done:
-            act = env.action_space.sample()
-            next_obs, reward, term, trunc, _ = env.step(act)
-            for k, v in zip(rows, (obs, act, next_obs, reward, term, trunc)):
-                rows[k].append(v)
-            obs, done = next_obs, term or trunc
-    env.close()
-    return Rollout(
-        obs=np.asarray(rows["obs"], dtype=np.float64),
-        act=np.asarray(rows["act"]),
-        next_obs=np.asarray(rows["next_obs"], dtype=np.float64),
-        reward=np.asarray(rows["reward"], dtype=np.float64),
-        terminated=np.asarray(rows["term"], dtype=bool),
-        truncated=np.asarray(rows["trunc"], dtype=bool),
-    )
-
-
 @pytest.fixture(scope="module", params=ORIGINAL_TASKS)
 def task_and_rollout(request: pytest.FixtureRequest) -> tuple[Task, Rollout]:
     task = make_task(request.param)
-    return task, _collect(task, seed=100)
+    return task, collect(task, seed=100, min_steps=MIN_TRANSITIONS)
 
 
 def _as(x: np.ndarray, dtype: torch.dtype) -> torch.Tensor:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from dataclasses import dataclass
 
 import gymnasium as gym
 import mujoco
@@ -19,6 +18,7 @@ import numpy as np
 import pytest
 import torch
 
+from rollouts import Rollout, collect
 from pets_torch.tasks import TASKS, Task, make_task
 from pets_torch.tasks.halfcheetah import DT as CHEETAH_DT
 from pets_torch.tasks.pusher import GOAL_POS
@@ -49,51 +49,10 @@ EXPECTED = {
 }
 
 
-@dataclass
-class Rollout:
-    obs: np.ndarray  # [N, o] float64
-    act: np.ndarray  # [N, a] float64 (sampled float32, widened)
-    next_obs: np.ndarray  # [N, o] float64
-    reward: np.ndarray  # [N] float64
-    terminated: np.ndarray  # [N] bool
-    truncated: np.ndarray  # [N] bool
-
-
-def _collect(
-    task: Task, seed: int, min_steps: int = MIN_TRANSITIONS, float64_actions: bool = True
-) -> Rollout:
-    """Random-action episodes, each reset with its own seed, until ``min_steps`` are had."""
-    env = task.make_env()
-    env.action_space.seed(seed)
-    rows: dict[str, list] = {k: [] for k in ("obs", "act", "next_obs", "reward", "term", "trunc")}
-    episode = 0
-    while len(rows["obs"]) < min_steps:
-        obs, _ = env.reset(seed=seed + episode)
-        episode += 1
-        done = False
-        while not done:
-            act = env.action_space.sample()
-            if float64_actions:
-                act = act.astype(np.float64)
-            next_obs, reward, term, trunc, _ = env.step(act)
-            for k, v in zip(rows, (obs, act, next_obs, reward, term, trunc)):
-                rows[k].append(v)
-            obs, done = next_obs, term or trunc
-    env.close()
-    return Rollout(
-        obs=np.asarray(rows["obs"], dtype=np.float64),
-        act=np.asarray(rows["act"], dtype=np.float64),
-        next_obs=np.asarray(rows["next_obs"], dtype=np.float64),
-        reward=np.asarray(rows["reward"], dtype=np.float64),
-        terminated=np.asarray(rows["term"], dtype=bool),
-        truncated=np.asarray(rows["trunc"], dtype=bool),
-    )
-
-
 @pytest.fixture(scope="module", params=NEW_TASKS)
 def task_and_rollout(request: pytest.FixtureRequest) -> tuple[Task, Rollout]:
     task = make_task(request.param)
-    return task, _collect(task, seed=200)
+    return task, collect(task, seed=200, min_steps=MIN_TRANSITIONS, float64_actions=True)
 
 
 def _as(x: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
@@ -144,7 +103,7 @@ def test_rollouts_cover_episode_ends(task_and_rollout: tuple[Task, Rollout]) -> 
 def test_gym_envs_with_float32_actions(name: str) -> None:
     """Given float32 actions the env's control cost is a float32 sum: agreement to 1e-6."""
     task = make_task(name)
-    ro = _collect(task, seed=300, min_steps=100, float64_actions=False)
+    ro = collect(task, seed=300, min_steps=100)
     _check(task, ro, torch.float64, 1e-6)
 
 
