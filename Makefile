@@ -16,7 +16,7 @@ $(STAMP): setup.cfg pyproject.toml
 venv: $(STAMP)
 
 run: $(STAMP)
-	$(PY) -m runs.cartpole $(ARGS)
+	$(PY) -m runs.cartpole --model epinet $(ARGS)
 
 test: $(STAMP)
 	$(PY) -m pytest $(ARGS)
