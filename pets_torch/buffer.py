@@ -42,9 +42,11 @@ class ReplayBuffer:
 
     @classmethod
     def from_state(cls, state: dict[str, np.ndarray]) -> "ReplayBuffer":
-        buf = cls(state["obs"].shape[1], state["act"].shape[1], max(1024, len(state["obs"])))
-        for o, a, n in zip(state["obs"], state["act"], state["next_obs"]):
-            buf.add(o, a, n)
+        size = len(state["obs"])
+        buf = cls(state["obs"].shape[1], state["act"].shape[1], max(1024, size))
+        for name in ("obs", "act", "next_obs"):
+            getattr(buf, name)[:size] = state[name]
+        buf.size = size
         return buf
 
 

@@ -96,3 +96,4 @@ def test_planner_returns_bounded_action_and_shifts_plan():
     a = planner.act(torch.zeros(4).numpy())
     assert a.shape == (1,) and -3 <= float(a[0]) <= 3
     assert planner.plan.shape == (5, 1) and float(planner.plan[-1, 0]) == 0.0
+

@@ -1,9 +1,7 @@
 """Reproductions of the published PETS figures (tier: long, hours; not in CI: ``pytest -m long``).
 
 Cartpole at the fast preset is also checked in CI (tests/test_learning.py)."""
-import json
 import math
-from pathlib import Path
 
 import pytest
 
