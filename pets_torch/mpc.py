@@ -34,12 +34,17 @@ class PlannerConfig:
     every particle; > 0 explores, < 0 is risk-averse, 0 is plain PETS."""
     bonus_indices: int = 8
     """K, the epistemic indices the bonus compares (an ensemble always uses its B members)."""
+    replan_every: int = 1
+    """Run CEM every this many steps and execute that many actions of each plan in between
+    (1 is PETS; larger values trade control quality for speed on long, slow tasks)."""
 
     def __post_init__(self) -> None:
         if self.propagation not in PROPAGATIONS:
             raise ValueError(f"propagation '{self.propagation}' is not one of {', '.join(PROPAGATIONS)}")
         if self.horizon < 1 or self.num_particles < 1:
             raise ValueError(f"horizon={self.horizon} and num_particles={self.num_particles} must be >= 1")
+        if not 1 <= self.replan_every <= self.horizon:
+            raise ValueError(f"replan_every={self.replan_every} must be in [1, horizon={self.horizon}]")
 
 
 def rollout_returns(
@@ -92,7 +97,8 @@ def rollout_returns(
 
 
 class MPCPlanner:
-    """Replans every step with CEM; warm-starts from the previous plan shifted by one."""
+    """Replans with CEM every ``replan_every`` steps (every step in PETS); warm-starts from the
+    previous plan shifted by the steps executed."""
 
     def __init__(
         self,
@@ -111,6 +117,7 @@ class MPCPlanner:
         """Forget the previous plan (start of an episode)."""
         mid = (self.low + self.high) / 2
         self.plan = mid.expand(self.config.horizon, -1).clone()
+        self._queued: list[np.ndarray] = []  # actions of the last plan still to execute
 
     def cost(self, obs: Tensor, actions: Tensor) -> Tensor:
         """Mean negative predicted return over particles: ``actions [C, H, a]`` -> ``[C]``.
@@ -126,12 +133,18 @@ class MPCPlanner:
 
     @torch.inference_mode()
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """Plan from ``obs [o]`` and return the first action ``[a]``."""
+        """Plan from ``obs [o]`` and return the first action ``[a]`` (or, between replans, the
+        next action of the last plan)."""
+        if self._queued:
+            return self._queued.pop(0)
         o = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
         plan = cem_optimize(
             lambda a: self.cost(o, a), self.plan, self.low, self.high, self.config.cem, self.generator
         )
-        # Warm start: shift the plan one step and append the middle of the action range.
-        mid = ((self.low + self.high) / 2).unsqueeze(0)
-        self.plan = torch.cat([plan[1:], mid])
-        return plan[0].cpu().numpy()
+        # Warm start: shift the plan by the steps it will execute, pad with the range's middle.
+        k = self.config.replan_every
+        mid = ((self.low + self.high) / 2).expand(k, -1)
+        self.plan = torch.cat([plan[k:], mid])
+        actions = list(plan[:k].cpu().numpy())
+        self._queued = actions[1:]
+        return actions[0]

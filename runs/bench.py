@@ -22,7 +22,7 @@ from pets_torch.loop import Streams
 from pets_torch.mpc import MPCPlanner
 from pets_torch.tasks import make_task
 from runs.cli import MODELS, CleanParser, default_threads, make_model
-from runs.presets import PRESET_NAMES, Preset, get_preset
+from runs.presets import PRESET_NAMES, PRESETS, Preset, get_preset
 
 
 def matmul_gflops(dtype: torch.dtype, n: int = 2048, repeats: int = 10) -> float:
@@ -143,7 +143,7 @@ def bench_training(model_name: str, task_name: str, preset_name: str, rows: int)
 
 def main() -> None:
     p = CleanParser(prog="python -m runs.bench", description=__doc__.split("\n\n")[0])
-    p.add_argument("--task", default="cartpole", choices=("cartpole", "inverted_pendulum"))
+    p.add_argument("--task", default="cartpole", choices=tuple(PRESETS))
     p.add_argument("--presets", default="fast,paper", help="comma-separated (default: %(default)s)")
     p.add_argument("--models", default="ensemble,epinet", help="comma-separated (default: %(default)s)")
     p.add_argument("--repeats", type=int, default=5, help="timed actions per setting")

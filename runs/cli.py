@@ -104,6 +104,9 @@ def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanPars
                    help="particles per candidate, a multiple of the ensemble size (default: the preset's)")
     p.add_argument("--horizon", type=_positive_int, default=None,
                    help="planning horizon in steps (default: the preset's)")
+    p.add_argument("--replan-every", type=_positive_int, default=None, metavar="K",
+                   help="run CEM every K steps and execute K actions of each plan (default: the "
+                   "preset's; 1, as in PETS, except mountain car's fast preset)")
     p.add_argument("--epochs", type=_positive_int, default=None,
                    help="model training epochs per trial (default: the preset's)")
     p.add_argument("--epistemic-bonus", type=_float, default=0.0, metavar="BETA",
@@ -145,6 +148,7 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
         num_particles=args.particles or planner.num_particles,
         horizon=args.horizon or planner.horizon,
         epistemic_bonus=args.epistemic_bonus,
+        replan_every=args.replan_every or planner.replan_every,
     )
     ensemble, epinet = preset.ensemble, preset.epinet
     if args.epochs is not None:

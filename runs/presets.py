@@ -74,6 +74,16 @@ _CHEETAH_PAPER = _paper((200,) * 4, (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4), 1e-3, 
 # Mountain car has no paper column; its model is the cartpole's small one and its horizon the
 # paper's default. Plain PETS rarely reaches the goal: the epistemic reward's test bed.
 _MOUNTAIN_PAPER = replace(_CARTPOLE_PAPER, trials=30)
+# fast: the dynamics are 2-D and smooth, so 3 x 64 members fit them; the 999-step episodes make
+# the planner's cost per step the budget, hence half the cartpole's population and a replan
+# every 5 steps (the car moves little in 5 steps; the epistemic bonus costs 3-5x per plan).
+_MOUNTAIN_FAST = Preset(
+    ensemble=replace(_CARTPOLE_PAPER.ensemble, hidden=(64, 64, 64), epochs=25),
+    epinet=replace(_CARTPOLE_PAPER.epinet, hidden=(64, 64, 64), epochs=25),
+    planner=PlannerConfig(horizon=30, num_particles=5, cem=CEMConfig(population=100, elites=10),
+                          replan_every=5),
+    trials=15,
+)
 
 PRESETS: dict[str, dict[str, Preset]] = {
     "cartpole": {"paper": _CARTPOLE_PAPER, "fast": _CARTPOLE_FAST},
@@ -84,7 +94,7 @@ PRESETS: dict[str, dict[str, Preset]] = {
     "pusher_gym": {"paper": _PUSHER_PAPER, "fast": _fast(_PUSHER_PAPER, 30)},
     "halfcheetah": {"paper": _CHEETAH_PAPER, "fast": _fast(_CHEETAH_PAPER, 20)},
     "halfcheetah_gym": {"paper": _CHEETAH_PAPER, "fast": _fast(_CHEETAH_PAPER, 20)},
-    "mountain_car": {"paper": _MOUNTAIN_PAPER, "fast": replace(_CARTPOLE_FAST, trials=15)},
+    "mountain_car": {"paper": _MOUNTAIN_PAPER, "fast": _MOUNTAIN_FAST},
 }
 
 

@@ -1,4 +1,5 @@
 """Trajectory sampling means what it says: TS-inf keeps a particle's member, TS1 reshuffles it."""
+import pytest
 import torch
 
 from pets_torch.ensemble import EnsembleConfig, ProbabilisticEnsemble
@@ -97,3 +98,33 @@ def test_planner_returns_bounded_action_and_shifts_plan():
     assert a.shape == (1,) and -3 <= float(a[0]) <= 3
     assert planner.plan.shape == (5, 1) and float(planner.plan[-1, 0]) == 0.0
 
+
+
+def test_replan_every_executes_the_plan_between_cem_runs():
+    task = make_task("cartpole")
+    model = ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim,
+                                  EnsembleConfig(hidden=(16,), weight_decays=(0.0, 0.0)))
+    cfg = PlannerConfig(horizon=6, num_particles=5, cem=CEMConfig(population=20, elites=4),
+                        replan_every=3)
+    planner = MPCPlanner(task, model, cfg, torch.Generator().manual_seed(0))
+    cem_runs = []
+    cost = planner.cost
+    planner.cost = lambda o, a: cem_runs.append(1) or cost(o, a)
+    first = planner.act(torch.zeros(4).numpy())
+    kept = planner.plan.clone()  # the plan shifted by 3, padded with 3 zeros
+    after_first = len(cem_runs)
+    executed = [first] + [planner.act(torch.zeros(4).numpy()) for _ in range(2)]
+    assert len(cem_runs) == after_first  # steps 2 and 3 replay the plan, no CEM
+    assert torch.equal(planner.plan, kept) and torch.all(kept[3:] == 0)
+    assert len({float(a[0]) for a in executed}) == 3
+    planner.act(torch.zeros(4).numpy())
+    assert len(cem_runs) == 2 * after_first  # step 4 replans
+    planner.act(torch.zeros(4).numpy())
+    planner.reset()  # a new episode drops what is left of the old plan
+    planner.act(torch.zeros(4).numpy())
+    assert len(cem_runs) == 3 * after_first
+
+
+def test_replan_every_longer_than_horizon_is_refused():
+    with pytest.raises(ValueError, match="replan_every=9"):
+        PlannerConfig(horizon=5, replan_every=9)
