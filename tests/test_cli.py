@@ -26,6 +26,7 @@ def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
         (["--trials", "0"], "0 must be >= 1"),
         (["--seed", "x"], "'x' is not an integer"),
         (["--particles", "7"], "must be a multiple of num_members=5"),
+        (["--replan-every", "30"], "replan_every=30 must be in [1, horizon=25]"),
         (["--frobnicate"], "unrecognized arguments: --frobnicate"),
     ],
 )
