@@ -99,11 +99,12 @@ def network_seconds(model_name: str, model, n: int, in_dim: int) -> float:
 
 def bench(model_name: str, task_name: str, preset_name: str, repeats: int, warmup: int = 2,
           bonus: float = 0.0) -> dict[str, float]:
-    """Time one MPC action of ``model_name`` under a preset (with epistemic bonus ``bonus``)."""
+    """Time one CEM plan of ``model_name`` under a preset (with epistemic bonus ``bonus``)."""
     task = make_task(task_name)
     preset = get_preset(task_name, preset_name)
+    # replan_every=1: every timed act() is a CEM plan (the per-env-step cost is this / K).
     cfg = replace(preset.planner, cem=replace(preset.planner.cem, min_variance=0.0),
-                  epistemic_bonus=bonus)
+                  epistemic_bonus=bonus, replan_every=1)
     streams = Streams.from_seed(0)
     model = make_model(model_name, task, preset, streams, "cpu")
     g = torch.Generator().manual_seed(0)
@@ -164,7 +165,9 @@ def main() -> None:
     for preset_name in presets:
         c = get_preset(args.task, preset_name).planner
         print(f"\n[{preset_name}] pop={c.cem.population} P={c.num_particles} H={c.horizon} "
-              f"iters={c.cem.iterations} {c.propagation}")
+              f"iters={c.cem.iterations} {c.propagation}"
+              + (f" (timed per plan; the preset plans every {c.replan_every} steps)"
+                 if c.replan_every > 1 else ""))
         results = {}
         for model_name in models:
             with launcher_threads(model_name):
