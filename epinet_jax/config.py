@@ -23,6 +23,10 @@ class EpinetConfig:
     nonlinear in ``z`` inside the data, and the leftover spread leaks into the variance: on the
     1-D sine test of tests/test_epinet_jax.py (noise variance 0.01) True gave in-data epistemic
     std 0.17, out/in ratio 3.6, predicted variance 0.065; False gave 0.021, 31 and 0.0108."""
+    zero_init_epinet: bool = False
+    """Start the learnable epinet's output layer at zero, so that at initialisation the index
+    term is the prior alone (a random learnable head adds its own spread, which training on the
+    data shrinks only where the data are)."""
     num_index_samples: int = 8
     """Index samples ``z`` per training batch; the loss is averaged over them."""
     learning_rate: float = 1e-3

@@ -85,12 +85,13 @@ class IndexMLP(hk.Module):
     """
 
     def __init__(self, hidden: tuple[int, ...], out_dim: int, index_dim: int,
-                 index_in_hidden: bool, name: str):
+                 index_in_hidden: bool, name: str, zero_output: bool = False):
         super().__init__(name=name)
         self.hidden = hidden
         self.out_dim = out_dim
         self.index_dim = index_dim
         self.index_in_hidden = index_in_hidden
+        self.zero_output = zero_output
 
     def __call__(self, features: jax.Array, z: jax.Array) -> jax.Array:
         """``features [N, F]``, ``z [N, d]`` or ``[d]`` (shared) -> ``[N, out]``."""
@@ -106,7 +107,9 @@ class IndexMLP(hk.Module):
         if self.index_in_hidden:
             h = h + z @ w0[num_features:]
         for i, size in enumerate(sizes[1:]):
-            h = hk.Linear(size, name=f"layer_{i + 1}")(jax.nn.relu(h))
+            last = i == len(sizes) - 2
+            w_init = hk.initializers.Constant(0.0) if last and self.zero_output else None
+            h = hk.Linear(size, w_init=w_init, name=f"layer_{i + 1}")(jax.nn.relu(h))
         h = h.reshape(*h.shape[:-1], self.out_dim, self.index_dim)
         return jnp.einsum("...od,...d->...o", h, z)
 
@@ -117,12 +120,13 @@ def _transforms(in_dim: int, out_dim: int, config: EpinetConfig):
         lambda x: GaussianMLP(config.hidden, out_dim, config.max_logvar_init,
                               config.min_logvar_init)(x)))
 
-    def index_mlp(name: str, index_in_hidden: bool) -> hk.Transformed:
+    def index_mlp(name: str, index_in_hidden: bool, zero_output: bool) -> hk.Transformed:
         return hk.without_apply_rng(hk.transform(
             lambda f, z: IndexMLP(config.epinet_hidden, out_dim, config.index_dim,
-                                  index_in_hidden, name=name)(f, z)))
+                                  index_in_hidden, name=name, zero_output=zero_output)(f, z)))
 
-    return base, index_mlp("epinet", True), index_mlp("prior", config.prior_sees_index)
+    return (base, index_mlp("epinet", True, config.zero_init_epinet),
+            index_mlp("prior", config.prior_sees_index, False))
 
 
 @dataclass(frozen=True)

@@ -120,7 +120,7 @@ def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanPars
                    help="epinet: dimension d of the epistemic index z ~ N(0, I_d) (default: the preset's, 8)")
     p.add_argument("--prior-scale", type=_nonnegative_float, default=None,
                    help="epinet: scale of the fixed random prior network; sets the epistemic spread "
-                   "away from the data (default: the preset's, 1.0)")
+                   "away from the data (default: the preset's: 1.0, 0.1 for the pushers' fast one)")
     p.add_argument("--epinet-hidden", type=_int_tuple, default=None,
                    help="epinet: hidden widths of the epinet and its prior, e.g. 15,15 (default: the preset's)")
     p.add_argument("--episode-length", type=_positive_int, default=None,

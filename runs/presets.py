@@ -70,6 +70,11 @@ def _fast(paper: Preset, trials: int, horizon: int | None = None) -> Preset:
 
 _REACHER_PAPER = _paper((200,) * 4, (2.5e-4, 5e-4, 5e-4, 5e-4, 7.5e-4), 7.5e-4, 25, 400, 100)
 _PUSHER_PAPER = _paper((200,) * 3, (2.5e-4, 5e-4, 5e-4, 7.5e-4), 1e-3, 25, 500, 100)
+# The epinet's prior at scale 1 spreads the TS-inf particles of the 20-D pusher so far that the
+# planner never reaches the object (seed 0: best -245 in 8 trials, against the ensemble's -111);
+# at 0.1 it got to -156 by trial 8 (README, "pusher").
+_PUSHER_FAST = _fast(_PUSHER_PAPER, 30)
+_PUSHER_FAST = replace(_PUSHER_FAST, epinet=replace(_PUSHER_FAST.epinet, prior_scale=0.1))
 _CHEETAH_PAPER = _paper((200,) * 4, (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4), 1e-3, 30, 500, 300)
 # Mountain car has no paper column; its model is the cartpole's small one and its horizon the
 # paper's default. Plain PETS rarely reaches the goal: the epistemic reward's test bed.
@@ -90,8 +95,8 @@ PRESETS: dict[str, dict[str, Preset]] = {
     "inverted_pendulum": {"paper": _CARTPOLE_PAPER, "fast": replace(_CARTPOLE_FAST, trials=10)},
     "reacher3d": {"paper": _REACHER_PAPER, "fast": _fast(_REACHER_PAPER, 30)},
     "reacher_gym": {"paper": _REACHER_PAPER, "fast": _fast(_REACHER_PAPER, 30)},
-    "pusher": {"paper": _PUSHER_PAPER, "fast": _fast(_PUSHER_PAPER, 30)},
-    "pusher_gym": {"paper": _PUSHER_PAPER, "fast": _fast(_PUSHER_PAPER, 30)},
+    "pusher": {"paper": _PUSHER_PAPER, "fast": _PUSHER_FAST},
+    "pusher_gym": {"paper": _PUSHER_PAPER, "fast": _PUSHER_FAST},
     "halfcheetah": {"paper": _CHEETAH_PAPER, "fast": _fast(_CHEETAH_PAPER, 20)},
     "halfcheetah_gym": {"paper": _CHEETAH_PAPER, "fast": _fast(_CHEETAH_PAPER, 20)},
     "mountain_car": {"paper": _MOUNTAIN_PAPER, "fast": _MOUNTAIN_FAST},

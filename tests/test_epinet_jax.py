@@ -205,3 +205,20 @@ def test_aleatoric_variance_tracks_noise_and_mean_fits(sine_fit):
     print(f"predicted noise variance {variance:.4f} (true 0.01)")
     assert 0.005 <= variance <= 0.02
     assert float(jnp.mean((mean - np.sin(3 * inside)) ** 2)) < 0.005
+
+
+def test_zero_init_epinet_leaves_only_the_prior_at_init():
+    x = jax.random.normal(jax.random.PRNGKey(1), (6, 3))
+    z = jax.random.normal(jax.random.PRNGKey(2), (6, 4))
+    offsets = {}
+    for zero in (False, True):
+        for scale in (0.0, 1.0):
+            net = Epinet(3, 2, dataclasses.replace(TINY, zero_init_epinet=zero, prior_scale=scale))
+            params, state = net.init(jax.random.PRNGKey(0))
+            _, _, features = net.base(params, state, x)
+            offsets[zero, scale] = np.asarray(net.index_term(params, state, features, z))
+    np.testing.assert_array_equal(offsets[True, 0.0], 0.0)  # no learnable spread at init
+    assert np.abs(offsets[False, 0.0]).max() > 1e-3  # a random learnable head adds its own
+    # the prior is the same either way (same key), so with zero init it is all that is left
+    np.testing.assert_allclose(offsets[True, 1.0], offsets[False, 1.0] - offsets[False, 0.0],
+                               atol=1e-6)
