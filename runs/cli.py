@@ -141,14 +141,16 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
     planner, cem = preset.planner, preset.planner.cem
     if args.population is not None:
         cem = replace(cem, population=args.population, elites=max(1, args.population // 10))
+    horizon = args.horizon or planner.horizon
     planner = replace(
         planner,
         cem=cem,
         propagation=args.propagation or planner.propagation,
         num_particles=args.particles or planner.num_particles,
-        horizon=args.horizon or planner.horizon,
+        horizon=horizon,
         epistemic_bonus=args.epistemic_bonus,
-        replan_every=args.replan_every or planner.replan_every,
+        # a preset's replan interval shrinks to fit a shorter --horizon; an explicit one must fit
+        replan_every=args.replan_every or min(planner.replan_every, horizon),
     )
     ensemble, epinet = preset.ensemble, preset.epinet
     if args.epochs is not None:
