@@ -99,7 +99,6 @@ def test_planner_returns_bounded_action_and_shifts_plan():
     assert planner.plan.shape == (5, 1) and float(planner.plan[-1, 0]) == 0.0
 
 
-
 def test_replan_every_executes_the_plan_between_cem_runs():
     task = make_task("cartpole")
     model = ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim,
