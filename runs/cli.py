@@ -18,7 +18,7 @@ from pets_torch.mpc import PROPAGATIONS
 from pets_torch.tasks import make_task
 from pets_torch.tasks.task import Task
 from runs.presets import PRESET_NAMES, Preset, get_preset
-from runs.results import TrialLog, new_run_dir, plot_learning_curve, write_config
+from runs.results import TrialLog, jsonable, new_run_dir, plot_learning_curve, write_config
 
 MODELS = ("ensemble", "epinet")
 CHECKPOINT = "checkpoint.pt"
@@ -185,6 +185,30 @@ def make_model(name: str, task: Task, preset: Preset, streams: Streams, device: 
     raise ValueError(f"model '{name}' is not one of {', '.join(MODELS)}")
 
 
+def run_settings(args: argparse.Namespace, task: Task, preset: Preset) -> dict:
+    """Every resolved setting of a run: what ``config.json`` holds."""
+    return {"task": task.name, "env_id": task.env_id, "model": args.model,
+            "preset": args.preset, "seed": args.seed, "device": args.device,
+            "episode_length": task.episode_length, "trials": preset.trials,
+            "eval_every": args.eval_every,
+            "planner": preset.planner,
+            "model_config": preset.ensemble if args.model == "ensemble" else preset.epinet}
+
+
+def resolved_settings(prog: str, envs: dict[str, str], default_env: str,
+                      argv: Sequence[str]) -> dict:
+    """``run_settings`` for ``argv`` as ``config.json`` would hold them today, without running.
+
+    The compare tool checks a finished run against this, so a run made under an older preset
+    is not mistaken for one made under the current one."""
+    args = build_parser(prog, envs, default_env).parse_args(argv)
+    task = make_task(args.env)
+    if args.episode_length is not None:
+        task = replace(task, episode_length=args.episode_length)
+    preset = resolve_preset(args, get_preset(args.env, args.preset))
+    return json.loads(json.dumps(jsonable(run_settings(args, task, preset))))
+
+
 def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] | None = None,
          on_start: Callable[[Path], None] | None = None) -> Path:
     """Parse flags, run PETS, write the run directory; returns its path.
@@ -226,12 +250,7 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
     else:
         run_dir = new_run_dir(args.out, name)
         (run_dir / "argv.json").write_text(json.dumps(_given_argv(argv)))
-    write_config(run_dir, {"task": task.name, "env_id": task.env_id, "model": args.model,
-                           "preset": args.preset, "seed": args.seed, "device": args.device,
-                           "episode_length": task.episode_length, "trials": preset.trials,
-                           "eval_every": args.eval_every,
-                           "planner": preset.planner,
-                           "model_config": preset.ensemble if args.model == "ensemble" else preset.epinet})
+    write_config(run_dir, run_settings(args, task, preset))
     if on_start is not None:
         on_start(run_dir)
     log = TrialLog(run_dir, None if checkpoint is None else checkpoint["trial"])

@@ -32,15 +32,20 @@ def _csv_list(text: str) -> list[str]:
     return [t for t in text.split(",") if t]
 
 
-def find_finished_run(runs_dir: Path, argv: list[str], trials: int) -> Path | None:
-    """A run in ``runs_dir`` launched with exactly ``argv`` whose trials all finished."""
+def find_finished_run(runs_dir: Path, argv: list[str], trials: int,
+                      settings: dict | None = None) -> Path | None:
+    """A run in ``runs_dir`` launched with exactly ``argv`` whose trials all finished and, when
+    ``settings`` is given, whose ``config.json`` equals it (a preset may have changed since)."""
     if not runs_dir.is_dir():
         return None
     for run in sorted(runs_dir.iterdir()):
-        meta, trials_csv = run / "compare_argv.json", run / "trials.csv"
-        if meta.is_file() and trials_csv.is_file() and json.loads(meta.read_text()) == argv:
-            if len(read_trials(trials_csv)) >= trials + 1:
-                return run
+        meta, trials_csv, config = run / "compare_argv.json", run / "trials.csv", run / "config.json"
+        if not (meta.is_file() and trials_csv.is_file()) or json.loads(meta.read_text()) != argv:
+            continue
+        if settings is not None and (not config.is_file() or json.loads(config.read_text()) != settings):
+            continue
+        if len(read_trials(trials_csv)) >= trials + 1:
+            return run
     return None
 
 
@@ -167,7 +172,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             run_argv += ["--eval-every", str(args.eval_every)]
         if args.threads:
             run_argv += ["--threads", str(args.threads)]
-        done = find_finished_run(runs_dir, run_argv, args.trials)
+        settings = cli.resolved_settings(launcher.prog, launcher.envs, launcher.default_env, run_argv)
+        done = find_finished_run(runs_dir, run_argv, args.trials, settings)
         if done is None:
             print(f"running {label} seed {seed}", file=sys.stderr)
             tag = lambda d, a=run_argv: (d / "compare_argv.json").write_text(json.dumps(a))  # noqa: E731

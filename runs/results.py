@@ -28,19 +28,19 @@ def new_run_dir(root: Path, name: str) -> Path:
             k += 1
 
 
-def _jsonable(obj: Any) -> Any:
+def jsonable(obj: Any) -> Any:
     if is_dataclass(obj):
-        return {k: _jsonable(v) for k, v in asdict(obj).items()}
+        return {k: jsonable(v) for k, v in asdict(obj).items()}
     if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
+        return {k: jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     return obj
 
 
 def write_config(run_dir: Path, config: dict[str, Any]) -> None:
     """``config.json``: every resolved setting of the run."""
-    (run_dir / "config.json").write_text(json.dumps(_jsonable(config), indent=2) + "\n")
+    (run_dir / "config.json").write_text(json.dumps(jsonable(config), indent=2) + "\n")
 
 
 class TrialLog:
