@@ -98,10 +98,11 @@ def network_seconds(model_name: str, model, n: int, in_dim: int) -> float:
 
 
 def bench(model_name: str, task_name: str, preset_name: str, repeats: int, warmup: int = 2,
-          bonus: float = 0.0) -> dict[str, float]:
-    """Time one CEM plan of ``model_name`` under a preset (with epistemic bonus ``bonus``)."""
+          bonus: float = 0.0, ensemble_dtype: str | None = None) -> dict[str, float]:
+    """Time one CEM plan of ``model_name`` under a preset (with epistemic bonus ``bonus``;
+    ``ensemble_dtype`` overrides the preset's ensemble inference dtype)."""
     task = make_task(task_name)
-    preset = get_preset(task_name, preset_name)
+    preset = _with_ensemble_dtype(get_preset(task_name, preset_name), ensemble_dtype)
     # replan_every=1: every timed act() is a CEM plan (the per-env-step cost is this / K).
     cfg = replace(preset.planner, cem=replace(preset.planner.cem, min_variance=0.0),
                   epistemic_bonus=bonus, replan_every=1)
@@ -130,6 +131,12 @@ def bench(model_name: str, task_name: str, preset_name: str, repeats: int, warmu
             "peak_gflops": peak, "fraction_of_peak": achieved / peak}
 
 
+def _with_ensemble_dtype(preset: Preset, dtype: str | None) -> Preset:
+    if dtype is None:
+        return preset
+    return replace(preset, ensemble=replace(preset.ensemble, inference_dtype=dtype))
+
+
 def bench_training(model_name: str, task_name: str, preset_name: str, rows: int) -> float:
     """Seconds of one ``fit`` call (the preset's epochs) on ``rows`` transitions."""
     task = make_task(task_name)
@@ -151,6 +158,9 @@ def main() -> None:
     p.add_argument("--warmup", type=int, default=2, help="untimed actions first (compilation)")
     p.add_argument("--bonus", type=float, default=0.0,
                    help="also time planning with this epistemic bonus beta and print the cost ratio")
+    p.add_argument("--ensemble-dtype", choices=("float32", "bfloat16"), default=None,
+                   help="ensemble inference dtype instead of the preset's (the epinet is float32; "
+                        "float32 here compares the two at equal precision)")
     p.add_argument("--train-rows", type=int, default=2000,
                    help="transitions for the training-time figure (default: %(default)s)")
     args = p.parse_args()
@@ -172,7 +182,7 @@ def main() -> None:
         for model_name in models:
             with launcher_threads(model_name):
                 r = results[model_name] = bench(model_name, args.task, preset_name, args.repeats,
-                                                args.warmup)
+                                                args.warmup, ensemble_dtype=args.ensemble_dtype)
             print(f"  {model_name:8s} {r['ms_per_action']:8.1f} ms/action  "
                   f"{r['gflop_per_action']:7.1f} GFLOP/action  {r['achieved_gflops']:5.0f} GFLOP/s = "
                   f"{100 * r['fraction_of_peak']:3.0f}% of {r['peak_gflops']:.0f} GFLOP/s "
@@ -184,7 +194,7 @@ def main() -> None:
             for model_name in models:
                 with launcher_threads(model_name):
                     r = bench(model_name, args.task, preset_name, args.repeats, args.warmup,
-                              args.bonus)
+                              args.bonus, args.ensemble_dtype)
                 base = results[model_name]["ms_per_action"]
                 print(f"  {model_name:8s} with bonus {args.bonus:g}: {r['ms_per_action']:.1f} ms/action "
                       f"= {r['ms_per_action'] / base:.2f}x without")

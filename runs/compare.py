@@ -60,12 +60,19 @@ def _mean_std(values: list[float]) -> str:
 def summarise(model: str, runs: list[Path], target: float) -> dict[str, str]:
     """One table row: best/final return, trials and wall time to target, costs."""
     best, final, reach, reach_s, wall, train, plan = [], [], [], [], [], [], []
+    best_eval, eval_reach = [], []
     for run in runs:
         rows = read_trials(run / "trials.csv")
         mpc = rows[1:]
         rets = [float(r["return"]) for r in mpc]
         best.append(max(rets))
         final.append(rets[-1])
+        evals = [(int(r["trial"]), float(r["eval_return"])) for r in mpc if r.get("eval_return")]
+        if evals:
+            best_eval.append(max(e for _, e in evals))
+            hit_eval = next((t for t, e in evals if e >= target), None)
+            if hit_eval is not None:
+                eval_reach.append(float(hit_eval))
         hit = next((r for r in mpc if float(r["return"]) >= target), None)
         if hit is not None:
             reach.append(float(hit["trial"]))
@@ -80,6 +87,10 @@ def summarise(model: str, runs: list[Path], target: float) -> dict[str, str]:
         f"wall_s_to_{target:g}": _mean_std(reach_s),
         "wall_s": _mean_std(wall), "train_s": _mean_std(train),
         "plan_ms_per_step": _mean_std(plan),
+        # evaluation episodes (``--eval-every``): planned without the epistemic bonus
+        "best_eval_return": _mean_std(best_eval),
+        f"eval_trials_to_{target:g}": _mean_std(eval_reach)
+        + (f" ({len(eval_reach)}/{len(runs)} reached)" if best_eval else ""),
     }
 
 
@@ -109,8 +120,14 @@ def plot_curves(out: Path, runs: dict[str, list[Path]], title: str) -> Path:
         n = min(len(c) for c in curves)
         arr = np.array([c[:n] for c in curves])
         x = np.arange(n)
-        ax.plot(x, arr.mean(0), label=f"{label} (mean of {len(dirs)})")
+        line, = ax.plot(x, arr.mean(0), label=f"{label} (mean of {len(dirs)})")
         ax.fill_between(x, arr.min(0), arr.max(0), alpha=0.2)
+        evals = [{int(r["trial"]): float(r["eval_return"]) for r in read_trials(d / "trials.csv")
+                  if r.get("eval_return")} for d in dirs]
+        shared = sorted(set.intersection(*(set(e) for e in evals)))
+        if shared:  # evaluation episodes, planned without the bonus
+            ax.plot(shared, [statistics.mean(e[t] for e in evals) for t in shared], "o--",
+                    color=line.get_color(), label=f"{label}, evaluation (no bonus)")
     ax.set_xlabel("trial (0 = random actions)")
     ax.set_ylabel("return")
     ax.set_title(title)

@@ -13,7 +13,7 @@ TINY = ["--episode-length", "10", "--population", "20", "--particles", "5", "--h
 
 def _compare(out, capsys) -> str:
     compare.main(["--env", "cartpole", "--models", "ensemble", "--seeds", "0", "--trials", "1",
-                  "--threads", "1", "--out", str(out), "--", *TINY])
+                  "--threads", "1", "--eval-every", "1", "--out", str(out), "--", *TINY])
     return capsys.readouterr().err
 
 
@@ -25,6 +25,9 @@ def test_compare_writes_table_and_reuses_only_matching_runs(tmp_path, capsys):
         rows = list(csv.DictReader(f))
     assert [r["model"] for r in rows] == ["ensemble"] and rows[0]["seeds"] == "1"
     assert "(0/1 reached)" in rows[0]["trials_to_170"]  # 10-step episodes cannot reach 170
+    assert "(0/1 reached)" in rows[0]["eval_trials_to_170"]
+    run_rows = compare.read_trials(next((tmp_path / "runs").iterdir()) / "trials.csv")
+    assert float(rows[0]["best_eval_return"]) == pytest.approx(float(run_rows[1]["eval_return"]), abs=0.05)
     assert (tmp_path / "learning_curves.png").stat().st_size > 1000
     assert "reusing" in _compare(tmp_path, capsys)
     assert len(list((tmp_path / "runs").iterdir())) == 1
