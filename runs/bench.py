@@ -17,6 +17,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 import torch
+from torch import Tensor
 
 from pets_torch.loop import Streams
 from pets_torch.mpc import MPCPlanner
@@ -137,6 +138,46 @@ def _with_ensemble_dtype(preset: Preset, dtype: str | None) -> Preset:
     return replace(preset, ensemble=replace(preset.ensemble, inference_dtype=dtype))
 
 
+def mlp_kernels_ms(sizes: list[int], rows: int, repeats: int = 200) -> dict[str, float]:
+    """One swish MLP pass ``[rows, sizes[0]] -> [rows, sizes[-1]]`` with the same weights in torch
+    (float32 and bfloat16, this process's torch threads) and in XLA (float32): the frameworks'
+    kernels alone, with no model code, bridge or planner around them. Milliseconds per pass."""
+    import jax
+    import jax.numpy as jnp
+
+    g = torch.Generator().manual_seed(0)
+    weights = [0.1 * torch.randn(i, o, generator=g) for i, o in zip(sizes[:-1], sizes[1:])]
+    biases = [torch.zeros(o) for o in sizes[1:]]
+    x = torch.randn(rows, sizes[0], generator=g)
+
+    def torch_pass(dtype: torch.dtype) -> Callable[[], Tensor]:
+        ws, bs, h0 = [w.to(dtype) for w in weights], [b.to(dtype) for b in biases], x.to(dtype)
+
+        @torch.inference_mode()
+        def run() -> Tensor:
+            h = h0
+            for i, (w, b) in enumerate(zip(ws, bs)):
+                h = torch.addmm(b, h, w)
+                h = torch.nn.functional.silu(h) if i < len(ws) - 1 else h
+            return h
+        return run
+
+    @jax.jit
+    def xla_pass(ws, bs, h):
+        for i, (w, b) in enumerate(zip(ws, bs)):
+            h = h @ w + b
+            h = jax.nn.swish(h) if i < len(ws) - 1 else h
+        return h
+
+    jw, jb, jx = ([jnp.asarray(t.numpy()) for t in ts] for ts in (weights, biases, [x]))
+    return {
+        "torch float32": 1000 * median_seconds(torch_pass(torch.float32), 10, repeats),
+        "torch bfloat16": 1000 * median_seconds(torch_pass(torch.bfloat16), 10, repeats),
+        "XLA float32": 1000 * median_seconds(
+            lambda: xla_pass(jw, jb, jx[0]).block_until_ready(), 10, repeats),
+    }
+
+
 def bench_training(model_name: str, task_name: str, preset_name: str, rows: int) -> float:
     """Seconds of one ``fit`` call (the preset's epochs) on ``rows`` transitions."""
     task = make_task(task_name)
@@ -163,6 +204,9 @@ def main() -> None:
                         "float32 here compares the two at equal precision)")
     p.add_argument("--train-rows", type=int, default=2000,
                    help="transitions for the training-time figure (default: %(default)s)")
+    p.add_argument("--kernels", action="store_true",
+                   help="also time one bare swish MLP pass of the base network's shape at the "
+                        "planner's row count in torch and XLA (the frameworks' kernels alone)")
     args = p.parse_args()
     presets, models = args.presets.split(","), args.models.split(",")
     for name in presets:
@@ -198,6 +242,15 @@ def main() -> None:
                 base = results[model_name]["ms_per_action"]
                 print(f"  {model_name:8s} with bonus {args.bonus:g}: {r['ms_per_action']:.1f} ms/action "
                       f"= {r['ms_per_action'] / base:.2f}x without")
+        if args.kernels:
+            task, ens = make_task(args.task), get_preset(args.task, preset_name).ensemble
+            rows = c.cem.population * (1 if c.propagation == "expectation" else c.num_particles)
+            sizes = [task.model_in_dim, *ens.hidden, 2 * task.model_out_dim]
+            k = mlp_kernels_ms(sizes, rows)
+            print(f"  bare MLP {'x'.join(map(str, sizes))} on {rows} rows, torch "
+                  f"{torch.get_num_threads()} threads: "
+                  + ", ".join(f"{name} {ms:.2f} ms" for name, ms in k.items())
+                  + f"; XLA / torch float32 {k['XLA float32'] / k['torch float32']:.2f}x")
         for model_name in models:
             s = bench_training(model_name, args.task, preset_name, args.train_rows)
             print(f"  {model_name:8s} training: {s:.2f} s per fit on {args.train_rows} transitions")
