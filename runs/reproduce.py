@@ -35,19 +35,34 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
     p.add_argument("--out", type=Path, default=Path("results") / "reproduce")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (as the launchers)")
+    p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
+                   help="continue a killed reproduction from its last finished trial")
     args = p.parse_args()
     fig = figures[args.task]
     launcher = next(l for l in LAUNCHERS.values() if args.task in l.envs)
     trials = args.trials or fig["trials"]
-    run_dir = cli.main(launcher.prog, launcher.envs, launcher.default_env,
-                       ["--env", args.task, "--model", args.model, "--preset", args.preset,
-                        "--trials", str(trials), "--seed", str(args.seed), "--device", args.device,
-                        "--out", str(args.out)])
+    if args.resume is not None:
+        run_argv = ["--resume", str(args.resume)]
+    else:
+        run_argv = ["--env", args.task, "--model", args.model, "--preset", args.preset,
+                    "--trials", str(trials), "--seed", str(args.seed), "--device", args.device,
+                    "--out", str(args.out)]
+        if args.threads is not None:
+            run_argv += ["--threads", str(args.threads)]
+    run_dir = cli.main(launcher.prog, launcher.envs, launcher.default_env, run_argv)
+    print(report(run_dir, fig))
+
+
+def report(run_dir: Path, fig: dict) -> str:
+    """One line: the run's best return and trials beside the published figure."""
+    config = json.loads((run_dir / "config.json").read_text())
+    rows = read_trials(run_dir / "trials.csv")
     best = best_return(run_dir)
     ok = best >= fig["return"] - fig["tolerance"]
-    print(f"{args.task} {args.model} {args.preset}: best return {best:.1f} in {trials} trials; "
-          f"published about {fig['return']:g} within {fig['trials']} trials "
-          f"(tolerance {fig['tolerance']:g}): {'reached' if ok else 'not reached'}")
+    return (f"{config['task']} {config['model']} {config['preset']}: best return {best:.1f} in "
+            f"{len(rows) - 1} trials; published about {fig['return']:g} within {fig['trials']} "
+            f"trials (tolerance {fig['tolerance']:g}): {'reached' if ok else 'not reached'}")
 
 
 if __name__ == "__main__":

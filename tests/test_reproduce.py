@@ -9,7 +9,7 @@ from pets_torch.loop import Streams, run_pets
 from pets_torch.tasks import make_task
 from runs.cli import make_model
 from runs.presets import get_preset
-from runs.reproduce import published
+from runs.reproduce import published, report
 
 
 def test_published_figures_are_recorded_with_sources():
@@ -32,3 +32,25 @@ def test_reaches_published_figure(task_name, preset_name):
     results = run_pets(task, model, preset.planner, fig["trials"], streams)
     best = max(r.ret for r in results[1:])
     assert best >= fig["return"] - fig["tolerance"], (task_name, best)
+
+
+def _fake_run(tmp_path, returns):
+    from runs.results import TRIAL_COLUMNS
+
+    (tmp_path / "config.json").write_text('{"task": "cartpole", "model": "epinet", "preset": "fast"}')
+    lines = [",".join(TRIAL_COLUMNS)]
+    for t, ret in enumerate(returns):
+        row = dict.fromkeys(TRIAL_COLUMNS, "")
+        row.update(trial=str(t), **{"return": str(ret)})
+        lines.append(",".join(row[c] for c in TRIAL_COLUMNS))
+    (tmp_path / "trials.csv").write_text("\n".join(lines) + "\n")
+    return tmp_path
+
+
+def test_report_puts_best_mpc_return_beside_published_figure(tmp_path):
+    fig = published()["cartpole"]
+    run = _fake_run(tmp_path, [500.0, 20.0, 175.5, 160.0])  # trial 0 (random) does not count
+    line = report(run, fig)
+    assert line.startswith("cartpole epinet fast: best return 175.5 in 3 trials")
+    assert line.endswith(": reached")  # 175.5 >= 180 - 10
+    assert report(_fake_run(tmp_path, [0.0, 20.0, 169.0]), fig).endswith(": not reached")
