@@ -111,13 +111,16 @@ class EpinetDynamics:
     def predict_all(self, inputs: Tensor, num_indices: int, generator: torch.Generator
                     ) -> tuple[Tensor, Tensor]:
         """``num_indices`` fresh indices at the same inputs, base computed once:
-        ``(mean, logvar)``, each ``[K, N, out]`` (logvar identical across ``K``)."""
+        ``(mean, logvar)``, each ``[K, N, out]``. The log-variance does not depend on the
+        index, so it comes back as one ``[N, out]`` array broadcast over ``K`` (a stride-0 view,
+        read-only use), which :func:`pets_torch.uncertainty.epistemic_jsd` turns into its
+        shared-variance closed form."""
         self._check_rows(inputs, "inputs", self.in_dim)
         z = torch.randn(num_indices, self.index_dim, generator=generator, device=generator.device)
-        mean, logvar = epinet_jax.predict_many_broadcast(
+        mean, logvar = epinet_jax.predict_many(
             self._net, self._params, self._state, torch_to_jax(inputs),
             torch_to_jax(z.to(self.device)))
-        return jax_to_torch(mean), jax_to_torch(logvar)
+        return jax_to_torch(mean), jax_to_torch(logvar).expand(num_indices, -1, -1)
 
     def get_state(self) -> dict[str, Any]:
         """Picklable checkpoint: numpy copies of params, prior, normaliser and adam state."""

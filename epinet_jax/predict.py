@@ -47,11 +47,3 @@ def predict_many(net: Epinet, params: Params, state: EpinetState, x: jax.Array, 
     ``x [N, in]``, ``z [K, d]`` -> ``mean [K, N, out]``, ``logvar [N, out]`` (shared by all ``z``).
     """
     return _many(net, params, state, x, z)
-
-
-@functools.partial(jax.jit, static_argnums=0)
-def predict_many_broadcast(net: Epinet, params: Params, state: EpinetState, x: jax.Array,
-                           z: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """As :func:`predict_many` but ``logvar`` materialised to ``[K, N, out]``."""
-    mean, logvar = _many(net, params, state, x, z)
-    return mean, jnp.broadcast_to(logvar, mean.shape)

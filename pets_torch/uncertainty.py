@@ -30,27 +30,60 @@ def _pairwise_kl(mean: Tensor, logvar: Tensor) -> Tensor:
     return 0.5 * kl.sum(-1)
 
 
+def _pairs(k: int, device: torch.device) -> tuple[Tensor, Tensor]:
+    """Index pairs ``i < j`` of K components: the distances are symmetric with a zero diagonal,
+    so only these K (K - 1) / 2 are computed (the bonus evaluates them at every particle and
+    step: 28 pairs instead of 64 for K = 8)."""
+    i, j = torch.triu_indices(k, k, offset=1, device=device)
+    return i, j
+
+
+def _symmetric(d: Tensor, i: Tensor, j: Tensor, k: int) -> Tensor:
+    """Pair distances ``[N, pairs]`` -> the full ``[N, K, K]`` matrix (zero diagonal)."""
+    full = d.new_zeros(d.shape[0], k, k)
+    full[:, i, j] = d
+    full[:, j, i] = d
+    return full
+
+
 def _pairwise_bhattacharyya(mean: Tensor, logvar: Tensor) -> Tensor:
     """Bhattacharyya distance of diagonal Gaussians: ``[K, N, d]`` -> ``[N, K, K]``."""
-    mu, lv = mean.transpose(0, 1), logvar.transpose(0, 1)
-    var = lv.exp()
-    avg = 0.5 * (var[:, :, None] + var[:, None, :])
-    diff2 = (mu[:, :, None] - mu[:, None, :]) ** 2
-    d = diff2 / (8 * avg) + 0.5 * (avg.log() - 0.5 * (lv[:, :, None] + lv[:, None, :]))
-    return d.sum(-1)
+    k = mean.shape[0]
+    i, j = _pairs(k, mean.device)
+    mu, lv = mean.transpose(0, 1), logvar.transpose(0, 1)  # [N, K, d]
+    lv_i, lv_j = lv[:, i], lv[:, j]  # [N, pairs, d]
+    avg = 0.5 * (lv_i.exp() + lv_j.exp())
+    d = ((mu[:, i] - mu[:, j]) ** 2 / (8 * avg) + 0.5 * (avg.log() - 0.5 * (lv_i + lv_j))).sum(-1)
+    return _symmetric(d, i, j, k)
+
+
+def _pairwise_shared_variance(mean: Tensor, logvar: Tensor) -> Tensor:
+    """``sum_d (mu_i - mu_j)^2 / (8 var)`` for K Gaussians sharing one variance ``logvar [N, d]``:
+    ``mean [K, N, d]`` -> ``[N, K, K]``. With equal variances the Bhattacharyya distance is
+    exactly this (its log terms cancel) and KL is 4x it; a third of the general case's work."""
+    k = mean.shape[0]
+    i, j = _pairs(k, mean.device)
+    a = mean.transpose(0, 1) * torch.rsqrt(8 * logvar.exp())[:, None]  # [N, K, d]
+    return _symmetric(((a[:, i] - a[:, j]) ** 2).sum(-1), i, j, k)
 
 
 def epistemic_jsd(mean: Tensor, logvar: Tensor, distance: str = "bhattacharyya") -> Tensor:
     """Generalised JSD of K Gaussians per input: ``mean, logvar [K, N, d]`` -> ``[N]`` (nats).
 
     ``distance`` is ``bhattacharyya`` (lower bound, the default) or ``kl`` (upper bound).
+    A ``logvar`` broadcast over K (stride 0 in its first dimension, as the epinet's
+    ``predict_all`` returns it: one variance for every index) takes a closed form that is
+    several times cheaper; the value is the same.
     """
-    if distance == "bhattacharyya":
-        d = _pairwise_bhattacharyya(mean, logvar)
-    elif distance == "kl":
-        d = _pairwise_kl(mean, logvar)
-    else:
+    if distance not in ("bhattacharyya", "kl"):
         raise ValueError(f"distance '{distance}' is not one of bhattacharyya, kl")
+    if logvar.stride(0) == 0 or mean.shape[0] == 1:
+        d = _pairwise_shared_variance(mean, logvar[0])
+        d = d if distance == "bhattacharyya" else 4 * d
+    elif distance == "bhattacharyya":
+        d = _pairwise_bhattacharyya(mean, logvar)
+    else:
+        d = _pairwise_kl(mean, logvar)
     k = mean.shape[0]
     log_mean_exp = torch.logsumexp(-d, dim=-1) - math.log(k)  # [N, K]
     return (-log_mean_exp.mean(-1)).clamp_min(0.0)

@@ -196,6 +196,7 @@ def test_predict_all_equals_predict_per_index(fitted):
     xs = x[:30]
     means, logvars = model.predict_all(xs, 6, torch.Generator().manual_seed(5))
     assert means.shape == logvars.shape == (6, 30, 2)
+    assert logvars.stride(0) == 0  # one variance for every index: a broadcast view, not 6 copies
     zs = torch.randn(6, 4, generator=torch.Generator().manual_seed(5))  # the same draw
     for k in range(6):
         mean, logvar = model.predict(xs, zs[k].expand(30, 4))

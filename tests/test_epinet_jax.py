@@ -48,9 +48,6 @@ def test_shapes(tiny):
     assert bmean.shape == blogvar.shape == (5, 2)
     many_mean, many_logvar = epinet_jax.predict_many(net, params, state, x, jnp.ones((7, 4)))
     assert many_mean.shape == (7, 5, 2) and many_logvar.shape == (5, 2)
-    bc_mean, bc_logvar = epinet_jax.predict_many_broadcast(net, params, state, x, jnp.ones((7, 4)))
-    assert bc_logvar.shape == (7, 5, 2)
-    np.testing.assert_array_equal(bc_logvar[3], many_logvar)
     assert state.prior  # the prior lives in the state, not in the trainable params
     assert not any("prior" in module for module in params["epinet"])
 

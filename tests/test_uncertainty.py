@@ -58,3 +58,13 @@ def test_bad_distance_name():
     mean, logvar = _gaussians()
     with pytest.raises(ValueError, match="bhattacharyya, kl"):
         epistemic_jsd(mean, logvar, "wasserstein")
+
+
+@pytest.mark.parametrize("distance", ["bhattacharyya", "kl"])
+def test_shared_variance_path_equals_general_one(distance):
+    """A logvar broadcast over K (the epinet's) takes the cheap closed form; same value."""
+    mean, logvar = _gaussians(k=8, spread=0.7)
+    shared = logvar[2].expand(8, -1, -1)
+    assert shared.stride(0) == 0
+    torch.testing.assert_close(epistemic_jsd(mean, shared, distance),
+                               epistemic_jsd(mean, shared.contiguous(), distance))
