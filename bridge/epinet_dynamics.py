@@ -93,10 +93,7 @@ class EpinetDynamics:
 
     def predict(self, inputs: Tensor, index: Tensor) -> tuple[Tensor, Tensor]:
         """``inputs [N, in]`` float32, ``index [N, index_dim]`` -> ``(mean, logvar)`` ``[N, out]``."""
-        self._check_rows(inputs, "inputs", self.in_dim)
-        if index.shape != (inputs.shape[0], self.index_dim):
-            raise ValueError(f"index must be [N={inputs.shape[0]}, {self.index_dim}], "
-                             f"got {tuple(index.shape)}")
+        self._check_index(inputs, index)
         mean, logvar = epinet_jax.predict(self._net, self._params, self._state,
                                           torch_to_jax(inputs), torch_to_jax(index))
         return jax_to_torch(mean), jax_to_torch(logvar)
@@ -121,6 +118,19 @@ class EpinetDynamics:
             self._net, self._params, self._state, torch_to_jax(inputs),
             torch_to_jax(z.to(self.device)))
         return jax_to_torch(mean), jax_to_torch(logvar).expand(num_indices, -1, -1)
+
+    def predict_with_all(self, inputs: Tensor, index: Tensor, num_indices: int,
+                         generator: torch.Generator) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """:meth:`predict` and :meth:`predict_all` in one jitted call with the base computed
+        once: ``(mean, logvar)`` ``[N, out]``, then ``(all_mean, all_logvar)`` ``[K, N, out]``
+        (``all_logvar`` the broadcast view of ``logvar``)."""
+        self._check_index(inputs, index)
+        z = torch.randn(num_indices, self.index_dim, generator=generator, device=generator.device)
+        mean, logvar, many = epinet_jax.predict_with_many(
+            self._net, self._params, self._state, torch_to_jax(inputs), torch_to_jax(index),
+            torch_to_jax(z.to(self.device)))
+        logvar = jax_to_torch(logvar)
+        return jax_to_torch(mean), logvar, jax_to_torch(many), logvar.expand(num_indices, -1, -1)
 
     def get_state(self) -> dict[str, Any]:
         """Picklable checkpoint: numpy copies of params, prior, normaliser and adam state."""
@@ -152,6 +162,12 @@ class EpinetDynamics:
         self._params = restore(checkpoint["params"], self._params)
         self._state = restore(EpinetState(**checkpoint["state"]), self._state)
         self._opt_state = restore(checkpoint["opt_state"], self._opt_state)
+
+    def _check_index(self, inputs: Tensor, index: Tensor) -> None:
+        self._check_rows(inputs, "inputs", self.in_dim)
+        if index.shape != (inputs.shape[0], self.index_dim):
+            raise ValueError(f"index must be [N={inputs.shape[0]}, {self.index_dim}], "
+                             f"got {tuple(index.shape)}")
 
     @staticmethod
     def _check_rows(t: Tensor, name: str, width: int) -> None:

@@ -4,7 +4,7 @@ Pure JAX; never imports torch (``bridge`` connects it to ``pets_torch``).
 """
 from epinet_jax.config import EpinetConfig
 from epinet_jax.network import Epinet, EpinetState, Params
-from epinet_jax.predict import predict, predict_base, predict_many
+from epinet_jax.predict import predict, predict_base, predict_many, predict_with_many
 from epinet_jax.train import (
     FitResult,
     fit,
@@ -18,7 +18,7 @@ from epinet_jax.train import (
 
 __all__ = [
     "EpinetConfig", "Epinet", "EpinetState", "Params",
-    "predict", "predict_base", "predict_many",
+    "predict", "predict_base", "predict_many", "predict_with_many",
     "FitResult", "fit", "fit_normaliser", "init_opt_state", "loss_fn", "make_optimizer",
     "train_step", "weight_decay",
 ]

@@ -47,3 +47,18 @@ def predict_many(net: Epinet, params: Params, state: EpinetState, x: jax.Array, 
     ``x [N, in]``, ``z [K, d]`` -> ``mean [K, N, out]``, ``logvar [N, out]`` (shared by all ``z``).
     """
     return _many(net, params, state, x, z)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def predict_with_many(net: Epinet, params: Params, state: EpinetState, x: jax.Array,
+                      z: jax.Array, z_many: jax.Array
+                      ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """:func:`predict` and :func:`predict_many` at the same inputs with the base computed once.
+
+    ``x [N, in]``, ``z [N, d]`` (one index per row), ``z_many [K, d]`` -> ``mean [N, out]``,
+    ``logvar [N, out]``, ``many_mean [K, N, out]``.
+    """
+    mean, logvar, features = net.base(params, state, x)
+    own = mean + net.index_term(params, state, features, z)
+    offsets = jax.vmap(lambda zk: net.index_term(params, state, features, zk))(z_many)
+    return own, logvar, mean[None] + offsets

@@ -69,6 +69,13 @@ class DynamicsModel(Protocol):
         """
         ...
 
+    def predict_with_all(self, inputs: Tensor, index: Any, num_indices: int,
+                         generator: torch.Generator) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """:meth:`predict` and :meth:`predict_all` at the same inputs in one pass, sharing what
+        they have in common (the epistemic bonus needs both at every step):
+        ``(mean, logvar)`` each ``[N, out]``, then ``(all_mean, all_logvar)`` each ``[K, N, out]``."""
+        ...
+
     def get_state(self) -> dict[str, Any]:
         """Everything needed to continue training and planning identically (for checkpoints)."""
         ...

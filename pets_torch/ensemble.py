@@ -187,6 +187,17 @@ class ProbabilisticEnsemble(nn.Module):
         """Every member at the same inputs: ``inputs [N, in]`` -> ``[B, N, out]`` each."""
         return self._infer(inputs.unsqueeze(0).expand(self.num_members, -1, -1))
 
+    def predict_with_all(
+        self, inputs: Tensor, index: EnsembleIndex, num_indices: int | None = None,
+        generator: torch.Generator | None = None,
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """Every member at every input, ``[B, N, out]`` each, and from them each row's own
+        member's ``(mean, logvar)`` ``[N, out]`` (no second pass for the particles)."""
+        all_mean, all_logvar = self.predict_all(inputs)
+        rows = torch.arange(inputs.shape[0], device=inputs.device)
+        return (all_mean[index.members, rows], all_logvar[index.members, rows],
+                all_mean, all_logvar)
+
     def predict_expectation(self, inputs: Tensor) -> tuple[Tensor, Tensor]:
         """Mixture moments over members: ``(mean_b mu_b, log mean_b var_b)``, each ``[N, out]``."""
         mean, logvar = self.predict_all(inputs)

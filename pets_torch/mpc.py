@@ -79,16 +79,21 @@ def rollout_returns(
         x = torch.cat([task.obs_preproc(state), act], dim=-1)
         if propagation == "expectation":
             pred, _ = model.predict_expectation(x)
+            if epistemic_bonus:
+                k_mean, k_logvar = model.predict_all(x, bonus_indices, generator)
         else:
             if propagation == "ts1":
                 index = model.sample_index(c, p, generator)
-            mean, logvar = model.predict(x, index)
+            if epistemic_bonus:  # one pass for the particles and the K predictions
+                mean, logvar, k_mean, k_logvar = model.predict_with_all(
+                    x, index, bonus_indices, generator)
+            else:
+                mean, logvar = model.predict(x, index)
             noise = torch.randn(mean.shape, generator=generator, device=mean.device)
             pred = mean + noise * torch.exp(0.5 * logvar)
         next_state = task.obs_postproc(state, pred)
         reward = task.reward_fn(state, act, next_state)
         if epistemic_bonus:
-            k_mean, k_logvar = model.predict_all(x, bonus_indices, generator)
             reward = reward + epistemic_bonus * epistemic_jsd(k_mean, k_logvar)
         total = total + torch.where(alive, reward, torch.zeros_like(reward))
         alive = alive & ~task.termination_fn(state, act, next_state)

@@ -74,6 +74,21 @@ def test_predict_all_and_expectation_shapes(model):
     assert emean.shape == elogvar.shape == (7, OUT)
 
 
+def test_predict_with_all_equals_predict_and_predict_all(model):
+    """The bonus's one-pass call gives what the two separate calls give."""
+    model.fit(*_data(), torch.Generator().manual_seed(0))
+    x = torch.randn(20, IN)
+    idx = model.sample_index(2, 10, torch.Generator().manual_seed(1))
+    mean, logvar, all_mean, all_logvar = model.predict_with_all(
+        x, idx, 5, torch.Generator().manual_seed(2))
+    ref_mean, ref_logvar = model.predict(x, idx)
+    ref_all_mean, ref_all_logvar = model.predict_all(x, 5, torch.Generator().manual_seed(2))
+    assert all_mean.shape == all_logvar.shape == ref_all_mean.shape
+    for got, ref in [(mean, ref_mean), (logvar, ref_logvar), (all_mean, ref_all_mean),
+                     (all_logvar, ref_all_logvar)]:
+        torch.testing.assert_close(got, ref, rtol=1e-5, atol=1e-5)
+
+
 def test_fit_reduces_loss_and_reports(model):
     x, y = _data()
     g = torch.Generator().manual_seed(0)
