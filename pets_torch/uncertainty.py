@@ -11,6 +11,7 @@ upper bound; both are exactly 0 when all K agree and at most log K.
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import torch
 from torch import Tensor
@@ -30,41 +31,43 @@ def _pairwise_kl(mean: Tensor, logvar: Tensor) -> Tensor:
     return 0.5 * kl.sum(-1)
 
 
-def _pairs(k: int, device: torch.device) -> tuple[Tensor, Tensor]:
-    """Index pairs ``i < j`` of K components: the distances are symmetric with a zero diagonal,
-    so only these K (K - 1) / 2 are computed (the bonus evaluates them at every particle and
-    step: 28 pairs instead of 64 for K = 8)."""
-    i, j = torch.triu_indices(k, k, offset=1, device=device)
-    return i, j
-
-
-def _symmetric(d: Tensor, i: Tensor, j: Tensor, k: int) -> Tensor:
-    """Pair distances ``[N, pairs]`` -> the full ``[N, K, K]`` matrix (zero diagonal)."""
-    full = d.new_zeros(d.shape[0], k, k)
-    full[:, i, j] = d
-    full[:, j, i] = d
+def _symmetric_by_shift(pair: Callable[[slice, slice], Tensor], k: int, n: int,
+                        like: Tensor) -> Tensor:
+    """The ``[N, K, K]`` matrix of a symmetric pairwise distance with a zero diagonal, built
+    from its K - 1 upper diagonals: ``pair(a, b)`` gives ``[N, K - s]`` distances between
+    components ``a = 0..K-s-1`` and ``b = s..K-1``. Only the K (K - 1) / 2 pairs are computed,
+    on slices (no gathers); the bonus evaluates this at every particle and step."""
+    full = like.new_zeros(n, k, k)
+    for shift in range(1, k):
+        d = pair(slice(0, k - shift), slice(shift, k))
+        torch.diagonal(full, offset=shift, dim1=1, dim2=2).copy_(d)
+        torch.diagonal(full, offset=-shift, dim1=1, dim2=2).copy_(d)
     return full
 
 
 def _pairwise_bhattacharyya(mean: Tensor, logvar: Tensor) -> Tensor:
     """Bhattacharyya distance of diagonal Gaussians: ``[K, N, d]`` -> ``[N, K, K]``."""
-    k = mean.shape[0]
-    i, j = _pairs(k, mean.device)
     mu, lv = mean.transpose(0, 1), logvar.transpose(0, 1)  # [N, K, d]
-    lv_i, lv_j = lv[:, i], lv[:, j]  # [N, pairs, d]
-    avg = 0.5 * (lv_i.exp() + lv_j.exp())
-    d = ((mu[:, i] - mu[:, j]) ** 2 / (8 * avg) + 0.5 * (avg.log() - 0.5 * (lv_i + lv_j))).sum(-1)
-    return _symmetric(d, i, j, k)
+    var = lv.exp()
+
+    def pair(a: slice, b: slice) -> Tensor:
+        avg = 0.5 * (var[:, a] + var[:, b])
+        d = (mu[:, a] - mu[:, b]).square_().div_(8 * avg)
+        return d.add_(0.5 * (avg.log_() - 0.5 * (lv[:, a] + lv[:, b]))).sum(-1)
+
+    return _symmetric_by_shift(pair, mean.shape[0], mean.shape[1], mean)
 
 
 def _pairwise_shared_variance(mean: Tensor, logvar: Tensor) -> Tensor:
     """``sum_d (mu_i - mu_j)^2 / (8 var)`` for K Gaussians sharing one variance ``logvar [N, d]``:
     ``mean [K, N, d]`` -> ``[N, K, K]``. With equal variances the Bhattacharyya distance is
-    exactly this (its log terms cancel) and KL is 4x it; a third of the general case's work."""
-    k = mean.shape[0]
-    i, j = _pairs(k, mean.device)
-    a = mean.transpose(0, 1) * torch.rsqrt(8 * logvar.exp())[:, None]  # [N, K, d]
-    return _symmetric(((a[:, i] - a[:, j]) ** 2).sum(-1), i, j, k)
+    exactly this (its log terms cancel) and KL is 4x it: a third of the general case's work."""
+    scaled = mean.transpose(0, 1) * torch.rsqrt(8 * logvar.exp())[:, None]  # [N, K, d]
+
+    def pair(a: slice, b: slice) -> Tensor:
+        return (scaled[:, a] - scaled[:, b]).square_().sum(-1)
+
+    return _symmetric_by_shift(pair, mean.shape[0], mean.shape[1], mean)
 
 
 def epistemic_jsd(mean: Tensor, logvar: Tensor, distance: str = "bhattacharyya") -> Tensor:
