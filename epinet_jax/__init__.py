@@ -12,6 +12,7 @@ from epinet_jax.train import (
     init_opt_state,
     loss_fn,
     make_optimizer,
+    target_scale,
     train_step,
     weight_decay,
 )
@@ -20,5 +21,5 @@ __all__ = [
     "EpinetConfig", "Epinet", "EpinetState", "Params",
     "predict", "predict_base", "predict_many", "predict_with_many",
     "FitResult", "fit", "fit_normaliser", "init_opt_state", "loss_fn", "make_optimizer",
-    "train_step", "weight_decay",
+    "target_scale", "train_step", "weight_decay",
 ]

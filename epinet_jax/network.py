@@ -39,7 +39,8 @@ class EpinetState(NamedTuple):
     target_std: jax.Array
     """``[out]`` target std, refit with the inputs: the index term is scaled by it so that
     ``prior_scale`` is relative to each output's spread (dynamics deltas differ by orders of
-    magnitude between state dimensions; an unscaled unit prior swamps the small ones)."""
+    magnitude between state dimensions; an unscaled unit prior swamps the small ones); 0 for a
+    target that never varied (:func:`epinet_jax.train.target_scale`)."""
 
 
 def _pets_init(fan_in: int) -> hk.initializers.Initializer:

@@ -61,6 +61,15 @@ def fit_normaliser(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean.astype(np.float32), np.where(std < 1e-12, 1.0, std).astype(np.float32)
 
 
+def target_scale(y: np.ndarray) -> np.ndarray:
+    """Per-output scale of the index term, ``[out]`` float32: the targets' std, and 0 where a
+    target never varied in ``y [M, out]`` (std < 1e-12). Such a target (the reacher's goal,
+    whose delta is always 0) gives the epinet nothing to be uncertain about, and a unit-scale
+    prior there would move a constant at every planned step."""
+    std = np.asarray(y, np.float64).std(axis=0)
+    return np.where(std < 1e-12, 0.0, std).astype(np.float32)
+
+
 def weight_decay(net: Epinet, params: Params) -> jax.Array:
     """``sum_l wd_l * sum(W_l^2) / 2`` over base layers and learnable-epinet weights (no biases)."""
     cfg = net.config
@@ -171,7 +180,7 @@ def fit(net: Epinet, params: Params, state: EpinetState, opt_state: OptState,
         raise ValueError(f"fit needs x [M, in] and y [M, out] with M > 0, got {x.shape}, {y.shape}")
     mean, std = fit_normaliser(x)
     placement = state.input_mean.sharding  # keep the statistics on the model's device
-    _, target_std = fit_normaliser(y)
+    target_std = target_scale(y)
     state = state._replace(input_mean=jax.device_put(mean, placement),
                            input_std=jax.device_put(std, placement),
                            target_std=jax.device_put(target_std, placement))

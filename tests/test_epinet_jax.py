@@ -112,6 +112,20 @@ def test_normaliser_guards_constant_columns():
     np.testing.assert_allclose(std, [np.std(np.arange(10.0)), 1.0], rtol=1e-6)
 
 
+def test_a_target_that_never_varied_gets_no_index_term(tiny):
+    """The reacher's goal never moves: its delta is always 0, and no index may move it."""
+    np.testing.assert_allclose(epinet_jax.target_scale(np.array([[1.0, 2.0], [3.0, 2.0]])), [1.0, 0.0])
+    net, params, state = tiny
+    x, y = _toy_data(200, 3, 2)
+    y[:, 1] = 0.0
+    result = epinet_jax.fit(net, params, state, epinet_jax.init_opt_state(net, params), x, y,
+                            jax.random.PRNGKey(7))
+    z = jax.random.normal(jax.random.PRNGKey(8), (16, TINY.index_dim))
+    many, _ = epinet_jax.predict_many(net, result.params, result.state, 3.0 * x[:20], z)
+    assert float(jnp.ptp(many[:, :, 1], axis=0).max()) == 0.0  # identical for every index
+    assert float(jnp.ptp(many[:, :, 0], axis=0).min()) > 0.0  # the varying target still spreads
+
+
 def test_training_lowers_loss_and_never_touches_prior(tiny):
     net, params, state = tiny
     prior_before = _leaves_bytes(state.prior)
