@@ -70,9 +70,9 @@ def _fast(paper: Preset, trials: int, horizon: int | None = None) -> Preset:
 
 _REACHER_PAPER = _paper((200,) * 4, (2.5e-4, 5e-4, 5e-4, 5e-4, 7.5e-4), 7.5e-4, 25, 400, 100)
 _PUSHER_PAPER = _paper((200,) * 3, (2.5e-4, 5e-4, 5e-4, 7.5e-4), 1e-3, 25, 500, 100)
-# The epinet's prior at scale 1 spreads the TS-inf particles of the 20-D pusher so far that the
-# planner never reaches the object (seed 0: best -245 in 8 trials, against the ensemble's -111);
-# at 0.1 it got to -156 by trial 8 (README, "pusher").
+# The epinet's prior at 0.1 on pusher: seed 0 reached -146 by trial 2 and -121 by trial 8 (the
+# ensemble -111), at 1 only -169 in 6 trials (README, "pusher"; both after the zero-spread
+# target fix, which was the cause of the earlier failure at 1).
 _PUSHER_FAST = _fast(_PUSHER_PAPER, 30)
 _PUSHER_FAST = replace(_PUSHER_FAST, epinet=replace(_PUSHER_FAST.epinet, prior_scale=0.1))
 _CHEETAH_PAPER = _paper((200,) * 4, (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4), 1e-3, 30, 500, 300)
