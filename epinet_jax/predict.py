@@ -35,8 +35,14 @@ def predict_base(net: Epinet, params: Params, state: EpinetState, x: jax.Array
 def _many(net: Epinet, params: Params, state: EpinetState, x: jax.Array, z: jax.Array
           ) -> tuple[jax.Array, jax.Array]:
     mean, logvar, features = net.base(params, state, x)
+    return _many_means(net, params, state, mean, features, z), logvar
+
+
+def _many_means(net: Epinet, params: Params, state: EpinetState, mean: jax.Array,
+                features: jax.Array, z: jax.Array) -> jax.Array:
+    """Base ``mean [N, out]`` plus the index term of each of ``z [K, d]``: ``[K, N, out]``."""
     offsets = jax.vmap(lambda zk: net.index_term(params, state, features, zk))(z)
-    return mean[None] + offsets, logvar
+    return mean[None] + offsets
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -60,5 +66,4 @@ def predict_with_many(net: Epinet, params: Params, state: EpinetState, x: jax.Ar
     """
     mean, logvar, features = net.base(params, state, x)
     own = mean + net.index_term(params, state, features, z)
-    offsets = jax.vmap(lambda zk: net.index_term(params, state, features, zk))(z_many)
-    return own, logvar, mean[None] + offsets
+    return own, logvar, _many_means(net, params, state, mean, features, z_many)

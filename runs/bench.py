@@ -169,12 +169,13 @@ def mlp_kernels_ms(sizes: list[int], rows: int, repeats: int = 200) -> dict[str,
             h = jax.nn.swish(h) if i < len(ws) - 1 else h
         return h
 
-    jw, jb, jx = ([jnp.asarray(t.numpy()) for t in ts] for ts in (weights, biases, [x]))
+    jw, jb = [jnp.asarray(w.numpy()) for w in weights], [jnp.asarray(b.numpy()) for b in biases]
+    jx = jnp.asarray(x.numpy())
     return {
         "torch float32": 1000 * median_seconds(torch_pass(torch.float32), 10, repeats),
         "torch bfloat16": 1000 * median_seconds(torch_pass(torch.bfloat16), 10, repeats),
         "XLA float32": 1000 * median_seconds(
-            lambda: xla_pass(jw, jb, jx[0]).block_until_ready(), 10, repeats),
+            lambda: xla_pass(jw, jb, jx).block_until_ready(), 10, repeats),
     }
 
 

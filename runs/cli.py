@@ -185,6 +185,14 @@ def make_model(name: str, task: Task, preset: Preset, streams: Streams, device: 
     raise ValueError(f"model '{name}' is not one of {', '.join(MODELS)}")
 
 
+def resolve_task_and_preset(args: argparse.Namespace) -> tuple[Task, Preset]:
+    """The task and preset a parsed command line asks for, overrides applied."""
+    task = make_task(args.env)
+    if args.episode_length is not None:
+        task = replace(task, episode_length=args.episode_length)
+    return task, resolve_preset(args, get_preset(args.env, args.preset))
+
+
 def run_settings(args: argparse.Namespace, task: Task, preset: Preset) -> dict:
     """Every resolved setting of a run: what ``config.json`` holds."""
     return {"task": task.name, "env_id": task.env_id, "model": args.model,
@@ -201,11 +209,12 @@ def resolved_settings(prog: str, envs: dict[str, str], default_env: str,
 
     The compare tool checks a finished run against this, so a run made under an older preset
     is not mistaken for one made under the current one."""
-    args = build_parser(prog, envs, default_env).parse_args(argv)
-    task = make_task(args.env)
-    if args.episode_length is not None:
-        task = replace(task, episode_length=args.episode_length)
-    preset = resolve_preset(args, get_preset(args.env, args.preset))
+    parser = build_parser(prog, envs, default_env)
+    args = parser.parse_args(argv)
+    try:
+        task, preset = resolve_task_and_preset(args)
+    except ValueError as err:  # as main reports it: one line, exit code 2
+        parser.error(str(err))
     return json.loads(json.dumps(jsonable(run_settings(args, task, preset))))
 
 
@@ -232,10 +241,7 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
     if args.device == "cuda" and not torch.cuda.is_available():
         parser.error("--device cuda: no CUDA device is available here; use --device cpu")
     try:
-        task = make_task(args.env)
-        if args.episode_length is not None:
-            task = replace(task, episode_length=args.episode_length)
-        preset = resolve_preset(args, get_preset(args.env, args.preset))
+        task, preset = resolve_task_and_preset(args)
         streams = Streams.from_seed(args.seed, args.device)
         model = make_model(args.model, task, preset, streams, args.device)
         if preset.planner.propagation != "expectation":  # fail now, not at the first plan

@@ -32,17 +32,16 @@ def _csv_list(text: str) -> list[str]:
     return [t for t in text.split(",") if t]
 
 
-def find_finished_run(runs_dir: Path, argv: list[str], trials: int,
-                      settings: dict | None = None) -> Path | None:
-    """A run in ``runs_dir`` launched with exactly ``argv`` whose trials all finished and, when
-    ``settings`` is given, whose ``config.json`` equals it (a preset may have changed since)."""
+def find_finished_run(runs_dir: Path, argv: list[str], trials: int, settings: dict) -> Path | None:
+    """A run in ``runs_dir`` launched with exactly ``argv`` whose trials all finished and whose
+    ``config.json`` equals ``settings`` (a preset may have changed since)."""
     if not runs_dir.is_dir():
         return None
     for run in sorted(runs_dir.iterdir()):
         meta, trials_csv, config = run / "compare_argv.json", run / "trials.csv", run / "config.json"
         if not (meta.is_file() and trials_csv.is_file()) or json.loads(meta.read_text()) != argv:
             continue
-        if settings is not None and (not config.is_file() or json.loads(config.read_text()) != settings):
+        if not config.is_file() or json.loads(config.read_text()) != settings:
             continue
         if len(read_trials(trials_csv)) >= trials + 1:
             return run
