@@ -82,7 +82,7 @@ class EpinetDynamics:
             torch_to_jax(inputs, allow_cast=True), torch_to_jax(targets, allow_cast=True), key)
         self._params, self._state, self._opt_state = result.params, result.state, result.opt_state
         return FitReport(train_loss=result.train_loss, holdout_mse=result.holdout_mse,
-                         epochs=result.epochs, seconds=result.seconds)
+                         epochs=result.epochs, seconds=result.seconds, steps=result.steps)
 
     def sample_index(self, num_candidates: int, num_particles: int,
                      generator: torch.Generator) -> Tensor:
@@ -90,6 +90,10 @@ class EpinetDynamics:
         z = torch.randn(num_candidates * num_particles, self.index_dim, generator=generator,
                         device=generator.device)
         return z.to(self.device)
+
+    def group(self, index: Tensor) -> tuple[None, Tensor]:
+        """Any row order is as fast for the epinet: ``(None, index)``."""
+        return None, index
 
     def predict(self, inputs: Tensor, index: Tensor) -> tuple[Tensor, Tensor]:
         """``inputs [N, in]`` float32, ``index [N, index_dim]`` -> ``(mean, logvar)`` ``[N, out]``."""

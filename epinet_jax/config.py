@@ -44,6 +44,11 @@ class EpinetConfig:
     """Fraction of each ``fit`` call's data held out for early stopping; 0 disables holdout."""
     patience: int = 5
     """Epochs without holdout improvement before stopping (only used with holdout)."""
+    max_train_steps: int | None = None
+    """Cap on the optimiser steps of one ``fit`` call; ``None`` runs all ``epochs``. Without it
+    a fit costs epochs x data and grows every trial."""
+    logvar_bound_penalty: float = 0.01
+    """Coefficient of ``sum(max_logvar) - sum(min_logvar)`` in the loss (PETS: 0.01)."""
     max_logvar_init: float = 0.5
     """Initial value of the learnable soft upper bound on the log-variance."""
     min_logvar_init: float = -10.0
@@ -57,5 +62,7 @@ class EpinetConfig:
             )
         if not 0.0 <= self.holdout_fraction < 1.0:
             raise ValueError(f"holdout_fraction must be in [0, 1), got {self.holdout_fraction}")
+        if self.max_train_steps is not None and self.max_train_steps < 1:
+            raise ValueError(f"max_train_steps={self.max_train_steps} must be >= 1 or None")
         if self.index_dim < 1 or self.num_index_samples < 1 or self.batch_size < 1:
             raise ValueError("index_dim, num_index_samples and batch_size must be >= 1")

@@ -37,7 +37,9 @@ class FitResult:
     holdout_mse: float | None
     """Mean squared error of the base mean on the holdout set (best epoch); ``None`` without."""
     epochs: int
-    """Epochs run."""
+    """Epochs run (the last one partial when ``max_train_steps`` cut it)."""
+    steps: int
+    """Optimiser steps run."""
     epoch_losses: tuple[float, ...]
     """Mean training loss of every epoch run."""
     seconds: float
@@ -89,14 +91,14 @@ def loss_fn(net: Epinet, params: Params, state: EpinetState, x: jax.Array, y: ja
     the whole batch.
 
     NLL = mean over (S, B, out) of ``(mu - y)^2 exp(-lv) + lv``; total adds weight decay and
-    ``0.01 sum(max_logvar) - 0.01 sum(min_logvar)``.
+    ``c (sum(max_logvar) - sum(min_logvar))``, ``c = logvar_bound_penalty``.
     """
     mean, logvar, features = net.base(params, state, x)
     offsets = jax.vmap(lambda zk: net.index_term(params, state, features, zk))(z)
     mu = mean[None] + offsets
     nll = jnp.mean(jnp.square(mu - y[None]) * jnp.exp(-logvar)[None] + logvar[None])
     max_logvar, min_logvar = net.logvar_bounds(params)
-    bounds = 0.01 * jnp.sum(max_logvar) - 0.01 * jnp.sum(min_logvar)
+    bounds = net.config.logvar_bound_penalty * (jnp.sum(max_logvar) - jnp.sum(min_logvar))
     return nll + weight_decay(net, params) + bounds, nll
 
 
@@ -155,7 +157,10 @@ def epoch_order(key: jax.Array, num_rows: int, batch_size: int) -> np.ndarray:
 
 
 def split_holdout(key: jax.Array, num_rows: int, fraction: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(train_rows, holdout_rows)`` index arrays; holdout empty when ``fraction == 0``."""
+    """``(train_rows, holdout_rows)`` index arrays; holdout empty when ``fraction == 0``.
+
+    Holds out ``round(fraction * M)`` rows, at least one and at most ``M - 1`` (the rule of
+    ``pets_torch.ensemble.holdout_size`` too)."""
     num_holdout = 0
     if fraction > 0 and num_rows > 1:
         num_holdout = min(max(int(round(fraction * num_rows)), 1), num_rows - 1)
@@ -167,8 +172,9 @@ def fit(net: Epinet, params: Params, state: EpinetState, opt_state: OptState,
         x: jax.Array | np.ndarray, y: jax.Array | np.ndarray, key: jax.Array) -> FitResult:
     """Train on all data ``x [M, in]``, ``y [M, out]`` (float32, targets already processed).
 
-    Refits the input normaliser on all of ``x``, then runs up to ``config.epochs`` epochs of
-    ``ceil(M_train / batch_size)`` steps. With ``holdout_fraction > 0`` a fixed random split is held
+    Refits the input normaliser and the index term's target scale on the training rows, then
+    runs up to ``config.epochs`` epochs of ``ceil(M_train / batch_size)`` steps, at most
+    ``config.max_train_steps`` steps in all. With ``holdout_fraction > 0`` a fixed random split is held
     out, training stops after ``patience`` epochs without improvement and the best params are kept.
     Changing ``M`` between calls compiles nothing new.
     """
@@ -178,27 +184,36 @@ def fit(net: Epinet, params: Params, state: EpinetState, opt_state: OptState,
     x, y = np.asarray(x, np.float32), np.asarray(y, np.float32)
     if x.ndim != 2 or y.ndim != 2 or x.shape[0] != y.shape[0] or x.shape[0] == 0:
         raise ValueError(f"fit needs x [M, in] and y [M, out] with M > 0, got {x.shape}, {y.shape}")
-    mean, std = fit_normaliser(x)
-    placement = state.input_mean.sharding  # keep the statistics on the model's device
-    target_std = target_scale(y)
-    state = state._replace(input_mean=jax.device_put(mean, placement),
-                           input_std=jax.device_put(std, placement),
-                           target_std=jax.device_put(target_std, placement))
     split_key, key = jax.random.split(key)
     train_rows, hold_rows = split_holdout(split_key, x.shape[0], cfg.holdout_fraction)
     x_train, y_train = x[train_rows], y[train_rows]
     x_hold, y_hold = x[hold_rows], y[hold_rows]
     use_holdout = hold_rows.size > 0
+    # The statistics see the training rows only, so the holdout stays unseen (as in the ensemble).
+    mean, std = fit_normaliser(x_train)
+    placement = state.input_mean.sharding  # keep the statistics on the model's device
+    target_std = target_scale(y_train)
+    state = state._replace(input_mean=jax.device_put(mean, placement),
+                           input_std=jax.device_put(std, placement),
+                           target_std=jax.device_put(target_std, placement))
 
     best_params, best_mse, since_best = params, float("inf"), 0
     epoch_losses: list[float] = []
+    steps_left = cfg.max_train_steps if cfg.max_train_steps is not None else np.inf
+    steps = 0
     for _ in range(cfg.epochs):
+        if steps_left <= 0:
+            break
         key, shuffle_key, step_key = jax.random.split(key, 3)
         losses = []
         for rows in epoch_order(shuffle_key, x_train.shape[0], cfg.batch_size):
+            if steps_left <= 0:
+                break
             params, opt_state, step_key, loss = train_step(
                 net, params, state, opt_state, x_train[rows], y_train[rows], step_key)
             losses.append(loss)
+            steps_left -= 1
+        steps += len(losses)
         epoch_losses.append(float(np.mean(jax.device_get(losses))))
         if use_holdout:
             mse = holdout_mse(net, params, state, x_hold, y_hold)
@@ -214,6 +229,6 @@ def fit(net: Epinet, params: Params, state: EpinetState, opt_state: OptState,
         params=params, state=state, opt_state=opt_state,
         train_loss=epoch_losses[-1] if epoch_losses else float("nan"),
         holdout_mse=best_mse if use_holdout else None,
-        epochs=len(epoch_losses), epoch_losses=tuple(epoch_losses),
+        epochs=len(epoch_losses), steps=steps, epoch_losses=tuple(epoch_losses),
         seconds=time.perf_counter() - start,
     )

@@ -26,6 +26,8 @@ class FitReport:
     """Epochs actually run (fewer than asked when early stopping fired)."""
     seconds: float
     """Wall time of the call."""
+    steps: int = 0
+    """Gradient steps run (minibatches per member), at most the model's ``max_train_steps``."""
 
 
 @runtime_checkable
@@ -51,6 +53,13 @@ class DynamicsModel(Protocol):
         Particle ``n = c * P + p`` (candidate-major). An ensemble gives each member exactly
         ``P / B`` particles of every candidate.
         """
+        ...
+
+    def group(self, index: Any) -> tuple[Tensor | None, Any]:
+        """A row order the model evaluates fastest in, and ``index`` in that order:
+        ``predict(x[order], grouped)`` equals ``predict(x, index)[order]``. ``order`` is ``None``
+        when any order is as fast (the planner then keeps its own). The planner reorders its
+        particles once per plan under TS-infinity, so :meth:`predict` needs no per-step gather."""
         ...
 
     def predict(self, inputs: Tensor, index: Any) -> tuple[Tensor, Tensor]:

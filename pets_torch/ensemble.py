@@ -33,6 +33,9 @@ class EnsembleConfig:
     """Share of data held out for early stopping; 0 disables it (the paper's setting)."""
     patience: int = 5
     """Epochs without holdout improvement before stopping (only with holdout)."""
+    max_train_steps: int | None = None
+    """Cap on the gradient steps (minibatches per member) of one :meth:`fit` call; ``None``
+    runs all ``epochs``. Without it a fit costs epochs x data and grows every trial."""
     max_logvar_init: float = 0.5
     """Initial soft upper bound of the log-variance."""
     min_logvar_init: float = -10.0
@@ -47,6 +50,10 @@ class EnsembleConfig:
     def __post_init__(self) -> None:
         if self.inference_dtype not in ("float32", "bfloat16"):
             raise ValueError(f"inference_dtype '{self.inference_dtype}' is not one of float32, bfloat16")
+        if self.max_train_steps is not None and self.max_train_steps < 1:
+            raise ValueError(f"max_train_steps={self.max_train_steps} must be >= 1 or None")
+        if not 0.0 <= self.holdout_fraction < 1.0:
+            raise ValueError(f"holdout_fraction={self.holdout_fraction} must be in [0, 1)")
         if len(self.weight_decays) != len(self.hidden) + 1:
             raise ValueError(
                 f"weight_decays has {len(self.weight_decays)} entries; need {len(self.hidden) + 1} "
@@ -58,14 +65,27 @@ class EnsembleIndex:
     """Member id per particle, plus the permutation that groups particles by member.
 
     ``members [N]`` with every member used exactly N/B times; ``order`` sorts particles by member
-    so one batched matmul serves all members, ``inverse`` undoes it.
+    so one batched matmul serves all members, ``inverse`` undoes it. Both are ``None`` when the
+    rows are already member-major (:meth:`ProbabilisticEnsemble.group`), so :meth:`predict`
+    needs no gather and no scatter.
     """
 
     def __init__(self, members: Tensor, num_members: int) -> None:
         self.members = members
-        self.order = torch.argsort(members, stable=True)
-        self.inverse = torch.argsort(self.order)
         self.per_member = members.numel() // num_members
+        grouped = bool((members.view(num_members, -1)
+                        == torch.arange(num_members, device=members.device)[:, None]).all())
+        self.order: Tensor | None = None if grouped else torch.argsort(members, stable=True)
+        self.inverse: Tensor | None = None if grouped else torch.argsort(self.order)
+
+
+def holdout_size(num_rows: int, fraction: float) -> int:
+    """Rows held out of ``num_rows`` for early stopping: ``round(fraction * M)``, at least one
+    and at most ``M - 1`` when ``fraction > 0`` (the rule :func:`epinet_jax.train.split_holdout`
+    follows too)."""
+    if fraction <= 0 or num_rows < 2:
+        return 0
+    return min(max(int(round(fraction * num_rows)), 1), num_rows - 1)
 
 
 def _truncated_normal_(w: Tensor, std: float, generator: torch.Generator) -> None:
@@ -167,19 +187,22 @@ class ProbabilisticEnsemble(nn.Module):
         members = (perm // (num_particles // b)).reshape(-1).to(self.device)
         return EnsembleIndex(members, b)
 
-    def fixed_index(self, num_candidates: int, num_particles: int) -> EnsembleIndex:
-        """The original TS-infinity assignment: particle p of every candidate uses member
-        ``p // (P/B)``."""
-        b = self.num_members
-        members = (torch.arange(num_particles, device=self.device) // (num_particles // b))
-        return EnsembleIndex(members.repeat(num_candidates), b)
+    def group(self, index: EnsembleIndex) -> tuple[Tensor | None, EnsembleIndex]:
+        """The row order that puts particles member-major, and the index in that order: rows
+        ``order`` of any ``[N, ...]`` tensor then go to :meth:`predict` with no gather or scatter
+        (the planner orders its particles once per plan under TS-infinity)."""
+        if index.order is None:
+            return None, index
+        return index.order, EnsembleIndex(index.members[index.order], self.num_members)
 
     def predict(self, inputs: Tensor, index: EnsembleIndex) -> tuple[Tensor, Tensor]:
         """``inputs [N, in]``, member per row -> ``(mean, logvar)`` each ``[N, out]``."""
-        grouped = inputs[index.order].view(self.num_members, index.per_member, -1)
-        mean, logvar = self._infer(grouped)
-        inv = index.inverse
-        return mean.reshape(-1, self.out_dim)[inv], logvar.reshape(-1, self.out_dim)[inv]
+        rows = inputs if index.order is None else inputs[index.order]
+        mean, logvar = self._infer(rows.view(self.num_members, index.per_member, -1))
+        mean, logvar = mean.reshape(-1, self.out_dim), logvar.reshape(-1, self.out_dim)
+        if index.inverse is None:
+            return mean, logvar
+        return mean[index.inverse], logvar[index.inverse]
 
     def predict_all(
         self, inputs: Tensor, num_indices: int | None = None, generator: torch.Generator | None = None
@@ -214,14 +237,16 @@ class ProbabilisticEnsemble(nn.Module):
 
     @torch.no_grad()
     def _mse(self, x: Tensor, y: Tensor) -> float:
-        mean, _ = self.predict_all(x)
+        """Holdout error of the live float32 parameters (the planning cache is stale mid-fit)."""
+        mean, _ = self.forward(x.unsqueeze(0).expand(self.num_members, -1, -1))
         return float(((mean - y) ** 2).mean())
 
     def fit(self, inputs: Tensor, targets: Tensor, generator: torch.Generator) -> FitReport:
         """Train on all data: ``inputs [M, in]``, ``targets [M, out]``.
 
-        Refits the normaliser, draws one bootstrap sample per member, runs ``epochs`` epochs of
-        minibatch Adam (holdout split and early stopping when ``holdout_fraction > 0``).
+        Refits the normaliser on the training rows, draws one bootstrap sample per member, runs
+        ``epochs`` epochs of minibatch Adam, at most ``max_train_steps`` steps in all (holdout
+        split and early stopping when ``holdout_fraction > 0``).
         """
         start = time.perf_counter()
         self._infer_cache = None
@@ -229,19 +254,24 @@ class ProbabilisticEnsemble(nn.Module):
         inputs, targets = inputs.to(self.device), targets.to(self.device)
         m = inputs.shape[0]
         dev = generator.device
-        n_hold = int(round(cfg.holdout_fraction * m)) if cfg.holdout_fraction > 0 else 0
+        n_hold = holdout_size(m, cfg.holdout_fraction)
         perm = torch.randperm(m, generator=generator, device=dev).to(self.device)
         hold_idx, train_idx = perm[:n_hold], perm[n_hold:]
         self.normalizer.fit(inputs[train_idx])
         m_train = train_idx.numel()
         boot = train_idx[torch.randint(m_train, (b, m_train), generator=generator, device=dev).to(self.device)]
+        steps_left = cfg.max_train_steps if cfg.max_train_steps is not None else math.inf
         best_mse, best_state, bad_epochs = math.inf, None, 0
-        epochs_run, epoch_loss, hold_mse = 0, math.nan, None
+        epochs_run, steps, epoch_loss, hold_mse = 0, 0, math.nan, None
         for _ in range(cfg.epochs):
+            if steps_left <= 0:
+                break
             shuffle = torch.argsort(torch.rand(b, m_train, generator=generator, device=dev), dim=1)
             order = torch.gather(boot, 1, shuffle.to(self.device))
             total, batches = 0.0, 0
             for s in range(0, m_train, cfg.batch_size):
+                if steps_left <= 0:
+                    break
                 idx = order[:, s : s + cfg.batch_size]
                 loss = self._loss(inputs[idx], targets[idx])
                 self.optimizer.zero_grad(set_to_none=True)
@@ -249,6 +279,8 @@ class ProbabilisticEnsemble(nn.Module):
                 self.optimizer.step()
                 total += float(loss.detach())
                 batches += 1
+                steps_left -= 1
+            steps += batches
             epochs_run += 1
             epoch_loss = total / max(batches, 1) / b
             if n_hold:
@@ -263,7 +295,7 @@ class ProbabilisticEnsemble(nn.Module):
         if best_state is not None:
             self.load_state_dict(best_state)
             hold_mse = best_mse
-        return FitReport(epoch_loss, hold_mse, epochs_run, time.perf_counter() - start)
+        return FitReport(epoch_loss, hold_mse, epochs_run, time.perf_counter() - start, steps)
 
     # -- checkpointing ---------------------------------------------------------------------------
     def get_state(self) -> dict:

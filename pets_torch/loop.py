@@ -60,10 +60,19 @@ class TrialResult:
     """Return of an extra episode planned without the epistemic bonus (``eval_every``)."""
 
 
+FrameHook = Callable[[int], Callable[[Any], None] | None]
+"""Given a trial number, a callable to run with the env after its reset and each step, or None."""
+
+
 def run_episode(env, policy: Callable[[np.ndarray], np.ndarray], buffer: ReplayBuffer,
-                max_steps: int, on_step: Callable[[], None] | None = None) -> tuple[float, list[float]]:
-    """One episode; stores transitions in ``buffer``. Returns ``(return, seconds per policy call)``."""
+                max_steps: int, on_step: Callable[[], None] | None = None,
+                on_frame: Callable[[Any], None] | None = None) -> tuple[float, list[float]]:
+    """One episode; stores transitions in ``buffer``. Returns ``(return, seconds per policy call)``.
+
+    ``on_frame(env)`` runs after the reset and after every step (e.g. to render a video frame)."""
     obs, _ = env.reset()
+    if on_frame is not None:
+        on_frame(env)
     total, times = 0.0, []
     for _ in range(max_steps):
         t0 = time.perf_counter()
@@ -73,6 +82,8 @@ def run_episode(env, policy: Callable[[np.ndarray], np.ndarray], buffer: ReplayB
         buffer.add(obs, act, next_obs)
         total += float(reward)
         obs = next_obs
+        if on_frame is not None:
+            on_frame(env)
         if on_step is not None:
             on_step()
         if terminated or truncated:
@@ -105,6 +116,7 @@ def run_pets(
     uncertainty_indices: int = 8,
     save_checkpoint: Callable[[dict[str, Any]], None] | None = None,
     resume: dict[str, Any] | None = None,
+    frame_hook: FrameHook | None = None,
 ) -> list[TrialResult]:
     """Random rollout, then ``num_trials`` times: fit the model on all data, run one MPC episode.
 
@@ -115,8 +127,10 @@ def run_pets(
     they come), then ``save_checkpoint`` with everything needed to continue: buffer, model and
     optimiser state, random generators and env RNGs. Passing that dict back as ``resume``
     continues after its trial with the same results as an uninterrupted run (on CPU).
+    ``frame_hook(trial)`` may return a per-step callable for that trial's episode (videos); the
+    env then renders to ``rgb_array`` (rendering leaves the simulation untouched).
     """
-    env = task.make_env()
+    env = task.make_env(render_mode=None if frame_hook is None else "rgb_array")
     env.reset(seed=streams.env_seed)
     low, high = task.action_bounds()
     evaluator = eval_env = None
@@ -145,7 +159,8 @@ def run_pets(
         # The first reset already happened with the seed; run_episode resets again, continuing
         # the env's seeded RNG, so the whole run is a function of the seed.
         t0 = time.perf_counter()
-        ret, _ = run_episode(env, random_policy, buffer, task.episode_length, on_step)
+        ret, _ = run_episode(env, random_policy, buffer, task.episode_length, on_step,
+                             frame_hook(0) if frame_hook else None)
         results.append(TrialResult(0, len(buffer), ret, None, None, 0.0, None,
                                    time.perf_counter() - t0))
         if on_trial:
@@ -167,7 +182,8 @@ def run_pets(
         report = model.fit(inputs, targets, streams.train)
         planner.reset()
         start, t0 = len(buffer), time.perf_counter()
-        ret, times = run_episode(env, planner.act, buffer, task.episode_length, on_step)
+        ret, times = run_episode(env, planner.act, buffer, task.episode_length, on_step,
+                                 frame_hook(trial) if frame_hook else None)
         episode_s = time.perf_counter() - t0
         new_inputs, new_targets = model_data(task, *buffer.tensors(start, device=device))
         alea, epi, nll = measure(model, new_inputs, new_targets, uncertainty_indices, streams.plan)

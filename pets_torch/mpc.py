@@ -7,9 +7,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from pets_torch.cem import CEMConfig, cem_optimize
+from pets_torch.cem import CEMConfig, plan_actions, shift_kept
 from pets_torch.dynamics import DynamicsModel
-from pets_torch.tasks.task import Task
+from pets_torch.tasks.task import Task, never_terminates
 from pets_torch.uncertainty import epistemic_jsd
 
 PROPAGATIONS = ("ts1", "tsinf", "expectation")
@@ -27,7 +27,7 @@ class PlannerConfig:
     """``ts1`` (index redrawn every step), ``tsinf`` (index fixed per plan) or ``expectation``
     (deterministic mean over the index distribution, one particle per candidate)."""
     cem: CEMConfig = field(default_factory=CEMConfig)
-    """The optimiser's settings."""
+    """The optimiser's settings: CEM, or iCEM when its fields are set (:mod:`pets_torch.cem`)."""
     epistemic_bonus: float = 0.0
     """beta: adds ``beta * JSD`` (the epistemic uncertainty of the model at each particle's
     state-action, :func:`pets_torch.uncertainty.epistemic_jsd`) to the reward at every step of
@@ -60,22 +60,32 @@ def rollout_returns(
 ) -> Tensor:
     """Sum of predicted rewards per particle: ``obs [o]``, ``actions [C, H, a]`` -> ``[C, P]``.
 
-    Particle ``n = c * P + p`` follows candidate ``c``. The epistemic index is drawn once (TS-inf)
-    or every step (TS1); aleatoric noise is sampled every step; under ``expectation`` P is 1 and
-    the mean over indices is propagated without noise. Rewards stop after a predicted termination.
-    With ``epistemic_bonus`` beta, each step's reward gains ``beta * JSD`` of ``bonus_indices``
-    predictions at the particle's model input.
+    Particle ``c * P + p`` of the result follows candidate ``c``. The epistemic index is drawn
+    once (TS-inf) or every step (TS1); aleatoric noise is sampled every step; under
+    ``expectation`` P is 1 and the mean over indices is propagated without noise. Rewards stop
+    after a predicted termination. With ``epistemic_bonus`` beta, each step's reward gains
+    ``beta * JSD`` of ``bonus_indices`` predictions at the particle's model input.
+
+    Under TS-inf the particles are put once, for the whole plan, in the row order the model
+    evaluates fastest (:meth:`DynamicsModel.group`: member-major for the ensemble), so no step
+    gathers or scatters rows; the returns are put back in candidate-major order at the end.
     """
     c, h, _ = actions.shape
     p = 1 if propagation == "expectation" else num_particles
     n = c * p
+    candidate = torch.arange(c, device=actions.device).repeat_interleave(p)  # [N]
+    index, order = None, None
+    if propagation == "tsinf":
+        order, index = model.group(model.sample_index(c, p, generator))
+        if order is not None:
+            candidate = candidate[order]
+    acts = actions.transpose(0, 1)[:, candidate]  # [H, N, a]: one contiguous block per step
     state = obs.expand(n, -1)
-    acts = actions.repeat_interleave(p, dim=0)  # [N, H, a]
     total = torch.zeros(n, device=obs.device)
-    alive = torch.ones(n, dtype=torch.bool, device=obs.device)
-    index = model.sample_index(c, p, generator) if propagation == "tsinf" else None
+    terminates = task.termination_fn is not never_terminates
+    alive = torch.ones(n, dtype=torch.bool, device=obs.device) if terminates else None
     for t in range(h):
-        act = acts[:, t]
+        act = acts[t]
         x = torch.cat([task.obs_preproc(state), act], dim=-1)
         if propagation == "expectation":
             pred, _ = model.predict_expectation(x)
@@ -90,14 +100,19 @@ def rollout_returns(
             else:
                 mean, logvar = model.predict(x, index)
             noise = torch.randn(mean.shape, generator=generator, device=mean.device)
-            pred = mean + noise * torch.exp(0.5 * logvar)
+            pred = noise.mul_(torch.exp(0.5 * logvar)).add_(mean)
         next_state = task.obs_postproc(state, pred)
         reward = task.reward_fn(state, act, next_state)
         if epistemic_bonus:
             reward = reward + epistemic_bonus * epistemic_jsd(k_mean, k_logvar)
-        total = total + torch.where(alive, reward, torch.zeros_like(reward))
-        alive = alive & ~task.termination_fn(state, act, next_state)
+        if terminates:
+            total += torch.where(alive, reward, torch.zeros_like(reward))
+            alive = alive & ~task.termination_fn(state, act, next_state)
+        else:
+            total += reward
         state = next_state
+    if order is not None:  # back to candidate-major order
+        total = torch.empty_like(total).index_copy_(0, order, total)
     return total.view(c, p)
 
 
@@ -122,6 +137,7 @@ class MPCPlanner:
         """Forget the previous plan (start of an episode)."""
         mid = (self.low + self.high) / 2
         self.plan = mid.expand(self.config.horizon, -1).clone()
+        self._kept: Tensor | None = None  # iCEM's elites of the last plan, shifted
         self._queued: list[np.ndarray] = []  # actions of the last plan still to execute
 
     def cost(self, obs: Tensor, actions: Tensor) -> Tensor:
@@ -143,13 +159,16 @@ class MPCPlanner:
         if self._queued:
             return self._queued.pop(0)
         o = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
-        plan = cem_optimize(
-            lambda a: self.cost(o, a), self.plan, self.low, self.high, self.config.cem, self.generator
-        )
+        cem = self.config.cem
+        result = plan_actions(lambda a: self.cost(o, a), self.plan, self.low, self.high, cem,
+                              self.generator, self._kept)
+        plan = result.action_sequence(cem)
         # Warm start: shift the plan by the steps it will execute, pad with the range's middle.
         k = self.config.replan_every
         mid = ((self.low + self.high) / 2).expand(k, -1)
-        self.plan = torch.cat([plan[k:], mid])
+        self.plan = torch.cat([result.mean[k:], mid])
+        if cem.kept_count():
+            self._kept = shift_kept(result.kept, k, self.low, self.high, self.generator)
         actions = list(plan[:k].cpu().numpy())
         self._queued = actions[1:]
         return actions[0]

@@ -14,6 +14,7 @@ import torch
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.ensemble import ProbabilisticEnsemble
 from pets_torch.loop import Streams, run_pets
+from pets_torch.cem import OPTIMIZERS
 from pets_torch.mpc import PROPAGATIONS
 from pets_torch.tasks import make_task
 from pets_torch.tasks.task import Task
@@ -98,6 +99,11 @@ def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanPars
                    help="parent directory; each run makes a fresh subdirectory (default: %(default)s)")
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda"),
                    help="torch device for model and planner (default: %(default)s)")
+    p.add_argument("--optimizer", default="cem", choices=OPTIMIZERS,
+                   help="action-sequence optimiser: cem = the PETS paper's cross-entropy method; "
+                   "icem = iCEM (Pinneri et al. 2020: coloured-noise samples, a population that "
+                   "shrinks each iteration, elites kept into the next iteration and the next "
+                   "step), with the preset's iCEM settings (default: %(default)s)")
     p.add_argument("--population", type=_positive_int, default=None,
                    help="CEM candidates per iteration (elites stay a tenth) (default: the preset's)")
     p.add_argument("--particles", type=_positive_int, default=None,
@@ -109,6 +115,10 @@ def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanPars
                    "preset's; 1, as in PETS, except mountain car's fast preset)")
     p.add_argument("--epochs", type=_positive_int, default=None,
                    help="model training epochs per trial (default: the preset's)")
+    p.add_argument("--max-train-steps", type=_positive_int, default=None, metavar="N",
+                   help="cap each trial's model training at N gradient steps per member, so "
+                   "training stops growing with the data (default: the preset's; 2500 for the "
+                   "fast presets, none for paper)")
     p.add_argument("--epistemic-bonus", type=_float, default=0.0, metavar="BETA",
                    help="add BETA * epistemic uncertainty (JSD over the model's indices) to the "
                    "planning reward at every step of every particle; > 0 explores, < 0 is "
@@ -138,7 +148,7 @@ def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanPars
 
 def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
     """Apply command-line overrides to a preset."""
-    planner, cem = preset.planner, preset.planner.cem
+    planner, cem = preset.planner, preset.optimizer(args.optimizer)
     if args.population is not None:
         cem = replace(cem, population=args.population, elites=max(1, args.population // 10))
     horizon = args.horizon or planner.horizon
@@ -155,6 +165,9 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
     ensemble, epinet = preset.ensemble, preset.epinet
     if args.epochs is not None:
         ensemble, epinet = replace(ensemble, epochs=args.epochs), replace(epinet, epochs=args.epochs)
+    if args.max_train_steps is not None:
+        ensemble = replace(ensemble, max_train_steps=args.max_train_steps)
+        epinet = replace(epinet, max_train_steps=args.max_train_steps)
     epinet = replace(
         epinet,
         index_dim=args.index_dim or epinet.index_dim,

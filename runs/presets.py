@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from epinet_jax import EpinetConfig
-from pets_torch.cem import CEMConfig
+from pets_torch.cem import CEMConfig, with_optimizer
 from pets_torch.ensemble import EnsembleConfig
 from pets_torch.mpc import PlannerConfig
 
@@ -24,6 +24,25 @@ class Preset:
     """CEM-MPC settings."""
     trials: int
     """Default number of MPC trials after the random rollout."""
+    icem: CEMConfig | None = None
+    """The optimiser ``--optimizer icem`` uses; ``None``: the planner's CEM with the iCEM
+    settings of :func:`pets_torch.cem.with_optimizer`."""
+
+    def optimizer(self, name: str) -> CEMConfig:
+        """The CEM config for ``--optimizer name`` (``cem`` or ``icem``)."""
+        if name == "icem" and self.icem is not None:
+            return self.icem
+        return with_optimizer(self.planner.cem, name)
+
+
+FAST_MAX_TRAIN_STEPS = 2500
+"""The fast presets' cap on gradient steps per fit: 25 epochs of 3,200 transitions (cartpole's
+trial 15, pusher's and reacher3d's trial 20), so a fit stops growing there; batch 32 x 2,500
+steps is still at least the paper's 5 epochs until 16,000 transitions."""
+
+FAST_ICEM = with_optimizer(CEMConfig(population=100, elites=10), "icem")
+"""The fast presets' iCEM: the peer library's noise, decay and kept elites on half the CEM
+population, so a plan scores a third of the fast CEM's candidates (332 against 1,000)."""
 
 
 _CARTPOLE_PAPER = Preset(
@@ -38,10 +57,12 @@ _CARTPOLE_PAPER = Preset(
 # an eighth of the paper's candidate x particle rollouts; bfloat16 network passes (AMX).
 _CARTPOLE_FAST = Preset(
     ensemble=replace(_CARTPOLE_PAPER.ensemble, hidden=(200, 200, 200), epochs=25,
-                     inference_dtype="bfloat16"),
-    epinet=replace(_CARTPOLE_PAPER.epinet, hidden=(200, 200, 200), epochs=25),
+                     inference_dtype="bfloat16", max_train_steps=FAST_MAX_TRAIN_STEPS),
+    epinet=replace(_CARTPOLE_PAPER.epinet, hidden=(200, 200, 200), epochs=25,
+                   max_train_steps=FAST_MAX_TRAIN_STEPS),
     planner=PlannerConfig(horizon=25, num_particles=5, cem=CEMConfig(population=200, elites=20)),
     trials=15,
+    icem=FAST_ICEM,
 )
 
 def _paper(hidden: tuple[int, ...], decays: tuple[float, ...], lr: float, horizon: int,
@@ -60,11 +81,13 @@ def _fast(paper: Preset, trials: int, horizon: int | None = None) -> Preset:
     """The CPU variant of a paper preset, made the way the cartpole's fast preset is."""
     return replace(
         paper,
-        ensemble=replace(paper.ensemble, epochs=25, inference_dtype="bfloat16"),
-        epinet=replace(paper.epinet, epochs=25),
+        ensemble=replace(paper.ensemble, epochs=25, inference_dtype="bfloat16",
+                         max_train_steps=FAST_MAX_TRAIN_STEPS),
+        epinet=replace(paper.epinet, epochs=25, max_train_steps=FAST_MAX_TRAIN_STEPS),
         planner=PlannerConfig(horizon=horizon or paper.planner.horizon, num_particles=5,
                               cem=CEMConfig(population=200, elites=20)),
         trials=trials,
+        icem=FAST_ICEM,
     )
 
 
@@ -83,8 +106,10 @@ _MOUNTAIN_PAPER = replace(_CARTPOLE_PAPER, trials=30)
 # the planner's cost per step the budget, hence half the cartpole's population and a replan
 # every 5 steps (the car moves little in 5 steps; the epistemic bonus costs 3-5x per plan).
 _MOUNTAIN_FAST = Preset(
-    ensemble=replace(_CARTPOLE_PAPER.ensemble, hidden=(64, 64, 64), epochs=25),
-    epinet=replace(_CARTPOLE_PAPER.epinet, hidden=(64, 64, 64), epochs=25),
+    ensemble=replace(_CARTPOLE_PAPER.ensemble, hidden=(64, 64, 64), epochs=25,
+                     max_train_steps=FAST_MAX_TRAIN_STEPS),
+    epinet=replace(_CARTPOLE_PAPER.epinet, hidden=(64, 64, 64), epochs=25,
+                   max_train_steps=FAST_MAX_TRAIN_STEPS),
     planner=PlannerConfig(horizon=30, num_particles=5, cem=CEMConfig(population=100, elites=10),
                           replan_every=5),
     trials=15,

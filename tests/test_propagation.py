@@ -11,16 +11,26 @@ B, P, C, H = 5, 10, 6, 7
 
 
 class IndexSpy:
-    """Wraps a real ensemble and records the member id of every particle at every step."""
+    """Wraps a real ensemble and records the member id of every particle at every step, in
+    candidate-major order (undoing the planner's member-major ordering under TS-inf)."""
 
     def __init__(self, model: ProbabilisticEnsemble) -> None:
         self.model, self.members, self.expectation_calls = model, [], 0
+        self.order, self.gathers = None, 0
 
     def __getattr__(self, name):
         return getattr(self.model, name)
 
+    def group(self, index):
+        self.order, grouped = self.model.group(index)
+        return self.order, grouped
+
     def predict(self, inputs, index):
-        self.members.append(index.members.clone())
+        members = index.members
+        if self.order is not None:
+            members = torch.empty_like(members).index_copy_(0, self.order, members)
+        self.members.append(members.clone())
+        self.gathers += index.order is not None
         return self.model.predict(inputs, index)
 
     def predict_expectation(self, inputs):
@@ -52,6 +62,8 @@ def test_tsinf_keeps_each_particle_on_one_member():
     for step in spy.members[1:]:
         assert torch.equal(step, spy.members[0])
     assert torch.all(_per_candidate_counts(spy.members[0]) == P // B)
+    # ordered member-major once per plan: no step gathers or scatters rows
+    assert spy.order is not None and spy.gathers == 0
 
 
 def test_ts1_redraws_members_but_keeps_them_balanced():

@@ -12,7 +12,8 @@ import pytest
 import torch
 
 from rollouts import Rollout, collect
-from pets_torch.tasks import Task, make_task
+from pets_torch.envs.params import CARTPOLE_SWINGUP
+from pets_torch.tasks import TASKS, Task, make_task
 from pets_torch.tasks.cartpole import cartpole_swingup_task
 from pets_torch.tasks.inverted_pendulum import inverted_pendulum_task
 
@@ -85,8 +86,10 @@ def test_task_metadata() -> None:
 
 
 def test_make_task_unknown_name() -> None:
-    with pytest.raises(ValueError, match="unknown task 'nope'; choose from: cartpole, inverted_pendulum"):
+    prefix = "unknown task 'nope'; choose from: "
+    with pytest.raises(ValueError, match=prefix) as error:
         make_task("nope")
+    assert set(str(error.value).removeprefix(prefix).split(", ")) == set(TASKS)
     assert make_task("cartpole") == cartpole_swingup_task()
     assert make_task("inverted_pendulum") == inverted_pendulum_task()
 
@@ -115,7 +118,8 @@ def test_seeded_reset_is_reproducible(name: str) -> None:
 
 
 def test_cartpole_tip_sign_convention() -> None:
-    """qpos [x, theta] puts the tip at (x - 0.6 sin theta, -0.6 cos theta); theta 0 hangs down."""
+    """qpos [x, theta] puts the tip at (x - L sin theta, -L cos theta); theta 0 hangs down."""
+    length = CARTPOLE_SWINGUP.pole_length
     env = make_task("cartpole").make_env()
     sim = env.unwrapped
     tip = sim.model.site("tip").id
@@ -124,8 +128,21 @@ def test_cartpole_tip_sign_convention() -> None:
             sim.set_state(np.array([x, theta]), np.zeros(2))
             pos = sim.data.site_xpos[tip]
             np.testing.assert_allclose(
-                pos, [x - 0.6 * np.sin(theta), 0.0, -0.6 * np.cos(theta)], atol=1e-12
+                pos, [x - length * np.sin(theta), 0.0, -length * np.cos(theta)], atol=1e-12
             )
+    env.close()
+
+
+def test_cartpole_xml_draws_the_rewarded_pole() -> None:
+    """The XML's pole, tip and ctrlrange are the numbers the reward and the clipping use."""
+    env = make_task("cartpole").make_env()
+    model = env.unwrapped.model
+    length, bound = CARTPOLE_SWINGUP.pole_length, CARTPOLE_SWINGUP.action_bound
+    np.testing.assert_array_equal(model.site("tip").pos, [0.0, 0.0, -length])
+    pole = model.geom("cpole")
+    np.testing.assert_allclose(pole.pos, [0.0, 0.0, -length / 2], atol=1e-15)
+    assert pole.size[1] == pytest.approx(length / 2, abs=1e-15)  # the capsule's half-length
+    np.testing.assert_array_equal(model.actuator("slide").ctrlrange, [-bound, bound])
     env.close()
 
 
@@ -162,20 +179,6 @@ def test_cartpole_obs_preproc() -> None:
     nxt = obs + 0.25
     torch.testing.assert_close(task.obs_postproc(obs, task.targ_proc(obs, nxt)), nxt)
     assert torch.equal(make_task("inverted_pendulum").obs_preproc(obs), obs)
-
-
-_DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
-
-
-@pytest.mark.parametrize("device", _DEVICES)
-@pytest.mark.parametrize("name", ORIGINAL_TASKS)
-def test_task_fns_stay_on_device(name: str, device: str) -> None:
-    task = make_task(name)
-    obs = torch.randn(8, 4, device=device) * 0.1
-    act = torch.rand(8, 1, device=device) * 6 - 3
-    assert task.reward_fn(obs, act, obs).device.type == device
-    assert task.termination_fn(obs, act, obs).device.type == device
-    assert task.obs_preproc(obs).device.type == device
 
 
 def test_importing_tasks_defers_mujoco() -> None:

@@ -1,5 +1,7 @@
-"""The PETS reacher3d / pusher / halfcheetah tasks and gymnasium's Reacher, Pusher, HalfCheetah
-and MountainCarContinuous: torch reward/termination equal the envs', seeding, kinematics.
+"""Every registered task against its env (reward, termination, spaces, episode ends, seeding,
+devices), so a newly registered task is checked without a test of its own; then the specifics of
+the PETS reacher3d / pusher / halfcheetah and gymnasium's Reacher, Pusher, HalfCheetah and
+MountainCarContinuous (kinematics, contacts, goals).
 
 Rollouts step the env with float64 copies of the sampled actions, so the env computes its
 reward entirely in float64 and the float64 check is exact to 1e-10. (Given float32 actions,
@@ -19,18 +21,12 @@ import pytest
 import torch
 
 from rollouts import Rollout, collect
+from pets_torch.envs.params import PUSHER, REACHER3D
 from pets_torch.tasks import TASKS, Task, make_task
-from pets_torch.tasks.halfcheetah import DT as CHEETAH_DT
-from pets_torch.tasks.pusher import GOAL_POS
-from pets_torch.tasks.reacher import (
-    EE_OFFSET,
-    FOREARM_LENGTH,
-    SHOULDER_LIFT_OFFSET,
-    SHOULDER_POS,
-    UPPER_ARM_LENGTH,
-    reacher3d_ee_pos,
-)
+from pets_torch.tasks.halfcheetah import GYM_DT
+from pets_torch.tasks.reacher import reacher3d_ee_pos
 
+REGISTERED = tuple(TASKS)
 NEW_TASKS = (
     "reacher3d", "reacher_gym", "pusher", "pusher_gym", "halfcheetah", "halfcheetah_gym",
     "mountain_car",
@@ -49,7 +45,7 @@ EXPECTED = {
 }
 
 
-@pytest.fixture(scope="module", params=NEW_TASKS)
+@pytest.fixture(scope="module", params=REGISTERED)
 def task_and_rollout(request: pytest.FixtureRequest) -> tuple[Task, Rollout]:
     task = make_task(request.param)
     return task, collect(task, seed=200, min_steps=MIN_TRANSITIONS, float64_actions=True)
@@ -81,7 +77,7 @@ def test_reward_and_termination_match_env_float32(task_and_rollout: tuple[Task, 
         # (x' - x) / dt from float32 x: each x is rounded by <= 2^-24 |x|, so the forward
         # reward is off by <= 2 * 2^-24 * max|x| / 0.05 ~ 2.4e-6 |x| (grows as the cheetah runs).
         x_max = np.maximum(np.abs(ro.obs[:, 0]), np.abs(ro.next_obs[:, 0]))
-        atol = 1e-6 + 2 * 2.0**-24 * x_max / CHEETAH_DT
+        atol = 1e-6 + 2 * 2.0**-24 * x_max / GYM_DT
     else:
         atol = 1e-5
     _check(task, ro, torch.float32, atol)
@@ -92,11 +88,16 @@ def test_rollouts_cover_episode_ends(task_and_rollout: tuple[Task, Rollout]) -> 
     assert len(ro.reward) >= MIN_TRANSITIONS
     assert ro.obs.shape[1] == ro.next_obs.shape[1] == task.obs_dim
     assert ro.act.shape[1] == task.act_dim
-    # None of these terminates under random actions (mountain car's goal is out of random reach):
-    # TimeLimit cuts every episode at exactly episode_length steps.
-    assert not ro.terminated.any()
-    ends = np.flatnonzero(ro.truncated)
-    np.testing.assert_array_equal(ends, np.arange(1, len(ends) + 1) * task.episode_length - 1)
+    # TimeLimit cuts an episode at exactly episode_length steps; a termination (compared with
+    # the task's in the reward tests) can only end it earlier.
+    ends = np.flatnonzero(ro.terminated | ro.truncated)
+    lengths = np.diff(ends, prepend=-1)
+    assert ends[-1] == len(ro.reward) - 1
+    np.testing.assert_array_equal(ro.truncated[ends], lengths == task.episode_length)
+    assert np.all(lengths <= task.episode_length)
+    if task.name in NEW_TASKS:
+        # Random actions never end these early (mountain car's goal is out of random reach).
+        assert not ro.terminated.any()
 
 
 @pytest.mark.parametrize("name", ["reacher_gym", "pusher_gym", "halfcheetah_gym"])
@@ -116,24 +117,46 @@ def test_task_metadata(name: str) -> None:
     )
     assert task.action_low == (-bound,) * act_dim and task.action_high == (bound,) * act_dim
     assert (task.model_in_dim, task.model_out_dim) == (model_in, model_out)
+
+
+@pytest.mark.parametrize("name", REGISTERED)
+def test_task_agrees_with_its_env(name: str) -> None:
+    """Spaces and episode length: the task's are its env's, registered and as made."""
+    task = make_task(name)
+    # The registered TimeLimit is the task's T: gym.make(env_id) runs the same episodes.
+    assert gym.spec(task.env_id).max_episode_steps == task.episode_length
     env = task.make_env()
-    assert env.observation_space.shape == (obs_dim,)
-    assert env.action_space.shape == (act_dim,) and env.action_space.dtype == np.float32
+    assert env.observation_space.shape == (task.obs_dim,)
+    assert env.action_space.shape == (task.act_dim,) and env.action_space.dtype == np.float32
     np.testing.assert_array_equal(env.action_space.low, task.action_low)
     np.testing.assert_array_equal(env.action_space.high, task.action_high)
-    assert env.spec is not None and env.spec.max_episode_steps == length
+    assert env.spec is not None and env.spec.max_episode_steps == task.episode_length
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (obs_dim,)
+    assert obs.shape == (task.obs_dim,)
     env.close()
 
 
-def test_registry_names() -> None:
-    assert list(TASKS) == [
-        "cartpole", "inverted_pendulum", "reacher3d", "reacher_gym", "pusher", "pusher_gym",
-        "halfcheetah", "halfcheetah_gym", "mountain_car",
-    ]
-    with pytest.raises(ValueError, match="choose from: cartpole, inverted_pendulum, reacher3d"):
+def test_registry() -> None:
+    assert set(TASKS) == set(NEW_TASKS) | {"cartpole", "inverted_pendulum"}
+    for name, entry in TASKS.items():
+        assert make_task(name) == entry.factory() and make_task(name).name == name
+        assert entry.summary and "\n" not in entry.summary
+    # Every family has exactly one default variant.
+    families = {entry.family for entry in TASKS.values()}
+    defaults = [entry.family for entry in TASKS.values() if entry.family_default]
+    assert sorted(defaults) == sorted(families)
+    prefix = "unknown task 'reacher'; choose from: "
+    with pytest.raises(ValueError, match=prefix) as error:
         make_task("reacher")
+    assert set(str(error.value).removeprefix(prefix).split(", ")) == set(TASKS)
+
+
+def test_registry_refuses_a_name_twice() -> None:
+    """Two entries building tasks of one name would otherwise shadow each other silently."""
+    from pets_torch.tasks import _by_name
+
+    with pytest.raises(ValueError, match="'cartpole' is registered twice"):
+        _by_name((TASKS["cartpole"], TASKS["pusher"], TASKS["cartpole"]))
 
 
 @pytest.mark.parametrize(
@@ -156,7 +179,7 @@ def test_pets_env_physics_settings(
     env.close()
 
 
-@pytest.mark.parametrize("name", NEW_TASKS)
+@pytest.mark.parametrize("name", REGISTERED)
 def test_seeded_reset_is_reproducible(name: str) -> None:
     """Same seed, same episode, whatever the global numpy RNG does; another seed differs."""
     task = make_task(name)
@@ -184,8 +207,6 @@ def test_seeded_reset_is_reproducible(name: str) -> None:
 
 def test_reacher3d_fk_matches_mujoco_site() -> None:
     """The torch FK equals the model's ``ee`` site for arbitrary angles (limits ignored)."""
-    from pets_torch.envs import reacher3d as env_module
-
     env = make_task("reacher3d").make_env()
     sim = env.unwrapped
     env.reset(seed=0)
@@ -202,16 +223,18 @@ def test_reacher3d_fk_matches_mujoco_site() -> None:
     ee32 = reacher3d_ee_pos(torch.as_tensor(q, dtype=torch.float32)).double().numpy()
     np.testing.assert_allclose(ee32, site, rtol=0, atol=1e-5)
     # Rest pose: the arm stretched along +x from the shoulder.
-    reach = SHOULDER_LIFT_OFFSET + UPPER_ARM_LENGTH + FOREARM_LENGTH + EE_OFFSET
-    np.testing.assert_allclose(site[0], np.add(SHOULDER_POS, [reach, 0.0, 0.0]), atol=1e-12)
-    # The task's constants are the env's, and the model's body offsets are the link lengths.
-    assert env_module.SHOULDER_POS == SHOULDER_POS and env_module.EE_OFFSET == EE_OFFSET
-    body_pos = {name: sim.model.body(name).pos for name in (
-        "r_shoulder_pan_link", "r_shoulder_lift_link", "r_elbow_flex_link", "r_wrist_flex_link")}
-    np.testing.assert_array_equal(body_pos["r_shoulder_pan_link"], SHOULDER_POS)
-    np.testing.assert_array_equal(body_pos["r_shoulder_lift_link"], [SHOULDER_LIFT_OFFSET, 0, 0])
-    np.testing.assert_array_equal(body_pos["r_elbow_flex_link"], [UPPER_ARM_LENGTH, 0, 0])
-    np.testing.assert_array_equal(body_pos["r_wrist_flex_link"], [FOREARM_LENGTH, 0, 0])
+    arm = REACHER3D
+    reach = arm.shoulder_lift_offset + arm.upper_arm_length + arm.forearm_length + arm.ee_offset
+    np.testing.assert_allclose(site[0], np.add(arm.shoulder_pos, [reach, 0.0, 0.0]), atol=1e-12)
+    # Below the shoulder the links sit where pusher.xml's PR2 arm has them (the pusher env keeps
+    # that arm as gymnasium ships it).
+    pusher_env = make_task("pusher").make_env()
+    pusher_model = pusher_env.unwrapped.model
+    for link in ("r_shoulder_lift_link", "r_upper_arm_roll_link", "r_elbow_flex_link",
+                 "r_forearm_roll_link", "r_wrist_flex_link", "r_wrist_roll_link"):
+        np.testing.assert_array_equal(sim.model.body(link).pos, pusher_model.body(link).pos)
+        np.testing.assert_array_equal(sim.model.body(link).quat, pusher_model.body(link).quat)
+    pusher_env.close()
     env.close()
 
 
@@ -244,7 +267,7 @@ def test_pusher_reward_is_on_the_pre_step_state() -> None:
     env = task.make_env()
     sim = env.unwrapped
     obs, _ = env.reset(seed=0)
-    np.testing.assert_allclose(sim.data.body("goal").xpos, GOAL_POS, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(sim.data.body("goal").xpos, PUSHER.goal_pos, rtol=0, atol=1e-15)
     # Reset: the cylinder near (0.45 + 0.15, -0.05 - 0.25, -0.275); tip = the tips_arm body.
     np.testing.assert_allclose(obs[17:20], [0.6, -0.3, -0.275], atol=0.1)
     np.testing.assert_array_equal(obs[14:17], sim.data.body("tips_arm").xpos)
@@ -256,8 +279,16 @@ def test_pusher_reward_is_on_the_pre_step_state() -> None:
     assert task.reward_fn(n, a, n).item() != pytest.approx(reward, abs=1e-6)
     for _ in range(30):
         env.step(env.action_space.sample())
-    np.testing.assert_allclose(sim.data.body("goal").xpos, GOAL_POS, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(sim.data.body("goal").xpos, PUSHER.goal_pos, rtol=0, atol=1e-15)
     env.close()
+
+
+def test_pusher_goal_is_pusher_xmls() -> None:
+    """The goal the reward is measured to is where gymnasium's pusher.xml puts its goal body."""
+    from pets_torch.envs.pusher import gymnasium_asset
+
+    spec = mujoco.MjSpec.from_file(gymnasium_asset("pusher.xml"))
+    np.testing.assert_array_equal(spec.body("goal").pos, PUSHER.goal_pos)
 
 
 def test_pusher_fork_pushes_the_object() -> None:
@@ -311,21 +342,23 @@ def test_pets_halfcheetah_model_is_gymnasiums() -> None:
 
 def test_halfcheetah_velocity_observations() -> None:
     env = make_task("halfcheetah").make_env()
+    assert env.unwrapped.dt == pytest.approx(0.05)  # the PETS cheetah steps as HalfCheetah-v5
     obs, _ = env.reset(seed=0)
     assert obs[0] == 0.0
     x = env.unwrapped.data.qpos[0]
     for _ in range(5):
         obs, *_, info = env.step(env.action_space.sample())
-        assert obs[0] == pytest.approx((info["x_position"] - x) / CHEETAH_DT, abs=1e-12)
+        assert obs[0] == pytest.approx((info["x_position"] - x) / env.unwrapped.dt, abs=1e-12)
         x = info["x_position"]
     env.close()
     env = make_task("halfcheetah_gym").make_env()
+    assert env.unwrapped.dt == GYM_DT  # exactly: the task's reward divides by it
     obs, _ = env.reset(seed=0)
     for _ in range(5):
         prev = obs
         obs, _, _, _, info = env.step(env.action_space.sample())
         assert obs[0] == info["x_position"]
-        assert info["x_velocity"] == pytest.approx((obs[0] - prev[0]) / CHEETAH_DT, abs=1e-12)
+        assert info["x_velocity"] == pytest.approx((obs[0] - prev[0]) / GYM_DT, abs=1e-12)
     env.close()
 
 
@@ -405,7 +438,7 @@ _DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
 
 @pytest.mark.parametrize("device", _DEVICES)
-@pytest.mark.parametrize("name", NEW_TASKS)
+@pytest.mark.parametrize("name", REGISTERED)
 def test_task_fns_stay_on_device(name: str, device: str) -> None:
     task = make_task(name)
     obs = torch.randn(8, task.obs_dim, device=device) * 0.1

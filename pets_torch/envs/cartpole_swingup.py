@@ -1,12 +1,14 @@
 """The PETS cartpole swing-up as a gymnasium MuJoCo env.
 
-Observation ``[x, theta, xdot, thetadot]`` (float64), theta = 0 hanging down.
-Reward, on the post-step observation and the clipped action ``a``::
+Observation ``[x, theta, xdot, thetadot]`` (float64), theta = 0 hanging down. Reward, on the
+post-step observation and the clipped action ``a``, with ``L``, ``b`` and ``c`` the
+``pole_length``, ``action_bound`` and ``action_cost`` of
+:data:`pets_torch.envs.params.CARTPOLE_SWINGUP`::
 
-    ee = (x - 0.6 sin theta, -0.6 cos theta)
-    r  = exp(-|ee - (0, 0.6)|^2 / 0.6^2) - 0.01 * sum(a^2)
+    ee = (x - L sin theta, -L cos theta)
+    r  = exp(-|ee - (0, L)|^2 / L^2) - c * sum(a^2)
 
-The action is clipped to ``[-3, 3]`` before simulating, and the clipped action is the one
+The action is clipped to ``[-b, b]`` before simulating, and the clipped action is the one
 charged in the reward, so the reward matches what was applied (``Task.reward_fn`` clamps the
 same way, so the two agree for any action).
 """
@@ -21,9 +23,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 from numpy.typing import NDArray
 
-POLE_LENGTH = 0.6
-ACTION_BOUND = 3.0
-ACTION_COST = 0.01
+from pets_torch.envs.params import CARTPOLE_SWINGUP
 
 
 def _xml_path() -> str:
@@ -33,11 +33,12 @@ def _xml_path() -> str:
 
 def cartpole_swingup_reward(obs: NDArray[np.float64], act: NDArray[np.floating]) -> float:
     """Reward of one transition from the post-step ``obs [4]`` and applied ``act [1]``."""
+    length = CARTPOLE_SWINGUP.pole_length
     x, theta = float(obs[0]), float(obs[1])
-    ee = np.array([x - POLE_LENGTH * np.sin(theta), -POLE_LENGTH * np.cos(theta)])
-    dist_sq = float(np.sum((ee - np.array([0.0, POLE_LENGTH])) ** 2))
+    ee = np.array([x - length * np.sin(theta), -length * np.cos(theta)])
+    dist_sq = float(np.sum((ee - np.array([0.0, length])) ** 2))
     a = np.asarray(act, dtype=np.float64)
-    return float(np.exp(-dist_sq / POLE_LENGTH**2) - ACTION_COST * np.sum(a**2))
+    return float(np.exp(-dist_sq / length**2) - CARTPOLE_SWINGUP.action_cost * np.sum(a**2))
 
 
 class CartpoleSwingUpEnv(MujocoEnv, utils.EzPickle):
@@ -56,7 +57,9 @@ class CartpoleSwingUpEnv(MujocoEnv, utils.EzPickle):
     ) -> None:
         utils.EzPickle.__init__(self, frame_skip, reset_noise_scale, render_mode, **kwargs)
         self._reset_noise_scale = reset_noise_scale
-        observation_space = Box(low=-np.inf, high=np.inf, shape=(4,), dtype=np.float64)
+        observation_space = Box(
+            low=-np.inf, high=np.inf, shape=(CARTPOLE_SWINGUP.obs_dim,), dtype=np.float64
+        )
         MujocoEnv.__init__(
             self,
             _xml_path(),
@@ -72,7 +75,10 @@ class CartpoleSwingUpEnv(MujocoEnv, utils.EzPickle):
         self, action: NDArray[np.floating]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
         """Apply the clipped action for ``frame_skip`` steps; reward on the result."""
-        act = np.clip(np.asarray(action, dtype=np.float64).reshape(1), -ACTION_BOUND, ACTION_BOUND)
+        bound = CARTPOLE_SWINGUP.action_bound
+        act = np.clip(
+            np.asarray(action, dtype=np.float64).reshape(CARTPOLE_SWINGUP.act_dim), -bound, bound
+        )
         self.do_simulation(act, self.frame_skip)
         obs = self._get_obs()
         reward = cartpole_swingup_reward(obs, act)

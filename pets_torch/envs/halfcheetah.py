@@ -8,9 +8,10 @@ is gone. The observation puts the forward velocity measured over the step first:
 
     obs = [(x_t - x_{t-1}) / dt, qpos[1:] (8), qvel (9)]            # 18, float64
 
-and the reward reads it off the post-step observation, with the clipped action ``a``::
+and the reward reads it off the post-step observation, with the clipped action ``a`` and
+``c`` the ``action_cost`` of :data:`pets_torch.envs.params.HALFCHEETAH`::
 
-    r = obs[0] - 0.1 * sum(a^2)
+    r = obs[0] - c * sum(a^2)
 
 This is the same forward reward gymnasium's ``HalfCheetah-v5`` pays, but computable from the
 observation alone. At reset ``x_{t-1} = x_t``, so ``obs[0] = 0``. Reset noise is
@@ -29,8 +30,8 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 from numpy.typing import NDArray
 
-ACTION_BOUND = 1.0
-ACTION_COST = 0.1
+from pets_torch.envs.params import HALFCHEETAH
+
 TOTAL_MASS = 14.0
 """half_cheetah.xml's ``settotalmass``."""
 
@@ -49,11 +50,11 @@ def halfcheetah_model() -> mujoco.MjModel:
 def halfcheetah_reward(obs: NDArray[np.float64], act: NDArray[np.floating]) -> float:
     """Reward of one transition from the post-step ``obs [18]`` and applied ``act [6]``."""
     a = np.asarray(act, dtype=np.float64)
-    return float(obs[0] - ACTION_COST * np.sum(a**2))
+    return float(obs[0] - HALFCHEETAH.action_cost * np.sum(a**2))
 
 
 class PETSHalfCheetahEnv(MujocoEnv, utils.EzPickle):
-    """Half-cheetah with the velocity observation of PETS; TimeLimit truncates at 1000."""
+    """Half-cheetah with the velocity observation of PETS; never terminates (TimeLimit cuts it)."""
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"]}
 
@@ -67,7 +68,9 @@ class PETSHalfCheetahEnv(MujocoEnv, utils.EzPickle):
         utils.EzPickle.__init__(self, frame_skip, reset_noise_scale, render_mode, **kwargs)
         self._reset_noise_scale = reset_noise_scale
         self._prev_x = 0.0
-        observation_space = Box(low=-np.inf, high=np.inf, shape=(18,), dtype=np.float64)
+        observation_space = Box(
+            low=-np.inf, high=np.inf, shape=(HALFCHEETAH.obs_dim,), dtype=np.float64
+        )
         MujocoEnv.__init__(
             self,
             "half_cheetah.xml",  # resolved to gymnasium's bundled asset
@@ -89,7 +92,10 @@ class PETSHalfCheetahEnv(MujocoEnv, utils.EzPickle):
         self, action: NDArray[np.floating]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
         """Apply the clipped action for ``frame_skip`` steps; reward on the result."""
-        act = np.clip(np.asarray(action, dtype=np.float64).reshape(6), -ACTION_BOUND, ACTION_BOUND)
+        bound = HALFCHEETAH.action_bound
+        act = np.clip(
+            np.asarray(action, dtype=np.float64).reshape(HALFCHEETAH.act_dim), -bound, bound
+        )
         self._prev_x = float(self.data.qpos[0])
         self.do_simulation(act, self.frame_skip)
         obs = self._get_obs()

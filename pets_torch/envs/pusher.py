@@ -14,7 +14,8 @@ on two slide joints), loaded from the installed gymnasium package and edited at 
   armature: the same 0.04 inertia and 0.5 damping as before, so unobstructed motion is
   unchanged, but contacts are stiff. The invisible, non-colliding sphere is dropped.
 
-Euler integration at 0.01 s, zero gravity, frame skip 4 (dt 0.04), actions in ``[-2, 2]``.
+Euler integration at 0.01 s, zero gravity, frame skip 4 (dt 0.04). The action bound, the goal
+and the reward's weights are :data:`pets_torch.envs.params.PUSHER`'s.
 
 Observation (20, float64)::
 
@@ -22,12 +23,12 @@ Observation (20, float64)::
 
 where the tip is the ``tips_arm`` body (the wrist) and all positions are recomputed from the
 current qpos after each step (``mj_kinematics``), so the obs is a function of the state.
-The goal is not in the observation: its slide joints stay at 0, so it sits at its body's rest
-position ``GOAL_POS = (0.45, -0.05, -0.323)`` (the env reads it from the model). The reward is
-paid on the PRE-step state, i.e. on the observation the action was chosen from, with the
-clipped action ``a``::
+The goal is not in the observation: its body is placed at ``goal_pos`` (pusher.xml's rest
+position) and its slide joints stay at 0, so it never moves (the env reads it from the model).
+The reward is paid on the PRE-step state, i.e. on the observation the action was chosen from,
+with the clipped action ``a``::
 
-    r = -1.25 |obj - goal|_1 - 0.5 |obj - tip|_1 - 0.1 sum(a^2)
+    r = -obj_goal_weight |obj - goal|_1 - obj_tip_weight |obj - tip|_1 - action_cost sum(a^2)
 
 Reset: arm at rest with velocities ``U(-0.005, 0.005)``; the cylinder's slide joints
 ``(y, x) = (-0.25, 0.15) + N(0, 0.025^2)``; all noise from ``self.np_random``.
@@ -45,12 +46,8 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 from numpy.typing import NDArray
 
-ACTION_BOUND = 2.0
-ACTION_COST = 0.1
-OBJ_GOAL_WEIGHT = 1.25
-OBJ_TIP_WEIGHT = 0.5
-GOAL_POS = (0.45, -0.05, -0.323)
-"""Rest position of pusher.xml's goal body (documentation; the env reads the model's)."""
+from pets_torch.envs.params import PUSHER
+
 CYLINDER_MEAN = (-0.25, 0.15)
 CYLINDER_STD = 0.025
 ARM_VEL_NOISE = 0.005
@@ -70,6 +67,8 @@ def gymnasium_asset(name: str) -> str:
 def pusher_spec() -> mujoco.MjSpec:
     """gymnasium's ``pusher.xml``, PETS shoulder-pan range, a pushable object, explicit options."""
     spec = mujoco.MjSpec.from_file(gymnasium_asset("pusher.xml"))
+    # pusher.xml's own goal position, set from PUSHER so the task's reward reads the same goal.
+    spec.body("goal").pos = list(PUSHER.goal_pos)
     spec.joint("r_shoulder_pan_joint").range = list(SHOULDER_PAN_RANGE)
     obj = spec.body("object")
     for geom in list(obj.geoms):
@@ -83,7 +82,7 @@ def pusher_spec() -> mujoco.MjSpec:
     spec.option.gravity = [0.0, 0.0, 0.0]
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
     for actuator in spec.actuators:
-        actuator.ctrlrange = [-ACTION_BOUND, ACTION_BOUND]
+        actuator.ctrlrange = [-PUSHER.action_bound, PUSHER.action_bound]
     return spec
 
 
@@ -94,9 +93,9 @@ def pusher_reward(
     tip, obj = obs[14:17], obs[17:20]
     a = np.asarray(act, dtype=np.float64)
     return float(
-        -OBJ_GOAL_WEIGHT * np.abs(obj - goal).sum()
-        - OBJ_TIP_WEIGHT * np.abs(obj - tip).sum()
-        - ACTION_COST * np.sum(a**2)
+        -PUSHER.obj_goal_weight * np.abs(obj - goal).sum()
+        - PUSHER.obj_tip_weight * np.abs(obj - tip).sum()
+        - PUSHER.action_cost * np.sum(a**2)
     )
 
 
@@ -111,7 +110,7 @@ def _initialize_from_spec(
 
 
 class PETSPusherEnv(MujocoEnv, utils.EzPickle):
-    """The PETS pusher; never terminates (TimeLimit truncates at 150)."""
+    """The PETS pusher; never terminates (TimeLimit truncates)."""
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"]}
 
@@ -119,7 +118,9 @@ class PETSPusherEnv(MujocoEnv, utils.EzPickle):
         self, frame_skip: int = 4, render_mode: str | None = None, **kwargs: Any
     ) -> None:
         utils.EzPickle.__init__(self, frame_skip, render_mode, **kwargs)
-        observation_space = Box(low=-np.inf, high=np.inf, shape=(20,), dtype=np.float64)
+        observation_space = Box(
+            low=-np.inf, high=np.inf, shape=(PUSHER.obs_dim,), dtype=np.float64
+        )
         MujocoEnv.__init__(
             self,
             gymnasium_asset("pusher.xml"),  # MujocoEnv checks it exists; the spec edits it
@@ -138,7 +139,8 @@ class PETSPusherEnv(MujocoEnv, utils.EzPickle):
         self, action: NDArray[np.floating]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
         """Reward on the current state and clipped action, then simulate ``frame_skip`` steps."""
-        act = np.clip(np.asarray(action, dtype=np.float64).reshape(7), -ACTION_BOUND, ACTION_BOUND)
+        bound = PUSHER.action_bound
+        act = np.clip(np.asarray(action, dtype=np.float64).reshape(PUSHER.act_dim), -bound, bound)
         reward = pusher_reward(self._get_obs(), act, self.data.body("goal").xpos)
         self.do_simulation(act, self.frame_skip)
         mujoco.mj_kinematics(self.model, self.data)  # positions of the post-step qpos
@@ -150,7 +152,7 @@ class PETSPusherEnv(MujocoEnv, utils.EzPickle):
     def reset_model(self) -> NDArray[np.float64]:
         qpos = self.init_qpos.copy()
         qpos[7:9] = np.asarray(CYLINDER_MEAN) + self.np_random.normal(0.0, CYLINDER_STD, size=2)
-        qpos[9:11] = 0.0  # goal slide joints: the goal stays at GOAL_POS
+        qpos[9:11] = 0.0  # goal slide joints: the goal stays at PUSHER.goal_pos
         noise = self.np_random.uniform(-ARM_VEL_NOISE, ARM_VEL_NOISE, size=self.model.nv)
         qvel = self.init_qvel + noise
         qvel[7:] = 0.0

@@ -6,19 +6,23 @@ gymnasium's own ``pusher.xml`` (the arm the PETS reacher3d also used):
 - the table, the cylinder and the pusher's goal are removed; no geom collides with anything;
 - a goal body sits at the world origin on three unlimited, undamped slide joints (x, y, z), so
   the goal part of qpos IS the goal's world position;
-- the arm is set to the PETS reacher3d values: shoulder at ``(0, -0.188, 0)``, damping 10 on
-  shoulder pan/lift and 1 on the elbow, upper-arm roll range ``[-3.9, 0.8]``, wrist flex range
-  ``[-2.094, 0]``, forearm and wrist roll unlimited, geom density 1000 (MuJoCo's default);
-- an end-effector site ``ee`` is added 0.16828 along the wrist-roll axis past the wrist;
-- RK4 at 0.01 s, zero gravity, frame skip 2 (dt 0.02), motors in ``[-20, 20]``.
+- the arm is set to the PETS reacher3d values: damping 10 on shoulder pan/lift and 1 on the
+  elbow, upper-arm roll range ``[-3.9, 0.8]``, wrist flex range ``[-2.094, 0]``, forearm and
+  wrist roll unlimited, geom density 1000 (MuJoCo's default);
+- the shoulder position and the link offsets are set from
+  :data:`pets_torch.envs.params.REACHER3D` (the offsets are pusher.xml's own), and an
+  end-effector site ``ee`` is added ``ee_offset`` along the wrist-roll axis past the wrist, so
+  the task's torch forward kinematics uses exactly the model's geometry;
+- RK4 at 0.01 s, zero gravity, frame skip 2 (dt 0.02), motors in ``[-action_bound,
+  action_bound]``.
 
-The link lengths (0.1, 0.4, 0.321) are pusher.xml's. Observation (17, float64)::
+Observation (17, float64)::
 
     [qpos (7 arm angles, 3 goal xyz), qvel[:7]]
 
 Reward, on the post-step state and the clipped action ``a``, with the ``ee`` site position::
 
-    r = -|ee - goal|^2 - 0.01 sum(a^2)
+    r = -|ee - goal|^2 - action_cost sum(a^2)
 
 Reset: arm at rest; goal ``(0, 0.25, 0) + N(0, 0.1^2)`` per axis from ``self.np_random``.
 """
@@ -33,12 +37,9 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.spaces import Box
 from numpy.typing import NDArray
 
+from pets_torch.envs.params import REACHER3D
 from pets_torch.envs.pusher import _initialize_from_spec, gymnasium_asset
 
-ACTION_BOUND = 20.0
-ACTION_COST = 0.01
-SHOULDER_POS = (0.0, -0.188, 0.0)
-EE_OFFSET = 0.16828
 GOAL_MEAN = (0.0, 0.25, 0.0)
 GOAL_STD = 0.1
 ARM_JOINTS = (
@@ -54,6 +55,12 @@ _DAMPING = {"r_shoulder_pan_joint": 10.0, "r_shoulder_lift_joint": 10.0, "r_elbo
 _RANGE = {"r_upper_arm_roll_joint": (-3.9, 0.8), "r_wrist_flex_joint": (-2.094, 0.0)}
 _UNLIMITED = ("r_forearm_roll_joint", "r_wrist_roll_joint")
 _ARM_DENSITY = 1000.0
+_LINK_OFFSETS = {
+    "r_shoulder_lift_link": REACHER3D.shoulder_lift_offset,
+    "r_elbow_flex_link": REACHER3D.upper_arm_length,
+    "r_wrist_flex_link": REACHER3D.forearm_length,
+}
+"""Arm body -> its offset along its parent body's x axis (pusher.xml's values)."""
 
 
 def reacher3d_spec() -> mujoco.MjSpec:
@@ -62,7 +69,9 @@ def reacher3d_spec() -> mujoco.MjSpec:
     for name in ("object", "goal"):
         spec.delete(spec.body(name))
     spec.delete(spec.geom("table"))
-    spec.body("r_shoulder_pan_link").pos = list(SHOULDER_POS)
+    spec.body("r_shoulder_pan_link").pos = list(REACHER3D.shoulder_pos)
+    for body, offset in _LINK_OFFSETS.items():
+        spec.body(body).pos = [offset, 0.0, 0.0]
     for name, damping in _DAMPING.items():
         spec.joint(name).damping = [damping, 0.0, 0.0]
     for name, (low, high) in _RANGE.items():
@@ -73,7 +82,9 @@ def reacher3d_spec() -> mujoco.MjSpec:
         geom.density = _ARM_DENSITY
         geom.contype = 0
         geom.conaffinity = 0
-    spec.body("r_wrist_roll_link").add_site(name="ee", pos=[EE_OFFSET, 0.0, 0.0], size=[0.01, 0, 0])
+    spec.body("r_wrist_roll_link").add_site(
+        name="ee", pos=[REACHER3D.ee_offset, 0.0, 0.0], size=[0.01, 0, 0]
+    )
     goal = spec.worldbody.add_body(name="goal", pos=[0.0, 0.0, 0.0])
     for axis, label in zip(np.eye(3), "xyz"):
         goal.add_joint(
@@ -92,20 +103,20 @@ def reacher3d_spec() -> mujoco.MjSpec:
     spec.option.gravity = [0.0, 0.0, 0.0]
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
     for actuator in spec.actuators:
-        actuator.ctrlrange = [-ACTION_BOUND, ACTION_BOUND]
+        actuator.ctrlrange = [-REACHER3D.action_bound, REACHER3D.action_bound]
     return spec
 
 
 def reacher3d_reward(
     ee: NDArray[np.float64], goal: NDArray[np.float64], act: NDArray[np.floating]
 ) -> float:
-    """``-|ee - goal|^2 - 0.01 |a|^2`` for one transition."""
+    """``-|ee - goal|^2 - action_cost |a|^2`` for one transition."""
     a = np.asarray(act, dtype=np.float64)
-    return float(-np.sum((ee - goal) ** 2) - ACTION_COST * np.sum(a**2))
+    return float(-np.sum((ee - goal) ** 2) - REACHER3D.action_cost * np.sum(a**2))
 
 
 class Reacher3DEnv(MujocoEnv, utils.EzPickle):
-    """The PETS reacher3d; never terminates (TimeLimit truncates at 150)."""
+    """The PETS reacher3d; never terminates (TimeLimit truncates)."""
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"]}
 
@@ -113,7 +124,9 @@ class Reacher3DEnv(MujocoEnv, utils.EzPickle):
         self, frame_skip: int = 2, render_mode: str | None = None, **kwargs: Any
     ) -> None:
         utils.EzPickle.__init__(self, frame_skip, render_mode, **kwargs)
-        observation_space = Box(low=-np.inf, high=np.inf, shape=(17,), dtype=np.float64)
+        observation_space = Box(
+            low=-np.inf, high=np.inf, shape=(REACHER3D.obs_dim,), dtype=np.float64
+        )
         MujocoEnv.__init__(
             self,
             gymnasium_asset("pusher.xml"),  # MujocoEnv checks it exists; the spec edits it
@@ -140,7 +153,10 @@ class Reacher3DEnv(MujocoEnv, utils.EzPickle):
         self, action: NDArray[np.floating]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
         """Apply the clipped action for ``frame_skip`` steps; reward on the result."""
-        act = np.clip(np.asarray(action, dtype=np.float64).reshape(7), -ACTION_BOUND, ACTION_BOUND)
+        bound = REACHER3D.action_bound
+        act = np.clip(
+            np.asarray(action, dtype=np.float64).reshape(REACHER3D.act_dim), -bound, bound
+        )
         self.do_simulation(act, self.frame_skip)
         ee = self.ee_pos()
         obs = self._get_obs()

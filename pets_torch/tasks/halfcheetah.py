@@ -3,9 +3,9 @@
 Both pay ``forward velocity - 0.1 |a|^2``; they differ in where the velocity comes from.
 
 - ``halfcheetah`` (``PETSHalfCheetah-v0``): obs 18 ``[(x_t - x_{t-1})/dt, qpos[1:], qvel]``, so
-  the reward is ``next_obs[0] - 0.1 |a|^2``. Model input ``[obs[1], sin obs[2], cos obs[2],
-  obs[3:]]`` (the root pitch wraps when the cheetah flips); the velocity (dim 0) is predicted
-  absolutely, the rest as deltas.
+  the reward is ``next_obs[0] - c |a|^2`` (``c`` the env's action cost). Model input
+  ``[obs[1], sin obs[2], cos obs[2], obs[3:]]`` (the root pitch wraps when the cheetah flips);
+  the velocity (dim 0) is predicted absolutely, the rest as deltas.
 - ``halfcheetah_gym`` (``HalfCheetah-v5`` made with ``exclude_current_positions_from_observation
   =False``): obs 18 ``[qpos (x first), qvel]``, so the env's forward reward
   ``(x_after - x_before) / dt`` is ``(next_obs[0] - obs[0]) / dt`` exactly. (With the default
@@ -19,26 +19,28 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-import pets_torch.envs  # noqa: F401  (registers PETSHalfCheetah-v0 for gym.make)
-from pets_torch.envs import HALFCHEETAH_ID
+# Importing pets_torch.envs.params registers the PETS env ids for gym.make.
+from pets_torch.envs.params import HALFCHEETAH
 from pets_torch.tasks.task import Task
 
-ACTION_BOUND = 1.0
-ACTION_COST = 0.1
-DT = 0.05
-"""Both envs: timestep 0.01 (gymnasium's half_cheetah.xml) times frame skip 5."""
-
-
-def _action_cost(act: Tensor) -> Tensor:
-    return ACTION_COST * (act**2).sum(dim=-1)
+# HalfCheetah-v5's own settings (gymnasium's half_cheetah_v5.py and half_cheetah.xml); the PETS
+# env's are HALFCHEETAH's.
+GYM_ACTION_BOUND = 1.0
+"""half_cheetah.xml's ctrlrange."""
+GYM_ACTION_COST = 0.1
+"""HalfCheetah-v5's ``ctrl_cost_weight`` default, charged on the raw action."""
+GYM_DT = 0.05
+"""HalfCheetah-v5's step: timestep 0.01 (half_cheetah.xml) times its frame skip 5."""
 
 
 def halfcheetah_reward(obs: Tensor, act: Tensor, next_obs: Tensor) -> Tensor:
-    """PETS: ``next_obs[0] - 0.1 |a|^2`` on ``next_obs [N, 18]``, ``act [N, 6]`` -> ``[N]``.
+    """PETS: ``next_obs[0] - c |a|^2`` on ``next_obs [N, 18]``, ``act [N, 6]`` -> ``[N]``.
 
-    The action is clamped to ``[-1, 1]``, as the env clamps it before simulating and charging it.
+    The action is clamped to the env's action bound, as the env clamps it before simulating and
+    charging it.
     """
-    return next_obs[..., 0] - _action_cost(act.clamp(-ACTION_BOUND, ACTION_BOUND))
+    a = act.clamp(-HALFCHEETAH.action_bound, HALFCHEETAH.action_bound)
+    return next_obs[..., 0] - HALFCHEETAH.action_cost * (a**2).sum(dim=-1)
 
 
 def halfcheetah_gym_reward(obs: Tensor, act: Tensor, next_obs: Tensor) -> Tensor:
@@ -46,7 +48,7 @@ def halfcheetah_gym_reward(obs: Tensor, act: Tensor, next_obs: Tensor) -> Tensor
 
     The env charges the raw (unclipped) action, so this does too.
     """
-    return (next_obs[..., 0] - obs[..., 0]) / DT - _action_cost(act)
+    return (next_obs[..., 0] - obs[..., 0]) / GYM_DT - GYM_ACTION_COST * (act**2).sum(dim=-1)
 
 
 def halfcheetah_obs_preproc(obs: Tensor) -> Tensor:
@@ -70,15 +72,16 @@ def halfcheetah_obs_postproc(obs: Tensor, pred: Tensor) -> Tensor:
 
 
 def halfcheetah_task() -> Task:
-    """The PETS half-cheetah: 1000 steps, actions in ``[-1, 1]``, model input 24, output 18."""
+    """The PETS half-cheetah: the env's episode length and action box, model input 24, output 18."""
+    env = HALFCHEETAH
     return Task(
         name="halfcheetah",
-        env_id=HALFCHEETAH_ID,
-        obs_dim=18,
-        act_dim=6,
-        episode_length=1000,
-        action_low=(-ACTION_BOUND,) * 6,
-        action_high=(ACTION_BOUND,) * 6,
+        env_id=env.env_id,
+        obs_dim=env.obs_dim,
+        act_dim=env.act_dim,
+        episode_length=env.episode_length,
+        action_low=env.action_low,
+        action_high=env.action_high,
         reward_fn=halfcheetah_reward,
         obs_preproc=halfcheetah_obs_preproc,
         targ_proc=halfcheetah_targ_proc,
@@ -94,8 +97,8 @@ def halfcheetah_gym_task() -> Task:
         obs_dim=18,
         act_dim=6,
         episode_length=1000,
-        action_low=(-ACTION_BOUND,) * 6,
-        action_high=(ACTION_BOUND,) * 6,
+        action_low=(-GYM_ACTION_BOUND,) * 6,
+        action_high=(GYM_ACTION_BOUND,) * 6,
         reward_fn=halfcheetah_gym_reward,
         obs_preproc=halfcheetah_obs_preproc,
         env_kwargs=(("exclude_current_positions_from_observation", False),),

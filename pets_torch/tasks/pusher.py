@@ -1,8 +1,8 @@
 """Pusher tasks: the PETS ``pusher`` and gymnasium's ``Pusher-v5``.
 
 - ``pusher`` (``PETSPusher-v0``): obs 20 ``[qpos[:7], qvel[:7], tip xyz, object xyz]``; the goal
-  is fixed at its rest position ``GOAL_POS`` and not observed. The reward is paid on the
-  PRE-step state, so it reads ``obs`` (not ``next_obs``)::
+  is fixed at the env's ``goal_pos`` and not observed. The reward is paid on the PRE-step
+  state, so it reads ``obs`` (not ``next_obs``), with the env's weights::
 
       r = -1.25 |obj - goal|_1 - 0.5 |obj - tip|_1 - 0.1 |a|^2
 
@@ -16,34 +16,35 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-import pets_torch.envs  # noqa: F401  (registers PETSPusher-v0 for gym.make)
-from pets_torch.envs import PUSHER_ID
+# Importing pets_torch.envs.params registers the PETS env ids for gym.make.
+from pets_torch.envs.params import PUSHER
 from pets_torch.tasks.task import Task
 
-ACTION_BOUND = 2.0
-GOAL_POS = (0.45, -0.05, -0.323)
-"""World position of the PETS pusher's goal: gymnasium pusher.xml's goal body with its slide
-joints at 0. Nothing moves it (no contact, no gravity, zero velocity); a test checks it
-against the env."""
-PETS_OBJ_GOAL_WEIGHT = 1.25
-PETS_OBJ_TIP_WEIGHT = 0.5
+# Pusher-v5's own settings (gymnasium's pusher_v5.py defaults and pusher_v5.xml); the PETS
+# env's are PUSHER's.
+GYM_ACTION_BOUND = 2.0
+"""pusher_v5.xml's ctrlrange."""
 GYM_OBJ_GOAL_WEIGHT = 1.0
+"""The weight of ``|obj - goal|_2`` (``reward_dist_weight``)."""
 GYM_OBJ_TIP_WEIGHT = 0.5
-ACTION_COST = 0.1
+"""The weight of ``|obj - tip|_2`` (``reward_near_weight``)."""
+GYM_ACTION_COST = 0.1
+"""``reward_control_weight``, charged on the raw action."""
 
 
 def pusher_reward(obs: Tensor, act: Tensor, next_obs: Tensor) -> Tensor:
     """PETS pusher reward on the PRE-step ``obs [N, 20]`` and ``act [N, 7]`` -> ``[N]``.
 
-    The action is clamped to ``[-2, 2]``, as the env clamps it before simulating and charging it.
+    The action is clamped to the env's action bound, as the env clamps it before simulating and
+    charging it.
     """
     tip, obj = obs[..., 14:17], obs[..., 17:20]
-    goal = torch.tensor(GOAL_POS, dtype=obs.dtype, device=obs.device)
-    a = act.clamp(-ACTION_BOUND, ACTION_BOUND)
+    goal = torch.tensor(PUSHER.goal_pos, dtype=obs.dtype, device=obs.device)
+    a = act.clamp(-PUSHER.action_bound, PUSHER.action_bound)
     return (
-        -PETS_OBJ_GOAL_WEIGHT * (obj - goal).abs().sum(dim=-1)
-        - PETS_OBJ_TIP_WEIGHT * (obj - tip).abs().sum(dim=-1)
-        - ACTION_COST * (a**2).sum(dim=-1)
+        -PUSHER.obj_goal_weight * (obj - goal).abs().sum(dim=-1)
+        - PUSHER.obj_tip_weight * (obj - tip).abs().sum(dim=-1)
+        - PUSHER.action_cost * (a**2).sum(dim=-1)
     )
 
 
@@ -53,20 +54,21 @@ def pusher_gym_reward(obs: Tensor, act: Tensor, next_obs: Tensor) -> Tensor:
     return (
         -GYM_OBJ_GOAL_WEIGHT * torch.linalg.vector_norm(obj - goal, dim=-1)
         - GYM_OBJ_TIP_WEIGHT * torch.linalg.vector_norm(obj - tip, dim=-1)
-        - ACTION_COST * (act**2).sum(dim=-1)
+        - GYM_ACTION_COST * (act**2).sum(dim=-1)
     )
 
 
 def pusher_task() -> Task:
-    """The PETS pusher: 150 steps, actions in ``[-2, 2]``, identity preproc, delta targets."""
+    """The PETS pusher: the env's episode length and action box, identity preproc, delta targets."""
+    env = PUSHER
     return Task(
         name="pusher",
-        env_id=PUSHER_ID,
-        obs_dim=20,
-        act_dim=7,
-        episode_length=150,
-        action_low=(-ACTION_BOUND,) * 7,
-        action_high=(ACTION_BOUND,) * 7,
+        env_id=env.env_id,
+        obs_dim=env.obs_dim,
+        act_dim=env.act_dim,
+        episode_length=env.episode_length,
+        action_low=env.action_low,
+        action_high=env.action_high,
         reward_fn=pusher_reward,
     )
 
@@ -79,7 +81,7 @@ def pusher_gym_task() -> Task:
         obs_dim=23,
         act_dim=7,
         episode_length=100,
-        action_low=(-ACTION_BOUND,) * 7,
-        action_high=(ACTION_BOUND,) * 7,
+        action_low=(-GYM_ACTION_BOUND,) * 7,
+        action_high=(GYM_ACTION_BOUND,) * 7,
         reward_fn=pusher_gym_reward,
     )

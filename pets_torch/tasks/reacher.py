@@ -1,9 +1,10 @@
 """Reacher tasks: the PETS 7-DOF ``reacher3d`` and gymnasium's planar ``Reacher-v5``.
 
 - ``reacher3d`` (``PETSReacher3D-v0``): obs 17 ``[7 arm angles, goal xyz, 7 arm velocities]``;
-  reward ``-|ee(q) - goal|^2 - 0.01 |a|^2`` on ``next_obs``, with ``ee`` from the torch forward
-  kinematics :func:`reacher3d_ee_pos` of the model built in ``pets_torch.envs.reacher3d``.
-  Identity preproc, delta targets (as in PETS).
+  reward ``-|ee(q) - goal|^2 - c |a|^2`` on ``next_obs`` (``c`` the env's action cost), with
+  ``ee`` from the torch forward kinematics :func:`reacher3d_ee_pos` of the arm geometry the env
+  builds its model from (:data:`pets_torch.envs.params.REACHER3D`). Identity preproc, delta
+  targets (as in PETS).
 - ``reacher_gym`` (``Reacher-v5``): obs 10 ``[cos q, sin q, target xy, qdot, fingertip - target
   (xy)]``; reward ``-|next_obs[8:10]| - |a|^2``. The env's distance is 3-D but the z part is
   exactly 0 (fingertip and target both sit at z = 0.01), and v5's control weight is 1 (its
@@ -15,28 +16,16 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-import pets_torch.envs  # noqa: F401  (registers PETSReacher3D-v0 for gym.make)
-from pets_torch.envs import REACHER3D_ID
+# Importing pets_torch.envs.params registers the PETS env ids for gym.make.
+from pets_torch.envs.params import REACHER3D
 from pets_torch.tasks.task import Task
 
-# reacher3d kinematics. The same numbers build the MuJoCo model in pets_torch.envs.reacher3d
-# (the link offsets are those of gymnasium's pusher.xml arm); tests check this FK against the
-# model's ``ee`` site.
-SHOULDER_POS = (0.0, -0.188, 0.0)
-"""World position of the shoulder-pan joint (axis z)."""
-SHOULDER_LIFT_OFFSET = 0.1
-"""Pan -> lift joint (axis y), along the pan frame's x; the upper-arm roll (axis x) is there too."""
-UPPER_ARM_LENGTH = 0.4
-"""Lift -> elbow flex (axis y); the forearm roll (axis x) is there too."""
-FOREARM_LENGTH = 0.321
-"""Elbow -> wrist flex (axis y); the wrist roll (axis x) is there too."""
-EE_OFFSET = 0.16828
-"""Wrist -> end-effector site, along the wrist-roll axis."""
-
-REACHER3D_ACTION_BOUND = 20.0
-REACHER3D_ACTION_COST = 0.01
+# Reacher-v5's own settings (gymnasium's reacher_v5.py and reacher.xml); the PETS env's are
+# REACHER3D's.
 REACHER_GYM_ACTION_BOUND = 1.0
+"""reacher.xml's ctrlrange."""
 REACHER_GYM_ACTION_COST = 1.0
+"""Reacher-v5's ``reward_control_weight`` as ``gym.make`` passes it, charged on the raw action."""
 
 
 def _rotation(axis: str, angle: Tensor) -> Tensor:
@@ -61,26 +50,28 @@ def reacher3d_ee_pos(q: Tensor) -> Tensor:
     forearm roll (x), wrist flex (y), wrist roll (x). Every link offset lies along its frame's
     x axis, so a roll never moves the point it sits on and the wrist roll drops out.
     """
-    base = torch.tensor(SHOULDER_POS, dtype=q.dtype, device=q.device)
+    arm = REACHER3D
+    base = torch.tensor(arm.shoulder_pos, dtype=q.dtype, device=q.device)
     rot = _rotation("z", q[..., 0])
-    pos = base + SHOULDER_LIFT_OFFSET * rot[..., :, 0]
+    pos = base + arm.shoulder_lift_offset * rot[..., :, 0]
     rot = rot @ _rotation("y", q[..., 1]) @ _rotation("x", q[..., 2])
-    pos = pos + UPPER_ARM_LENGTH * rot[..., :, 0]
+    pos = pos + arm.upper_arm_length * rot[..., :, 0]
     rot = rot @ _rotation("y", q[..., 3]) @ _rotation("x", q[..., 4])
-    pos = pos + FOREARM_LENGTH * rot[..., :, 0]
+    pos = pos + arm.forearm_length * rot[..., :, 0]
     rot = rot @ _rotation("y", q[..., 5])
-    return pos + EE_OFFSET * rot[..., :, 0]
+    return pos + arm.ee_offset * rot[..., :, 0]
 
 
 def reacher3d_reward(obs: Tensor, act: Tensor, next_obs: Tensor) -> Tensor:
-    """``-|ee - goal|^2 - 0.01 |a|^2`` on ``next_obs [N, 17]``, ``act [N, 7]`` -> ``[N]``.
+    """``-|ee - goal|^2 - c |a|^2`` on ``next_obs [N, 17]``, ``act [N, 7]`` -> ``[N]``.
 
-    The action is clamped to ``[-20, 20]``, as the env clamps it before simulating and charging it.
+    The action is clamped to the env's action bound, as the env clamps it before simulating and
+    charging it.
     """
     ee = reacher3d_ee_pos(next_obs[..., :7])
     goal = next_obs[..., 7:10]
-    a = act.clamp(-REACHER3D_ACTION_BOUND, REACHER3D_ACTION_BOUND)
-    return -((ee - goal) ** 2).sum(dim=-1) - REACHER3D_ACTION_COST * (a**2).sum(dim=-1)
+    a = act.clamp(-REACHER3D.action_bound, REACHER3D.action_bound)
+    return -((ee - goal) ** 2).sum(dim=-1) - REACHER3D.action_cost * (a**2).sum(dim=-1)
 
 
 def reacher_gym_reward(obs: Tensor, act: Tensor, next_obs: Tensor) -> Tensor:
@@ -90,15 +81,17 @@ def reacher_gym_reward(obs: Tensor, act: Tensor, next_obs: Tensor) -> Tensor:
 
 
 def reacher3d_task() -> Task:
-    """The PETS reacher3d: 150 steps, actions in ``[-20, 20]``, identity preproc, delta targets."""
+    """The PETS reacher3d: the env's episode length and action box, identity preproc, delta
+    targets."""
+    env = REACHER3D
     return Task(
         name="reacher3d",
-        env_id=REACHER3D_ID,
-        obs_dim=17,
-        act_dim=7,
-        episode_length=150,
-        action_low=(-REACHER3D_ACTION_BOUND,) * 7,
-        action_high=(REACHER3D_ACTION_BOUND,) * 7,
+        env_id=env.env_id,
+        obs_dim=env.obs_dim,
+        act_dim=env.act_dim,
+        episode_length=env.episode_length,
+        action_low=env.action_low,
+        action_high=env.action_high,
         reward_fn=reacher3d_reward,
     )
 

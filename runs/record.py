@@ -1,0 +1,277 @@
+"""``python -m runs.record RUN_DIR [RUN_DIR ...]``: keep a run's results in the repository.
+
+Copies ``config.json``, ``trials.csv`` and ``learning_curve.png`` (never the checkpoint) into
+``docs/results/<task>/<run-dir-name>/`` and writes ``run.json`` beside them: the commit, the
+date, the machine, the torch threads, the wall time, the trials run and whether the run was cut
+off. Recording a run again replaces its record, so a running run's record can be refreshed.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+from dataclasses import asdict, dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Sequence
+
+REPO = Path(__file__).resolve().parent.parent
+DEFAULT_DEST = Path("docs") / "results"
+COPIED = ("config.json", "trials.csv", "learning_curve.png")
+"""The files a record copies from its run directory."""
+RUN_JSON = "run.json"
+NEEDED_COLUMNS = ("trial", "return", "wall_s")
+
+
+class RecordError(ValueError):
+    """A run directory (or record) that cannot be read; the message is one line."""
+
+
+@dataclass(frozen=True)
+class Machine:
+    """Where the record was made (run ``runs.record`` on the machine that made the run)."""
+
+    cpu: str | None
+    cores: int
+    """Cores this process may use (its CPU affinity), not the machine's total."""
+    gpu: str | None
+
+
+@dataclass(frozen=True)
+class RunMeta:
+    """What ``run.json`` holds."""
+
+    run: str
+    task: str
+    source: str
+    """The run directory recorded, as given."""
+    commit: str | None
+    dirty: bool | None
+    """Uncommitted changes in the repository (outside the records) when recorded."""
+    date: str
+    """When recorded, UTC ISO 8601."""
+    last_trial_at: str
+    """When ``trials.csv`` was last written (the last finished trial), UTC ISO 8601."""
+    machine: Machine
+    torch_threads: int | None
+    torch_threads_note: str
+    wall_s: float
+    """``wall_s`` of the last finished trial (a resumed run's excludes the pause)."""
+    trials: int
+    """MPC trials finished (trial 0, the random rollout, not counted)."""
+    resumed: bool
+    restarted: bool
+    learning_curve: str
+    """``copied``, or ``redrawn`` from trials.csv when the run's plot was missing or older."""
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> "RunMeta":
+        return cls(**{**data, "machine": Machine(**data["machine"])})
+
+
+def read_run_dir(run_dir: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
+    """``config.json`` and the rows of ``trials.csv`` of a run; ``RecordError`` if unusable."""
+    if not run_dir.is_dir():
+        raise RecordError(f"{run_dir}: not a directory")
+    config_path, trials_path = run_dir / "config.json", run_dir / "trials.csv"
+    for path in (config_path, trials_path):
+        if not path.is_file():
+            raise RecordError(f"{run_dir}: not a run directory (no {path.name})")
+    try:
+        config = json.loads(config_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise RecordError(f"{config_path}: not JSON ({err})") from None
+    if not isinstance(config, dict) or not isinstance(config.get("task"), str):
+        raise RecordError(f"{config_path}: no \"task\"")
+    with trials_path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in NEEDED_COLUMNS if c not in (reader.fieldnames or ())]
+        if missing:
+            raise RecordError(f"{trials_path}: no column {', '.join(missing)}")
+        rows = list(reader)
+    if not rows:
+        raise RecordError(f"{trials_path}: no finished trial yet")
+    for i, row in enumerate(rows, start=2):  # line numbers as an editor shows them
+        try:
+            int(row["trial"]), float(row["return"]), float(row["wall_s"])
+        except (TypeError, ValueError):
+            raise RecordError(f"{trials_path}: line {i}: trial, return or wall_s is not a "
+                              "number") from None
+    return config, rows
+
+
+def git_commit(repo: Path, exclude: Path | None = None) -> tuple[str | None, bool | None]:
+    """HEAD of ``repo`` and whether its work tree differs from it, ignoring ``exclude`` (the
+    records themselves); ``(None, None)`` outside a git repository."""
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(repo), *args], capture_output=True, text=True,
+                              check=True).stdout.strip()
+
+    try:
+        sha = git("rev-parse", "HEAD")
+        pathspec = ["--", "."]
+        if exclude is not None:
+            try:
+                rel = exclude.resolve().relative_to(Path(git("rev-parse", "--show-toplevel")).resolve())
+                pathspec.append(f":(exclude){rel.as_posix()}")
+            except ValueError:  # records kept outside the repository
+                pass
+        dirty = bool(git("status", "--porcelain", *pathspec))
+    except (OSError, subprocess.CalledProcessError):
+        return None, None
+    return sha, dirty
+
+
+def cpu_model() -> str | None:
+    """The CPU's model name from ``/proc/cpuinfo`` (else what ``platform`` knows)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or None
+
+
+def usable_cores() -> int:
+    """Cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def gpu_name() -> str | None:
+    """The first CUDA device's name, or None (no torch, no CUDA)."""
+    try:
+        import torch
+    except ImportError:
+        return None
+    return torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+
+
+def this_machine() -> Machine:
+    return Machine(cpu=cpu_model(), cores=usable_cores(), gpu=gpu_name())
+
+
+def torch_threads(run_dir: Path, config: dict[str, Any]) -> tuple[int | None, str]:
+    """The ``--threads`` the run was launched with and a note; None when it was not given.
+
+    config.json does not hold it, argv.json (the launch flags, kept for ``--resume``) does."""
+    if isinstance(config.get("threads"), int):
+        return config["threads"], "config.json"
+    default = ("default: 1 for the epinet" if config.get("model") == "epinet"
+               else "default: torch's, all usable cores")
+    argv_path = run_dir / "argv.json"
+    try:
+        argv = json.loads(argv_path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None, "not known (no argv.json)"
+    for i, arg in enumerate(argv):
+        value = None
+        if arg == "--threads" and i + 1 < len(argv):
+            value = argv[i + 1]
+        elif isinstance(arg, str) and arg.startswith("--threads="):
+            value = arg.split("=", 1)[1]
+        if value is not None:
+            try:
+                return int(value), "--threads"
+            except ValueError:
+                break
+    return None, default
+
+
+def _utc(timestamp: float | None = None) -> str:
+    if timestamp is None:
+        return datetime.now(timezone.utc).isoformat(timespec="seconds")
+    return datetime.fromtimestamp(timestamp, timezone.utc).isoformat(timespec="seconds")
+
+
+def record_path(dest: Path, run_dir: Path, config: dict[str, Any]) -> Path:
+    """Where the record of ``run_dir`` goes: ``dest/<task>/<run-dir-name>``."""
+    return dest / config["task"] / run_dir.resolve().name
+
+
+def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = False,
+               restarted: bool = False, repo: Path = REPO) -> Path:
+    """Copy ``run_dir``'s results into its record under ``dest`` and write ``run.json``.
+
+    A record already there is replaced; ``resumed``/``restarted`` stay true once recorded,
+    since refreshing a resumed run's record does not undo its pause."""
+    config, rows = read_run_dir(run_dir)
+    target = record_path(dest, run_dir, config)
+    previous: dict[str, Any] = {}
+    if (target / RUN_JSON).is_file():
+        try:
+            previous = json.loads((target / RUN_JSON).read_text())
+        except json.JSONDecodeError:
+            previous = {}
+        if previous.get("source") not in (None, str(run_dir)):
+            print(f"note: {target} held a record of {previous['source']}; replacing it",
+                  file=sys.stderr)
+    sha, dirty = git_commit(repo, exclude=dest)  # before writing, so the record is not counted
+    threads, threads_note = torch_threads(run_dir, config)
+
+    # Build the new record beside the old one and swap, so a failed copy leaves the old intact.
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = target.parent / f".{target.name}.tmp"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir()
+    for name in COPIED:
+        if (run_dir / name).is_file():
+            shutil.copy2(run_dir / name, staging / name)
+    trials_csv, plot = run_dir / "trials.csv", run_dir / "learning_curve.png"
+    # The launcher draws the plot only when a run ends: a running run's is missing or stale.
+    redraw = not plot.is_file() or plot.stat().st_mtime < trials_csv.stat().st_mtime
+    if redraw:
+        from runs.results import plot_learning_curve  # imports torch: only when needed
+
+        plot_learning_curve(staging, run_dir.resolve().name)
+    meta = RunMeta(
+        run=target.name, task=config["task"], source=str(run_dir),
+        commit=sha, dirty=dirty, date=_utc(), last_trial_at=_utc(trials_csv.stat().st_mtime),
+        machine=this_machine(), torch_threads=threads, torch_threads_note=threads_note,
+        wall_s=float(rows[-1]["wall_s"]), trials=int(rows[-1]["trial"]),
+        resumed=resumed or bool(previous.get("resumed")),
+        restarted=restarted or bool(previous.get("restarted")),
+        learning_curve="redrawn" if redraw else "copied",
+    )
+    (staging / RUN_JSON).write_text(json.dumps(meta.to_json(), indent=2) + "\n")
+    if target.exists():
+        shutil.rmtree(target)
+    staging.rename(target)
+    return target
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    from runs.cli import CleanParser
+
+    p = CleanParser(prog="python -m runs.record", description=__doc__.split("\n\n")[0])
+    p.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
+    p.add_argument("--dest", type=Path, default=DEFAULT_DEST,
+                   help="where records go, one folder per task (default: %(default)s)")
+    p.add_argument("--resumed", action="store_true",
+                   help="the run was cut off and continued with --resume (its wall_s excludes "
+                   "the pause; trials.csv cannot show it)")
+    p.add_argument("--restarted", action="store_true",
+                   help="the run was cut off and started again from trial 0")
+    args = p.parse_args(argv)
+    try:  # check every run before writing any record
+        for run_dir in args.run_dirs:
+            read_run_dir(run_dir)
+        for run_dir in args.run_dirs:
+            target = record_run(run_dir, args.dest, resumed=args.resumed, restarted=args.restarted)
+            print(f"recorded {run_dir} -> {target}")
+    except (RecordError, OSError) as err:
+        p.error(str(err))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,452 @@
+"""``python -m runs.report``: ``docs/results.md``, a plot per task and the README's results
+summary, all from the records ``python -m runs.record`` keeps under ``docs/results``.
+
+Every number comes from a record (or the published figures in tests/data), none by hand.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import statistics
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+from runs.record import DEFAULT_DEST, REPO, RUN_JSON, Machine, RecordError, RunMeta
+
+PUBLISHED = REPO / "tests" / "data" / "published_pets.json"
+AT_TRIALS = (10, 25, 50, 100)
+"""Trials whose return the per-run tables show."""
+MARKERS = ("<!-- results-summary:start -->", "<!-- results-summary:end -->")
+DASH = "–"
+
+
+@dataclass(frozen=True)
+class Published:
+    """A published PETS figure: best-so-far return within ``trials`` (read off a plot)."""
+
+    ret: float
+    trials: int
+    tolerance: float
+    """How far below ``ret`` a reproduction may land and still count."""
+    source: str
+
+    @property
+    def target(self) -> float:
+        return self.ret - self.tolerance
+
+
+@dataclass(frozen=True)
+class Record:
+    """One recorded run: its settings, its per-trial returns and ``run.json``."""
+
+    path: Path
+    task: str
+    model: str
+    preset: str
+    seed: int
+    propagation: str | None
+    bonus: float
+    trials_planned: int | None
+    trial: tuple[int, ...]
+    """Trial numbers, 0 = the random-action rollout."""
+    returns: tuple[float, ...]
+    meta: RunMeta
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    @property
+    def label(self) -> str:
+        """The model as the tables name it: model, and what sets it apart from plain PETS."""
+        parts = [self.model]
+        if self.propagation not in (None, "tsinf"):
+            parts.append(self.propagation)
+        if self.bonus:
+            parts.append(f"β={self.bonus:g}")
+        return ", ".join(parts)
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """The figures of one run (MPC trials only: trial 0 is random actions)."""
+
+    record: Record
+    best: float | None
+    best_trial: int | None
+    at: dict[int, float | None]
+    """Return at each of ``AT_TRIALS``; None where the run did not get there."""
+    trials: int
+    wall_s: float
+
+
+@dataclass(frozen=True)
+class GroupSummary:
+    """The runs of one (task, model, preset) over seeds, beside the published figure."""
+
+    task: str
+    model: str
+    preset: str
+    seeds: tuple[int, ...]
+    trials: tuple[int, ...]
+    best: tuple[float, ...]
+    """Best return of each run with an MPC trial."""
+    published: Published | None
+    best_within_published: tuple[float, ...]
+    """Best return of each run within the published figure's trials (what the check uses)."""
+
+    @property
+    def best_mean(self) -> float | None:
+        return statistics.mean(self.best) if self.best else None
+
+    @property
+    def reached(self) -> bool | None:
+        """Mean best return within the published trials >= published minus tolerance."""
+        if self.published is None or not self.best_within_published:
+            return None
+        return statistics.mean(self.best_within_published) >= self.published.target
+
+
+def load_published(path: Path = PUBLISHED) -> dict[str, Published]:
+    """The published figures by task."""
+    data = json.loads(path.read_text())
+    return {task: Published(float(v["return"]), int(v["trials"]), float(v["tolerance"]),
+                            str(v.get("source", "")))
+            for task, v in data.items() if not task.startswith("_")}
+
+
+def load_record(path: Path) -> Record:
+    """The record in ``path``; ``RecordError`` if a file is missing or unreadable."""
+    try:
+        config = json.loads((path / "config.json").read_text())
+        meta = RunMeta.from_json(json.loads((path / RUN_JSON).read_text()))
+        with (path / "trials.csv").open(newline="") as f:
+            rows = list(csv.DictReader(f))
+        planner = config.get("planner") or {}
+        return Record(
+            path=path, task=config["task"], model=config["model"], preset=config["preset"],
+            seed=int(config["seed"]), propagation=planner.get("propagation"),
+            bonus=float(planner.get("epistemic_bonus") or 0.0),
+            trials_planned=config.get("trials"),
+            trial=tuple(int(r["trial"]) for r in rows),
+            returns=tuple(float(r["return"]) for r in rows), meta=meta,
+        )
+    except (OSError, KeyError, TypeError, ValueError) as err:
+        raise RecordError(f"{path}: not a readable record ({type(err).__name__}: {err})") from None
+
+
+def load_records(root: Path = DEFAULT_DEST) -> list[Record]:
+    """Every record under ``root/<task>/<run>/``, by task, model, preset, seed and name."""
+    if not root.is_dir():
+        raise RecordError(f"{root}: no such directory of records")
+    records = [load_record(run) for task in sorted(root.iterdir()) if task.is_dir()
+               for run in sorted(task.iterdir())
+               if run.is_dir() and not run.name.startswith(".")]  # ".x.tmp": a record being made
+    return sorted(records, key=lambda r: (r.task, r.label, r.preset, r.seed, r.name))
+
+
+def run_summary(record: Record) -> RunSummary:
+    """Best return and its trial, the returns at ``AT_TRIALS``, trials run and wall time."""
+    mpc = [(t, r) for t, r in zip(record.trial, record.returns) if t >= 1]
+    best_trial, best = max(mpc, key=lambda tr: tr[1]) if mpc else (None, None)
+    by_trial = dict(zip(record.trial, record.returns))
+    return RunSummary(record, best, best_trial, {n: by_trial.get(n) for n in AT_TRIALS},
+                      trials=record.meta.trials, wall_s=record.meta.wall_s)
+
+
+def best_within(record: Record, trials: int) -> float | None:
+    """Best MPC return of trials 1..``trials``."""
+    rets = [r for t, r in zip(record.trial, record.returns) if 1 <= t <= trials]
+    return max(rets) if rets else None
+
+
+def best_so_far(record: Record) -> tuple[list[int], list[float]]:
+    """Trials 1.. and the best MPC return up to each."""
+    xs, ys = [], []
+    for t, r in zip(record.trial, record.returns):
+        if t >= 1:
+            xs.append(t)
+            ys.append(r if not ys else max(ys[-1], r))
+    return xs, ys
+
+
+def _groups(records: Sequence[Record]) -> dict[tuple[str, str, str], list[Record]]:
+    groups: dict[tuple[str, str, str], list[Record]] = {}
+    for r in records:
+        groups.setdefault((r.task, r.label, r.preset), []).append(r)
+    return groups
+
+
+def summary_rows(records: Sequence[Record], published: dict[str, Published]) -> list[GroupSummary]:
+    """One summary per (task, model, preset), in the order of ``records``."""
+    out = []
+    for (task, model, preset), runs in _groups(records).items():
+        fig = published.get(task)
+        sums = [run_summary(r) for r in runs]
+        within = [] if fig is None else [best_within(r, fig.trials) for r in runs]
+        out.append(GroupSummary(
+            task=task, model=model, preset=preset, seeds=tuple(r.seed for r in runs),
+            trials=tuple(s.trials for s in sums),
+            best=tuple(s.best for s in sums if s.best is not None), published=fig,
+            best_within_published=tuple(b for b in within if b is not None)))
+    return out
+
+
+# Formatting ---------------------------------------------------------------------------------
+
+def _num(value: float | None) -> str:
+    return DASH if value is None else f"{value:.1f}"
+
+
+def _span(values: Sequence[float], fmt: str = ".1f") -> str:
+    """``a`` or ``a–b``."""
+    if not values:
+        return DASH
+    lo, hi = min(values), max(values)
+    return f"{lo:{fmt}}" if lo == hi else f"{lo:{fmt}}{DASH}{hi:{fmt}}"
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds:.0f} s ({seconds / 60:.1f} min)"
+    return f"{seconds:.0f} s ({seconds / 3600:.1f} h)"
+
+
+def _best_cell(g: GroupSummary) -> str:
+    if not g.best:
+        return DASH
+    if len(g.best) == 1:
+        return _num(g.best[0])
+    return f"{g.best_mean:.1f} ({min(g.best):.1f}{DASH}{max(g.best):.1f})"
+
+
+def _published_cell(fig: Published | None) -> str:
+    return DASH if fig is None else f"{fig.ret:g} in {fig.trials} trials"
+
+
+def _check_cell(g: GroupSummary) -> str:
+    fig = g.published
+    if fig is None or g.reached is None:
+        return DASH
+    mean = statistics.mean(g.best_within_published)
+    verdict = "reached" if g.reached else "not reached"
+    if not g.reached and max(g.trials) < fig.trials:
+        verdict += f" yet ({max(g.trials)} of {fig.trials} trials)"
+    return f"{mean:.1f} vs {fig.target:g}: {verdict}"
+
+
+def _machine_cell(m: Machine) -> str:
+    return f"{m.cpu or 'unknown CPU'}, {m.cores} cores, {m.gpu or 'no GPU'}"
+
+
+def _commit_cell(meta: RunMeta) -> str:
+    if meta.commit is None:
+        return "not a git checkout"
+    return f"`{meta.commit[:10]}`" + (" (dirty)" if meta.dirty else "")
+
+
+def _threads_cell(meta: RunMeta) -> str:
+    if meta.torch_threads is not None:
+        return str(meta.torch_threads)
+    return meta.torch_threads_note
+
+
+def _notes_cell(r: Record) -> str:
+    notes = []
+    if r.meta.resumed:
+        notes.append("cut off and resumed (wall time excludes the pause)")
+    if r.meta.restarted:
+        notes.append("cut off and restarted from trial 0")
+    if r.trials_planned is not None and r.meta.trials < r.trials_planned:
+        notes.append(f"{r.meta.trials} of {r.trials_planned} planned trials when recorded")
+    return "; ".join(notes) or DASH
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    return lines + ["| " + " | ".join(row) + " |" for row in rows]
+
+
+# Outputs ------------------------------------------------------------------------------------
+
+def plot_task(task: str, records: Sequence[Record], fig: Published | None, path: Path) -> Path:
+    """Best-so-far return vs trial per model: mean and min-max band over seeds up to the
+    shortest run, each longer run on alone; the published figure as a horizontal line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    figure, ax = plt.subplots(figsize=(7, 4.5))
+    for (_, model, preset), runs in _groups(records).items():
+        curves = [best_so_far(r) for r in runs if len(r.trial) > 1]
+        if not curves:
+            continue
+        n = min(len(xs) for xs, _ in curves)
+        arr = np.array([ys[:n] for _, ys in curves])
+        x = np.asarray(curves[0][0][:n])
+        line, = ax.plot(x, arr.mean(0), label=f"{model} ({preset}), mean of {len(curves)}")
+        ax.fill_between(x, arr.min(0), arr.max(0), color=line.get_color(), alpha=0.2)
+        longer = [(xs, ys) for xs, ys in curves if len(xs) > n]
+        for i, (xs, ys) in enumerate(longer):  # past the shortest run a mean would jump
+            ax.plot(xs[n - 1:], ys[n - 1:], ":", color=line.get_color(), alpha=0.7,
+                    label=f"{model} ({preset}), single seeds past trial {x[-1]}" if i == 0 else None)
+    if fig is not None:
+        ax.axhline(fig.ret, color="black", ls="--", lw=1,
+                   label=f"published: {fig.ret:g} in {fig.trials} trials")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_xlabel("trial")
+    ax.set_ylabel("best return so far (MPC trials)")
+    ax.set_title(f"{task}: mean and min-max over seeds")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+    return path
+
+
+def _rel(path: Path, start: Path) -> str:
+    return Path(os.path.relpath(path.resolve(), start.resolve())).as_posix()
+
+
+def render_report(records: Sequence[Record], published: dict[str, Published],
+                  plots: dict[str, Path], out: Path) -> str:
+    """The markdown of ``docs/results.md``; ``plots`` maps tasks to their plot files."""
+    groups = summary_rows(records, published)
+    lines = ["# Results", "",
+             "Written by `python -m runs.report` from the records made by `python -m runs.record "
+             "RUN_DIR` (config.json, trials.csv, learning_curve.png and run.json per run); do not "
+             "edit by hand. Returns are of MPC trials (trial 0, random actions, is left out). "
+             "Published figures are read off the PETS paper's plots "
+             "(`tests/data/published_pets.json`); the check compares the mean over seeds of the "
+             "best return within the published trials with the published return minus its "
+             "tolerance.", "", "## Summary", ""]
+    lines += _table(
+        ("task", "model", "preset", "seeds", "trials", "best return mean (min–max)",
+         "published", "check (mean vs published − tolerance)"),
+        [(g.task, g.model, g.preset, f"{len(g.seeds)} ({', '.join(map(str, g.seeds))})",
+          _span(g.trials, "d"), _best_cell(g), _published_cell(g.published), _check_cell(g))
+         for g in groups])
+    by_task: dict[str, list[Record]] = {}
+    for r in records:
+        by_task.setdefault(r.task, []).append(r)
+    for task, runs in by_task.items():
+        fig = published.get(task)
+        lines += ["", f"## {task}", ""]
+        if fig is not None:
+            lines += [f"Published: {fig.ret:g} within {fig.trials} trials, tolerance "
+                      f"{fig.tolerance:g} ({fig.source}).", ""]
+        if task in plots:
+            lines += [f"![{task}: best return so far per trial]({_rel(plots[task], out.parent)})", ""]
+        pub_ret = DASH if fig is None else f"{fig.ret:g}"
+        pub_trials = DASH if fig is None else str(fig.trials)
+        rows = []
+        for r in runs:
+            s = run_summary(r)
+            best = DASH if s.best is None else f"{s.best:.1f} (trial {s.best_trial})"
+            rows.append((f"[{r.name}]({_rel(r.path, out.parent)}/)", r.label, r.preset,
+                         str(r.seed), best, pub_ret, *(_num(s.at[n]) for n in AT_TRIALS),
+                         str(s.trials), pub_trials, _duration(s.wall_s)))
+        lines += _table(("run", "model", "preset", "seed", "best return (trial)", "published",
+                         *(f"return at trial {n}" for n in AT_TRIALS), "trials run",
+                         "published trials", "wall time"), rows)
+        lines += ["", "Provenance:", ""]
+        lines += _table(("run", "commit", "recorded (UTC)", "last trial (UTC)", "machine",
+                         "torch threads", "notes"),
+                        [(r.name, _commit_cell(r.meta), r.meta.date, r.meta.last_trial_at,
+                          _machine_cell(r.meta.machine), _threads_cell(r.meta), _notes_cell(r))
+                         for r in runs])
+    return "\n".join(lines) + "\n"
+
+
+def readme_summary(groups: Sequence[GroupSummary], link: str) -> str:
+    """The compact table that goes between the README's markers."""
+    lines = _table(("task", "model", "seeds", "trials", "best return mean (min–max)", "published"),
+                   [(g.task, f"{g.model} ({g.preset} preset)", str(len(g.seeds)),
+                     _span(g.trials, "d"), _best_cell(g), _published_cell(g.published))
+                    for g in groups])
+    return "\n".join(lines + ["", f"Per run, with commits, machines and the plots: [{link}]({link})."])
+
+
+def replace_between_markers(text: str, block: str) -> str | None:
+    """``text`` with what lies between the results-summary markers replaced by ``block``;
+    None when the markers are missing or out of order."""
+    start, end = text.find(MARKERS[0]), text.find(MARKERS[1])
+    if start < 0 or end < start:
+        return None
+    head = text[: start + len(MARKERS[0])]
+    return f"{head}\n{block}\n{text[end:]}"
+
+
+@dataclass(frozen=True)
+class Written:
+    """What ``write_report`` wrote."""
+
+    report: Path
+    plots: dict[str, Path]
+    readme_updated: bool
+
+
+def write_report(records_root: Path = DEFAULT_DEST, out: Path = Path("docs") / "results.md",
+                 readme: Path | None = Path("README.md"),
+                 published_path: Path = PUBLISHED) -> Written:
+    """Write the report, one plot per task (``records_root/<task>.png``) and, where the README
+    has the markers, its summary; ``RecordError`` if there is no record to report."""
+    records = load_records(records_root)
+    if not records:
+        raise RecordError(f"{records_root}: no records (make them with python -m runs.record)")
+    published = load_published(published_path)
+    tasks = sorted({r.task for r in records})
+    plots = {t: plot_task(t, [r for r in records if r.task == t], published.get(t),
+                          records_root / f"{t}.png") for t in tasks}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(render_report(records, published, plots, out))
+    updated = False
+    if readme is not None and readme.is_file():
+        block = readme_summary(summary_rows(records, published), _rel(out, readme.parent))
+        text = readme.read_text()
+        new = replace_between_markers(text, block)
+        if new is not None:
+            if new != text:
+                readme.write_text(new)
+            updated = True
+    return Written(out, plots, updated)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    from runs.cli import CleanParser
+
+    p = CleanParser(prog="python -m runs.report", description=__doc__.split("\n\n")[0])
+    p.add_argument("--records", type=Path, default=DEFAULT_DEST,
+                   help="the records, one folder per task (default: %(default)s)")
+    p.add_argument("--out", type=Path, default=Path("docs") / "results.md",
+                   help="the report (default: %(default)s)")
+    p.add_argument("--readme", type=Path, default=Path("README.md"),
+                   help="file whose results-summary markers get the summary (default: %(default)s)")
+    p.add_argument("--published", type=Path, default=PUBLISHED,
+                   help="published figures by task (default: tests/data/published_pets.json)")
+    args = p.parse_args(argv)
+    try:
+        written = write_report(args.records, args.out, args.readme, args.published)
+    except (RecordError, OSError, json.JSONDecodeError) as err:
+        p.error(str(err).splitlines()[0])
+    print(f"report: {written.report}; plots: {', '.join(str(v) for v in written.plots.values())}")
+    if written.readme_updated:
+        print(f"{args.readme}: results summary updated")
+    elif not args.readme.is_file():
+        print(f"{args.readme}: not found; no summary written")
+    else:
+        print(f"{args.readme}: no {MARKERS[0]} ... {MARKERS[1]} markers; left untouched")
+
+
+if __name__ == "__main__":
+    main()

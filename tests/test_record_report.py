@@ -1,0 +1,326 @@
+"""Records of runs kept in the repository (``runs.record``) and the report written from them
+(``runs.report``): which files a record holds, what run.json says, the report's figures against
+figures worked out by hand from the CSVs, and the README summary between its markers."""
+import base64
+import csv
+import json
+import os
+import subprocess
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+
+import pytest
+
+from runs import record, report
+from runs.cli import resolved_settings
+from runs.launchers import LAUNCHERS
+from runs.results import TRIAL_COLUMNS, write_config
+
+REPO = Path(__file__).resolve().parent.parent
+PNG = base64.b64decode(  # a 1x1 PNG: the record copies it, it need not show a curve
+    "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNk+M9QDwADhgGAWjR9awAAAABJRU5ErkJggg==")
+
+
+def _wall(trial: int) -> float:
+    return 10.0 * trial + 0.5
+
+
+def fake_run(root: Path, name: str, returns: list[float], *, model: str = "ensemble",
+             seed: int = 0, env: str = "cartpole", planned: int = 20,
+             extra_argv: tuple[str, ...] = ()) -> Path:
+    """A run directory in the launchers' format: config.json as they resolve it today,
+    argv.json, trials.csv (trial t ends at wall_s 10 t + 0.5), a plot and a checkpoint."""
+    run = root / name
+    run.mkdir(parents=True)
+    launcher = next(l for l in LAUNCHERS.values() if env in l.envs)
+    argv = ["--env", env, "--model", model, "--seed", str(seed), "--trials", str(planned),
+            *extra_argv]
+    write_config(run, resolved_settings(launcher.prog, launcher.envs, launcher.default_env, argv))
+    (run / "argv.json").write_text(json.dumps(argv))
+    with (run / "trials.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(TRIAL_COLUMNS)
+        for t, ret in enumerate(returns):
+            row = {"trial": t, "env_steps": 200 * (t + 1), "return": ret, "wall_s": f"{_wall(t):.2f}"}
+            w.writerow([row.get(c, "") for c in TRIAL_COLUMNS])
+    (run / "learning_curve.png").write_bytes(PNG)  # after trials.csv: up to date
+    (run / "checkpoint.pt").write_bytes(b"not copied")
+    return run
+
+
+@pytest.fixture
+def git_repo(tmp_path) -> Path:
+    """A clean one-commit git repository."""
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    (repo / "code.py").write_text("x = 1\n")
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@example.com"]
+    subprocess.run([*git, "init", "-q"], check=True)
+    subprocess.run([*git, "add", "code.py"], check=True)
+    subprocess.run([*git, "commit", "-q", "-m", "one"], check=True)
+    return repo
+
+
+def _head(repo: Path) -> str:
+    return subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True,
+                          text=True, check=True).stdout.strip()
+
+
+def _cpu_model() -> str:
+    lines = Path("/proc/cpuinfo").read_text().splitlines()
+    return next(l.split(":", 1)[1].strip() for l in lines if l.startswith("model name"))
+
+
+# runs.record -------------------------------------------------------------------------------
+
+def test_record_holds_exactly_the_results_and_run_json(tmp_path, git_repo):
+    run = fake_run(tmp_path / "results", "cartpole-ensemble-tsinf-fast-s3", [-5.0, 40.0, 120.5],
+                   seed=3, extra_argv=("--threads", "2"))
+    dest = git_repo / "docs" / "results"
+    target = record.record_run(run, dest, repo=git_repo)
+
+    assert target == dest / "cartpole" / "cartpole-ensemble-tsinf-fast-s3"
+    assert sorted(p.name for p in target.iterdir()) == [
+        "config.json", "learning_curve.png", "run.json", "trials.csv"]
+    for name in ("config.json", "trials.csv", "learning_curve.png"):
+        assert (target / name).read_bytes() == (run / name).read_bytes()
+    meta = json.loads((target / "run.json").read_text())
+    assert meta["run"] == run.name and meta["task"] == "cartpole"
+    assert meta["commit"] == _head(git_repo)
+    assert meta["dirty"] is False  # the records just written do not count
+    assert meta["wall_s"] == _wall(2) and meta["trials"] == 2
+    assert meta["torch_threads"] == 2
+    assert meta["resumed"] is False and meta["restarted"] is False
+    assert meta["learning_curve"] == "copied"
+    assert meta["machine"]["cpu"] == _cpu_model()
+    assert meta["machine"]["cores"] == len(os.sched_getaffinity(0))
+    import torch
+
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    assert meta["machine"]["gpu"] == gpu
+    date = datetime.fromisoformat(meta["date"])
+    assert date.utcoffset().total_seconds() == 0
+    assert abs((datetime.now(timezone.utc) - date).total_seconds()) < 60
+
+
+def test_dirty_ignores_the_records_but_not_the_code(tmp_path, git_repo):
+    dest = git_repo / "docs" / "results"
+    record.record_run(fake_run(tmp_path, "r", [0.0, 1.0]), dest, repo=git_repo)
+    assert record.git_commit(git_repo, exclude=dest) == (_head(git_repo), False)
+    assert record.git_commit(git_repo)[1] is True  # the untracked records, when not excluded
+    (git_repo / "code.py").write_text("x = 2\n")
+    assert record.git_commit(git_repo, exclude=dest) == (_head(git_repo), True)
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    assert record.git_commit(plain) == (None, None)
+
+
+def test_recording_again_replaces_the_record_and_keeps_cut_off_flags(tmp_path, git_repo):
+    run = fake_run(tmp_path, "cartpole-ensemble-tsinf-fast-s0", [-5.0, 40.0])
+    dest = tmp_path / "records"
+    target = record.record_run(run, dest, resumed=True, repo=git_repo)
+    (target / "stale.txt").write_text("from an older record")
+
+    # The run went on: one more trial, and (as while running) no up-to-date plot.
+    with (run / "trials.csv").open("a", newline="") as f:
+        csv.writer(f).writerow([{"trial": 2, "return": 99.0, "wall_s": _wall(2)}.get(c, "")
+                                for c in TRIAL_COLUMNS])
+    (run / "learning_curve.png").unlink()
+    assert record.record_run(run, dest, restarted=True, repo=git_repo) == target
+
+    meta = json.loads((target / "run.json").read_text())
+    assert meta["trials"] == 2 and meta["wall_s"] == _wall(2)
+    assert meta["resumed"] is True and meta["restarted"] is True
+    assert meta["learning_curve"] == "redrawn"
+    assert (target / "learning_curve.png").read_bytes()[:8] == PNG[:8]
+    assert (target / "learning_curve.png").stat().st_size > 1000
+    assert not (target / "stale.txt").exists()
+    assert [p.name for p in target.parent.iterdir()] == [target.name]  # no staging left
+
+
+def test_threads_null_when_not_given_with_the_default_named(tmp_path):
+    epinet = fake_run(tmp_path, "e", [0.0], model="epinet")
+    threads, note = record.torch_threads(epinet, json.loads((epinet / "config.json").read_text()))
+    assert threads is None and "default" in note and "1 for the epinet" in note
+    ens = fake_run(tmp_path, "n", [0.0])
+    threads, note = record.torch_threads(ens, json.loads((ens / "config.json").read_text()))
+    assert threads is None and "all usable cores" in note
+    eq = fake_run(tmp_path, "q", [0.0], extra_argv=("--threads=3",))
+    assert record.torch_threads(eq, {}) == (3, "--threads")
+
+
+def test_bad_run_dir_exits_2_with_one_line(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "runs.record", str(tmp_path / "nope"),
+                           "--dest", str(tmp_path / "records")],
+                          cwd=REPO, capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.splitlines() == [
+        f"python -m runs.record: error: {tmp_path / 'nope'}: not a directory"]
+    assert not (tmp_path / "records").exists()
+
+
+@pytest.mark.parametrize("breakage, message", [
+    ("no_trials", "not a run directory (no trials.csv)"),
+    ("header_only", "no finished trial yet"),
+    ("bad_number", "line 3: trial, return or wall_s is not a number"),
+])
+def test_unusable_run_dirs_are_refused_before_anything_is_written(tmp_path, capsys, breakage, message):
+    good = fake_run(tmp_path, "good", [0.0, 1.0])
+    bad = fake_run(tmp_path, "bad", [0.0, 1.0])
+    trials = bad / "trials.csv"
+    if breakage == "no_trials":
+        trials.unlink()
+    elif breakage == "header_only":
+        trials.write_text(",".join(TRIAL_COLUMNS) + "\n")
+    else:
+        trials.write_text(trials.read_text().replace("\n1,400,1.0,", "\n1,400,oops,"))
+    with pytest.raises(SystemExit) as exit_info:
+        record.main([str(good), str(bad), "--dest", str(tmp_path / "records")])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2
+    assert len(err.splitlines()) == 1 and message in err
+    assert not (tmp_path / "records").exists()  # not even the good run
+
+
+@pytest.mark.slow
+def test_records_a_real_run(tmp_path):
+    from runs import cli
+
+    launcher = LAUNCHERS["cartpole"]
+    run = cli.main(launcher.prog, launcher.envs, launcher.default_env,
+                   ["--trials", "1", "--episode-length", "10", "--population", "20",
+                    "--particles", "5", "--horizon", "5", "--epochs", "1", "--threads", "1",
+                    "--out", str(tmp_path / "results"), "--no-progress"])
+    record.main([str(run), "--dest", str(tmp_path / "records")])
+    target = tmp_path / "records" / "cartpole" / run.name
+    assert sorted(p.name for p in target.iterdir()) == [
+        "config.json", "learning_curve.png", "run.json", "trials.csv"]
+    meta = json.loads((target / "run.json").read_text())
+    rows = list(csv.DictReader((run / "trials.csv").open()))
+    assert meta["trials"] == 1 and meta["wall_s"] == float(rows[-1]["wall_s"])
+    assert meta["torch_threads"] == 1 and meta["learning_curve"] == "copied"
+    assert report.load_record(target).returns == tuple(float(r["return"]) for r in rows)
+
+
+# runs.report -------------------------------------------------------------------------------
+
+# Hand-worked figures. Cartpole's published figure is 180 within 15 trials, tolerance 10.
+# ensemble s0: return 8 t, except 165 at trial 12 and 190 at trial 20; trial 0 (random) is 500
+#   and must not count. Best 190 (trial 20); best within 15 trials 165; return at 10: 80.
+# ensemble s1: return 14 t to trial 12. Best 168 (trial 12); at 10: 140.
+# Over both: best 179.0 (168-190); within 15 trials 166.5 < 170, so not reached (the best over
+#   all trials, 179, would pass: the check must use the published trial budget).
+# epinet s0: best 181 (trial 2) within 3 trials: reached. inverted_pendulum: no published figure.
+S0 = [500.0] + [8.0 * t for t in range(1, 21)]
+S0[12], S0[20] = 165.0, 190.0
+S1 = [-5.0] + [14.0 * t for t in range(1, 13)]
+EPINET = [-5.0, 20.0, 181.0, 150.0]
+PENDULUM = [3.0, 9.0, 50.0]
+
+
+@pytest.fixture
+def records(tmp_path, git_repo) -> Path:
+    runs, dest = tmp_path / "results", tmp_path / "docs" / "results"
+    for name, rets, kw in [
+        ("cartpole-ensemble-tsinf-fast-s0", S0, {}),
+        ("cartpole-ensemble-tsinf-fast-s1", S1, {"seed": 1, "planned": 15}),
+        ("cartpole-epinet-tsinf-fast-s0", EPINET, {"model": "epinet"}),
+        ("inverted_pendulum-ensemble-tsinf-fast-s0", PENDULUM, {"env": "inverted_pendulum"}),
+    ]:
+        record.record_run(fake_run(runs, name, rets, **kw), dest,
+                          resumed=name.endswith("s1"), repo=git_repo)
+    return dest
+
+
+def test_summaries_match_the_hand_worked_figures(records):
+    recs = report.load_records(records)
+    assert [(r.task, r.label, r.seed) for r in recs] == [
+        ("cartpole", "ensemble", 0), ("cartpole", "ensemble", 1), ("cartpole", "epinet", 0),
+        ("inverted_pendulum", "ensemble", 0)]
+    s0, s1 = report.run_summary(recs[0]), report.run_summary(recs[1])
+    assert (s0.best, s0.best_trial, s0.trials, s0.wall_s) == (190.0, 20, 20, _wall(20))
+    assert s0.at == {10: 80.0, 25: None, 50: None, 100: None}
+    assert (s1.best, s1.best_trial, s1.at[10], s1.trials) == (168.0, 12, 140.0, 12)
+    assert report.best_so_far(recs[1])[1][-1] == 168.0
+
+    published = report.load_published()
+    groups = {(g.task, g.model): g for g in report.summary_rows(recs, published)}
+    ens = groups["cartpole", "ensemble"]
+    assert ens.seeds == (0, 1) and ens.trials == (20, 12) and ens.best == (190.0, 168.0)
+    assert ens.best_mean == 179.0
+    assert ens.best_within_published == (165.0, 168.0)
+    assert ens.published.target == 170.0 and ens.reached is False
+    assert groups["cartpole", "epinet"].reached is True
+    assert groups["inverted_pendulum", "ensemble"].published is None
+    assert groups["inverted_pendulum", "ensemble"].reached is None
+
+
+def test_report_tables_plots_and_provenance(records, tmp_path, git_repo):
+    out = tmp_path / "docs" / "results.md"
+    written = report.write_report(records, out, readme=None)
+    md = out.read_text()
+    assert ("| cartpole | ensemble | fast | 2 (0, 1) | 12–20 | 179.0 (168.0–190.0) "
+            "| 180 in 15 trials | 166.5 vs 170: not reached |") in md
+    assert ("| cartpole | epinet | fast | 1 (0) | 3 | 181.0 | 180 in 15 trials "
+            "| 181.0 vs 170: reached |") in md
+    assert "| inverted_pendulum | ensemble | fast | 1 (0) | 2 | 50.0 | – | – |" in md
+    assert ("| ensemble | fast | 0 | 190.0 (trial 20) | 180 | 80.0 | – | – | – | 20 | 15 "
+            "| 200 s (3.3 min) |") in md
+    assert ("| ensemble | fast | 1 | 168.0 (trial 12) | 180 | 140.0 | – | – | – | 12 | 15 "
+            "| 120 s (2.0 min) |") in md
+    assert "](results/cartpole/cartpole-ensemble-tsinf-fast-s0/)" in md
+    assert "![cartpole: best return so far per trial](results/cartpole.png)" in md
+    commit = f"`{_head(git_repo)[:10]}`"
+    machine = f"{_cpu_model()}, {len(os.sched_getaffinity(0))} cores"
+    provenance = [l for l in md.splitlines() if l.startswith(("| cartpole-", "| inverted_pendulum-"))]
+    assert len(provenance) == 4 and all(commit in l and machine in l for l in provenance)
+    s1 = next(l for l in provenance if "-s1 |" in l)
+    assert "cut off and resumed" in s1 and "12 of 15 planned trials" in s1
+    assert "| – |" in next(l for l in provenance if "ensemble-tsinf-fast-s0 |" in l)  # no notes
+    assert set(written.plots) == {"cartpole", "inverted_pendulum"}
+    for task, path in written.plots.items():
+        assert path == records / f"{task}.png" and path.read_bytes()[:8] == PNG[:8]
+
+
+START, END = report.MARKERS
+
+
+def test_readme_summary_replaces_only_what_lies_between_the_markers(records, tmp_path, capsys):
+    readme = tmp_path / "README.md"
+    head, tail = "# Project\n\nIntro text.\n\n", "\n\n## Later\n\nKept as is.\n"
+    readme.write_text(f"{head}{START}\nold numbers 1 2 3\n{END}{tail}")
+    report.main(["--records", str(records), "--out", str(tmp_path / "docs" / "results.md"),
+                 "--readme", str(readme)])
+    text = readme.read_text()
+    assert text.startswith(head + START + "\n") and text.endswith(END + tail)
+    block = text[len(head) + len(START): -len(END + tail)]
+    assert "old numbers" not in block
+    assert ("| cartpole | ensemble (fast preset) | 2 | 12–20 | 179.0 (168.0–190.0) "
+            "| 180 in 15 trials |") in block
+    assert "[docs/results.md](docs/results.md)" in block
+    assert "results summary updated" in capsys.readouterr().out
+    report.main(["--records", str(records), "--out", str(tmp_path / "docs" / "results.md"),
+                 "--readme", str(readme)])
+    assert readme.read_text() == text  # a second report changes nothing
+
+
+def test_readme_without_markers_is_left_untouched(records, tmp_path, capsys):
+    readme = tmp_path / "README.md"
+    readme.write_text("# Project\n\nNo summary here.\n")
+    before = readme.read_bytes()
+    report.main(["--records", str(records), "--out", str(tmp_path / "results.md"),
+                 "--readme", str(readme)])
+    assert readme.read_bytes() == before
+    lines = capsys.readouterr().out.splitlines()
+    assert sum("markers; left untouched" in l for l in lines) == 1
+    assert report.replace_between_markers(f"{END}\n{START}\n", "x") is None  # out of order
+
+
+def test_report_without_records_exits_2_with_one_line(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        report.main(["--records", str(tmp_path / "none"), "--out", str(tmp_path / "r.md")])
+    assert exit_info.value.code == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"python -m runs.report: error: {tmp_path / 'none'}: no such directory of records"]
+    assert not (tmp_path / "r.md").exists()
