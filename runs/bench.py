@@ -1,63 +1,38 @@
-"""``python -m runs.bench``: milliseconds per MPC action for each model, the share of the machine's
-matmul throughput the planner achieves, and the share of planning time spent outside the network
-passes (gathers, sampling, rewards, bridge crossings, dispatch), all measured in this one run.
+"""``python -m runs.bench``: one MPC action of any planner configuration against its own bound.
 
-FLOPs per action = (network passes) x 2 * sum(in * out over layers), with passes =
-population x particles x horizon x CEM iterations (x B under ``expectation`` for the ensemble;
-the epinet adds its epinet and prior MLPs). The peak is the GFLOP/s of a large square matmul
-in the same dtype, timed in the same run.
+The bound is the measured time, in this run, of the planner's own batched matmuls: for every
+layer, ``[B, N/B, in] x [B, in, out]`` (the ensemble's shapes; the epinet's are ``B = 1`` plus
+its epinet and prior heads) at every CEM iteration's row count, in the planner's dtype and
+thread count, times the horizon. So ``planner / bound`` says how close planning runs to the
+matmuls it cannot avoid, and "outside the network" how much of an action is spent neither in
+the matmuls nor in the rest of the bare network pass (activations, the log-variance head):
+gathers, noise, rewards, CEM, and for the epinet the bridge and JAX dispatch.
+
+FLOPs per action = (candidates scored) x particles x horizon x 2 sum(in x out over layers).
 """
 from __future__ import annotations
 
 import contextlib
+import os
 import statistics
 import time
-from dataclasses import replace
-from typing import Callable, Iterator
+from dataclasses import dataclass, replace
+from typing import Callable, Iterator, Sequence
 
 import numpy as np
 import torch
-from torch import Tensor
 
+from pets_torch.cem import OPTIMIZERS
 from pets_torch.loop import Streams
-from pets_torch.mpc import MPCPlanner
-from pets_torch.tasks import make_task
+from pets_torch.mpc import PROPAGATIONS, MPCPlanner
+from pets_torch.tasks import TASKS, make_task
 from runs.cli import MODELS, CleanParser, default_threads, make_model
-from runs.presets import PRESET_NAMES, PRESETS, Preset, get_preset
+from runs.presets import PRESET_NAMES, Preset, get_preset
 
 
-def matmul_gflops(dtype: torch.dtype, n: int = 2048, repeats: int = 10) -> float:
-    """Throughput of an ``n x n`` torch matmul in ``dtype`` on this machine, GFLOP/s."""
-    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
-    for _ in range(2):
-        a @ b
-    t0 = time.perf_counter()
-    for _ in range(repeats):
-        a @ b
-    return 2 * n**3 * repeats / (time.perf_counter() - t0) / 1e9
-
-
-@contextlib.contextmanager
-def launcher_threads(model_name: str) -> Iterator[None]:
-    """torch threads as the launcher sets them (:func:`runs.cli.default_threads`)."""
-    threads = torch.get_num_threads()
-    if default_threads(model_name) is not None:
-        torch.set_num_threads(default_threads(model_name))
-    try:
-        yield
-    finally:
-        torch.set_num_threads(threads)
-
-
-def _cores() -> int:
-    import os
-
-    return len(os.sched_getaffinity(0))
-
-
-def mlp_flops(sizes: list[int]) -> int:
-    """FLOPs of one pass of an MLP with layer sizes ``[in, h1, ..., out]``."""
-    return 2 * sum(i * o for i, o in zip(sizes[:-1], sizes[1:]))
+def mlp_layers(sizes: Sequence[int]) -> list[tuple[int, int]]:
+    """``(in, out)`` of each layer of an MLP with sizes ``[in, h1, ..., out]``."""
+    return list(zip(sizes[:-1], sizes[1:]))
 
 
 def median_seconds(fn: Callable[[], object], warmup: int, repeats: int) -> float:
@@ -72,117 +47,173 @@ def median_seconds(fn: Callable[[], object], warmup: int, repeats: int) -> float
     return statistics.median(times)
 
 
-def _flops_per_pass(model_name: str, preset: Preset, in_dim: int, out_dim: int) -> int:
+@contextlib.contextmanager
+def torch_threads(threads: int | None) -> Iterator[None]:
+    """torch's intra-op threads set to ``threads`` (``None``: unchanged) for the block."""
+    before = torch.get_num_threads()
+    if threads is not None:
+        torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+@dataclass(frozen=True)
+class NetworkShape:
+    """The matmuls of one network pass: ``groups`` independent products per layer (the
+    ensemble's members) over ``rows / groups`` rows each."""
+
+    groups: int
+    """B: members batched in one matmul (1 for the epinet)."""
+    layers: tuple[tuple[int, int], ...]
+    """``(in, out)`` per layer, in order (the epinet's heads follow its base)."""
+
+    def flops(self, rows: int) -> int:
+        """Multiply-adds x 2 of one pass over ``rows`` particles."""
+        return 2 * rows * sum(i * o for i, o in self.layers)
+
+
+def network_shape(model_name: str, preset: Preset, in_dim: int, out_dim: int) -> NetworkShape:
+    """The planner's matmul shapes for ``model_name`` under ``preset``."""
     if model_name == "ensemble":
-        return mlp_flops([in_dim, *preset.ensemble.hidden, 2 * out_dim])
+        cfg = preset.ensemble
+        return NetworkShape(cfg.num_members, tuple(mlp_layers([in_dim, *cfg.hidden, 2 * out_dim])))
     cfg = preset.epinet
-    base = mlp_flops([in_dim, *cfg.hidden, 2 * out_dim])
     head_in = in_dim + cfg.hidden[-1] + cfg.index_dim
-    head = mlp_flops([head_in, *cfg.epinet_hidden, out_dim * cfg.index_dim])
-    return base + 2 * head  # learnable epinet and prior
+    head = mlp_layers([head_in, *cfg.epinet_hidden, out_dim * cfg.index_dim])
+    return NetworkShape(1, tuple(mlp_layers([in_dim, *cfg.hidden, 2 * out_dim]) + head * 2))
 
 
-def network_seconds(model_name: str, model, n: int, in_dim: int) -> float:
-    """Median seconds of one bare network evaluation on ``n`` particles (no planner around it)."""
-    x = torch.randn(n, in_dim)
-    index = model.sample_index(1, n, torch.Generator().manual_seed(0))
+def matmul_bound_seconds(shape: NetworkShape, rows: int, dtype: torch.dtype,
+                         repeats: int = 20) -> float:
+    """Measured seconds of the pass's batched matmuls alone, ``[B, rows/B, in] x [B, in, out]``
+    per layer, in ``dtype`` with this process's torch threads."""
+    per = rows // shape.groups
+    g = torch.Generator().manual_seed(0)
+    total = 0.0
+    for i, o in shape.layers:
+        a = torch.randn(shape.groups, per, i, generator=g).to(dtype)
+        w = torch.randn(shape.groups, i, o, generator=g).to(dtype)
+        out = torch.empty(shape.groups, per, o, dtype=dtype)
+        total += median_seconds(lambda: torch.bmm(a, w, out=out), 3, repeats)
+    return total
+
+
+def network_seconds(model_name: str, model, rows: int, in_dim: int) -> float:
+    """Median seconds of one bare network pass on ``rows`` particles (no planner around it)."""
+    x = torch.randn(rows, in_dim)
     if model_name == "ensemble":
-        grouped = x.view(model.num_members, n // model.num_members, in_dim)
+        grouped = x.view(model.num_members, rows // model.num_members, in_dim)
         return median_seconds(lambda: model._infer(grouped), 5, 30)
     import epinet_jax
     from bridge import torch_to_jax
 
+    index = model.sample_index(1, rows, torch.Generator().manual_seed(0))
     net, (params, state) = model.network, model.params
     xj, zj = torch_to_jax(x), torch_to_jax(index)
     return median_seconds(
         lambda: epinet_jax.predict(net, params, state, xj, zj)[0].block_until_ready(), 5, 30)
 
 
-def bench(model_name: str, task_name: str, preset_name: str, repeats: int, warmup: int = 2,
-          bonus: float = 0.0, ensemble_dtype: str | None = None) -> dict[str, float]:
-    """Time one CEM plan of ``model_name`` under a preset (with epistemic bonus ``bonus``;
-    ``ensemble_dtype`` overrides the preset's ensemble inference dtype)."""
+@dataclass(frozen=True)
+class Overrides:
+    """Planner and model sizes that replace the preset's (``None`` keeps it)."""
+
+    members: int | None = None
+    """B, ensemble members."""
+    hidden: tuple[int, ...] | None = None
+    """Hidden widths of one member (and of the epinet's base)."""
+    population: int | None = None
+    """CEM candidates of the first iteration; elites stay a tenth."""
+    particles: int | None = None
+    """Particles per candidate."""
+    horizon: int | None = None
+    """Plan length."""
+    iterations: int | None = None
+    """CEM iterations (all are run: the early stop is off in the bench)."""
+    propagation: str | None = None
+    """``ts1``, ``tsinf`` or ``expectation``."""
+    dtype: str | None = None
+    """Ensemble planning dtype, ``float32`` or ``bfloat16`` (the epinet is float32)."""
+    optimizer: str = "cem"
+    """``cem`` or ``icem``."""
+
+
+def apply_overrides(preset: Preset, o: Overrides) -> Preset:
+    """``preset`` resized by ``o``; every iteration runs (``min_variance = 0``)."""
+    cem = preset.optimizer(o.optimizer)
+    if o.population is not None:
+        cem = replace(cem, population=o.population, elites=max(1, o.population // 10))
+    cem = replace(cem, iterations=o.iterations or cem.iterations, min_variance=0.0)
+    planner = replace(preset.planner, cem=cem, replan_every=1,
+                      horizon=o.horizon or preset.planner.horizon,
+                      num_particles=o.particles or preset.planner.num_particles,
+                      propagation=o.propagation or preset.planner.propagation)
+    ens, epi = preset.ensemble, preset.epinet
+    if o.hidden is not None:
+        decays = (ens.weight_decays[0],) * len(o.hidden) + (ens.weight_decays[-1],)
+        ens = replace(ens, hidden=o.hidden, weight_decays=decays)
+        epi = replace(epi, hidden=o.hidden, weight_decays=decays)
+    ens = replace(ens, num_members=o.members or ens.num_members,
+                  inference_dtype=o.dtype or ens.inference_dtype)
+    return replace(preset, planner=planner, ensemble=ens, epinet=epi)
+
+
+@dataclass(frozen=True)
+class BenchResult:
+    """One configuration's timings, all from the same run."""
+
+    ms_per_action: float
+    network_ms: float
+    """The bare network passes of one action (same row counts), timed alone."""
+    bound_ms: float
+    """The batched matmuls of one action, timed alone."""
+    gflop_per_action: float
+    dtype: str
+
+    @property
+    def over_bound(self) -> float:
+        """planner / bound."""
+        return self.ms_per_action / self.bound_ms
+
+    @property
+    def outside_network(self) -> float:
+        """Share of the action not spent in the bare network passes."""
+        return max(0.0, 1 - self.network_ms / self.ms_per_action)
+
+
+def bench(model_name: str, task_name: str, preset: Preset, repeats: int, warmup: int = 2,
+          bonus: float = 0.0) -> BenchResult:
+    """Time one plan of ``model_name`` on ``task_name`` under ``preset`` (every iteration run)."""
     task = make_task(task_name)
-    preset = _with_ensemble_dtype(get_preset(task_name, preset_name), ensemble_dtype)
-    # replan_every=1: every timed act() is a CEM plan (the per-env-step cost is this / K).
-    cfg = replace(preset.planner, cem=replace(preset.planner.cem, min_variance=0.0),
-                  epistemic_bonus=bonus, replan_every=1)
-    streams = Streams.from_seed(0)
-    model = make_model(model_name, task, preset, streams, "cpu")
+    cfg = replace(preset.planner, epistemic_bonus=bonus)
+    model = make_model(model_name, task, preset, Streams.from_seed(0), "cpu")
     g = torch.Generator().manual_seed(0)
     x = torch.randn(256, task.model_in_dim, generator=g)
     model.fit(x, 0.1 * torch.randn(256, task.model_out_dim, generator=g), g)  # real weights
-    planner = MPCPlanner(task, model, cfg, streams.plan)
+    planner = MPCPlanner(task, model, cfg, Streams.from_seed(0).plan)
     obs = np.zeros(task.obs_dim, dtype=np.float32)
     seconds = median_seconds(lambda: planner.act(obs), warmup, repeats)
     particles = 1 if cfg.propagation == "expectation" else cfg.num_particles
-    n = cfg.cem.population * particles
-    calls = cfg.horizon * cfg.cem.iterations
-    net_s = calls * network_seconds(model_name, model, n, task.model_in_dim)
-    flops = calls * n * _flops_per_pass(model_name, preset, task.model_in_dim, task.model_out_dim)
+    shape = network_shape(model_name, preset, task.model_in_dim, task.model_out_dim)
+    if cfg.propagation == "expectation":
+        particles *= shape.groups  # the ensemble evaluates every member at every candidate
     dtype_name = preset.ensemble.inference_dtype if model_name == "ensemble" else "float32"
-    threads = torch.get_num_threads()
-    torch.set_num_threads(_cores())
-    peak = matmul_gflops(getattr(torch, dtype_name))  # the machine's peak, all cores
-    torch.set_num_threads(threads)
-    achieved = flops / seconds / 1e9
-    return {"ms_per_action": 1000 * seconds, "network_ms_per_action": 1000 * net_s,
-            "outside_network_share": max(0.0, 1 - net_s / seconds),
-            "gflop_per_action": flops / 1e9, "achieved_gflops": achieved, "dtype": dtype_name,
-            "peak_gflops": peak, "fraction_of_peak": achieved / peak}
+    rows_per_iter = [cfg.cem.population_at(i) * particles for i in range(cfg.cem.iterations)]
+    net_s = bound_s = flops = 0.0
+    for rows in sorted(set(rows_per_iter)):
+        count = rows_per_iter.count(rows) * cfg.horizon
+        rows -= rows % shape.groups
+        net_s += count * network_seconds(model_name, model, rows, task.model_in_dim)
+        bound_s += count * matmul_bound_seconds(shape, rows, getattr(torch, dtype_name))
+        flops += count * shape.flops(rows)
+    return BenchResult(1000 * seconds, 1000 * net_s, 1000 * bound_s, flops / 1e9, dtype_name)
 
 
-def _with_ensemble_dtype(preset: Preset, dtype: str | None) -> Preset:
-    if dtype is None:
-        return preset
-    return replace(preset, ensemble=replace(preset.ensemble, inference_dtype=dtype))
-
-
-def mlp_kernels_ms(sizes: list[int], rows: int, repeats: int = 200) -> dict[str, float]:
-    """One swish MLP pass ``[rows, sizes[0]] -> [rows, sizes[-1]]`` with the same weights in torch
-    (float32 and bfloat16, this process's torch threads) and in XLA (float32): the frameworks'
-    kernels alone, with no model code, bridge or planner around them. Milliseconds per pass."""
-    import jax
-    import jax.numpy as jnp
-
-    g = torch.Generator().manual_seed(0)
-    weights = [0.1 * torch.randn(i, o, generator=g) for i, o in zip(sizes[:-1], sizes[1:])]
-    biases = [torch.zeros(o) for o in sizes[1:]]
-    x = torch.randn(rows, sizes[0], generator=g)
-
-    def torch_pass(dtype: torch.dtype) -> Callable[[], Tensor]:
-        ws, bs, h0 = [w.to(dtype) for w in weights], [b.to(dtype) for b in biases], x.to(dtype)
-
-        @torch.inference_mode()
-        def run() -> Tensor:
-            h = h0
-            for i, (w, b) in enumerate(zip(ws, bs)):
-                h = torch.addmm(b, h, w)
-                h = torch.nn.functional.silu(h) if i < len(ws) - 1 else h
-            return h
-        return run
-
-    @jax.jit
-    def xla_pass(ws, bs, h):
-        for i, (w, b) in enumerate(zip(ws, bs)):
-            h = h @ w + b
-            h = jax.nn.swish(h) if i < len(ws) - 1 else h
-        return h
-
-    jw, jb = [jnp.asarray(w.numpy()) for w in weights], [jnp.asarray(b.numpy()) for b in biases]
-    jx = jnp.asarray(x.numpy())
-    return {
-        "torch float32": 1000 * median_seconds(torch_pass(torch.float32), 10, repeats),
-        "torch bfloat16": 1000 * median_seconds(torch_pass(torch.bfloat16), 10, repeats),
-        "XLA float32": 1000 * median_seconds(
-            lambda: xla_pass(jw, jb, jx).block_until_ready(), 10, repeats),
-    }
-
-
-def bench_training(model_name: str, task_name: str, preset_name: str, rows: int) -> float:
-    """Seconds of one ``fit`` call (the preset's epochs) on ``rows`` transitions."""
+def bench_training(model_name: str, task_name: str, preset: Preset, rows: int) -> float:
+    """Seconds of one ``fit`` call (the preset's epochs and step cap) on ``rows`` transitions."""
     task = make_task(task_name)
-    preset = get_preset(task_name, preset_name)
     model = make_model(model_name, task, preset, Streams.from_seed(0), "cpu")
     g = torch.Generator().manual_seed(0)
     x = torch.randn(rows, task.model_in_dim, generator=g)
@@ -191,70 +222,77 @@ def bench_training(model_name: str, task_name: str, preset_name: str, rows: int)
     return model.fit(x, y, g).seconds
 
 
-def main() -> None:
+def _csv(cast: Callable[[str], object]) -> Callable[[str], tuple]:
+    return lambda text: tuple(cast(t) for t in text.split(",") if t)
+
+
+def build_parser() -> CleanParser:
     p = CleanParser(prog="python -m runs.bench", description=__doc__.split("\n\n")[0])
-    p.add_argument("--task", default="cartpole", choices=tuple(PRESETS))
-    p.add_argument("--presets", default="fast,paper", help="comma-separated (default: %(default)s)")
+    p.add_argument("--task", default="cartpole", choices=tuple(TASKS))
+    p.add_argument("--preset", default="fast", choices=PRESET_NAMES)
     p.add_argument("--models", default="ensemble,epinet", help="comma-separated (default: %(default)s)")
+    p.add_argument("--members", type=int, default=None, help="ensemble members B")
+    p.add_argument("--hidden", type=_csv(int), default=None, help="hidden widths, e.g. 200,200,200,200")
+    p.add_argument("--population", type=int, default=None)
+    p.add_argument("--particles", type=int, default=None)
+    p.add_argument("--horizon", type=int, default=None)
+    p.add_argument("--iterations", type=int, default=None)
+    p.add_argument("--propagation", choices=PROPAGATIONS, default=None)
+    p.add_argument("--dtype", choices=("float32", "bfloat16"), default=None,
+                   help="ensemble planning dtype (the epinet plans in float32)")
+    p.add_argument("--optimizer", choices=OPTIMIZERS, default="cem")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch threads (default: the launchers' choice per model)")
     p.add_argument("--repeats", type=int, default=5, help="timed actions per setting")
     p.add_argument("--warmup", type=int, default=2, help="untimed actions first (compilation)")
     p.add_argument("--bonus", type=float, default=0.0,
                    help="also time planning with this epistemic bonus beta and print the cost ratio")
-    p.add_argument("--ensemble-dtype", choices=("float32", "bfloat16"), default=None,
-                   help="ensemble inference dtype instead of the preset's (the epinet is float32; "
-                        "float32 here compares the two at equal precision)")
-    p.add_argument("--train-rows", type=int, default=2000,
-                   help="transitions for the training-time figure (default: %(default)s)")
-    p.add_argument("--kernels", action="store_true",
-                   help="also time one bare swish MLP pass of the base network's shape at the "
-                        "planner's row count in torch and XLA (the frameworks' kernels alone)")
-    args = p.parse_args()
-    presets, models = args.presets.split(","), args.models.split(",")
-    for name in presets:
-        if name not in PRESET_NAMES:
-            p.error(f"preset '{name}' is not one of {', '.join(PRESET_NAMES)}")
+    p.add_argument("--train-rows", type=int, default=0,
+                   help="also time one fit on this many transitions (default: off)")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    p = build_parser()
+    args = p.parse_args(argv)
+    models = [m for m in args.models.split(",") if m]
     for name in models:
         if name not in MODELS:
             p.error(f"model '{name}' is not one of {', '.join(MODELS)}")
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; task {args.task}")
-    for preset_name in presets:
-        c = get_preset(args.task, preset_name).planner
-        print(f"\n[{preset_name}] pop={c.cem.population} P={c.num_particles} H={c.horizon} "
-              f"iters={c.cem.iterations} {c.propagation}"
-              + (f" (timed per plan; the preset plans every {c.replan_every} steps)"
-                 if c.replan_every > 1 else ""))
-        results = {}
-        for model_name in models:
-            with launcher_threads(model_name):
-                r = results[model_name] = bench(model_name, args.task, preset_name, args.repeats,
-                                                args.warmup, ensemble_dtype=args.ensemble_dtype)
-            print(f"  {model_name:8s} {r['ms_per_action']:8.1f} ms/action  "
-                  f"{r['gflop_per_action']:7.1f} GFLOP/action  {r['achieved_gflops']:5.0f} GFLOP/s = "
-                  f"{100 * r['fraction_of_peak']:3.0f}% of {r['peak_gflops']:.0f} GFLOP/s "
-                  f"{r['dtype']} matmul  outside network: {100 * r['outside_network_share']:.0f}%")
-        if len(results) == 2:
-            ratio = results["epinet"]["ms_per_action"] / results["ensemble"]["ms_per_action"]
-            print(f"  epinet / ensemble planning time: {ratio:.2f}x")
-        if args.bonus:
-            for model_name in models:
-                with launcher_threads(model_name):
-                    r = bench(model_name, args.task, preset_name, args.repeats, args.warmup,
-                              args.bonus, args.ensemble_dtype)
-                base = results[model_name]["ms_per_action"]
-                print(f"  {model_name:8s} with bonus {args.bonus:g}: {r['ms_per_action']:.1f} ms/action "
-                      f"= {r['ms_per_action'] / base:.2f}x without")
-        if args.kernels:
-            task, ens = make_task(args.task), get_preset(args.task, preset_name).ensemble
-            rows = c.cem.population * (1 if c.propagation == "expectation" else c.num_particles)
-            sizes = [task.model_in_dim, *ens.hidden, 2 * task.model_out_dim]
-            k = mlp_kernels_ms(sizes, rows)
-            print(f"  bare MLP {'x'.join(map(str, sizes))} on {rows} rows, torch "
-                  f"{torch.get_num_threads()} threads: "
-                  + ", ".join(f"{name} {ms:.2f} ms" for name, ms in k.items())
-                  + f"; XLA / torch float32 {k['XLA float32'] / k['torch float32']:.2f}x")
-        for model_name in models:
-            s = bench_training(model_name, args.task, preset_name, args.train_rows)
-            print(f"  {model_name:8s} training: {s:.2f} s per fit on {args.train_rows} transitions")
+    o = Overrides(args.members, args.hidden, args.population, args.particles, args.horizon,
+                  args.iterations, args.propagation, args.dtype, args.optimizer)
+    try:
+        preset = apply_overrides(get_preset(args.task, args.preset), o)
+    except ValueError as err:
+        p.error(str(err))
+    c = preset.planner
+    print(f"torch {torch.__version__}, {len(os.sched_getaffinity(0))} cores; task {args.task}, "
+          f"preset {args.preset}: B={preset.ensemble.num_members} hidden={preset.ensemble.hidden} "
+          f"pop={c.cem.population} ({c.cem.optimizer}, {c.cem.samples_per_plan()} candidates "
+          f"per plan) P={c.num_particles} H={c.horizon} iters={c.cem.iterations} {c.propagation}")
+    results = {}
+    for name in models:
+        threads = args.threads if args.threads is not None else default_threads(name)
+        with torch_threads(threads):
+            try:
+                r = results[name] = bench(name, args.task, preset, args.repeats, args.warmup)
+            except ValueError as err:  # a size the model rejects (particles vs members)
+                p.error(str(err))
+            print(f"  {name:8s} {torch.get_num_threads()} threads {r.dtype:8s} "
+                  f"{r.ms_per_action:8.1f} ms/action {r.gflop_per_action:7.2f} GFLOP/action  "
+                  f"bound {r.bound_ms:7.1f} ms  planner/bound {r.over_bound:4.2f}x "
+                  f"({100 / r.over_bound:3.0f}% of it)  network {r.network_ms:7.1f} ms  "
+                  f"outside network {100 * r.outside_network:3.0f}%")
+            if args.bonus:
+                rb = bench(name, args.task, preset, args.repeats, args.warmup, args.bonus)
+                print(f"  {name:8s} with bonus {args.bonus:g}: {rb.ms_per_action:.1f} ms/action "
+                      f"= {rb.ms_per_action / r.ms_per_action:.2f}x without")
+            if args.train_rows:
+                s = bench_training(name, args.task, preset, args.train_rows)
+                print(f"  {name:8s} training: {s:.2f} s per fit on {args.train_rows} transitions")
+    if len(results) == 2:
+        ratio = results["epinet"].ms_per_action / results["ensemble"].ms_per_action
+        print(f"  epinet / ensemble planning time: {ratio:.2f}x")
 
 
 if __name__ == "__main__":

@@ -1,37 +1,65 @@
-"""The benchmark command's arithmetic and its input errors (its timings are not asserted: the
-machine is shared; the figures come from running it)."""
+"""The benchmark command: its shapes and FLOP counts follow the planner's configuration, its
+bound is timed on exactly those shapes, and bad input is one line (timings are not asserted:
+the machine is shared; the figures come from running it)."""
 import subprocess
 import sys
 
 import pytest
+import torch
 
 from runs import bench
 from runs.presets import get_preset
 
 
-def test_mlp_flops_counts_two_per_multiply_add():
-    assert bench.mlp_flops([5, 200, 8]) == 2 * (5 * 200 + 200 * 8)
+def test_ensemble_shape_is_the_members_batched_layers():
+    preset = bench.apply_overrides(get_preset("cartpole", "fast"),
+                                   bench.Overrides(members=7, hidden=(200,) * 4))
+    shape = bench.network_shape("ensemble", preset, 6, 4)
+    assert shape.groups == 7
+    assert shape.layers == ((6, 200), (200, 200), (200, 200), (200, 200), (200, 8))
+    assert shape.flops(10) == 2 * 10 * (6 * 200 + 3 * 200 * 200 + 200 * 8)
+    assert len(preset.ensemble.weight_decays) == 5 and len(preset.epinet.weight_decays) == 5
 
 
-def test_epinet_pass_adds_learnable_and_prior_heads_to_the_base():
+def test_epinet_shape_adds_learnable_and_prior_heads_to_one_base():
     preset = get_preset("cartpole", "fast")
     cfg = preset.epinet
-    base = bench.mlp_flops([6, *cfg.hidden, 8])
-    head = bench.mlp_flops([6 + cfg.hidden[-1] + cfg.index_dim, *cfg.epinet_hidden, 4 * cfg.index_dim])
-    assert bench._flops_per_pass("epinet", preset, 6, 4) == base + 2 * head
-    assert bench._flops_per_pass("ensemble", preset, 6, 4) == base
+    shape = bench.network_shape("epinet", preset, 6, 4)
+    head_in = 6 + cfg.hidden[-1] + cfg.index_dim
+    head = bench.mlp_layers([head_in, *cfg.epinet_hidden, 4 * cfg.index_dim])
+    assert shape.groups == 1
+    assert shape.layers == tuple(bench.mlp_layers([6, *cfg.hidden, 8]) + head + head)
 
 
-def test_kernel_timings_cover_both_frameworks():
-    ms = bench.mlp_kernels_ms([6, 16, 8], rows=10, repeats=3)
-    assert set(ms) == {"torch float32", "torch bfloat16", "XLA float32"}
-    assert all(0 < v < 1000 for v in ms.values())
+def test_overrides_reach_the_planner_and_every_iteration_runs():
+    o = bench.Overrides(population=350, particles=21, horizon=15, iterations=5,
+                        propagation="ts1", dtype="float32", optimizer="icem")
+    p = bench.apply_overrides(get_preset("cartpole", "fast"), o).planner
+    assert (p.cem.population, p.cem.elites, p.num_particles, p.horizon, p.cem.iterations) == (
+        350, 35, 21, 15, 5)
+    assert p.propagation == "ts1" and p.cem.min_variance == 0.0 and p.cem.optimizer == "icem"
+
+
+def test_bound_is_timed_on_the_given_shapes(monkeypatch):
+    seen = []
+    real = torch.bmm
+
+    def spy(a, w, out=None):
+        seen.append((tuple(a.shape), tuple(w.shape), a.dtype))
+        return real(a, w, out=out)
+
+    monkeypatch.setattr(torch, "bmm", spy)
+    shape = bench.NetworkShape(3, ((5, 16), (16, 4)))
+    assert bench.matmul_bound_seconds(shape, 30, torch.bfloat16, repeats=1) > 0
+    assert set(seen) == {((3, 10, 5), (3, 5, 16), torch.bfloat16),
+                         ((3, 10, 16), (3, 16, 4), torch.bfloat16)}
 
 
 @pytest.mark.parametrize("args, needle", [(["--models", "mlp"], "model 'mlp' is not one of"),
-                                          (["--presets", "slow"], "preset 'slow' is not one of"),
-                                          (["--task", "pong"], "invalid choice: 'pong'")])
+                                          (["--preset", "slow"], "invalid choice: 'slow'"),
+                                          (["--task", "pong"], "invalid choice: 'pong'"),
+                                          (["--particles", "7"], "num_particles=7 must be a multiple")])
 def test_bad_input_is_one_line_and_exit_2(args, needle):
-    proc = subprocess.run([sys.executable, "-m", "runs.bench", *args], capture_output=True,
-                          text=True, timeout=120)
+    proc = subprocess.run([sys.executable, "-m", "runs.bench", "--models", "ensemble", *args],
+                          capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2 and needle in proc.stderr and len(proc.stderr.splitlines()) == 1
