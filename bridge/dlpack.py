@@ -1,4 +1,4 @@
-"""Zero-copy torch <-> jax conversion through DLPack, with the traps of DESIGN.md section 5 handled.
+"""Zero-copy torch <-> jax conversion through DLPack, with the traps of docs/design.md section 8 handled.
 
 What crosses without a copy: a contiguous tensor whose data pointer is 64-byte aligned, in a dtype
 jax represents exactly (float32, float16, bfloat16, int8/16/32, uint8, bool, complex64), on CPU or

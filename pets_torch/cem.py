@@ -1,6 +1,6 @@
-"""The cross-entropy method of PETS (docs/design.md section 3) and its sample-efficient variant
-iCEM (Pinneri et al. 2020, "Sample-efficient Cross-Entropy Method for Real-time Planning"), as
-pure functions of a generator.
+"""The cross-entropy method of PETS (docs/design.md section 3.4) and its sample-efficient variant
+iCEM (Pinneri et al. 2020, "Sample-efficient Cross-Entropy Method for Real-time Planning";
+docs/design.md section 5), as pure functions of a generator.
 
 One config covers both: its iCEM fields default to the values that make iCEM plain CEM
 (white noise, no population decay, no kept elites, the mean executed), so

@@ -1,6 +1,6 @@
 """The ``DynamicsModel`` protocol: an epistemic neural network ``f(x, z)`` seen by the planner.
 
-Both models behind it are ENNs (DESIGN.md section 1): the ensemble's epistemic index ``z`` is a
+Both models behind it are ENNs (docs/design.md section 1): the ensemble's epistemic index ``z`` is a
 member id in ``{0..B-1}``, the epinet's a vector ``z ~ N(0, I_d)``. The planner draws indices with
 :meth:`DynamicsModel.sample_index`, keeps them for the whole plan (TS-infinity) or redraws them every
 step (TS1), and never looks inside them.

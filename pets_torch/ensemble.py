@@ -15,7 +15,7 @@ from pets_torch.normalizer import Normalizer
 
 @dataclass(frozen=True)
 class EnsembleConfig:
-    """Hyperparameters of :class:`ProbabilisticEnsemble` (defaults: PETS cartpole, DESIGN.md 3)."""
+    """Hyperparameters of :class:`ProbabilisticEnsemble` (defaults: PETS cartpole, docs/design.md sections 3.2-3.3)."""
 
     num_members: int = 5
     """B, the number of bootstrapped members."""

@@ -1,4 +1,4 @@
-"""Aleatoric and epistemic uncertainty of K predicted Gaussians (DESIGN.md section 6).
+"""Aleatoric and epistemic uncertainty of K predicted Gaussians (docs/design.md section 7).
 
 The epistemic measure is the generalised Jensen-Shannon divergence of the K diagonal Gaussians
 ``p_k = N(mu_k, var_k)`` with equal weights, ``JSD = H(mean_k p_k) - mean_k H(p_k)``. The mixture

@@ -49,6 +49,8 @@ class Record:
     seed: int
     propagation: str | None
     bonus: float
+    optimizer: str
+    """``cem`` or ``icem`` (from the planner's CEM settings)."""
     trials_planned: int | None
     trial: tuple[int, ...]
     """Trial numbers, 0 = the random-action rollout."""
@@ -63,6 +65,8 @@ class Record:
     def label(self) -> str:
         """The model as the tables name it: model, and what sets it apart from plain PETS."""
         parts = [self.model]
+        if self.optimizer != "cem":
+            parts.append(self.optimizer)
         if self.propagation not in (None, "tsinf"):
             parts.append(self.propagation)
         if self.bonus:
@@ -130,12 +134,20 @@ def load_record(path: Path) -> Record:
             path=path, task=config["task"], model=config["model"], preset=config["preset"],
             seed=int(config["seed"]), propagation=planner.get("propagation"),
             bonus=float(planner.get("epistemic_bonus") or 0.0),
+            optimizer=_optimizer(planner.get("cem") or {}),
             trials_planned=config.get("trials"),
             trial=tuple(int(r["trial"]) for r in rows),
             returns=tuple(float(r["return"]) for r in rows), meta=meta,
         )
     except (OSError, KeyError, TypeError, ValueError) as err:
         raise RecordError(f"{path}: not a readable record ({type(err).__name__}: {err})") from None
+
+
+def _optimizer(cem: dict) -> str:
+    """``icem`` when a recorded CEM config has any iCEM field away from plain CEM's value."""
+    plain = (float(cem.get("noise_beta", 0.0)) == 0 and float(cem.get("population_decay", 1.0)) == 1
+             and float(cem.get("keep_elites", 0.0)) == 0 and not cem.get("execute_best", False))
+    return "cem" if plain else "icem"
 
 
 def load_records(root: Path = DEFAULT_DEST) -> list[Record]:
@@ -365,7 +377,100 @@ def render_report(records: Sequence[Record], published: dict[str, Published],
                         [(r.name, _commit_cell(r.meta), r.meta.date, r.meta.last_trial_at,
                           _machine_cell(r.meta.machine), _threads_cell(r.meta), _notes_cell(r))
                          for r in runs])
+    hybrid = hybrid_section(records, published)
+    if hybrid:
+        lines += ["", "## The hybrid (JAX epinet through DLPack) against the ensemble"] + hybrid
     return "\n".join(lines) + "\n"
+
+
+HYBRID_TRIALS = (1, 5, 10, 25, 50, 100)
+"""Trials at which the hybrid section shows held-out NLL and epistemic JSD."""
+LEVEL_SHARE = 0.10
+"""The epinet is "level" when its best return is within this share (of the absolute value) of
+the ensemble's."""
+
+
+def _column_at(record: Record, column: str, trial: int) -> float | None:
+    with (record.path / "trials.csv").open(newline="") as f:
+        for row in csv.DictReader(f):
+            if int(row["trial"]) == trial and row.get(column):
+                return float(row[column])
+    return None
+
+
+def _mean_at(records: Sequence[Record], column: str, trial: int) -> float | None:
+    values = [v for r in records if (v := _column_at(r, column, trial)) is not None]
+    return statistics.mean(values) if values else None
+
+
+def verdict(epinet_best: float, ensemble_best: float) -> str:
+    """``ahead``, ``level`` or ``behind``: the epinet's mean best return against the ensemble's,
+    level within ``LEVEL_SHARE`` of the ensemble's absolute value."""
+    margin = LEVEL_SHARE * abs(ensemble_best)
+    if epinet_best > ensemble_best + margin:
+        return "ahead"
+    return "level" if epinet_best >= ensemble_best - margin else "behind"
+
+
+def hybrid_section(records: Sequence[Record], published: dict[str, Published]) -> list[str]:
+    """Markdown comparing the hybrid (epinet) with the ensemble wherever both were recorded
+    with the same task, preset, optimiser and no bonus: ``runs.compare``'s table over the
+    records, per-trial costs, held-out NLL and epistemic JSD by trial, and a one-line verdict."""
+    from runs.compare import summarise
+
+    pairs: dict[tuple[str, str, str], dict[str, list[Record]]] = {}
+    for r in records:
+        if r.bonus == 0 and r.propagation in (None, "tsinf"):
+            pairs.setdefault((r.task, r.preset, r.optimizer), {}).setdefault(r.model, []).append(r)
+    lines: list[str] = []
+    for (task, preset, optimizer), by_model in sorted(pairs.items()):
+        if not {"ensemble", "epinet"} <= set(by_model):
+            continue
+        fig = published.get(task)
+        target = fig.target if fig is not None else float("inf")
+        lines += ["", f"### {task}, {preset} preset, {optimizer}", ""]
+        rows = [summarise(m, [r.path for r in by_model[m]], target) for m in ("ensemble", "epinet")]
+        cols = list(rows[0])
+        lines += _table(cols, [[row[c] for c in cols] for row in rows])
+        lines += ["", "Per trial (mean over seeds and trials): training seconds and planning ms "
+                  "per step.", ""]
+        per_trial = [(m, _num(_mean_column(by_model[m], "train_s")),
+                      _num(_mean_column(by_model[m], "plan_ms_per_step")))
+                     for m in ("ensemble", "epinet")]
+        lines += _table(("model", "training s per trial", "planning ms per step"), per_trial)
+        lines += [""]
+        lines += _table(("model", "measure", *(f"trial {t}" for t in HYBRID_TRIALS)),
+                        [(m, label, *(_fmt_small(_mean_at(by_model[m], col, t))
+                                      for t in HYBRID_TRIALS))
+                         for m in ("ensemble", "epinet")
+                         for col, label in (("heldout_nll", "held-out NLL"),
+                                            ("epistemic", "epistemic JSD"))])
+        common = min(r.meta.trials for rs in by_model.values() for r in rs)
+        ens = statistics.mean(best_within(r, common) for r in by_model["ensemble"])
+        epi = statistics.mean(best_within(r, common) for r in by_model["epinet"])
+        cost = {m: (_mean_column(by_model[m], "plan_ms_per_step"),
+                    _mean_column(by_model[m], "train_s")) for m in ("ensemble", "epinet")}
+        lines += ["", f"Over the first {common} trials, which every run here reached, the epinet "
+                  f"is **{verdict(epi, ens)}** of the ensemble (mean best return {epi:.1f} "
+                  f"against {ens:.1f}; level means within {100 * LEVEL_SHARE:g}% of the "
+                  f"ensemble's absolute value). It plans at "
+                  f"{cost['epinet'][0] / cost['ensemble'][0]:.2f}x the ensemble's ms per step and "
+                  f"trains at {cost['epinet'][1] / cost['ensemble'][1]:.2f}x its seconds per trial."]
+    return lines
+
+
+def _mean_column(records: Sequence[Record], column: str) -> float:
+    """Mean of ``column`` over the MPC trials of ``records``."""
+    return statistics.mean(float(x) for r in records for x in _column(r, column)[1:])
+
+
+def _column(record: Record, column: str) -> list[str]:
+    with (record.path / "trials.csv").open(newline="") as f:
+        return [row.get(column) or "nan" for row in csv.DictReader(f)]
+
+
+def _fmt_small(value: float | None) -> str:
+    return DASH if value is None else f"{value:.3g}"
 
 
 def readme_summary(groups: Sequence[GroupSummary], link: str) -> str:

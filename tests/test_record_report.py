@@ -26,6 +26,10 @@ def _wall(trial: int) -> float:
     return 10.0 * trial + 0.5
 
 
+def _plan_ms(model: str) -> str:
+    return "250" if model == "epinet" else "100"
+
+
 def fake_run(root: Path, name: str, returns: list[float], *, model: str = "ensemble",
              seed: int = 0, env: str = "cartpole", planned: int = 20,
              extra_argv: tuple[str, ...] = ()) -> Path:
@@ -42,7 +46,10 @@ def fake_run(root: Path, name: str, returns: list[float], *, model: str = "ensem
         w = csv.writer(f)
         w.writerow(TRIAL_COLUMNS)
         for t, ret in enumerate(returns):
-            row = {"trial": t, "env_steps": 200 * (t + 1), "return": ret, "wall_s": f"{_wall(t):.2f}"}
+            row = {"trial": t, "env_steps": 200 * (t + 1), "return": ret, "wall_s": f"{_wall(t):.2f}",
+                   "train_s": f"{0.5 * t:g}", "plan_ms_per_step": "" if t == 0 else _plan_ms(model),
+                   "heldout_nll": "" if t == 0 else f"{1 / t:g}",
+                   "epistemic": "" if t == 0 else f"{0.1 / t:g}"}
             w.writerow([row.get(c, "") for c in TRIAL_COLUMNS])
     (run / "learning_curve.png").write_bytes(PNG)  # after trials.csv: up to date
     (run / "checkpoint.pt").write_bytes(b"not copied")
@@ -324,3 +331,26 @@ def test_report_without_records_exits_2_with_one_line(tmp_path, capsys):
     assert capsys.readouterr().err.splitlines() == [
         f"python -m runs.report: error: {tmp_path / 'none'}: no such directory of records"]
     assert not (tmp_path / "r.md").exists()
+
+
+def test_hybrid_section_compares_over_the_trials_every_run_reached(records):
+    recs = report.load_records(records)
+    lines = report.hybrid_section(recs, report.load_published())
+    text = "\n".join(lines)
+    assert "### cartpole, fast preset, cem" in text
+    assert "inverted_pendulum" not in text  # no epinet record there
+    # 3 trials common to all: ensemble best within them 24 (s0) and 42 (s1), epinet 181
+    assert "Over the first 3 trials" in text and "**ahead**" in text
+    assert "mean best return 181.0 against 33.0" in text
+    assert "plans at 2.50x" in text and "trains at" in text
+    nll_row = next(l for l in lines if l.startswith("| epinet | held-out NLL"))
+    assert nll_row.split(" | ")[2:5] == ["1", "–", "–"]  # the epinet run ends at trial 3
+    ens_row = next(l for l in lines if l.startswith("| ensemble | epistemic JSD"))
+    assert ens_row.split(" | ")[2:6] == ["0.1", "0.02", "0.01", "–"]  # 0.1 / t; 25 not reached
+
+
+@pytest.mark.parametrize("epinet, ensemble, word", [(-100.0, -100.0, "level"), (-109.0, -100.0, "level"),
+                                                     (-111.0, -100.0, "behind"), (-89.0, -100.0, "ahead"),
+                                                     (171.0, 150.0, "ahead"), (140.0, 150.0, "level")])
+def test_verdict_uses_a_tenth_of_the_ensembles_absolute_value(epinet, ensemble, word):
+    assert report.verdict(epinet, ensemble) == word
