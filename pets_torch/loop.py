@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -18,7 +18,11 @@ from pets_torch.uncertainty import measure
 
 @dataclass(frozen=True)
 class Streams:
-    """Independent random streams derived from one seed."""
+    """Independent random streams derived from one seed.
+
+    Evaluation episodes and the uncertainty measurement draw from streams of their own, so
+    turning ``eval_every`` on, or measuring with more indices, leaves the training trials as
+    they were."""
 
     env_seed: int
     """Seed of the env's first reset (later resets continue its RNG)."""
@@ -27,13 +31,42 @@ class Streams:
     train: torch.Generator
     """Bootstrap and minibatch order."""
     plan: torch.Generator
-    """CEM samples, epistemic indices, aleatoric noise, random-rollout actions."""
+    """The training episodes' CEM samples, epistemic indices, aleatoric noise, and the
+    random-rollout actions."""
+    evaluate: torch.Generator
+    """The evaluation episodes' planner (``eval_every``)."""
+    measure: torch.Generator
+    """Index samples of the per-trial uncertainty measurement."""
 
     @classmethod
     def from_seed(cls, seed: int, device: torch.device | str = "cpu") -> "Streams":
-        s = np.random.SeedSequence(seed).generate_state(4)
+        # generate_state(n)'s first words do not depend on n, so a stream added at the end
+        # leaves the seeds of the others as they were.
+        s = np.random.SeedSequence(seed).generate_state(6)
         gen = lambda k: torch.Generator(device=device).manual_seed(int(s[k]))  # noqa: E731
-        return cls(int(s[0]), gen(1), gen(2), gen(3))
+        return cls(int(s[0]), *(gen(k) for k in range(1, 6)))
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """The generators' field names."""
+        return tuple(f.name for f in fields(cls) if f.name != "env_seed")
+
+    def get_state(self) -> dict[str, Tensor]:
+        """Every generator's state by field name (for a checkpoint)."""
+        return {name: getattr(self, name).get_state() for name in self.names()}
+
+    def set_state(self, states: dict[str, Tensor]) -> None:
+        """Restore :meth:`get_state`; ValueError unless it holds exactly these generators."""
+        _check_stream_names(states)
+        for name, state in states.items():
+            getattr(self, name).set_state(state)
+
+
+def _check_stream_names(states: dict[str, Tensor]) -> None:
+    if set(states) != set(Streams.names()):
+        raise ValueError(f"the checkpoint holds the random streams {', '.join(sorted(states))}; "
+                         f"this version has {', '.join(sorted(Streams.names()))} (it was made "
+                         "by an older version)")
 
 
 @dataclass(frozen=True)
@@ -91,16 +124,159 @@ def run_episode(env, policy: Callable[[np.ndarray], np.ndarray], buffer: ReplayB
     return total, times
 
 
-def _generator_states(streams: Streams) -> dict[str, Tensor]:
-    return {name: getattr(streams, name).get_state() for name in ("init", "train", "plan")}
-
-
 def _env_rng(env) -> dict:
     return env.unwrapped.np_random.bit_generator.state
 
 
 def _set_env_rng(env, state: dict) -> None:
     env.unwrapped.np_random.bit_generator.state = state
+
+
+@dataclass(frozen=True)
+class Hooks:
+    """What a caller sees of a running loop; each may be None."""
+
+    on_trial: Callable[[TrialResult], None] | None = None
+    """Called as each trial ends (results are written as they come)."""
+    on_step: Callable[[], None] | None = None
+    """Called after every step of a trial's episode (a progress bar)."""
+    save_checkpoint: Callable[[dict[str, Any]], None] | None = None
+    """Called after ``on_trial`` with everything needed to continue the run (``run_pets``'s
+    ``resume``): trial, buffer, model and optimiser state, random generators, env RNGs."""
+    frame_hook: FrameHook | None = None
+    """Given a trial number, a callable to run with the env after its reset and each step of
+    that trial's episode (videos), or None; the env then renders to ``rgb_array``."""
+
+
+def check_resumable(state: dict[str, Any]) -> None:
+    """ValueError (one line) unless ``state`` is a checkpoint this version can continue."""
+    missing = {"trial", "buffer", "model", "generators", "env_rng", "eval_env_rng"} - set(state)
+    if missing:
+        raise ValueError(f"the checkpoint lacks {', '.join(sorted(missing))}")
+    _check_stream_names(state["generators"])
+
+
+class _Evaluation:
+    """The ``eval_every`` episodes: planned without the epistemic bonus, in an env of their
+    own, from a stream of their own; their transitions are not kept."""
+
+    def __init__(self, task: Task, model: DynamicsModel, planner_config: PlannerConfig,
+                 streams: Streams, device: torch.device | str, every: int) -> None:
+        self.task, self.every = task, every
+        self.planner = MPCPlanner(task, model, replace(planner_config, epistemic_bonus=0.0),
+                                  streams.evaluate, device)
+        self.env = task.make_env()
+        self.env.reset(seed=streams.env_seed + 1)
+
+    def episode(self, trial: int) -> float | None:
+        """The evaluation return after ``trial``, if one is due."""
+        if trial % self.every:
+            return None
+        self.planner.reset()
+        scratch = ReplayBuffer(self.task.obs_dim, self.task.act_dim)
+        ret, _ = run_episode(self.env, self.planner.act, scratch, self.task.episode_length)
+        return ret
+
+
+@dataclass
+class _Run:
+    """One run's moving parts, shared by its trials."""
+
+    task: Task
+    model: DynamicsModel
+    streams: Streams
+    device: torch.device | str
+    hooks: Hooks
+    env: Any
+    """The training episodes' env."""
+    buffer: ReplayBuffer
+    """Every real transition so far (PETS's data set D)."""
+    evaluation: _Evaluation | None
+
+    def episode(self, trial: int, policy: Callable[[np.ndarray], np.ndarray]) -> tuple[float, list[float]]:
+        """One training episode of ``trial``, its transitions added to the buffer."""
+        frames = self.hooks.frame_hook(trial) if self.hooks.frame_hook else None
+        return run_episode(self.env, policy, self.buffer, self.task.episode_length,
+                           self.hooks.on_step, frames)
+
+    def finish(self, result: TrialResult) -> None:
+        """Report a finished trial, then checkpoint the run after it."""
+        if self.hooks.on_trial is not None:
+            self.hooks.on_trial(result)
+        if self.hooks.save_checkpoint is not None:
+            eval_env = self.evaluation.env if self.evaluation is not None else None
+            self.hooks.save_checkpoint({
+                "trial": result.trial, "buffer": self.buffer.state(),
+                "model": self.model.get_state(), "generators": self.streams.get_state(),
+                "env_rng": _env_rng(self.env),
+                "eval_env_rng": _env_rng(eval_env) if eval_env is not None else None,
+            })
+
+    def close(self) -> None:
+        self.env.close()
+        if self.evaluation is not None:
+            self.evaluation.env.close()
+
+
+def _open(task: Task, model: DynamicsModel, planner_config: PlannerConfig, streams: Streams,
+          device: torch.device | str, hooks: Hooks, eval_every: int) -> _Run:
+    """The envs, seeded, and an empty buffer."""
+    env = task.make_env(render_mode=None if hooks.frame_hook is None else "rgb_array")
+    env.reset(seed=streams.env_seed)
+    evaluation = (_Evaluation(task, model, planner_config, streams, device, eval_every)
+                  if eval_every else None)
+    return _Run(task, model, streams, device, hooks, env,
+                ReplayBuffer(task.obs_dim, task.act_dim), evaluation)
+
+
+def _random_trial(run: _Run) -> TrialResult:
+    """Trial 0: one episode of uniformly random actions (from the planning stream)."""
+    low, high = run.task.action_bounds()
+    plan = run.streams.plan
+
+    def random_policy(_obs: np.ndarray) -> np.ndarray:
+        u = torch.rand(run.task.act_dim, generator=plan, device=plan.device).cpu()
+        return (low + u * (high - low)).numpy()
+
+    # The first reset already happened with the seed; the episode resets again, continuing
+    # the env's seeded RNG, so the whole run is a function of the seed.
+    t0 = time.perf_counter()
+    ret, _ = run.episode(0, random_policy)
+    result = TrialResult(0, len(run.buffer), ret, None, None, 0.0, None, time.perf_counter() - t0)
+    run.finish(result)
+    return result
+
+
+def _restore(run: _Run, state: dict[str, Any]) -> int:
+    """Put a run back as ``state`` (a checkpoint) left it; returns the next trial."""
+    check_resumable(state)
+    run.buffer = ReplayBuffer.from_state(state["buffer"])
+    run.model.set_state(state["model"])
+    run.streams.set_state(state["generators"])
+    _set_env_rng(run.env, state["env_rng"])
+    if run.evaluation is not None and state["eval_env_rng"] is not None:
+        _set_env_rng(run.evaluation.env, state["eval_env_rng"])
+    return state["trial"] + 1
+
+
+def _mpc_trial(run: _Run, planner: MPCPlanner, trial: int, uncertainty_indices: int) -> TrialResult:
+    """Fit the model on all data, run one MPC episode, score the model that planned it on the
+    episode's transitions, and evaluate if due."""
+    inputs, targets = model_data(run.task, *run.buffer.tensors(device=run.device))
+    report = run.model.fit(inputs, targets, run.streams.train)
+    planner.reset()
+    start, t0 = len(run.buffer), time.perf_counter()
+    ret, times = run.episode(trial, planner.act)
+    episode_s = time.perf_counter() - t0
+    new_inputs, new_targets = model_data(run.task, *run.buffer.tensors(start, device=run.device))
+    alea, epi, nll = measure(run.model, new_inputs, new_targets, uncertainty_indices,
+                             run.streams.measure)
+    eval_ret = run.evaluation.episode(trial) if run.evaluation is not None else None
+    result = TrialResult(trial, len(run.buffer), ret, report.train_loss, report.holdout_mse,
+                         report.seconds, 1000 * float(np.mean(times)), episode_s,
+                         alea, epi, nll, eval_ret)
+    run.finish(result)
+    return result
 
 
 def run_pets(
@@ -110,96 +286,31 @@ def run_pets(
     num_trials: int,
     streams: Streams,
     device: torch.device | str = "cpu",
-    on_trial: Callable[[TrialResult], None] | None = None,
-    on_step: Callable[[], None] | None = None,
+    *,
+    hooks: Hooks = Hooks(),
     eval_every: int = 0,
-    uncertainty_indices: int = 8,
-    save_checkpoint: Callable[[dict[str, Any]], None] | None = None,
     resume: dict[str, Any] | None = None,
-    frame_hook: FrameHook | None = None,
+    uncertainty_indices: int = 8,
 ) -> list[TrialResult]:
-    """Random rollout, then ``num_trials`` times: fit the model on all data, run one MPC episode.
+    """PETS: a random rollout, then ``num_trials`` times: fit the model on all data, run one
+    MPC episode, add its transitions to the data.
 
     After each episode the model that planned it is scored on the new transitions (aleatoric,
     epistemic, predictive NLL with ``uncertainty_indices`` indices). Every ``eval_every`` trials
     (0: never) an extra episode is planned without the epistemic bonus, in its own env, and its
-    transitions are not kept. ``on_trial`` is called as each trial ends (results are written as
-    they come), then ``save_checkpoint`` with everything needed to continue: buffer, model and
-    optimiser state, random generators and env RNGs. Passing that dict back as ``resume``
-    continues after its trial with the same results as an uninterrupted run (on CPU).
-    ``frame_hook(trial)`` may return a per-step callable for that trial's episode (videos); the
-    env then renders to ``rgb_array`` (rendering leaves the simulation untouched).
+    transitions are not kept. ``hooks`` see each step and trial and receive a checkpoint after
+    every trial; passing one back as ``resume`` continues after its trial with the same results
+    as an uninterrupted run (on CPU). Returns the trials run by this call.
     """
-    env = task.make_env(render_mode=None if frame_hook is None else "rgb_array")
-    env.reset(seed=streams.env_seed)
-    low, high = task.action_bounds()
-    evaluator = eval_env = None
-    if eval_every:
-        evaluator = MPCPlanner(task, model, replace(planner_config, epistemic_bonus=0.0),
-                               streams.plan, device)
-        eval_env = task.make_env()
-        eval_env.reset(seed=streams.env_seed + 1)
-
-    def checkpoint(trial: int) -> None:
-        if save_checkpoint is not None:
-            save_checkpoint({
-                "trial": trial, "buffer": buffer.state(), "model": model.get_state(),
-                "generators": _generator_states(streams), "env_rng": _env_rng(env),
-                "eval_env_rng": _env_rng(eval_env) if eval_env is not None else None,
-            })
-
-    results: list[TrialResult] = []
-    if resume is None:
-        buffer = ReplayBuffer(task.obs_dim, task.act_dim)
-
-        def random_policy(_obs: np.ndarray) -> np.ndarray:
-            u = torch.rand(task.act_dim, generator=streams.plan, device=streams.plan.device).cpu()
-            return (low + u * (high - low)).numpy()
-
-        # The first reset already happened with the seed; run_episode resets again, continuing
-        # the env's seeded RNG, so the whole run is a function of the seed.
-        t0 = time.perf_counter()
-        ret, _ = run_episode(env, random_policy, buffer, task.episode_length, on_step,
-                             frame_hook(0) if frame_hook else None)
-        results.append(TrialResult(0, len(buffer), ret, None, None, 0.0, None,
-                                   time.perf_counter() - t0))
-        if on_trial:
-            on_trial(results[-1])
-        checkpoint(0)
-        first = 1
-    else:
-        buffer = ReplayBuffer.from_state(resume["buffer"])
-        model.set_state(resume["model"])
-        for name, state in resume["generators"].items():
-            getattr(streams, name).set_state(state)
-        _set_env_rng(env, resume["env_rng"])
-        if eval_env is not None and resume["eval_env_rng"] is not None:
-            _set_env_rng(eval_env, resume["eval_env_rng"])
-        first = resume["trial"] + 1
-    planner = MPCPlanner(task, model, planner_config, streams.plan, device)
-    for trial in range(first, num_trials + 1):
-        inputs, targets = model_data(task, *buffer.tensors(device=device))
-        report = model.fit(inputs, targets, streams.train)
-        planner.reset()
-        start, t0 = len(buffer), time.perf_counter()
-        ret, times = run_episode(env, planner.act, buffer, task.episode_length, on_step,
-                                 frame_hook(trial) if frame_hook else None)
-        episode_s = time.perf_counter() - t0
-        new_inputs, new_targets = model_data(task, *buffer.tensors(start, device=device))
-        alea, epi, nll = measure(model, new_inputs, new_targets, uncertainty_indices, streams.plan)
-        eval_ret = None
-        if evaluator is not None and trial % eval_every == 0:
-            evaluator.reset()
-            scratch = ReplayBuffer(task.obs_dim, task.act_dim)
-            eval_ret, _ = run_episode(eval_env, evaluator.act, scratch, task.episode_length)
-        result = TrialResult(trial, len(buffer), ret, report.train_loss, report.holdout_mse,
-                             report.seconds, 1000 * float(np.mean(times)), episode_s,
-                             alea, epi, nll, eval_ret)
-        results.append(result)
-        if on_trial:
-            on_trial(result)
-        checkpoint(trial)
-    env.close()
-    if eval_env is not None:
-        eval_env.close()
+    run = _open(task, model, planner_config, streams, device, hooks, eval_every)
+    try:
+        if resume is None:
+            results, first = [_random_trial(run)], 1
+        else:
+            results, first = [], _restore(run, resume)
+        planner = MPCPlanner(task, model, planner_config, streams.plan, device)
+        for trial in range(first, num_trials + 1):
+            results.append(_mpc_trial(run, planner, trial, uncertainty_indices))
+    finally:
+        run.close()
     return results

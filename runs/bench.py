@@ -26,7 +26,8 @@ from pets_torch.cem import OPTIMIZERS
 from pets_torch.loop import Streams
 from pets_torch.mpc import PROPAGATIONS, MPCPlanner
 from pets_torch.tasks import TASKS, make_task
-from runs.cli import MODELS, CleanParser, default_threads, make_model
+from runs.flags import CleanParser
+from runs.models import MODELS, default_threads, make_model
 from runs.presets import PRESET_NAMES, Preset, get_preset
 
 

@@ -6,30 +6,49 @@ run with the same settings is reused, not rerun.
 """
 from __future__ import annotations
 
+import argparse
 import csv
 import itertools
 import json
 import statistics
 import sys
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
+from pets_torch.tasks import TASKS
 from runs import cli
-from runs.launchers import LAUNCHERS
+from runs.flags import CleanParser, add_flag, csv_of, finite_float, model_name, nonnegative_int
+from runs.launchers import launcher_for
+from runs.models import MODELS
 from runs.results import read_trials
+from runs.settings import RunSettings, fail, resolve
 
-TARGETS = {
-    "cartpole": 170.0,  # the project's bar; the paper's figure is about 180
-    "reacher3d": -40.0,  # published figures (tests/data/published_pets.json)
-    "pusher": -67.0,
-    "halfcheetah": 7000.0,
-    "mountain_car": 1.0,  # every step costs -0.1 a^2 <= 0, so a return > 0 means the goal's +100
-}
-"""Return that counts as reached, per task, for the ``trials_to_*`` and ``wall_s_to_*`` columns."""
+TARGETS: dict[str, float] = {name: entry.target_return for name, entry in TASKS.items()
+                             if entry.target_return is not None}
+"""Return that counts as reached, per task, for the ``trials_to_*`` and ``wall_s_to_*`` columns
+(:attr:`pets_torch.tasks.TaskEntry.target_return`)."""
+TAG = "compare_argv.json"
+"""A run's command line as compare built it, in its directory; what reuse matches on."""
 
 
-def _csv_list(text: str) -> list[str]:
-    return [t for t in text.split(",") if t]
+@dataclass(frozen=True)
+class PlannedRun:
+    """One (model, bonus, seed) run of a comparison, resolved before any run starts."""
+
+    label: str
+    """The model's row in the table (with the bonus when several are compared)."""
+    argv: tuple[str, ...]
+    """The launcher flags, as written to ``compare_argv.json`` (without ``--out``)."""
+    trials: int
+    """MPC trials; a finished run has ``trials + 1`` rows."""
+    settings: RunSettings
+    """The resolved settings, ``--out`` and ``--no-progress`` included."""
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The ``config.json`` a reusable run must have."""
+        return self.settings.config()
 
 
 def find_finished_run(runs_dir: Path, argv: list[str], trials: int, settings: dict) -> Path | None:
@@ -38,7 +57,7 @@ def find_finished_run(runs_dir: Path, argv: list[str], trials: int, settings: di
     if not runs_dir.is_dir():
         return None
     for run in sorted(runs_dir.iterdir()):
-        meta, trials_csv, config = run / "compare_argv.json", run / "trials.csv", run / "config.json"
+        meta, trials_csv, config = run / TAG, run / "trials.csv", run / "config.json"
         if not (meta.is_file() and trials_csv.is_file()) or json.loads(meta.read_text()) != argv:
             continue
         if not config.is_file() or json.loads(config.read_text()) != settings:
@@ -139,67 +158,81 @@ def plot_curves(out: Path, runs: dict[str, list[Path]], title: str) -> Path:
     return path
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    p = cli.CleanParser(prog="python -m runs.compare", description=__doc__.split("\n\n")[0])
-    p.add_argument("--env", default="cartpole", help="task name (default: %(default)s)")
-    p.add_argument("--models", type=_csv_list, default=["ensemble"],
-                   help=f"comma-separated, from: {', '.join(cli.MODELS)} (default: ensemble)")
-    p.add_argument("--seeds", type=_csv_list, default=["0", "1", "2"], help="default: 0,1,2")
-    p.add_argument("--epistemic-bonus", type=_csv_list, default=["0"],
+def build_parser() -> CleanParser:
+    """The comparison's flags; those it passes to the runs are typed as the launchers type them."""
+    p = CleanParser(prog="python -m runs.compare", description=__doc__.split("\n\n")[0])
+    p.add_argument("--env", default="cartpole", choices=tuple(TASKS),
+                   help="task name (default: %(default)s)")
+    p.add_argument("--models", type=csv_of(model_name), default=["ensemble"],
+                   help=f"comma-separated, from: {', '.join(MODELS)} (default: ensemble)")
+    p.add_argument("--seeds", type=csv_of(nonnegative_int), default=["0", "1", "2"],
+                   help="comma-separated (default: 0,1,2)")
+    p.add_argument("--epistemic-bonus", type=csv_of(finite_float), default=["0"],
                    help="comma-separated BETA values; each model runs with each (default: 0)")
-    p.add_argument("--eval-every", type=int, default=0,
-                   help="passed to the runs: evaluation episodes without the bonus every N trials")
-    p.add_argument("--preset", default="fast", choices=("fast", "paper"))
-    p.add_argument("--trials", type=int, default=15)
-    p.add_argument("--target", type=float, default=None,
+    add_flag(p, "--eval-every")
+    add_flag(p, "--preset")
+    add_flag(p, "--trials", default=15, help="MPC trials per run (default: %(default)s)")
+    p.add_argument("--target", type=finite_float, default=None,
                    help="return counted as reached (default: per task, cartpole 170)")
     p.add_argument("--out", type=Path, default=None, help="default: results/compare-<env>")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads per run")
+    add_flag(p, "--threads", help="torch CPU threads per run (default: each model's)")
     p.add_argument("extra", nargs="*", help="further launcher flags after --, passed to every run")
+    return p
+
+
+def run_argv(args: argparse.Namespace, model: str, bonus: str, seed: str) -> list[str]:
+    """One run's launcher flags (the sweep builds the same, so each reuses the other's runs)."""
+    argv = ["--env", args.env, "--model", model, "--seed", seed, "--preset", args.preset,
+            "--trials", str(args.trials), *args.extra]
+    if float(bonus):
+        argv += ["--epistemic-bonus", bonus]
+    if args.eval_every:
+        argv += ["--eval-every", str(args.eval_every)]
+    if args.threads:
+        argv += ["--threads", str(args.threads)]
+    return argv
+
+
+def plan_runs(args: argparse.Namespace, runs_dir: Path) -> list[PlannedRun]:
+    """Every (model, bonus, seed) run, each resolved and checked: a setting that cannot run
+    exits 2 here with the launcher's one-line error, before any run starts."""
+    launcher = launcher_for(args.env)
+    plain = args.epistemic_bonus == ["0"]
+    planned = []
+    for model, bonus, seed in itertools.product(args.models, args.epistemic_bonus, args.seeds):
+        argv = run_argv(args, model, bonus, seed)
+        settings = resolve(launcher, [*argv, "--out", str(runs_dir), "--no-progress"])
+        label = model if plain else f"{model} β={bonus}"
+        planned.append(PlannedRun(label, tuple(argv), args.trials, settings))
+    return planned
+
+
+def run_or_reuse(run: PlannedRun, runs_dir: Path) -> Path:
+    """The directory of a finished run made with the same flags and settings, else a new run's."""
+    done = find_finished_run(runs_dir, list(run.argv), run.trials, run.config)
+    if done is not None:
+        print(f"reusing {done}", file=sys.stderr)
+        return done
+    print(f"running {run.label} seed {run.settings.seed}", file=sys.stderr)
+    tag = lambda d: (d / TAG).write_text(json.dumps(list(run.argv)))  # noqa: E731
+    return cli.run(run.settings, on_start=tag)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    p = build_parser()
     args = p.parse_args(argv)
-    launcher = next((l for l in LAUNCHERS.values() if args.env in l.envs), None)
-    if launcher is None:
-        known = sorted(e for l in LAUNCHERS.values() for e in l.envs)
-        p.error(f"--env '{args.env}' is not one of {', '.join(known)}")
-    for m in args.models:
-        if m not in cli.MODELS:
-            p.error(f"model '{m}' is not one of {', '.join(cli.MODELS)}")
-    for s in args.seeds:
-        if not s.isdigit():
-            p.error(f"seed '{s}' is not a non-negative integer")
-    for b in args.epistemic_bonus:
-        try:
-            float(b)
-        except ValueError:
-            p.error(f"--epistemic-bonus value '{b}' is not a number")
-    target = args.target if args.target is not None else TARGETS.get(args.env, float("inf"))
     out = args.out or Path("results") / f"compare-{args.env}"
     runs_dir = out / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    planned = plan_runs(args, runs_dir)
+    try:
+        runs_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        fail(p.prog, f"--out {out}: cannot write there ({err.strerror or err})")
     runs: dict[str, list[Path]] = {}
-    plain = args.epistemic_bonus == ["0"]
-    for model, bonus, seed in itertools.product(args.models, args.epistemic_bonus, args.seeds):
-        label = model if plain else f"{model} β={bonus}"
-        run_argv = ["--env", args.env, "--model", model, "--seed", seed, "--preset",
-                    args.preset, "--trials", str(args.trials), *args.extra]
-        if float(bonus):
-            run_argv += ["--epistemic-bonus", bonus]
-        if args.eval_every:
-            run_argv += ["--eval-every", str(args.eval_every)]
-        if args.threads:
-            run_argv += ["--threads", str(args.threads)]
-        settings = cli.resolved_settings(launcher.prog, launcher.envs, launcher.default_env, run_argv)
-        done = find_finished_run(runs_dir, run_argv, args.trials, settings)
-        if done is None:
-            print(f"running {label} seed {seed}", file=sys.stderr)
-            tag = lambda d, a=run_argv: (d / "compare_argv.json").write_text(json.dumps(a))  # noqa: E731
-            done = cli.main(launcher.prog, launcher.envs, launcher.default_env,
-                            [*run_argv, "--out", str(runs_dir), "--no-progress"], on_start=tag)
-        else:
-            print(f"reusing {done}", file=sys.stderr)
-        runs.setdefault(label, []).append(done)
-    rows = [summarise(m, dirs, target) for m, dirs in runs.items()]
-    write_tables(out, rows)
+    for run in planned:
+        runs.setdefault(run.label, []).append(run_or_reuse(run, runs_dir))
+    target = args.target if args.target is not None else TARGETS.get(args.env, float("inf"))
+    write_tables(out, [summarise(m, dirs, target) for m, dirs in runs.items()])
     plot_curves(out, runs, f"{args.env} ({args.preset} preset)")
     print((out / "summary.md").read_text())
     print(f"results: {out}")

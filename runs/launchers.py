@@ -1,12 +1,15 @@
-"""The task launchers by module, for tools that drive them (compare, reproduce)."""
+"""The task launchers by family (``python -m runs.<family>``), built from the task registry
+:data:`pets_torch.tasks.TASKS`, for the launcher modules and the tools that drive them."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from pets_torch.tasks import TASKS
+
 
 @dataclass(frozen=True)
 class Launcher:
-    """A ``python -m runs.<name>`` command line."""
+    """A ``python -m runs.<family>`` command line."""
 
     prog: str
     """How the command is invoked (shown in help and errors)."""
@@ -16,45 +19,31 @@ class Launcher:
     """The ``--env`` default."""
 
 
-LAUNCHERS = {
-    "cartpole": Launcher(
-        "python -m runs.cartpole",
-        {
-            "cartpole": "the PETS paper's swing-up, MuJoCo model in this repo, 200 steps",
-            "inverted_pendulum": "gymnasium InvertedPendulum-v5, balance, terminates",
-        },
-        "cartpole",
-    ),
-    "reacher": Launcher(
-        "python -m runs.reacher",
-        {
-            "reacher3d": "the PETS paper's 7-DOF arm reaching a 3-D goal, zero gravity, 150 steps",
-            "reacher_gym": "gymnasium Reacher-v5, 2-DOF planar arm, 50 steps",
-        },
-        "reacher3d",
-    ),
-    "pusher": Launcher(
-        "python -m runs.pusher",
-        {
-            "pusher": "the PETS paper's pusher: 20-D obs, L1 reward on the pre-step state, 150 steps",
-            "pusher_gym": "gymnasium Pusher-v5: 23-D obs, L2 reward after the step, 100 steps",
-        },
-        "pusher",
-    ),
-    "halfcheetah": Launcher(
-        "python -m runs.halfcheetah",
-        {
-            "halfcheetah": "the PETS paper's cheetah: velocity-first 18-D obs, 1000 steps",
-            "halfcheetah_gym": "gymnasium HalfCheetah-v5 (made with the x position kept in obs "
-                               "so the reward is exact), 1000 steps",
-        },
-        "halfcheetah",
-    ),
-    "mountain_car": Launcher(
-        "python -m runs.mountain_car",
-        {"mountain_car": "gymnasium MountainCarContinuous-v0: sparse +100 at the goal, 999 steps"},
-        "mountain_car",
-    ),
-}
-"""The PETS-paper variant is each launcher's default: it is the task the published figures
-(tests/data) were measured on."""
+def _launchers() -> dict[str, Launcher]:
+    """One launcher per task family: its variants, described by their registry summary and
+    episode length, and the family's default variant."""
+    envs: dict[str, dict[str, str]] = {}
+    defaults: dict[str, str] = {}
+    for name, entry in TASKS.items():
+        steps = entry.factory().episode_length
+        envs.setdefault(entry.family, {})[name] = f"{entry.summary}, {steps} steps"
+        if entry.family_default:
+            defaults[entry.family] = name
+    missing = sorted(set(envs) - set(defaults))
+    if missing:
+        raise ValueError(f"task families without a default variant: {', '.join(missing)}")
+    return {family: Launcher(f"python -m runs.{family}", variants, defaults[family])
+            for family, variants in envs.items()}
+
+
+LAUNCHERS: dict[str, Launcher] = _launchers()
+"""Launchers by family. Each defaults to the PETS-paper variant where there is one: it is the
+task the published figures (tests/data) were measured on."""
+
+
+def launcher_for(task: str) -> Launcher:
+    """The launcher whose ``--env`` accepts ``task``; ValueError listing the tasks otherwise."""
+    for launcher in LAUNCHERS.values():
+        if task in launcher.envs:
+            return launcher
+    raise ValueError(f"task '{task}' is not one of {', '.join(TASKS)}")

@@ -1,13 +1,17 @@
-"""Hyperparameter presets per task: ``paper`` (Chua et al. 2018, DESIGN.md section 3) and ``fast``
-(tuned for a 2-core CPU)."""
+"""Hyperparameter presets per task family: ``paper`` (Chua et al. 2018, DESIGN.md section 3) and
+``fast`` (tuned for a 2-core CPU). A new variant of a family runs with the family's presets; a
+variant that needs other values overrides them in :data:`TASK_OVERRIDES`."""
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any, Callable
 
-from epinet_jax import EpinetConfig
+from epinet_jax import EpinetConfig  # jax-free: the package loads jax on first use of the rest
 from pets_torch.cem import CEMConfig, with_optimizer
 from pets_torch.ensemble import EnsembleConfig
 from pets_torch.mpc import PlannerConfig
+from pets_torch.tasks import TASKS
+from runs.models import MODELS, model_entry
 
 PRESET_NAMES = ("fast", "paper")
 
@@ -34,6 +38,15 @@ class Preset:
             return self.icem
         return with_optimizer(self.planner.cem, name)
 
+    def model_config(self, model: str) -> Any:
+        """The config of registered model ``model`` (:data:`runs.models.MODELS`)."""
+        return getattr(self, model_entry(model).preset_field)
+
+    def map_models(self, change: Callable[[Any], Any]) -> "Preset":
+        """This preset with ``change(config)`` as every registered model's config."""
+        fields = {e.preset_field for e in MODELS.values()}
+        return replace(self, **{f: change(getattr(self, f)) for f in fields})
+
 
 FAST_MAX_TRAIN_STEPS = 2500
 """The fast presets' cap on gradient steps per fit: 25 epochs of 3,200 transitions (cartpole's
@@ -42,7 +55,7 @@ steps is still at least the paper's 5 epochs until 16,000 transitions."""
 
 FAST_ICEM = with_optimizer(CEMConfig(population=100, elites=10), "icem")
 """The fast presets' iCEM: the peer library's noise, decay and kept elites on half the CEM
-population, so a plan scores a third of the fast CEM's candidates (332 against 1,000)."""
+population, so a plan scores a third of the fast CEM's candidates (330 against 1,000)."""
 
 
 _CARTPOLE_PAPER = Preset(
@@ -65,6 +78,7 @@ _CARTPOLE_FAST = Preset(
     icem=FAST_ICEM,
 )
 
+
 def _paper(hidden: tuple[int, ...], decays: tuple[float, ...], lr: float, horizon: int,
            population: int, trials: int) -> Preset:
     """A task's paper preset from the columns of DESIGN.md section 3's table."""
@@ -79,11 +93,10 @@ def _paper(hidden: tuple[int, ...], decays: tuple[float, ...], lr: float, horizo
 
 def _fast(paper: Preset, trials: int, horizon: int | None = None) -> Preset:
     """The CPU variant of a paper preset, made the way the cartpole's fast preset is."""
+    fast = paper.map_models(lambda c: replace(c, epochs=25, max_train_steps=FAST_MAX_TRAIN_STEPS))
     return replace(
-        paper,
-        ensemble=replace(paper.ensemble, epochs=25, inference_dtype="bfloat16",
-                         max_train_steps=FAST_MAX_TRAIN_STEPS),
-        epinet=replace(paper.epinet, epochs=25, max_train_steps=FAST_MAX_TRAIN_STEPS),
+        fast,
+        ensemble=replace(fast.ensemble, inference_dtype="bfloat16"),
         planner=PlannerConfig(horizon=horizon or paper.planner.horizon, num_particles=5,
                               cem=CEMConfig(population=200, elites=20)),
         trials=trials,
@@ -117,21 +130,28 @@ _MOUNTAIN_FAST = Preset(
 
 PRESETS: dict[str, dict[str, Preset]] = {
     "cartpole": {"paper": _CARTPOLE_PAPER, "fast": _CARTPOLE_FAST},
-    "inverted_pendulum": {"paper": _CARTPOLE_PAPER, "fast": replace(_CARTPOLE_FAST, trials=10)},
-    "reacher3d": {"paper": _REACHER_PAPER, "fast": _fast(_REACHER_PAPER, 30)},
-    "reacher_gym": {"paper": _REACHER_PAPER, "fast": _fast(_REACHER_PAPER, 30)},
+    "reacher": {"paper": _REACHER_PAPER, "fast": _fast(_REACHER_PAPER, 30)},
     "pusher": {"paper": _PUSHER_PAPER, "fast": _PUSHER_FAST},
-    "pusher_gym": {"paper": _PUSHER_PAPER, "fast": _PUSHER_FAST},
     "halfcheetah": {"paper": _CHEETAH_PAPER, "fast": _fast(_CHEETAH_PAPER, 20)},
-    "halfcheetah_gym": {"paper": _CHEETAH_PAPER, "fast": _fast(_CHEETAH_PAPER, 20)},
     "mountain_car": {"paper": _MOUNTAIN_PAPER, "fast": _MOUNTAIN_FAST},
 }
+"""Presets by task family (:attr:`pets_torch.tasks.TaskEntry.family`) and name."""
+
+TASK_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
+    # Balancing from upright is learnt in fewer trials than the swing-up.
+    "inverted_pendulum": {"fast": {"trials": 10}},
+}
+"""Preset fields a task variant sets differently from its family: task -> preset -> values."""
 
 
 def get_preset(task: str, name: str) -> Preset:
-    """The preset ``name`` of ``task``; ValueError naming the allowed values otherwise."""
+    """The preset ``name`` of ``task``'s family with the task's overrides; ValueError naming the
+    allowed values otherwise."""
     if name not in PRESET_NAMES:
         raise ValueError(f"preset '{name}' is not one of {', '.join(PRESET_NAMES)}")
-    if task not in PRESETS:
-        raise ValueError(f"no presets for task '{task}'; known: {', '.join(PRESETS)}")
-    return PRESETS[task][name]
+    if task not in TASKS:
+        raise ValueError(f"no presets for task '{task}'; known: {', '.join(TASKS)}")
+    family = TASKS[task].family
+    if family not in PRESETS:
+        raise ValueError(f"no presets for task family '{family}'; known: {', '.join(PRESETS)}")
+    return replace(PRESETS[family][name], **TASK_OVERRIDES.get(task, {}).get(name, {}))

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Sequence
 
 from runs import cli
-from runs.launchers import LAUNCHERS
+from runs.flags import CleanParser, add_flag
+from runs.launchers import launcher_for
 from runs.results import read_trials
+from runs.settings import resolve
 
 PUBLISHED = Path(__file__).resolve().parent.parent / "tests" / "data" / "published_pets.json"
 
@@ -25,32 +28,34 @@ def best_return(run_dir: Path, trials: int | None = None) -> float:
     return max(float(r["return"]) for r in rows)
 
 
-def main() -> None:
-    figures = published()
-    p = cli.CleanParser(prog="python -m runs.reproduce", description=__doc__.split("\n\n")[0])
+def build_parser(figures: dict[str, dict]) -> CleanParser:
+    """The reproduction's flags, typed as the launchers type them."""
+    p = CleanParser(prog="python -m runs.reproduce", description=__doc__.split("\n\n")[0])
     p.add_argument("--task", required=True, choices=tuple(figures))
-    p.add_argument("--model", default="ensemble", choices=cli.MODELS)
-    p.add_argument("--preset", default="paper", choices=("fast", "paper"))
-    p.add_argument("--trials", type=int, default=None, help="default: the published figure's")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
-    p.add_argument("--out", type=Path, default=Path("results") / "reproduce")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (as the launchers)")
-    p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
-                   help="continue a killed reproduction from its last finished trial")
-    args = p.parse_args()
+    add_flag(p, "--model")
+    add_flag(p, "--preset", default="paper")
+    add_flag(p, "--trials", help="MPC trials (default: the published figure's)")
+    add_flag(p, "--seed")
+    add_flag(p, "--device")
+    add_flag(p, "--out", default=Path("results") / "reproduce")
+    add_flag(p, "--threads")
+    add_flag(p, "--resume", help="continue a killed reproduction from its last finished trial")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    figures = published()
+    args = build_parser(figures).parse_args(argv)
     fig = figures[args.task]
-    launcher = next(l for l in LAUNCHERS.values() if args.task in l.envs)
-    trials = args.trials or fig["trials"]
     if args.resume is not None:
         run_argv = ["--resume", str(args.resume)]
     else:
         run_argv = ["--env", args.task, "--model", args.model, "--preset", args.preset,
-                    "--trials", str(trials), "--seed", str(args.seed), "--device", args.device,
-                    "--out", str(args.out)]
+                    "--trials", str(args.trials or fig["trials"]), "--seed", str(args.seed),
+                    "--device", args.device, "--out", str(args.out)]
         if args.threads is not None:
             run_argv += ["--threads", str(args.threads)]
-    run_dir = cli.main(launcher.prog, launcher.envs, launcher.default_env, run_argv)
+    run_dir = cli.run(resolve(launcher_for(args.task), run_argv))
     print(report(run_dir, fig))
 
 

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 
+from runs import cli
+from runs.launchers import LAUNCHERS
 from runs.results import TRIAL_COLUMNS, read_trials
 
 TINY = ["--trials", "2", "--episode-length", "15", "--population", "20", "--particles", "5",
@@ -69,3 +71,18 @@ def test_run_writes_outputs_and_same_seed_gives_same_returns(tmp_path):
     other = _run(*TINY, "--seed", "4", "--out", str(tmp_path))
     other_dir = Path(other.stdout.strip().splitlines()[-1].removeprefix("results: "))
     assert read_trials(other_dir / "trials.csv")[1]["return"] != rows[0][1]["return"]
+
+
+@pytest.mark.slow
+def test_eval_every_leaves_the_training_trials_unchanged(tmp_path):
+    """Evaluation episodes plan from a stream of their own, not the training planner's."""
+    launcher = LAUNCHERS["cartpole"]
+    runs = {}
+    for eval_every in ("0", "1"):
+        run = cli.main(launcher.prog, launcher.envs, launcher.default_env,
+                       [*TINY, "--seed", "5", "--eval-every", eval_every, "--out", str(tmp_path)])
+        runs[eval_every] = read_trials(run / "trials.csv")
+    assert all(r["eval_return"] == "" for r in runs["0"])
+    assert all(r["eval_return"] != "" for r in runs["1"][1:])
+    for col in ("return", "model_loss", "epistemic", "heldout_nll"):
+        assert [r[col] for r in runs["0"]] == [r[col] for r in runs["1"]], col

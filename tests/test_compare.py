@@ -39,3 +39,37 @@ def test_compare_writes_table_and_reuses_only_matching_runs(tmp_path, capsys):
     (run / "config.json").write_text(json.dumps(config))
     assert "running ensemble seed 0" in _compare(tmp_path, capsys)
     assert len(list((tmp_path / "runs").iterdir())) == 2
+
+
+def test_a_setting_that_cannot_run_fails_before_any_run_starts(tmp_path, capsys):
+    """The epinet takes 7 particles, the ensemble's 5 members do not: neither runs."""
+    with pytest.raises(SystemExit) as exit_:
+        compare.main(["--env", "cartpole", "--models", "epinet,ensemble", "--seeds", "0,1",
+                      "--trials", "1", "--out", str(tmp_path), "--", "--particles", "7"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "num_particles=7 must be a multiple of num_members=5" in err[0]
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--seeds", "0,x"], "'x' is not an integer"),
+    (["--trials", "0"], "0 must be >= 1"),
+    (["--threads", "-1"], "-1 must be >= 1"),
+    (["--models", "ensemble,mlp"], "model 'mlp' is not one of"),
+    (["--epistemic-bonus", "0,nan"], "'nan' must be finite"),
+    (["--env", "pong"], "invalid choice: 'pong'"),
+])
+def test_bad_flags_are_typed_as_the_launchers_type_them(tmp_path, capsys, args, needle):
+    with pytest.raises(SystemExit) as exit_:
+        compare.main([*args, "--out", str(tmp_path)])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("python -m runs.compare: error:") and needle in err[0]
+
+
+def test_targets_come_from_the_task_registry():
+    from pets_torch.tasks import TASKS
+
+    assert compare.TARGETS["cartpole"] == TASKS["cartpole"].target_return == 170.0
+    assert set(compare.TARGETS) == {n for n, e in TASKS.items() if e.target_return is not None}

@@ -1,4 +1,5 @@
-"""Every launcher runs end to end on tiny settings, for each of its task variants."""
+"""Every launcher runs end to end on tiny settings, for each of its task variants, and rejects
+bad input in one line with exit code 2."""
 import subprocess
 import sys
 from pathlib import Path
@@ -32,3 +33,18 @@ def test_launcher_rejects_other_tasks_env(launcher):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "invalid choice: 'pong'" in proc.stderr
     assert proc.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("launcher", sorted(LAUNCHERS))
+def test_unwritable_out_is_one_line_naming_it(launcher):
+    proc = subprocess.run([sys.executable, "-m", f"runs.{launcher}", *TINY, "--out", "/proc/x"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert proc.stderr.startswith(f"python -m runs.{launcher}: error: --out /proc/x: ")
+
+
+def test_every_family_has_its_launcher_module():
+    root = Path(__file__).resolve().parents[1] / "runs"
+    for family in LAUNCHERS:
+        assert (root / f"{family}.py").is_file(), family

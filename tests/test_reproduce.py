@@ -7,9 +7,9 @@ import pytest
 
 from pets_torch.loop import Streams, run_pets
 from pets_torch.tasks import make_task
-from runs.cli import make_model
+from runs.models import make_model
 from runs.presets import get_preset
-from runs.reproduce import published, report
+from runs.reproduce import main, published, report
 
 
 def test_published_figures_are_recorded_with_sources():
@@ -54,3 +54,17 @@ def test_report_puts_best_mpc_return_beside_published_figure(tmp_path):
     assert line.startswith("cartpole epinet fast: best return 175.5 in 3 trials")
     assert line.endswith(": reached")  # 175.5 >= 180 - 10
     assert report(_fake_run(tmp_path, [0.0, 20.0, 169.0]), fig).endswith(": not reached")
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--trials", "0"], "0 must be >= 1"),
+    (["--seed", "-1"], "-1 must be >= 0"),
+    (["--preset", "slow"], "invalid choice: 'slow'"),
+    (["--threads", "x"], "'x' is not an integer"),
+])
+def test_bad_flags_are_typed_as_the_launchers_type_them(capsys, args, needle):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--task", "cartpole", *args])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("python -m runs.reproduce: error:") and needle in err[0]

@@ -6,8 +6,11 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 
-from runs.results import read_trials
+from runs import cli
+from runs.launchers import LAUNCHERS
+from runs.results import read_trials, write_config
 
 TINY = ["--trials", "3", "--episode-length", "25", "--population", "20", "--particles", "5",
         "--horizon", "5", "--no-progress", "--threads", "1", "--seed", "7"]
@@ -55,3 +58,46 @@ def test_resume_of_a_non_run_is_a_clean_error(tmp_path):
     proc = subprocess.run([*CMD, "--resume", str(tmp_path)], capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "not a run directory" in proc.stderr
+
+
+def _fake_run_dir(tmp_path, checkpoint: dict) -> Path:
+    """A run directory as the launcher writes it, its config.json as its flags resolve today."""
+    import json
+
+    launcher = LAUNCHERS["cartpole"]
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "argv.json").write_text(json.dumps(TINY))
+    write_config(run_dir, cli.resolved_settings(launcher.prog, launcher.envs,
+                                                launcher.default_env, TINY))
+    torch.save(checkpoint, run_dir / "checkpoint.pt")
+    return run_dir
+
+
+def _resume_error(run_dir: Path) -> str:
+    proc = subprocess.run([*CMD, "--resume", str(run_dir)], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.count("\n") == 1, proc.stderr
+    return proc.stderr
+
+
+def test_resume_refuses_a_run_whose_settings_changed_since(tmp_path):
+    """A preset changed since the run started: continuing would mix two settings in one run."""
+    import json
+
+    run_dir = _fake_run_dir(tmp_path, {})
+    config = json.loads((run_dir / "config.json").read_text())
+    config["planner"]["cem"]["population"] += 1
+    (run_dir / "config.json").write_text(json.dumps(config))
+    err = _resume_error(run_dir)
+    assert "differs from what its flags resolve to today at 'planner.cem.population'" in err
+    assert "(saved 21, today 20)" in err
+    assert json.loads((run_dir / "config.json").read_text()) == config  # left as it was
+
+
+def test_resume_refuses_a_checkpoint_without_todays_random_streams(tmp_path):
+    old = {"trial": 0, "buffer": None, "model": None, "env_rng": None, "eval_env_rng": None,
+           "generators": {name: torch.Generator().get_state() for name in ("init", "train", "plan")}}
+    err = _resume_error(_fake_run_dir(tmp_path, old))
+    assert "holds the random streams init, plan, train" in err

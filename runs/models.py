@@ -1,0 +1,97 @@
+"""The dynamics models a run can use, by name: the registry.
+
+A model is one :class:`ModelEntry` in :data:`MODELS`: where its config lives in a preset, how
+it is built, and how many torch threads it runs with. The command lines, the presets, the
+benchmark and the comparison read it from here, so a further model needs no list of its own
+elsewhere (only its config in the presets, which hold every model's hyperparameters).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Callable
+
+import torch
+
+from pets_torch.dynamics import DynamicsModel
+from pets_torch.loop import Streams
+from pets_torch.mpc import PlannerConfig
+from pets_torch.tasks.task import Task
+
+if TYPE_CHECKING:
+    from runs.presets import Preset
+
+
+def _no_check(config: Any, planner: PlannerConfig) -> None:
+    """Any planner settings suit the model."""
+
+
+@dataclass(frozen=True)
+class ModelEntry:
+    """One registered dynamics model."""
+
+    summary: str
+    """One line for ``--help``: what the model is."""
+    preset_field: str
+    """The :class:`runs.presets.Preset` field holding this model's config."""
+    factory: Callable[[Task, Any, Streams, str], DynamicsModel]
+    """``factory(task, config, streams, device)``: the model sized for the task, initialised
+    from ``streams.init``. Imports the model's framework only when called."""
+    default_threads: int | None = None
+    """torch threads when ``--threads`` is not given; None leaves torch's default (all cores)."""
+    check: Callable[[Any, PlannerConfig], None] = _no_check
+    """``check(config, planner)`` raises ValueError where the planner cannot drive the model, so
+    a command line fails before any run starts, not at the first plan."""
+
+
+def _ensemble(task: Task, config: Any, streams: Streams, device: str) -> DynamicsModel:
+    from pets_torch.ensemble import ProbabilisticEnsemble
+
+    return ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim, config, streams.init, device)
+
+
+def _check_ensemble(config: Any, planner: PlannerConfig) -> None:
+    """Trajectory sampling gives every member the same number of particles."""
+    if planner.propagation != "expectation" and planner.num_particles % config.num_members:
+        raise ValueError(f"num_particles={planner.num_particles} must be a multiple of "
+                         f"num_members={config.num_members}")
+
+
+def _epinet(task: Task, config: Any, streams: Streams, device: str) -> DynamicsModel:
+    from bridge import EpinetDynamics  # imports jax: only for an epinet run
+
+    seed = int(torch.randint(2**31, (1,), generator=streams.init, device=streams.init.device))
+    return EpinetDynamics(task.model_in_dim, task.model_out_dim, config, seed, device)
+
+
+MODELS: dict[str, ModelEntry] = {
+    "ensemble": ModelEntry(
+        "PyTorch probabilistic ensemble of B members", "ensemble", _ensemble,
+        check=_check_ensemble,
+    ),
+    "epinet": ModelEntry(
+        "JAX epinet (one base network plus an index-conditioned epinet) called through the "
+        "DLPack bridge", "epinet", _epinet,
+        # Its torch side is small elementwise work; spinning OpenMP threads would take the
+        # cores from XLA's pool (310 vs 380 ms per fast-preset action on 2 cores).
+        default_threads=1,
+    ),
+}
+"""Registered models by name (the ``--model`` values)."""
+
+
+def model_entry(name: str) -> ModelEntry:
+    """The entry of model ``name``; ValueError naming the choices otherwise."""
+    try:
+        return MODELS[name]
+    except KeyError:
+        raise ValueError(f"model '{name}' is not one of {', '.join(MODELS)}") from None
+
+
+def default_threads(name: str) -> int | None:
+    """torch threads for model ``name`` when ``--threads`` is not given (None: all cores)."""
+    return model_entry(name).default_threads
+
+
+def make_model(name: str, task: Task, preset: Preset, streams: Streams, device: str) -> DynamicsModel:
+    """The dynamics model ``name`` sized for ``task``, with its config from ``preset``."""
+    return model_entry(name).factory(task, preset.model_config(name), streams, device)

@@ -1,0 +1,210 @@
+"""One launcher command line resolved into every setting of its run, checked before it starts.
+
+:func:`resolve` is what every command goes through: the launchers, and compare and sweep for
+each run they plan (so a bad combination fails before the first run, not after the others).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any, NoReturn, Sequence
+
+from pets_torch.tasks import make_task
+from pets_torch.tasks.task import Task
+from runs.flags import launcher_parser
+from runs.launchers import Launcher
+from runs.models import model_entry
+from runs.presets import Preset, get_preset
+from runs.results import jsonable
+
+CHECKPOINT = "checkpoint.pt"
+"""Saved after every trial in the run directory; what ``--resume`` continues from."""
+ARGV = "argv.json"
+"""The run's command line as given, in the run directory; what ``--resume`` re-resolves."""
+CONFIG = "config.json"
+"""Every resolved setting of the run (:meth:`RunSettings.config`), in the run directory."""
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """Everything one launcher run uses, resolved and checked."""
+
+    launcher: Launcher
+    """The command line the run was given to (its ``prog`` names it in errors)."""
+    task: Task
+    """The task, with ``--episode-length`` applied."""
+    model: str
+    """The dynamics model's name in :data:`runs.models.MODELS`."""
+    preset_name: str
+    """``fast`` or ``paper``."""
+    preset: Preset
+    """The preset with every command-line override applied."""
+    seed: int
+    """The one seed of every random stream."""
+    device: str
+    """torch device of model and planner."""
+    threads: int | None
+    """torch CPU threads: ``--threads`` or the model's default; None keeps torch's (all cores)."""
+    eval_every: int
+    """Evaluation episode every this many trials; 0 never."""
+    out: Path
+    """Parent of a fresh run directory."""
+    progress: bool
+    """Whether to show the progress bar."""
+    argv: tuple[str, ...]
+    """The command line as given (``argv.json``); for a resumed run, the one it was started with."""
+    resume: Path | None = None
+    """The run directory to continue, or None for a fresh run."""
+    record_video: int = 0
+    """Render every this many trials' episode to an MP4 in the run directory; 0 never."""
+    tensorboard: bool = True
+    """Write TensorBoard scalars into the run directory."""
+
+    @property
+    def model_config(self) -> Any:
+        """The model's config from the preset."""
+        return self.preset.model_config(self.model)
+
+    @property
+    def run_name(self) -> str:
+        """``<task>-<model>-<propagation>[-bonusB]-<preset>-s<seed>``: the run directory's name."""
+        planner = self.preset.planner
+        bonus = f"-bonus{planner.epistemic_bonus:g}" if planner.epistemic_bonus else ""
+        return (f"{self.task.name}-{self.model}-{planner.propagation}{bonus}-{self.preset_name}"
+                f"-s{self.seed}")
+
+    def config(self) -> dict[str, Any]:
+        """Every resolved setting that shapes the results: what ``config.json`` holds, as JSON
+        reads it back (lists, not tuples), so it compares equal to a saved one."""
+        settings = {
+            "task": self.task.name, "env_id": self.task.env_id, "model": self.model,
+            "preset": self.preset_name, "seed": self.seed, "device": self.device,
+            "episode_length": self.task.episode_length, "trials": self.preset.trials,
+            "eval_every": self.eval_every, "planner": self.preset.planner,
+            "model_config": self.model_config,
+        }
+        return json.loads(json.dumps(jsonable(settings)))
+
+
+def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
+    """Apply command-line overrides to a preset."""
+    planner, cem = preset.planner, preset.optimizer(args.optimizer)
+    if args.population is not None:
+        cem = replace(cem, population=args.population, elites=max(1, args.population // 10))
+    horizon = args.horizon or planner.horizon
+    planner = replace(
+        planner,
+        cem=cem,
+        propagation=args.propagation or planner.propagation,
+        num_particles=args.particles or planner.num_particles,
+        horizon=horizon,
+        epistemic_bonus=args.epistemic_bonus,
+        # a preset's replan interval shrinks to fit a shorter --horizon; an explicit one must fit
+        replan_every=args.replan_every or min(planner.replan_every, horizon),
+    )
+    given = {"epochs": args.epochs, "max_train_steps": args.max_train_steps,
+             "index_dim": args.index_dim, "prior_scale": args.prior_scale,
+             "epinet_hidden": args.epinet_hidden}
+    given = {k: v for k, v in given.items() if v is not None}
+    preset = preset.map_models(lambda config: _with_fields(config, given))
+    return replace(preset, planner=planner, trials=args.trials or preset.trials)
+
+
+def _with_fields(config: Any, values: dict[str, Any]) -> Any:
+    """``config`` with those of ``values`` that it has as fields: ``--epochs`` sets every
+    model's epochs, ``--index-dim`` only those of the models that have an index."""
+    names = {f.name for f in fields(config)}
+    return replace(config, **{k: v for k, v in values.items() if k in names})
+
+
+def resolve_task_and_preset(args: argparse.Namespace) -> tuple[Task, Preset]:
+    """The task and preset a parsed command line asks for, overrides applied."""
+    task = make_task(args.env)
+    if args.episode_length is not None:
+        task = replace(task, episode_length=args.episode_length)
+    return task, resolve_preset(args, get_preset(args.env, args.preset))
+
+
+def from_args(launcher: Launcher, args: argparse.Namespace, argv: Sequence[str]) -> RunSettings:
+    """The settings of a parsed fresh-run command line ``argv``; ValueError (one line) when
+    they cannot run: a bad combination of flags, or no CUDA for ``--device cuda``."""
+    if args.device == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ValueError("--device cuda: no CUDA device is available here; use --device cpu")
+    task, preset = resolve_task_and_preset(args)
+    entry = model_entry(args.model)
+    entry.check(preset.model_config(args.model), preset.planner)
+    threads = args.threads if args.threads is not None else entry.default_threads
+    return RunSettings(launcher=launcher, task=task, model=args.model, preset_name=args.preset,
+                       preset=preset, seed=args.seed, device=args.device, threads=threads,
+                       eval_every=args.eval_every, out=args.out, progress=not args.no_progress,
+                       argv=tuple(argv), record_video=args.record_video,
+                       tensorboard=not args.no_tensorboard)
+
+
+def first_difference(saved: Any, today: Any, key: str = "") -> str | None:
+    """The dotted key of the first setting that differs between two ``config.json`` contents
+    (in ``today``'s order, then keys only ``saved`` has), or None when they are equal."""
+    if isinstance(saved, dict) and isinstance(today, dict):
+        for k in [*today, *(k for k in saved if k not in today)]:
+            found = first_difference(saved.get(k), today.get(k), f"{key}.{k}" if key else k)
+            if found is not None:
+                return found
+        return None
+    return None if saved == today else key
+
+
+def _lookup(config: dict[str, Any], key: str) -> Any:
+    for part in key.split("."):
+        config = config.get(part) if isinstance(config, dict) else None
+    return config
+
+
+def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
+             args: argparse.Namespace) -> RunSettings:
+    """The settings of ``--resume RUN_DIR``: its saved flags, resolved today, which must give
+    its saved ``config.json`` (a preset changed since would otherwise continue the run under
+    other settings than its finished trials had)."""
+    run_dir = args.resume
+    paths = [run_dir / ARGV, run_dir / CONFIG, run_dir / CHECKPOINT]
+    if not all(p.is_file() for p in paths):
+        raise ValueError(f"--resume {run_dir}: not a run directory with {ARGV}, {CONFIG} and "
+                         f"{CHECKPOINT}")
+    saved_argv = json.loads(paths[0].read_text())
+    saved_args = parser.parse_args(saved_argv)
+    if saved_args.resume is not None:
+        raise ValueError(f"--resume {run_dir}: its {ARGV} is itself a --resume")
+    settings = from_args(launcher, saved_args, saved_argv)
+    saved, today = json.loads(paths[1].read_text()), settings.config()
+    key = first_difference(saved, today)
+    if key is not None:
+        raise ValueError(
+            f"--resume {run_dir}: its {CONFIG} differs from what its flags resolve to today "
+            f"at '{key}' (saved {json.dumps(_lookup(saved, key))}, today "
+            f"{json.dumps(_lookup(today, key))}); start a fresh run instead")
+    return replace(settings, resume=run_dir, progress=settings.progress and not args.no_progress)
+
+
+def resolve(launcher: Launcher, argv: Sequence[str] | None = None) -> RunSettings:
+    """Parse and check a launcher command line (``sys.argv[1:]`` when None). Anything wrong
+    exits with one line on stderr and code 2, before the run starts."""
+    parser = launcher_parser(launcher)
+    given = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(given)
+    try:
+        if args.resume is not None:
+            return _resumed(launcher, parser, args)
+        return from_args(launcher, args, given)
+    except ValueError as err:  # configs validate themselves; report as a CLI error
+        fail(parser.prog, str(err))
+
+
+def fail(prog: str, message: str) -> NoReturn:
+    """Stop command ``prog`` as its flag errors do: one line on stderr, exit code 2."""
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    raise SystemExit(2)

@@ -1,0 +1,384 @@
+"""Episode videos: MuJoCo offscreen rendering to MP4 during a run, and replays of a checkpoint.
+
+During a run, :func:`make_video_recorder` gives a :class:`VideoRecorder` (or None, after one
+line saying what is missing) to pass as ``run_pets``'s ``Hooks.frame_hook``; it streams every
+N-th trial's frames to ``RUN_DIR/video_trialTTT.mp4`` through imageio-ffmpeg's own ffmpeg.
+
+After a run, ``python -m runs.video RUN_DIR --out FILE.gif|FILE.mp4`` plans one episode with
+the model of the run's ``checkpoint.pt`` and renders it (``--trial K``: with a model refit on
+the data trial K's model was trained on).
+
+MuJoCo renders offscreen through EGL or OSMesa, chosen with ``MUJOCO_GL``. PyOpenGL fixes its
+platform at its first import, so a backend that fails in this process cannot be swapped for
+another: :func:`gl_backend` probes each in a subprocess and :func:`use_gl` then selects the one
+that works before anything here renders.
+"""
+from __future__ import annotations
+
+import functools
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import imageio.v2 as imageio
+import numpy as np
+import torch
+from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+
+from pets_torch.buffer import ReplayBuffer, model_data
+from pets_torch.dynamics import DynamicsModel
+from pets_torch.loop import Streams, run_episode
+from pets_torch.mpc import MPCPlanner
+from pets_torch.tasks.task import Task
+from runs.flags import CleanParser
+from runs.launchers import launcher_for
+from runs.models import make_model
+from runs.results import read_trials
+from runs.settings import ARGV, CHECKPOINT, CONFIG, RunSettings, resolve
+
+GL_BACKENDS = ("egl", "osmesa")
+"""Headless backends tried in this order when ``MUJOCO_GL`` is not set."""
+
+NO_GL_MESSAGE = ("video off: no OpenGL backend for MuJoCo; install libegl1 (MUJOCO_GL=egl) or "
+                 "libosmesa6 (MUJOCO_GL=osmesa)")
+
+_PROBE = """
+import mujoco
+model = mujoco.MjModel.from_xml_string(
+    '<mujoco><worldbody><light pos="0 0 2"/><geom size="0.2"/></worldbody></mujoco>')
+data = mujoco.MjData(model)
+mujoco.mj_forward(model, data)
+renderer = mujoco.Renderer(model, 16, 16)
+renderer.update_scene(data)
+pixels = renderer.render()
+renderer.close()
+print("rendered" if pixels.any() else "blank")
+"""
+
+
+def _gl_env(backend: str) -> dict[str, str]:
+    """The environment variables that make MuJoCo (and PyOpenGL under it) use ``backend``."""
+    env = {"MUJOCO_GL": backend}
+    if backend in GL_BACKENDS:  # mujoco.egl / mujoco.osmesa refuse any other PyOpenGL platform
+        env["PYOPENGL_PLATFORM"] = backend
+    return env
+
+
+def _renders_with(backend: str, timeout_s: float = 60.0) -> bool:
+    """Whether a tiny MuJoCo scene renders non-blank with ``backend``, in a fresh interpreter."""
+    try:
+        out = subprocess.run([sys.executable, "-c", _PROBE], env={**os.environ, **_gl_env(backend)},
+                             capture_output=True, text=True, timeout=timeout_s)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return out.returncode == 0 and out.stdout.strip() == "rendered"
+
+
+@functools.lru_cache(maxsize=None)
+def gl_backend() -> str | None:
+    """The MuJoCo GL backend that renders here: ``MUJOCO_GL`` if set (and working), else the
+    first of egl, osmesa that works; None when none does."""
+    chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
+    for backend in (chosen,) if chosen else GL_BACKENDS:
+        if _renders_with(backend):
+            return backend
+    return None
+
+
+def use_gl(backend: str) -> None:
+    """Select ``backend`` for this process; call before the first render.
+
+    Without ``MUJOCO_GL``, gymnasium would try glfw first, whose failed import can leave PyOpenGL
+    on a platform EGL and OSMesa cannot use."""
+    os.environ.update(_gl_env(backend))
+
+
+def is_mujoco_env(env: Any) -> bool:
+    """Whether a (wrapped) gymnasium env renders with MuJoCo."""
+    return isinstance(env.unwrapped, MujocoEnv)
+
+
+def video_unavailable(task: Task) -> str | None:
+    """One line saying why ``task``'s episodes cannot be rendered here, or None (then the GL
+    backend is selected). MuJoCo tasks need an OpenGL backend; gymnasium's classic-control
+    tasks (mountain car) draw with pygame."""
+    env = task.make_env()
+    try:
+        mujoco_based = is_mujoco_env(env)
+    finally:
+        env.close()
+    if mujoco_based:
+        backend = gl_backend()
+        if backend is None:
+            return NO_GL_MESSAGE
+        use_gl(backend)
+        return None
+    if importlib.util.find_spec("pygame") is None:
+        return f"video off: {task.env_id} draws its frames with pygame; install it (pip install pygame)"
+    return None
+
+
+def frame_fps(env: Any, default: int = 30) -> int:
+    """Frames per second of an env's real time (its ``render_fps``)."""
+    return int(env.metadata.get("render_fps") or default)
+
+
+def video_path(run_dir: Path, trial: int) -> Path:
+    """Where trial ``trial``'s video goes."""
+    return Path(run_dir) / f"video_trial{trial:03d}.mp4"
+
+
+def mp4_writer(path: Path, fps: int):
+    """An imageio writer streaming H.264 frames to ``path`` (ffmpeg from imageio-ffmpeg)."""
+    # yuv420p plays everywhere and needs even sides only (mountain car's 600 x 400 would be
+    # resized, with a warning, under imageio's default multiple of 16).
+    return imageio.get_writer(path, format="FFMPEG", mode="I", fps=fps, codec="libx264",
+                              pixelformat="yuv420p", macro_block_size=2)
+
+
+class VideoRecorder:
+    """Records the episodes of trials ``every``, ``2 * every``, ... to ``video_trialTTT.mp4``.
+
+    The instance is ``Hooks.frame_hook`` of ``run_pets``: called with a trial number, it returns the
+    per-step callable that renders the env and streams the frame to ffmpeg (frames are not kept
+    in memory), or None for trials it skips. ``finish(trial)`` (from the trial callback, so the
+    video is in place before the trial's checkpoint; else when the hook is asked for the next
+    trial) closes the file and moves it into place; until then it is ``*.part.mp4``, so a
+    killed run never leaves a truncated video under the final name, and a resumed run records
+    the trial again.
+    A rendering error prints one line and turns recording off: a video never stops a run.
+    """
+
+    def __init__(self, run_dir: Path, every: int, fps: int | None = None) -> None:
+        self.run_dir, self.every, self.fps = Path(run_dir), every, fps
+        self.enabled = every > 0
+        self.written: list[Path] = []
+        self._trial: int | None = None
+        self._writer = None
+
+    def wants(self, trial: int) -> bool:
+        """Whether trial ``trial``'s episode is recorded (the random rollout, trial 0, is not)."""
+        return self.enabled and trial > 0 and trial % self.every == 0
+
+    def __call__(self, trial: int) -> Callable[[Any], None] | None:
+        if self._trial is not None:  # the loop moved on, so that episode is complete
+            self.finish(self._trial)
+        if not self.wants(trial):
+            return None
+        self._trial = trial
+        return self._frame
+
+    def _part_path(self, trial: int) -> Path:
+        return video_path(self.run_dir, trial).with_suffix(".part.mp4")
+
+    def _frame(self, env: Any) -> None:
+        if not self.enabled or self._trial is None:
+            return
+        try:
+            frame = env.render()
+            if self._writer is None:
+                self._writer = mp4_writer(self._part_path(self._trial),
+                                          self.fps or frame_fps(env))
+            self._writer.append_data(np.asarray(frame))
+        except Exception as err:  # noqa: BLE001 (any failure: drop the video, keep the run)
+            self.disable(f"video off: rendering failed ({type(err).__name__}: {err})")
+
+    def finish(self, trial: int) -> Path | None:
+        """Close trial ``trial``'s video; returns its path (None if it was not recorded)."""
+        if trial != self._trial:
+            return None
+        writer, self._writer, self._trial = self._writer, None, None
+        if writer is None:  # no frame came (an empty episode, or rendering failed)
+            return None
+        writer.close()
+        out = video_path(self.run_dir, trial)
+        os.replace(self._part_path(trial), out)
+        self.written.append(out)
+        return out
+
+    def disable(self, message: str) -> None:
+        """Stop recording, saying why in one line on stderr."""
+        if self.enabled:
+            print(message, file=sys.stderr)
+        self.enabled = False
+        self._discard()
+
+    def _discard(self) -> None:
+        writer, trial, self._writer, self._trial = self._writer, self._trial, None, None
+        if writer is not None:
+            try:
+                writer.close()
+            except Exception:  # noqa: BLE001 (a broken ffmpeg pipe: the part file goes anyway)
+                pass
+            self._part_path(trial).unlink(missing_ok=True)
+
+    def close(self) -> None:
+        """Drop a video still being written (an interrupted trial)."""
+        self._discard()
+
+
+def make_video_recorder(run_dir: Path, every: int, task: Task) -> VideoRecorder | None:
+    """``VideoRecorder(run_dir, every)`` if ``task`` can be rendered here; else None, after one
+    line on stderr saying what to install. ``every`` = 0: None, silently."""
+    if every <= 0:
+        return None
+    reason = video_unavailable(task)
+    if reason is not None:
+        print(reason, file=sys.stderr)
+        return None
+    return VideoRecorder(run_dir, every)
+
+
+# --- replaying a checkpoint ---------------------------------------------------------------------
+
+def downscale(frame: np.ndarray, factor: int) -> np.ndarray:
+    """``frame [H, W, 3]`` shrunk ``factor`` times by averaging blocks (cropping the remainder)."""
+    if factor <= 1:
+        return frame
+    h, w = (frame.shape[0] // factor) * factor, (frame.shape[1] // factor) * factor
+    blocks = frame[:h, :w].reshape(h // factor, factor, w // factor, factor, -1)
+    return blocks.mean(axis=(1, 3)).round().astype(np.uint8)
+
+
+def center_crop(frame: np.ndarray, zoom: float) -> np.ndarray:
+    """The middle ``1 / zoom`` of ``frame [H, W, 3]`` in each direction (a closer camera)."""
+    if zoom <= 1:
+        return frame
+    h, w = round(frame.shape[0] / zoom), round(frame.shape[1] / zoom)
+    top, left = (frame.shape[0] - h) // 2, (frame.shape[1] - w) // 2
+    return frame[top:top + h, left:left + w]
+
+
+def save_frames(frames: Sequence[np.ndarray], out: Path, fps: float) -> Path:
+    """Write ``frames`` to ``out``: an endlessly looping GIF or, for ``.mp4``, H.264."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.suffix.lower() == ".gif":
+        imageio.mimsave(out, list(frames), format="GIF", duration=1000.0 / fps, loop=0)
+    else:
+        with mp4_writer(out, round(fps)) as writer:
+            for frame in frames:
+                writer.append_data(frame)
+    return out
+
+
+def _trial_start(run_dir: Path, trial: int) -> int:
+    """Transitions collected before trial ``trial`` (``env_steps`` of the trial before it)."""
+    for row in read_trials(run_dir / "trials.csv"):
+        if int(row["trial"]) == trial - 1:
+            return int(row["env_steps"])
+    raise ValueError(f"trials.csv of {run_dir} has no trial {trial - 1}")
+
+
+def load_run_model(run_dir: Path, trial: int | None = None,
+                   device: str | None = None) -> tuple[RunSettings, DynamicsModel]:
+    """``(settings, model)`` of a run directory: its command line resolved as ``--resume``
+    would, and the model as :func:`replay` uses it, on ``device`` (default: the run's)."""
+    config = json.loads((run_dir / CONFIG).read_text())
+    settings = resolve(launcher_for(config["task"]), json.loads((run_dir / ARGV).read_text()))
+    device = device or settings.device
+    task = settings.task
+    streams = Streams.from_seed(settings.seed, device)  # the run's own model initialisation
+    model = make_model(settings.model, task, settings.preset, streams, device)
+    checkpoint = torch.load(run_dir / CHECKPOINT, map_location=device, weights_only=False)
+    if trial is None:
+        model.set_state(checkpoint["model"])
+    else:
+        n = _trial_start(run_dir, trial)
+        obs, act, next_obs = ReplayBuffer.from_state(checkpoint["buffer"]).tensors(device=device)
+        model.fit(*model_data(task, obs[:n], act[:n], next_obs[:n]), streams.train)
+    return settings, model
+
+
+def render_episode(task: Task, policy: Callable[[np.ndarray], np.ndarray], seed: int,
+                   steps: int, frame: Callable[[np.ndarray], np.ndarray] = lambda f: f,
+                   ) -> tuple[list[np.ndarray], int, float]:
+    """One episode of ``policy`` from a reset seeded ``seed``, at most ``steps`` long:
+    ``(frames after frame(), frames per second, return)``."""
+    env = task.make_env(render_mode="rgb_array")
+    env.reset(seed=seed)
+    frames: list[np.ndarray] = []
+    scratch = ReplayBuffer(task.obs_dim, task.act_dim)
+    ret, _ = run_episode(env, policy, scratch, min(steps, task.episode_length),
+                         on_frame=lambda e: frames.append(frame(np.asarray(e.render()))))
+    fps = frame_fps(env)
+    env.close()
+    return frames, fps, ret
+
+
+def replay(run_dir: Path, out: Path, trial: int | None = None, seed: int | None = None,
+           scale: int = 2, stride: int = 1, zoom: float = 1.0, steps: int | None = None,
+           device: str | None = None) -> tuple[Path, float]:
+    """Plan and render one episode with a run's model; returns ``(out, return)``.
+
+    The model is the checkpoint's (the one that planned the last finished trial) or, with
+    ``trial``, one refit on the transitions collected before that trial, from the run's own
+    initialisation (the same data and init as trial ``trial``'s model; not bit-identical, as
+    the training stream differs). ``steps`` cuts the episode short; ``zoom`` crops the frames'
+    middle, ``scale`` then shrinks them, ``stride`` keeps every k-th one."""
+    settings, model = load_run_model(run_dir, trial, device)
+    task = settings.task
+    reason = video_unavailable(task)
+    if reason is not None:
+        raise RuntimeError(reason)
+    seed = settings.seed if seed is None else seed
+    device = device or settings.device
+    planner = MPCPlanner(task, model, settings.preset.planner,
+                         torch.Generator(device).manual_seed(seed), device)
+    frames, fps, ret = render_episode(task, planner.act, seed, steps or task.episode_length,
+                                      lambda f: downscale(center_crop(f, zoom), scale))
+    return save_frames(frames[::stride], out, fps / stride), ret
+
+
+def main(argv: Sequence[str] | None = None) -> Path:
+    """``python -m runs.video RUN_DIR --out FILE``: render one planned episode of a run.
+    Errors are one line and exit code 2, as the launchers'."""
+    p = CleanParser(
+        prog="python -m runs.video",
+        description="Plan one episode with a run's model (its checkpoint.pt) and render it to a "
+        "GIF or MP4 with MuJoCo's offscreen renderer.")
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR",
+                   help="a run directory (config.json, argv.json, trials.csv, checkpoint.pt)")
+    p.add_argument("--out", type=Path, required=True,
+                   help="output file; .gif for a looping GIF, .mp4 for H.264 video")
+    p.add_argument("--trial", type=int, default=None, metavar="K",
+                   help="refit a model on the data collected before trial K (>= 1) instead of "
+                   "using the checkpoint's, i.e. the agent as it was at trial K")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of the episode's reset and the planner (default: the run's)")
+    p.add_argument("--scale", type=int, default=2,
+                   help="shrink frames by this factor (default: %(default)s: 480 px -> 240 px)")
+    p.add_argument("--stride", type=int, default=1,
+                   help="keep every k-th frame, played k times slower per frame so the clip "
+                   "keeps real time (default: %(default)s)")
+    p.add_argument("--zoom", type=float, default=1.0,
+                   help="keep the middle 1/ZOOM of each frame, a closer view (default: %(default)s)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="stop the episode after this many steps (default: the task's length)")
+    p.add_argument("--device", default=None, help="torch device (default: the run's)")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads for torch")
+    args = p.parse_args(argv)
+    if args.trial is not None and args.trial < 1:
+        p.error("--trial must be >= 1 (trial 0 is the random rollout)")
+    if args.scale < 1 or args.stride < 1 or (args.steps is not None and args.steps < 1):
+        p.error("--scale, --stride and --steps must be >= 1")
+    if args.zoom < 1:
+        p.error("--zoom must be >= 1")
+    if not (args.run_dir / CHECKPOINT).is_file():
+        p.error(f"{args.run_dir}: no {CHECKPOINT} (not a run directory?)")
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    try:
+        out, ret = replay(args.run_dir, args.out, args.trial, args.seed, args.scale, args.stride,
+                          args.zoom, args.steps, args.device)
+    except (RuntimeError, ValueError) as err:  # no GL, no such trial
+        p.error(str(err))
+    print(f"{out}: return {ret:.1f}")
+    return out
+
+
+if __name__ == "__main__":
+    main()

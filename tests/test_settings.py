@@ -1,0 +1,94 @@
+"""The one resolver of a run's settings, and the registries it reads: models, presets by task
+family, launchers built from the task registry. In-process and quick: nothing runs."""
+from dataclasses import fields, replace
+
+import pytest
+
+from epinet_jax import EpinetConfig
+from pets_torch.ensemble import EnsembleConfig
+from pets_torch.tasks import TASKS
+from runs.launchers import LAUNCHERS, launcher_for
+from runs.models import MODELS, default_threads, model_entry
+from runs.presets import PRESET_NAMES, PRESETS, get_preset
+from runs.settings import first_difference, resolve
+
+CARTPOLE = LAUNCHERS["cartpole"]
+
+
+def _exit_line(capsys, launcher, argv) -> str:
+    with pytest.raises(SystemExit) as exit_:
+        resolve(launcher, argv)
+    assert exit_.value.code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1
+    return lines[0]
+
+
+def test_every_registered_model_has_a_config_in_every_preset_of_every_task():
+    for task in TASKS:
+        for name in PRESET_NAMES:
+            preset = get_preset(task, name)
+            for model in MODELS:
+                assert preset.model_config(model) is getattr(preset, model_entry(model).preset_field)
+    assert isinstance(get_preset("cartpole", "fast").model_config("ensemble"), EnsembleConfig)
+    assert isinstance(get_preset("cartpole", "fast").model_config("epinet"), EpinetConfig)
+
+
+def test_model_registry_defaults_and_unknown_names():
+    assert default_threads("epinet") == 1 and default_threads("ensemble") is None
+    with pytest.raises(ValueError, match="model 'mlp' is not one of"):
+        model_entry("mlp")
+
+
+def test_presets_are_keyed_by_family_with_task_overrides():
+    assert set(PRESETS) == {entry.family for entry in TASKS.values()}
+    for task, entry in TASKS.items():  # a variant needs no entry of its own
+        assert get_preset(task, "paper") == PRESETS[entry.family]["paper"]
+    assert get_preset("inverted_pendulum", "fast") == replace(get_preset("cartpole", "fast"), trials=10)
+    with pytest.raises(ValueError, match="no presets for task 'pong'"):
+        get_preset("pong", "fast")
+
+
+def test_launchers_are_the_task_registry_grouped_by_family():
+    assert set(LAUNCHERS) == {entry.family for entry in TASKS.values()}
+    for family, launcher in LAUNCHERS.items():
+        assert launcher.prog == f"python -m runs.{family}"
+        variants = {name for name, e in TASKS.items() if e.family == family}
+        assert set(launcher.envs) == variants
+        assert TASKS[launcher.default_env].family_default
+        for name, text in launcher.envs.items():
+            steps = TASKS[name].factory().episode_length
+            assert text == f"{TASKS[name].summary}, {steps} steps"
+    assert launcher_for("inverted_pendulum") is CARTPOLE
+    with pytest.raises(ValueError, match="task 'pong' is not one of"):
+        launcher_for("pong")
+
+
+def test_resolve_gives_the_chosen_models_config_and_threads():
+    for model in MODELS:
+        s = resolve(CARTPOLE, ["--model", model, "--epochs", "3", "--index-dim", "4"])
+        assert s.model == model and s.threads == default_threads(model)
+        config = s.config()
+        assert config["model"] == model
+        assert config["model_config"]["epochs"] == 3
+        expected = s.preset.model_config(model)
+        assert set(config["model_config"]) == {f.name for f in fields(expected)}
+    epinet = resolve(CARTPOLE, ["--model", "epinet", "--index-dim", "4"]).model_config
+    assert epinet.index_dim == 4
+    assert resolve(CARTPOLE, ["--threads", "2"]).threads == 2
+
+
+def test_resolve_checks_the_model_against_the_planner(capsys):
+    line = _exit_line(capsys, CARTPOLE, ["--particles", "7"])
+    assert "num_particles=7 must be a multiple of num_members=5" in line
+    assert resolve(CARTPOLE, ["--model", "epinet", "--particles", "7"]).preset.planner.num_particles == 7
+    assert resolve(CARTPOLE, ["--particles", "7", "--propagation", "expectation"])
+
+
+def test_first_difference_names_the_dotted_key():
+    saved = {"task": "cartpole", "planner": {"horizon": 25, "cem": {"population": 200}}}
+    assert first_difference(saved, saved) is None
+    today = {"task": "cartpole", "planner": {"horizon": 25, "cem": {"population": 100}}}
+    assert first_difference(saved, today) == "planner.cem.population"
+    assert first_difference(saved, {**saved, "new": 1}) == "new"
+    assert first_difference({**saved, "old": 1}, saved) == "old"

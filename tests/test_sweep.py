@@ -1,0 +1,162 @@
+"""The Ray sweep, on a real local Ray: its runs equal the launcher's, a killed sweep restarts to
+the same results, a failing run is reported without stopping the others, bad flags exit 2."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from runs import cli, compare, sweep
+from runs.launchers import LAUNCHERS
+from runs.results import read_trials
+
+TINY = ["--episode-length", "10", "--population", "20", "--particles", "5", "--horizon", "5"]
+TIMING = {"train_s", "plan_ms_per_step", "episode_s", "wall_s"}
+"""Columns that measure time, not results; every other column must match exactly."""
+SWEEP = [sys.executable, "-m", "runs.sweep"]
+
+
+def _sweep(out: Path, seeds: str, trials: int, extra: list[str], *more: str,
+           timeout: float = 300) -> subprocess.CompletedProcess:
+    """The sweep as a user runs it: one CPU per run on at most this machine's 2 cores."""
+    return subprocess.run([*SWEEP, "--envs", "cartpole", "--seeds", seeds, "--trials", str(trials),
+                           "--cpus-per-run", "1", "--refresh", "1", "--out", str(out), *more,
+                           "--", *extra], capture_output=True, text=True, timeout=timeout)
+
+
+def _reference(out: Path, seed: int, trials: int, extra: list[str], model: str = "ensemble") -> list[dict]:
+    """The same run made by the launcher in this process."""
+    launcher = LAUNCHERS["cartpole"]
+    run = cli.main(launcher.prog, launcher.envs, launcher.default_env,
+                   ["--model", model, "--seed", str(seed), "--trials", str(trials), *extra,
+                    "--threads", "1", "--out", str(out), "--no-progress"])
+    return read_trials(run / "trials.csv")
+
+
+def _results(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
+
+
+def _sweep_run(runs_dir: Path, seed: int) -> Path:
+    """The directory holding the sweep's finished cartpole run of ``seed``."""
+    for run in sorted(runs_dir.iterdir()):
+        argv = json.loads((run / sweep.TAG).read_text())
+        if argv[argv.index("--seed") + 1] == str(seed) and (run / "trials.csv").is_file():
+            rows = read_trials(run / "trials.csv")
+            if rows and int(rows[-1]["trial"]) == int(argv[argv.index("--trials") + 1]):
+                return run
+    raise AssertionError(f"no finished run of seed {seed} in {runs_dir}")
+
+
+@pytest.mark.slow
+def test_sweep_runs_equal_launcher_runs_and_compare_reuses_them(tmp_path, capsys):
+    proc = _sweep(tmp_path / "sweep", "0,1", 1, TINY)
+    assert proc.returncode == 0, proc.stderr
+    assert "2 runs, 2 done (0 reused), 0 running, 0 queued, 0 failed" in proc.stdout
+    runs_dir = tmp_path / "sweep" / "runs"
+    assert len(list(runs_dir.iterdir())) == 2
+    for seed in (0, 1):
+        got = read_trials(_sweep_run(runs_dir, seed) / "trials.csv")
+        assert [r["trial"] for r in got] == ["0", "1"]
+        assert _results(got) == _results(_reference(tmp_path / "ref", seed, 1, TINY)), seed
+
+    # The table shows each run's latest trial and return.
+    last = read_trials(_sweep_run(runs_dir, 1) / "trials.csv")[-1]
+    assert f"1/1  {float(last['return']):>10.1f}" in proc.stdout
+
+    # compare's own reuse rule accepts the sweep's runs: it reruns nothing.
+    compare.main(["--env", "cartpole", "--models", "ensemble", "--seeds", "0,1", "--trials", "1",
+                  "--threads", "1", "--out", str(tmp_path / "sweep"), "--", *TINY])
+    assert capsys.readouterr().err.count("reusing") == 2
+    assert len(list(runs_dir.iterdir())) == 2
+
+    # A second sweep with the same command has nothing left to run.
+    again = _sweep(tmp_path / "sweep", "0,1", 1, TINY)
+    assert again.returncode == 0 and "2 done (2 reused)" in again.stdout, again.stderr
+
+
+@pytest.mark.slow
+def test_killed_sweep_restarts_to_the_same_results(tmp_path):
+    trials, extra = 3, [*TINY[:1], "30", *TINY[2:]]  # 30-step episodes: time to catch it midway
+    out = tmp_path / "sweep"
+    cmd = [*SWEEP, "--envs", "cartpole", "--seeds", "0,1", "--trials", str(trials),
+           "--refresh", "1", "--out", str(out), "--", *extra]
+    # Its own process group holds the sweep and the local Ray it starts: killed together.
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    killed, deadline = None, time.time() + 120
+    while killed is None and time.time() < deadline and proc.poll() is None:
+        for ckpt in out.glob("runs/*/checkpoint.pt"):
+            rows = read_trials(ckpt.parent / "trials.csv")
+            if 2 <= len(rows) <= trials:  # trial 1 written, trial 3 not yet
+                killed = ckpt.parent
+                break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert killed is not None, "no run reached a checkpoint midway"
+    assert len(read_trials(killed / "trials.csv")) <= trials  # it really was cut short
+
+    restarted = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert restarted.returncode == 0, restarted.stderr
+    assert "2 runs, 2 done" in restarted.stdout
+    tag = json.loads((killed / sweep.TAG).read_text())
+    seed = int(tag[tag.index("--seed") + 1])
+    assert _sweep_run(out / "runs", seed) == killed  # resumed in place, not started again
+    for s in (0, 1):
+        got = read_trials(_sweep_run(out / "runs", s) / "trials.csv")
+        assert [r["trial"] for r in got] == ["0", "1", "2", "3"]
+        assert _results(got) == _results(_reference(tmp_path / "ref", s, trials, extra)), s
+
+
+@pytest.mark.slow
+def test_failing_run_is_reported_and_the_others_finish(tmp_path):
+    # Seed 0 left a run whose checkpoint cannot be read (a disk that filled up, a copy cut
+    # short): the sweep resumes it and the launcher fails inside the run; seed 1 must finish.
+    flags = ["--envs", "cartpole", "--seeds", "0,1", "--trials", "1", "--out", str(tmp_path),
+             "--", *TINY]
+    spec = next(s for s in sweep.plan_runs(sweep.parse_settings(flags)) if s.seed == "0")
+    run = tmp_path / "runs" / "cartpole-ensemble-tsinf-fast-s0"
+    run.mkdir(parents=True)
+    (run / sweep.TAG).write_text(json.dumps(list(spec.argv)))
+    (run / "argv.json").write_text(json.dumps([*spec.argv, "--out", str(run.parent), "--no-progress"]))
+    (run / "config.json").write_text(json.dumps(spec.settings, indent=2))
+    (run / "checkpoint.pt").write_bytes(b"cut short")
+
+    proc = _sweep(tmp_path, "0,1", 1, TINY)
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert "1 done (0 reused), 0 running, 0 queued, 1 failed" in proc.stdout
+    failed = [line for line in lines if line.startswith("failed: ")]
+    assert len(failed) == 1 and failed[0].startswith("failed: cartpole ensemble β=0 s0: "), failed
+    reason, where = failed[0].removeprefix("failed: cartpole ensemble β=0 s0: ").split(" (in ")
+    assert where == f"{run})"
+    assert "Unpickling" in reason  # torch.load's own error, in one line
+    table_line = next(line for line in reversed(lines) if line.startswith("cartpole ensemble β=0 s0"))
+    assert "failed" in table_line and table_line.endswith(reason)
+    assert [r["trial"] for r in read_trials(_sweep_run(tmp_path / "runs", 1) / "trials.csv")] == ["0", "1"]
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--seeds", "0,x"], "--seeds: 'x' is not a non-negative integer"),
+    (["--envs", "pong"], "--envs: 'pong' is not one of"),
+    (["--models", "ensemble,ensemble"], "--models lists 'ensemble' twice"),
+    (["--epistemic-bonus", "nan"], "--epistemic-bonus: 'nan' is not a finite number"),
+    (["--gpus-per-run", "1.5"], "1.5 must be 0, a fraction in (0, 1] or a whole number"),
+    (["--gpus-per-run", "0.25"], "needs '-- --device cuda'"),
+    (["--", "--seed", "3"], "'--seed' after -- is set by the sweep"),
+    (["--", "--horizon", "0"], "python -m runs.cartpole: error: argument --horizon"),
+    # the launcher's own pre-check: 7 particles do not split over the ensemble's 5 members
+    (["--", "--particles", "7"], "num_particles=7 must be a multiple of num_members=5"),
+])
+def test_bad_flags_are_one_line_and_exit_2(tmp_path, capsys, flags, message):
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(["--out", str(tmp_path), *flags])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err, err
+    assert not (tmp_path / "runs").exists()  # refused before anything was written
