@@ -1,5 +1,6 @@
 """ProbabilisticEnsemble: shapes, batched == looped, fitting a known noisy function, bounds."""
 import math
+from dataclasses import replace
 
 import pytest
 import torch
@@ -90,16 +91,47 @@ def test_logvar_bounds_hold():
     assert float(logvar.max()) > 0.4 and float(logvar.min()) < -9.9  # both bounds were reached
 
 
-def test_holdout_and_early_stopping_report():
+def _sine(rows: int, seed: int) -> tuple[torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    x = torch.rand(rows, 1, generator=g) * 6 - 3
+    return x, torch.sin(x) + 0.1 * torch.randn(rows, 1, generator=g)
+
+
+def test_holdout_error_falls_on_learnable_data_and_matches_the_planner():
+    # A holdout judged on stale weights stopped such a fit early at MSE 0.42 (no holdout: 0.04).
+    x, y = _sine(2000, 0)
+    cfg = EnsembleConfig(num_members=2, hidden=(32, 32), weight_decays=(0.0, 0.0, 0.0),
+                         epochs=40, holdout_fraction=0.2, patience=5)
+    model = _model(cfg, in_dim=1, out_dim=1)
+    report = model.fit(x, y, torch.Generator().manual_seed(1))
+    assert report.epochs >= 10 and report.holdout_mse < 0.05  # noise floor 0.01
+    assert report.steps == report.epochs * 50 or report.epochs < 40
+    # the planner's cached weights are the fitted ones, not a mid-fit copy
+    torch.testing.assert_close(model.predict_all(x)[0], model.forward(x.expand(2, -1, -1))[0],
+                               atol=1e-5, rtol=1e-5)
+    assert _model().fit(torch.randn(50, 3), torch.randn(50, 2), torch.Generator()).holdout_mse is None
+
+
+def test_early_stopping_fires_on_a_model_that_overfits():
     g = torch.Generator().manual_seed(0)
-    x = torch.randn(300, 3, generator=g)
-    y = x[:, :2] * 0.5
-    cfg = EnsembleConfig(num_members=5, hidden=(16,), weight_decays=(0.0, 0.0), epochs=50,
-                         holdout_fraction=0.2, patience=2)
+    x, y = torch.randn(60, 3, generator=g), torch.randn(60, 2, generator=g)  # pure noise
+    cfg = EnsembleConfig(num_members=2, hidden=(256, 256), weight_decays=(0.0, 0.0, 0.0),
+                         epochs=300, holdout_fraction=0.3, patience=3, learning_rate=3e-3)
     report = _model(cfg).fit(x, y, g)
-    assert report.holdout_mse is not None and math.isfinite(report.holdout_mse)
-    assert 1 <= report.epochs <= 50
-    assert _model().fit(x, y, g).holdout_mse is None
+    assert report.epochs < 300
+    assert report.holdout_mse is not None and report.holdout_mse < 2.0
+
+
+def test_max_train_steps_caps_the_fit():
+    x, y = _sine(640, 0)
+    cfg = EnsembleConfig(num_members=2, hidden=(8,), weight_decays=(0.0, 0.0), epochs=10,
+                         max_train_steps=35)
+    report = _model(cfg, in_dim=1, out_dim=1).fit(x, y, torch.Generator().manual_seed(0))
+    assert report.steps == 35 and report.epochs == 2  # 20 batches per epoch
+    uncapped = _model(replace(cfg, max_train_steps=None), in_dim=1, out_dim=1)
+    assert uncapped.fit(x, y, torch.Generator().manual_seed(0)).steps == 200
+    with pytest.raises(ValueError, match="max_train_steps=0"):
+        EnsembleConfig(max_train_steps=0)
 
 
 def test_bfloat16_inference_close_to_float32():
