@@ -37,15 +37,7 @@ def cartpole_obs_preproc(obs: Tensor) -> Tensor:
 
 def cartpole_swingup_task() -> Task:
     """The swing-up task: the env's episode length and action box, delta targets, model input 6."""
-    env = CARTPOLE_SWINGUP
-    return Task(
-        name="cartpole",
-        env_id=env.env_id,
-        obs_dim=env.obs_dim,
-        act_dim=env.act_dim,
-        episode_length=env.episode_length,
-        action_low=env.action_low,
-        action_high=env.action_high,
-        reward_fn=cartpole_reward,
+    return Task.for_env(
+        "cartpole", CARTPOLE_SWINGUP, cartpole_reward,
         obs_preproc=cartpole_obs_preproc,
     )

@@ -73,16 +73,8 @@ def halfcheetah_obs_postproc(obs: Tensor, pred: Tensor) -> Tensor:
 
 def halfcheetah_task() -> Task:
     """The PETS half-cheetah: the env's episode length and action box, model input 24, output 18."""
-    env = HALFCHEETAH
-    return Task(
-        name="halfcheetah",
-        env_id=env.env_id,
-        obs_dim=env.obs_dim,
-        act_dim=env.act_dim,
-        episode_length=env.episode_length,
-        action_low=env.action_low,
-        action_high=env.action_high,
-        reward_fn=halfcheetah_reward,
+    return Task.for_env(
+        "halfcheetah", HALFCHEETAH, halfcheetah_reward,
         obs_preproc=halfcheetah_obs_preproc,
         targ_proc=halfcheetah_targ_proc,
         obs_postproc=halfcheetah_obs_postproc,

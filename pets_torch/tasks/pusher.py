@@ -60,17 +60,7 @@ def pusher_gym_reward(obs: Tensor, act: Tensor, next_obs: Tensor) -> Tensor:
 
 def pusher_task() -> Task:
     """The PETS pusher: the env's episode length and action box, identity preproc, delta targets."""
-    env = PUSHER
-    return Task(
-        name="pusher",
-        env_id=env.env_id,
-        obs_dim=env.obs_dim,
-        act_dim=env.act_dim,
-        episode_length=env.episode_length,
-        action_low=env.action_low,
-        action_high=env.action_high,
-        reward_fn=pusher_reward,
-    )
+    return Task.for_env("pusher", PUSHER, pusher_reward)
 
 
 def pusher_gym_task() -> Task:

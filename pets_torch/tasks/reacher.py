@@ -83,17 +83,7 @@ def reacher_gym_reward(obs: Tensor, act: Tensor, next_obs: Tensor) -> Tensor:
 def reacher3d_task() -> Task:
     """The PETS reacher3d: the env's episode length and action box, identity preproc, delta
     targets."""
-    env = REACHER3D
-    return Task(
-        name="reacher3d",
-        env_id=env.env_id,
-        obs_dim=env.obs_dim,
-        act_dim=env.act_dim,
-        episode_length=env.episode_length,
-        action_low=env.action_low,
-        action_high=env.action_high,
-        reward_fn=reacher3d_reward,
-    )
+    return Task.for_env("reacher3d", REACHER3D, reacher3d_reward)
 
 
 def reacher_gym_task() -> Task:

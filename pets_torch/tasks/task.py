@@ -2,11 +2,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import gymnasium as gym
 import torch
 from torch import Tensor
+
+if TYPE_CHECKING:
+    from pets_torch.envs.params import EnvParams
 
 RewardFn = Callable[[Tensor, Tensor, Tensor], Tensor]
 """``r(obs [N, o], act [N, a], next_obs [N, o]) -> [N]``, vectorised over N."""
@@ -67,6 +70,14 @@ class Task:
     """``(obs, pred) -> next_obs``: inverse of ``targ_proc``."""
     env_kwargs: tuple[tuple[str, object], ...] = ()
     """Extra keyword arguments for ``gymnasium.make``."""
+
+    @classmethod
+    def for_env(cls, name: str, env: "EnvParams", reward_fn: RewardFn, **fields) -> "Task":
+        """The task of one of the project's own envs: id, sizes, episode length and action box
+        from its ``pets_torch.envs.params`` entry, the rest from ``fields``."""
+        return cls(name=name, env_id=env.env_id, obs_dim=env.obs_dim, act_dim=env.act_dim,
+                   episode_length=env.episode_length, action_low=env.action_low,
+                   action_high=env.action_high, reward_fn=reward_fn, **fields)
 
     def make_env(self, render_mode: str | None = None) -> gym.Env:
         """A fresh env truncated at ``episode_length`` steps."""
