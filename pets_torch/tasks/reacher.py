@@ -28,19 +28,10 @@ REACHER_GYM_ACTION_COST = 1.0
 """Reacher-v5's ``reward_control_weight`` as ``gym.make`` passes it, charged on the raw action."""
 
 
-def _rotation(axis: str, angle: Tensor) -> Tensor:
-    """Right-handed rotation by ``angle [...]`` about a frame axis -> ``[..., 3, 3]``."""
-    c, s = torch.cos(angle), torch.sin(angle)
-    one, zero = torch.ones_like(angle), torch.zeros_like(angle)
-    if axis == "x":
-        rows = ((one, zero, zero), (zero, c, -s), (zero, s, c))
-    elif axis == "y":
-        rows = ((c, zero, s), (zero, one, zero), (-s, zero, c))
-    elif axis == "z":
-        rows = ((c, -s, zero), (s, c, zero), (zero, zero, one))
-    else:
-        raise ValueError(f"axis must be x, y or z, got {axis!r}")
-    return torch.stack([torch.stack(row, dim=-1) for row in rows], dim=-2)
+def _turn(u: Tensor, v: Tensor, c: Tensor, s: Tensor) -> tuple[Tensor, Tensor]:
+    """Two frame axes ``u, v [..., 3]`` after a right-handed turn by ``(cos, sin) [..., 1]`` in
+    their plane, about the third axis (``u -> v`` is the positive sense)."""
+    return c * u + s * v, c * v - s * u
 
 
 def reacher3d_ee_pos(q: Tensor) -> Tensor:
@@ -49,17 +40,27 @@ def reacher3d_ee_pos(q: Tensor) -> Tensor:
     Joint order: shoulder pan (z), shoulder lift (y), upper-arm roll (x), elbow flex (y),
     forearm roll (x), wrist flex (y), wrist roll (x). Every link offset lies along its frame's
     x axis, so a roll never moves the point it sits on and the wrist roll drops out.
+
+    The frame is carried as its three axes ``x, y, z`` (the columns of its rotation), and each
+    joint turns two of them: a few dozen elementwise operations per step of the planner, where
+    building and multiplying 3 x 3 matrices took about a hundred.
     """
     arm = REACHER3D
+    c, s = torch.cos(q[..., :6]).unsqueeze(-1), torch.sin(q[..., :6]).unsqueeze(-1)
+    zero, one = torch.zeros_like(c[..., 0, :]), torch.ones_like(c[..., 0, :])
+    x = torch.cat([c[..., 0, :], s[..., 0, :], zero], dim=-1)  # shoulder pan about world z
+    y = torch.cat([-s[..., 0, :], c[..., 0, :], zero], dim=-1)
+    z = torch.cat([zero, zero, one], dim=-1)
     base = torch.tensor(arm.shoulder_pos, dtype=q.dtype, device=q.device)
-    rot = _rotation("z", q[..., 0])
-    pos = base + arm.shoulder_lift_offset * rot[..., :, 0]
-    rot = rot @ _rotation("y", q[..., 1]) @ _rotation("x", q[..., 2])
-    pos = pos + arm.upper_arm_length * rot[..., :, 0]
-    rot = rot @ _rotation("y", q[..., 3]) @ _rotation("x", q[..., 4])
-    pos = pos + arm.forearm_length * rot[..., :, 0]
-    rot = rot @ _rotation("y", q[..., 5])
-    return pos + arm.ee_offset * rot[..., :, 0]
+    pos = base + arm.shoulder_lift_offset * x
+    z, x = _turn(z, x, c[..., 1, :], s[..., 1, :])  # shoulder lift about y: z -> x positive
+    y, z = _turn(y, z, c[..., 2, :], s[..., 2, :])  # upper-arm roll about x
+    pos = pos + arm.upper_arm_length * x
+    z, x = _turn(z, x, c[..., 3, :], s[..., 3, :])  # elbow flex about y
+    y, z = _turn(y, z, c[..., 4, :], s[..., 4, :])  # forearm roll about x
+    pos = pos + arm.forearm_length * x
+    z, x = _turn(z, x, c[..., 5, :], s[..., 5, :])  # wrist flex about y
+    return pos + arm.ee_offset * x
 
 
 def reacher3d_reward(obs: Tensor, act: Tensor, next_obs: Tensor) -> Tensor:
