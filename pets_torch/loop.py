@@ -1,4 +1,4 @@
-"""The PETS loop (Chua et al. 2018, Algorithm 1 of the seed report)."""
+"""The PETS loop (Chua et al. 2018, Algorithm 1; docs/design.md section 3.6)."""
 from __future__ import annotations
 
 import time

@@ -1,5 +1,5 @@
-"""Hyperparameter presets per task family: ``paper`` (Chua et al. 2018, DESIGN.md section 3) and
-``fast`` (tuned for a 2-core CPU). A new variant of a family runs with the family's presets; a
+"""Hyperparameter presets per task family: ``paper`` (Chua et al. 2018, docs/design.md
+section 3.2) and ``fast`` (tuned for a 2-core CPU). A new variant of a family runs with the family's presets; a
 variant that needs other values overrides them in :data:`TASK_OVERRIDES`."""
 from __future__ import annotations
 
@@ -81,7 +81,7 @@ _CARTPOLE_FAST = Preset(
 
 def _paper(hidden: tuple[int, ...], decays: tuple[float, ...], lr: float, horizon: int,
            population: int, trials: int) -> Preset:
-    """A task's paper preset from the columns of DESIGN.md section 3's table."""
+    """A task's paper preset from the columns of docs/design.md section 3.2's table."""
     return Preset(
         ensemble=EnsembleConfig(hidden=hidden, weight_decays=decays, learning_rate=lr),
         epinet=EpinetConfig(hidden=hidden, weight_decays=decays, learning_rate=lr),
@@ -107,8 +107,9 @@ def _fast(paper: Preset, trials: int, horizon: int | None = None) -> Preset:
 _REACHER_PAPER = _paper((200,) * 4, (2.5e-4, 5e-4, 5e-4, 5e-4, 7.5e-4), 7.5e-4, 25, 400, 100)
 _PUSHER_PAPER = _paper((200,) * 3, (2.5e-4, 5e-4, 5e-4, 7.5e-4), 1e-3, 25, 500, 100)
 # The epinet's prior at 0.1 on pusher: seed 0 reached -146 by trial 2 and -121 by trial 8 (the
-# ensemble -111), at 1 only -169 in 6 trials (README, "pusher"; both after the zero-spread
-# target fix, which was the cause of the earlier failure at 1).
+# ensemble -111), at 1 only -169 in 6 trials (docs/hybrid.md, "The epinet on pusher and
+# reacher3d"; both after the zero-spread target fix, which was the cause of the earlier
+# failure at 1).
 _PUSHER_FAST = _fast(_PUSHER_PAPER, 30)
 _PUSHER_FAST = replace(_PUSHER_FAST, epinet=replace(_PUSHER_FAST.epinet, prior_scale=0.1))
 _CHEETAH_PAPER = _paper((200,) * 4, (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4), 1e-3, 30, 500, 300)

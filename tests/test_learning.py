@@ -16,8 +16,10 @@ CARTPOLE_THRESHOLD = 150.0
 def test_learns_cartpole_swingup_fast_preset(model_name):
     """Fast preset, seed 0, 5 MPC trials: the best return must reach 150 (of at most 200).
 
-    Why these numbers: on seed 0 the ensemble scores 20, 64, 163, 179, 179 in trials 1-5 and
-    the epinet 3, 55, 142, 122, 167 (README; the full runs pass 170 at trials 4 and 6). Random
+    Why these numbers: on seed 0 the ensemble scored 20, 64, 163, 179, 179 in trials 1-5 and
+    the epinet 3, 55, 142, 122, 167 (docs/hybrid.md, at commit 75cf3c9, before the member-major
+    ordering and the separate measurement stream changed the draws; the full runs passed 170
+    at trials 4 and 6; the test still passes after that change). Random
     actions score about -5 and a controller that has not learnt the swing-up stays under ~100,
     so 150 within 5 trials catches a real regression in the model, planner or task, with
     margin for float differences between machines, at about 2.5 (ensemble) and 6 (epinet)
