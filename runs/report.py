@@ -341,7 +341,9 @@ def render_report(records: Sequence[Record], published: dict[str, Published],
              "Published figures are read off the PETS paper's plots "
              "(`tests/data/published_pets.json`); the check compares the mean over seeds of the "
              "best return within the published trials with the published return minus its "
-             "tolerance.", "", "## Summary", ""]
+             "tolerance. Wall times are as the runs saw them, including whatever else shared "
+             "the machine, which run.json does not record (docs/benchmarks.md has idle-machine "
+             "costs).", "", "## Summary", ""]
     lines += _table(
         ("task", "model", "preset", "seeds", "trials", "best return mean (min–max)",
          "published", "check (mean vs published − tolerance)"),
