@@ -26,6 +26,7 @@ import torch
 
 from runs import cli
 from runs.compare import find_finished_run
+from runs.flags import positive_int
 from runs.launchers import LAUNCHERS
 from runs.results import read_trials
 
@@ -116,16 +117,6 @@ def _csv(text: str) -> list[str]:
     return [t for t in text.split(",") if t]
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
-    return value
-
-
 def _gpus(text: str) -> float:
     try:
         value = float(text)
@@ -160,9 +151,9 @@ def build_parser() -> cli.CleanParser:
                    help="comma-separated BETA values; every model runs with each (default: 0)")
     p.add_argument("--seeds", type=_csv, default=["0", "1", "2"], help="default: 0,1,2")
     p.add_argument("--preset", default="fast", choices=("fast", "paper"))
-    p.add_argument("--trials", type=_positive_int, default=None,
+    p.add_argument("--trials", type=positive_int, default=None,
                    help="MPC trials per run (default: each task's preset)")
-    p.add_argument("--cpus-per-run", type=_positive_int, default=1, metavar="C",
+    p.add_argument("--cpus-per-run", type=positive_int, default=1, metavar="C",
                    help="CPUs Ray reserves per run; also its torch/OpenMP/XLA threads (default: 1)")
     p.add_argument("--gpus-per-run", type=_gpus, default=0.0, metavar="G",
                    help="GPUs Ray reserves per run, e.g. 0.25 puts four runs on a GPU (GPU memory "
