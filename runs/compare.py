@@ -51,14 +51,32 @@ class PlannedRun:
         return self.settings.config()
 
 
-def find_finished_run(runs_dir: Path, argv: list[str], trials: int, settings: dict) -> Path | None:
-    """A run in ``runs_dir`` launched with exactly ``argv`` whose trials all finished and whose
-    ``config.json`` equals ``settings`` (a preset may have changed since)."""
+def canonical_argv(argv: Sequence[str]) -> tuple[tuple[str, ...], ...]:
+    """``argv`` as its flags with their values, sorted by flag: two command lines that differ
+    only in the order of their flags (``--seed 1 --trials 5`` and ``--trials 5 --seed 1``, or
+    ``--trials=5``) launch the same run. A repeated flag keeps its order (the last one wins)."""
+    items: list[list[str]] = []
+    for tok in argv:
+        if tok.startswith("--"):
+            items.append(tok.split("=", 1))
+        elif items:
+            items[-1].append(tok)
+        else:  # a positional value before any flag
+            items.append([tok])
+    return tuple(sorted((tuple(i) for i in items), key=lambda item: item[0]))
+
+
+def find_finished_run(runs_dir: Path, argv: Sequence[str], trials: int, settings: dict) -> Path | None:
+    """A run in ``runs_dir`` launched with ``argv`` (flags in any order) whose trials all
+    finished and whose ``config.json`` equals ``settings`` (a preset may have changed since)."""
     if not runs_dir.is_dir():
         return None
+    wanted = canonical_argv(argv)
     for run in sorted(runs_dir.iterdir()):
         meta, trials_csv, config = run / TAG, run / "trials.csv", run / "config.json"
-        if not (meta.is_file() and trials_csv.is_file()) or json.loads(meta.read_text()) != argv:
+        if not (meta.is_file() and trials_csv.is_file()):
+            continue
+        if canonical_argv(json.loads(meta.read_text())) != wanted:
             continue
         if not config.is_file() or json.loads(config.read_text()) != settings:
             continue

@@ -136,10 +136,10 @@ _FLAGS: dict[str, dict[str, Any]] = {
         type=positive_int, default=None,
         help="model training epochs per trial (default: the preset's)"),
     "--max-train-steps": dict(
-        type=positive_int, default=None, metavar="N",
+        type=nonnegative_int, default=None, metavar="N",
         help="cap each trial's model training at N gradient steps per member, so "
-        "training stops growing with the data (default: the preset's; 2500 for the "
-        "fast presets, none for paper)"),
+        "training stops growing with the data; 0 for no cap (default: the preset's; 2500 "
+        "for the fast presets, none for paper)"),
     "--epistemic-bonus": dict(
         type=finite_float, default=0.0, metavar="BETA",
         help="add BETA * epistemic uncertainty (JSD over the model's indices) to the "

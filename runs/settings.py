@@ -109,6 +109,8 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
              "index_dim": args.index_dim, "prior_scale": args.prior_scale,
              "epinet_hidden": args.epinet_hidden}
     given = {k: v for k, v in given.items() if v is not None}
+    if given.get("max_train_steps") == 0:  # --max-train-steps 0: no cap
+        given["max_train_steps"] = None
     preset = preset.map_models(lambda config: _with_fields(config, given))
     return replace(preset, planner=planner, trials=args.trials or preset.trials)
 

@@ -5,7 +5,8 @@ Each run writes the run directory its launcher writes, under ``--out/runs``, tag
 ``compare_argv.json`` as ``runs.compare`` tags its runs, so compare and the results tools read
 the sweep's runs unchanged. Restarting a killed sweep with the same command skips the finished
 runs and resumes the others from their ``checkpoint.pt``; a run that fails is reported and the
-others go on.
+others go on. At the end, each task gets compare's table and learning curves of its finished
+runs in ``--out/<task>/``.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import itertools
 import json
 import math
 import os
+import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -25,13 +27,12 @@ from typing import Sequence
 import torch
 
 from runs import cli
-from runs.compare import find_finished_run
+from runs import compare
+from runs.compare import TAG, canonical_argv, find_finished_run
 from runs.flags import positive_int
 from runs.launchers import LAUNCHERS
 from runs.results import read_trials
 
-TAG = "compare_argv.json"
-"""The run's command line as compare writes it; what the reuse and resume rules match on."""
 SWEEP_RECORD = "sweep.json"
 """``--out/sweep.json``: the sweep's own command line, rewritten at every start; its mtime is
 the start time the table's running/queued split is measured against (the same clock as the
@@ -250,14 +251,15 @@ def plan_runs(s: SweepSettings) -> list[RunSpec]:
     return specs
 
 
-def tagged_runs(runs_dir: Path) -> dict[tuple[str, ...], list[Path]]:
-    """Run directories in ``runs_dir`` by the command line in their tag."""
+def tagged_runs(runs_dir: Path) -> dict[tuple, list[Path]]:
+    """Run directories in ``runs_dir`` by the command line in their tag
+    (:func:`runs.compare.canonical_argv`: flag order does not matter)."""
     found: dict[tuple[str, ...], list[Path]] = {}
     if not runs_dir.is_dir():
         return found
     for run in sorted(runs_dir.iterdir()):
         try:
-            argv = tuple(json.loads((run / TAG).read_text()))
+            argv = canonical_argv(json.loads((run / TAG).read_text()))
         except (OSError, ValueError):  # not a tagged run, or its tag is being written
             continue
         found.setdefault(argv, []).append(run)
@@ -275,7 +277,7 @@ def find_resumable_run(runs_dir: Path, argv: Sequence[str], settings: dict) -> P
     """An unfinished run made with ``argv`` and ``settings`` that has a checkpoint to continue
     from; the one furthest along if there are several."""
     best, best_rows = None, -1
-    for run in tagged_runs(runs_dir).get(tuple(argv), []):
+    for run in tagged_runs(runs_dir).get(canonical_argv(argv), []):
         if not ((run / cli.CHECKPOINT).is_file() and (run / "argv.json").is_file()):
             continue  # killed before its first checkpoint: nothing to continue
         try:
@@ -287,6 +289,17 @@ def find_resumable_run(runs_dir: Path, argv: Sequence[str], settings: dict) -> P
         if rows > best_rows:
             best, best_rows = run, rows
     return best
+
+
+def remove_stale_starts(runs_dir: Path, argv: Sequence[str]) -> list[Path]:
+    """Delete the directories of starts of ``argv`` killed before their first checkpoint (they
+    hold nothing a restart could continue, and would leave the fresh start a suffixed name);
+    returns what was deleted. Only tagged directories without ``checkpoint.pt`` qualify."""
+    stale = [run for run in tagged_runs(runs_dir).get(canonical_argv(argv), [])
+             if not (run / cli.CHECKPOINT).exists()]
+    for run in stale:
+        shutil.rmtree(run, ignore_errors=True)
+    return stale
 
 
 class _Tail(io.TextIOBase):
@@ -317,6 +330,9 @@ def execute_run(spec: RunSpec, runs_dir: str, threads: int) -> str:
     runs = Path(runs_dir)
     # Looked for here, not in the driver, so Ray's rerun after a lost worker resumes too.
     partial = find_resumable_run(runs, spec.argv, spec.settings)
+    if partial is None:
+        for run in remove_stale_starts(runs, spec.argv):
+            print(f"removed {run}: started and killed before its first checkpoint", file=sys.stderr)
     argv = (["--resume", str(partial), "--no-progress"] if partial is not None
             else [*spec.argv, "--out", str(runs), "--no-progress"])
     tag = lambda d: (d / TAG).write_text(json.dumps(list(spec.argv)))  # noqa: E731
@@ -385,7 +401,7 @@ def _refresh(states: list[RunState], runs_dir: Path, started: float) -> None:
     for st in states:
         if st.state not in ("queued", "running"):
             continue
-        dirs = tagged.get(st.spec.argv, [])
+        dirs = tagged.get(canonical_argv(st.spec.argv), [])
         if not dirs:
             continue
         # several: stale starts killed before a checkpoint; the latest written is live
@@ -429,6 +445,28 @@ def _error_line(err: Exception) -> str:
         return str(cause)
     text = str(cause if cause is not None else err).strip()
     return f"{type(err).__name__}: {text.splitlines()[0] if text else ''}".rstrip(": ")
+
+
+def write_summaries(s: SweepSettings, states: list[RunState], out: Path) -> dict[str, Path]:
+    """Per task, compare's table and learning curves of the finished runs, in ``out/<task>/``
+    (``summary.csv``, ``summary.md``, ``learning_curves.png``); rows by model, and by bonus
+    when several are swept. Returns the ``summary.md`` written per task."""
+    written = {}
+    for env in s.envs:
+        runs: dict[str, list[Path]] = {}
+        for st in states:
+            if st.spec.env == env and st.state in ("done", "reused") and st.run_dir is not None:
+                label = st.spec.model if len(s.bonuses) == 1 else f"{st.spec.model} β={st.spec.bonus}"
+                runs.setdefault(label, []).append(st.run_dir)
+        if not runs:
+            continue
+        where = out / env
+        where.mkdir(parents=True, exist_ok=True)
+        target = compare.TARGETS.get(env, float("inf"))
+        compare.write_tables(where, [compare.summarise(m, dirs, target) for m, dirs in runs.items()])
+        compare.plot_curves(where, runs, f"{env} ({s.preset} preset)")
+        written[env] = where / "summary.md"
+    return written
 
 
 def run_sweep(s: SweepSettings, argv: Sequence[str]) -> int:
@@ -481,6 +519,8 @@ def run_sweep(s: SweepSettings, argv: Sequence[str]) -> int:
         finally:
             ray.shutdown()  # a local Ray goes with it, and with the driver the tasks it owns
     print(format_table(states, time.perf_counter() - t0), flush=True)
+    for env, path in write_summaries(s, states, out).items():
+        print(f"{env}: {path}")
     failed = [st for st in states if st.state == "failed"]
     for st in failed:
         where = f" (in {st.run_dir})" if st.run_dir is not None else ""

@@ -9,7 +9,7 @@ from pets_torch.ensemble import EnsembleConfig
 from pets_torch.tasks import TASKS
 from runs.launchers import LAUNCHERS, launcher_for
 from runs.models import MODELS, default_threads, model_entry
-from runs.presets import PRESET_NAMES, PRESETS, get_preset
+from runs.presets import FAST_MAX_TRAIN_STEPS, PRESET_NAMES, PRESETS, get_preset
 from runs.settings import first_difference, resolve
 
 CARTPOLE = LAUNCHERS["cartpole"]
@@ -76,6 +76,14 @@ def test_resolve_gives_the_chosen_models_config_and_threads():
     epinet = resolve(CARTPOLE, ["--model", "epinet", "--index-dim", "4"]).model_config
     assert epinet.index_dim == 4
     assert resolve(CARTPOLE, ["--threads", "2"]).threads == 2
+
+
+def test_max_train_steps_zero_lifts_the_presets_cap():
+    for model in MODELS:
+        fast = resolve(CARTPOLE, ["--model", model]).model_config
+        assert fast.max_train_steps == FAST_MAX_TRAIN_STEPS
+        assert resolve(CARTPOLE, ["--model", model, "--max-train-steps", "7"]).model_config.max_train_steps == 7
+        assert resolve(CARTPOLE, ["--model", model, "--max-train-steps", "0"]).model_config.max_train_steps is None
 
 
 def test_resolve_checks_the_model_against_the_planner(capsys):

@@ -64,6 +64,12 @@ def test_sweep_runs_equal_launcher_runs_and_compare_reuses_them(tmp_path, capsys
         assert [r["trial"] for r in got] == ["0", "1"]
         assert _results(got) == _results(_reference(tmp_path / "ref", seed, 1, TINY)), seed
 
+    # Each task's table and curves over its finished runs, as compare writes them.
+    summary = tmp_path / "sweep" / "cartpole" / "summary.md"
+    assert f"cartpole: {summary}" in proc.stdout
+    assert "| ensemble | 2 |" in summary.read_text()
+    assert (summary.parent / "learning_curves.png").stat().st_size > 0
+
     # The table shows each run's latest trial and return.
     last = read_trials(_sweep_run(runs_dir, 1) / "trials.csv")[-1]
     assert f"1/1  {float(last['return']):>10.1f}" in proc.stdout
@@ -160,3 +166,52 @@ def test_bad_flags_are_one_line_and_exit_2(tmp_path, capsys, flags, message):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err, err
     assert not (tmp_path / "runs").exists()  # refused before anything was written
+
+
+def test_canonical_argv_ignores_flag_order_but_not_values():
+    a = ["--env", "cartpole", "--seed", "1", "--trials", "5", "--eval-every", "2", "--no-tensorboard"]
+    b = ["--no-tensorboard", "--eval-every=2", "--trials", "5", "--env", "cartpole", "--seed", "1"]
+    assert compare.canonical_argv(a) == compare.canonical_argv(b)
+    assert compare.canonical_argv(a) != compare.canonical_argv([*a[:3], "2", *a[4:]])
+    # negative values stay with their flag; a repeated flag keeps its order (the last one wins)
+    assert compare.canonical_argv(["--epistemic-bonus", "-0.5"]) == (("--epistemic-bonus", "-0.5"),)
+    assert (compare.canonical_argv(["--seed", "1", "--seed", "2"])
+            != compare.canonical_argv(["--seed", "2", "--seed", "1"]))
+
+
+def _fake_run(runs_dir: Path, name: str, argv: list[str], rows: int, settings: dict,
+              checkpoint: bool = True) -> Path:
+    """A run directory as the launcher leaves it: tag, config, ``rows`` trials, checkpoint."""
+    run = runs_dir / name
+    run.mkdir(parents=True)
+    (run / sweep.TAG).write_text(json.dumps(argv))
+    (run / "config.json").write_text(json.dumps(settings))
+    (run / "argv.json").write_text(json.dumps(argv))
+    lines = ["trial,return"] + [f"{t},{-t}" for t in range(rows)]
+    (run / "trials.csv").write_text("\n".join(lines) + "\n")
+    if checkpoint:
+        (run / cli.CHECKPOINT).write_bytes(b"")
+    return run
+
+
+def test_reuse_and_resume_match_the_flags_in_any_order(tmp_path):
+    settings = {"seed": 1}
+    sweep_order = ["--env", "cartpole", "--seed", "1", "--trials", "3", "--eval-every", "2",
+                   "--threads", "1"]
+    compare_order = ["--env", "cartpole", "--seed", "1", "--trials", "3", "--threads", "1",
+                     "--eval-every", "2"]
+    done = _fake_run(tmp_path, "done", sweep_order, 4, settings)
+    assert compare.find_finished_run(tmp_path, compare_order, 3, settings) == done
+    assert compare.find_finished_run(tmp_path, compare_order, 3, {"seed": 2}) is None
+    assert compare.find_finished_run(tmp_path, compare_order, 4, settings) is None  # unfinished
+    assert sweep.find_resumable_run(tmp_path, compare_order, settings) == done
+
+
+def test_a_restart_removes_only_starts_killed_before_their_first_checkpoint(tmp_path):
+    argv = ["--env", "cartpole", "--seed", "0", "--trials", "3"]
+    stale = _fake_run(tmp_path, "stale", argv, 1, {}, checkpoint=False)
+    partial = _fake_run(tmp_path, "partial", argv, 2, {})
+    other = _fake_run(tmp_path, "other", [*argv[:3], "1", *argv[4:]], 1, {}, checkpoint=False)
+    reordered = ["--trials", "3", "--seed", "0", "--env", "cartpole"]
+    assert sweep.remove_stale_starts(tmp_path, reordered) == [stale]
+    assert not stale.exists() and partial.is_dir() and other.is_dir()
