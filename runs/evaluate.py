@@ -1,0 +1,157 @@
+"""``python -m runs.evaluate RUN_DIR``: a run's trained model replanned with other planner sizes.
+
+Plays ``--episodes`` episodes from resets seeded ``--seed``, ``--seed + 1``, ... with the model
+of the run's checkpoint: once with the run's own planner and once per ``--planner`` variant.
+The episodes of every planner start from the same states (the same goals), so the returns say
+how much a larger population, more particles or a longer horizon would gain with the model as
+it is: what the planner costs, as against what the model costs.
+"""
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Sequence
+
+import torch
+
+from pets_torch.buffer import ReplayBuffer
+from pets_torch.loop import run_episode
+from pets_torch.mpc import MPCPlanner, PlannerConfig
+from runs.checkpoint import load_run_model
+from runs.flags import CleanParser, nonnegative_int, positive_int
+from runs.models import model_entry
+from runs.settings import CHECKPOINT, fail
+
+PLANNER_KEYS = ("population", "particles", "horizon", "iterations")
+"""What a ``--planner`` variant may set; the population sets the elites to a tenth, as the
+launchers' ``--population`` does."""
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One planner's episodes."""
+
+    label: str
+    """``run`` for the run's own planner, else the variant as given."""
+    planner: PlannerConfig
+    returns: tuple[float, ...]
+    """Per episode, in reset-seed order."""
+    ms_per_step: float
+    """Mean planning time per step."""
+
+    @property
+    def mean(self) -> float:
+        return statistics.mean(self.returns)
+
+
+def planner_variant(base: PlannerConfig, text: str) -> PlannerConfig:
+    """``base`` with ``text``'s ``key=value,...`` (keys from :data:`PLANNER_KEYS`); ValueError
+    with one line naming the bad key or value."""
+    values: dict[str, int] = {}
+    for item in (t for t in text.split(",") if t):
+        key, sep, value = item.partition("=")
+        if key not in PLANNER_KEYS or not sep:
+            raise ValueError(f"--planner '{text}': '{item}' is not key=value with key one of "
+                             f"{', '.join(PLANNER_KEYS)}")
+        try:
+            values[key] = int(value)
+        except ValueError:
+            raise ValueError(f"--planner '{text}': {key}={value} is not an integer") from None
+        if values[key] < 1:
+            raise ValueError(f"--planner '{text}': {key}={value} must be >= 1")
+    cem = base.cem
+    if "population" in values:
+        cem = replace(cem, population=values["population"], elites=max(1, values["population"] // 10))
+    if "iterations" in values:
+        cem = replace(cem, iterations=values["iterations"])
+    return replace(base, cem=cem, num_particles=values.get("particles", base.num_particles),
+                   horizon=values.get("horizon", base.horizon),
+                   replan_every=min(base.replan_every, values.get("horizon", base.horizon)))
+
+
+def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
+             device: str | None = None) -> list[Evaluation]:
+    """The run's own planner and each variant, ``episodes`` episodes each from the same resets."""
+    settings, model = load_run_model(run_dir, device=device)
+    task, device = settings.task, device or settings.device
+    planners = [("run", settings.preset.planner)]
+    for text in variants:
+        planner = planner_variant(settings.preset.planner, text)
+        model_entry(settings.model).check(settings.model_config, planner)
+        planners.append((text, planner))
+    env = task.make_env()
+    results = []
+    for label, config in planners:
+        returns, times = [], []
+        for i in range(episodes):
+            # each episode's planning noise as its own, so a variant's episode i and the run's
+            # start alike: the same reset, the same planning seed
+            planner = MPCPlanner(task, model, config, torch.Generator(device).manual_seed(seed + i), device)
+            env.reset(seed=seed + i)  # seeds the env's generator; run_episode's reset draws from it
+            ret, step_s = run_episode(env, planner.act, ReplayBuffer(task.obs_dim, task.act_dim),
+                                      task.episode_length)
+            returns.append(ret)
+            times += step_s
+        results.append(Evaluation(label, config, tuple(returns), 1000 * statistics.mean(times)))
+    env.close()
+    return results
+
+
+def format_table(results: Sequence[Evaluation]) -> str:
+    """Markdown: one row per planner, its sizes, the mean and each episode's return."""
+    lines = ["| planner | population | particles | horizon | iterations | ms / step | mean return | returns |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in results:
+        c = r.planner
+        lines.append(f"| {r.label} | {c.cem.population} | {c.num_particles} | {c.horizon} | "
+                     f"{c.cem.iterations} | {r.ms_per_step:.0f} | {r.mean:.1f} | "
+                     + ", ".join(f"{x:.1f}" for x in r.returns) + " |")
+    return "\n".join(lines)
+
+
+def build_parser() -> CleanParser:
+    p = CleanParser(prog="python -m runs.evaluate", description=__doc__.split("\n\n")[0])
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR",
+                   help="a run directory (config.json, argv.json, trials.csv, checkpoint.pt)")
+    p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE,...",
+                   help=f"a planner variant to compare, keys from {', '.join(PLANNER_KEYS)}, "
+                   "e.g. population=400,particles=20; repeat for several")
+    p.add_argument("--episodes", type=positive_int, default=3, help="per planner (default: 3)")
+    p.add_argument("--seed", type=nonnegative_int, default=1000,
+                   help="reset and planning seed of the first episode, then +1 per episode "
+                   "(default: %(default)s, away from the run's own seeds)")
+    p.add_argument("--threads", type=positive_int, default=None, help="CPU threads for torch")
+    p.add_argument("--out", type=Path, default=None, help="also write the results as JSON here")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
+    p = build_parser()
+    args = p.parse_args(argv)
+    if not (args.run_dir / CHECKPOINT).is_file():
+        p.error(f"{args.run_dir}: no {CHECKPOINT} (not a run directory?)")
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    try:
+        results = evaluate(args.run_dir, args.planner, args.episodes, args.seed)
+    except ValueError as err:
+        p.error(str(err))
+    print(format_table(results))
+    if args.out is not None:
+        try:
+            args.out.write_text(json.dumps(
+                {"run_dir": str(args.run_dir), "episodes": args.episodes, "seed": args.seed,
+                 "results": [{"planner": r.label, "population": r.planner.cem.population,
+                              "particles": r.planner.num_particles, "horizon": r.planner.horizon,
+                              "iterations": r.planner.cem.iterations, "ms_per_step": r.ms_per_step,
+                              "returns": list(r.returns)} for r in results]}, indent=1) + "\n")
+        except OSError as err:
+            fail(p.prog, f"--out {args.out}: cannot write there ({err.strerror or err})")
+    return results
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -1,0 +1,64 @@
+"""``runs.evaluate``: a finished run's model replanned with other planner sizes, from the same
+resets; one-line errors for bad variants."""
+from pathlib import Path
+
+import pytest
+
+from runs import cli, evaluate
+from runs.launchers import LAUNCHERS
+
+TINY = ["--trials", "1", "--episode-length", "10", "--population", "20", "--particles", "5",
+        "--horizon", "5", "--threads", "1", "--no-progress", "--no-tensorboard"]
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    launcher = LAUNCHERS["cartpole"]
+    out = tmp_path_factory.mktemp("runs")
+    return cli.main(launcher.prog, launcher.envs, launcher.default_env, [*TINY, "--out", str(out)])
+
+
+def test_variants_replan_the_same_episodes(run_dir):
+    results = evaluate.evaluate(run_dir, ["population=40,particles=10", "horizon=3"], 2, seed=7)
+    assert [r.label for r in results] == ["run", "population=40,particles=10", "horizon=3"]
+    own, bigger, shorter = (r.planner for r in results)
+    assert (own.cem.population, own.num_particles, own.horizon) == (20, 5, 5)
+    assert (bigger.cem.population, bigger.cem.elites, bigger.num_particles) == (40, 4, 10)
+    assert shorter.horizon == 3 and shorter.cem == own.cem
+    assert all(len(r.returns) == 2 and r.ms_per_step > 0 for r in results)
+    # episode i depends on its seed alone: the same as episode 0 of a run started at seed + i
+    again = evaluate.evaluate(run_dir, ["population=40,particles=10"], 1, seed=8)
+    assert again[0].returns[0] == results[0].returns[1]
+    assert again[1].returns[0] == results[1].returns[1]
+    assert results[0].returns != results[1].returns  # another planner, other actions
+
+
+def test_table_and_json(run_dir, tmp_path, capsys):
+    out = tmp_path / "eval.json"
+    results = evaluate.main([str(run_dir), "--planner", "iterations=2", "--episodes", "1",
+                             "--out", str(out)])
+    table = capsys.readouterr().out
+    assert "| iterations=2 | 20 | 5 | 5 | 2 |" in table
+    assert f"{results[1].returns[0]:.1f} |" in table
+    assert out.read_text().count('"planner"') == 2
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--planner", "particles=7"], "num_particles=7 must be a multiple of num_members=5"),
+    (["--planner", "elites=3"], "'elites=3' is not key=value with key one of population"),
+    (["--planner", "horizon=x"], "horizon=x is not an integer"),
+    (["--planner", "horizon=0"], "horizon=0 must be >= 1"),
+    (["--episodes", "0"], "--episodes"),
+])
+def test_bad_variants_are_one_line_and_exit_2(run_dir, capsys, flags, message):
+    with pytest.raises(SystemExit) as exit_info:
+        evaluate.main([str(run_dir), *flags])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err, err
+
+
+def test_not_a_run_directory(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        evaluate.main([str(tmp_path)])
+    assert exit_info.value.code == 2 and "no checkpoint.pt" in capsys.readouterr().err
