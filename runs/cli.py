@@ -14,6 +14,7 @@ from pets_torch.loop import Hooks, Streams, TrialResult, check_resumable, run_pe
 from runs.flags import CleanParser, launcher_parser
 from runs.launchers import Launcher
 from runs.models import MODELS, default_threads, make_model
+from runs.record import CODE_JSON, note_code
 from runs.results import TrialLog, new_run_dir, plot_learning_curve, write_config
 from runs.settings import (ARGV, CHECKPOINT, RunSettings, fail, resolve,
                            resolve_task_and_preset)
@@ -53,6 +54,10 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None) -
         torch.set_num_threads(settings.threads)
     checkpoint = _load_checkpoint(settings) if settings.resume is not None else None
     run_dir = settings.resume if settings.resume is not None else _new_run(settings)
+    try:
+        note_code(run_dir, None if checkpoint is None else int(checkpoint["trial"]))
+    except OSError as err:  # provenance is not worth stopping a run for
+        print(f"note: could not write {run_dir / CODE_JSON} ({err.strerror or err})", file=sys.stderr)
     if on_start is not None:
         on_start(run_dir)
     streams = Streams.from_seed(settings.seed, settings.device)

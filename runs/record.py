@@ -19,6 +19,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Sequence
 
+from runs.names import config_run_name
+
 REPO = Path(__file__).resolve().parent.parent
 DEFAULT_DEST = Path("docs") / "results"
 COPIED = ("config.json", "trials.csv", "learning_curve.png")
@@ -50,8 +52,10 @@ class RunMeta:
     source: str
     """The run directory recorded, as given."""
     commit: str | None
+    """The code that ran the run, from its ``code.json`` (written by the launcher at the start);
+    for a run without one, the recording checkout's HEAD."""
     dirty: bool | None
-    """Uncommitted changes in the repository (outside the records) when recorded."""
+    """Uncommitted changes in that code (outside the records)."""
     date: str
     """When recorded, UTC ISO 8601."""
     last_trial_at: str
@@ -67,13 +71,57 @@ class RunMeta:
     restarted: bool
     learning_curve: str
     """``copied``, or ``redrawn`` from trials.csv when the run's plot was missing or older."""
+    resumed_with: tuple[str, ...] = ()
+    """Commits other than ``commit`` that continued the run after a ``--resume``."""
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> "RunMeta":
-        return cls(**{**data, "machine": Machine(**data["machine"])})
+        return cls(**{**data, "machine": Machine(**data["machine"]),
+                      "resumed_with": tuple(data.get("resumed_with", ()))})
+
+
+CODE_JSON = "code.json"
+"""A run directory's record of the code that ran it: ``commit`` and ``dirty`` of its start and,
+under ``resumed``, ``after_trial``, ``commit`` and ``dirty`` of each ``--resume``."""
+
+
+def note_code(run_dir: Path, after_trial: int | None, repo: Path = REPO) -> None:
+    """Write ``run_dir/code.json`` for a fresh run (``after_trial`` None), or add the code of a
+    resume after ``after_trial`` to it. Outside a git checkout the commit is null."""
+    sha, dirty = git_commit(repo, exclude=repo / DEFAULT_DEST)
+    path = run_dir / CODE_JSON
+    if after_trial is None or not path.is_file():
+        code: dict[str, Any] = {"commit": sha, "dirty": dirty, "resumed": []}
+        if after_trial is not None:  # a run from before code.json: its start is unknown
+            code["commit"] = code["dirty"] = None
+            code["resumed"].append({"after_trial": after_trial, "commit": sha, "dirty": dirty})
+    else:
+        code = json.loads(path.read_text())
+        code.setdefault("resumed", []).append({"after_trial": after_trial, "commit": sha, "dirty": dirty})
+    path.write_text(json.dumps(code, indent=1) + "\n")
+
+
+def run_code(run_dir: Path, repo: Path, exclude: Path | None = None,
+             ) -> tuple[str | None, bool | None, tuple[str, ...], bool]:
+    """``(commit, dirty, other commits of resumes, resumed)`` of the code that ran ``run_dir``:
+    from its ``code.json``, else (a run from before it existed) ``repo``'s HEAD and state
+    outside ``exclude``, and ``resumed`` False (unknown)."""
+    path = run_dir / CODE_JSON
+    if not path.is_file():
+        sha, dirty = git_commit(repo, exclude=exclude)
+        return sha, dirty, (), False
+    try:
+        code = json.loads(path.read_text())
+        resumes = code.get("resumed") or []
+        dirty = code.get("dirty") or any(r.get("dirty") for r in resumes)
+        others = tuple(dict.fromkeys(r["commit"] for r in resumes
+                                     if r.get("commit") and r["commit"] != code.get("commit")))
+        return code.get("commit"), dirty, others, bool(resumes)
+    except (json.JSONDecodeError, AttributeError, KeyError, TypeError) as err:
+        raise RecordError(f"{path}: not a readable code record ({type(err).__name__})") from None
 
 
 def read_run_dir(run_dir: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
@@ -195,8 +243,10 @@ def _utc(timestamp: float | None = None) -> str:
 
 
 def record_path(dest: Path, run_dir: Path, config: dict[str, Any]) -> Path:
-    """Where the record of ``run_dir`` goes: ``dest/<task>/<run-dir-name>``."""
-    return dest / config["task"] / run_dir.resolve().name
+    """Where the record of ``run_dir`` goes: ``dest/<task>/<name>``, the name made from its
+    settings (:func:`runs.names.config_run_name`), not the run directory's, which carries a
+    ``-2`` when another run took the name first."""
+    return dest / config["task"] / config_run_name(config)
 
 
 def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = False,
@@ -216,7 +266,8 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
         if previous.get("source") not in (None, str(run_dir)):
             print(f"note: {target} held a record of {previous['source']}; replacing it",
                   file=sys.stderr)
-    sha, dirty = git_commit(repo, exclude=dest)  # before writing, so the record is not counted
+    # before writing, so the record itself does not count as a change
+    sha, dirty, others, was_resumed = run_code(run_dir, repo, exclude=dest)
     threads, threads_note = torch_threads(run_dir, config)
 
     # Build the new record beside the old one and swap, so a failed copy leaves the old intact.
@@ -233,15 +284,15 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
     if redraw:
         from runs.results import plot_learning_curve  # imports torch: only when needed
 
-        plot_learning_curve(staging, run_dir.resolve().name)
+        plot_learning_curve(staging, target.name)
     meta = RunMeta(
         run=target.name, task=config["task"], source=str(run_dir),
         commit=sha, dirty=dirty, date=_utc(), last_trial_at=_utc(trials_csv.stat().st_mtime),
         machine=this_machine(), torch_threads=threads, torch_threads_note=threads_note,
         wall_s=float(rows[-1]["wall_s"]), trials=int(rows[-1]["trial"]),
-        resumed=resumed or bool(previous.get("resumed")),
+        resumed=resumed or was_resumed or bool(previous.get("resumed")),
         restarted=restarted or bool(previous.get("restarted")),
-        learning_curve="redrawn" if redraw else "copied",
+        learning_curve="redrawn" if redraw else "copied", resumed_with=others,
     )
     (staging / RUN_JSON).write_text(json.dumps(meta.to_json(), indent=2) + "\n")
     if target.exists():
@@ -258,8 +309,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--dest", type=Path, default=DEFAULT_DEST,
                    help="where records go, one folder per task (default: %(default)s)")
     p.add_argument("--resumed", action="store_true",
-                   help="the run was cut off and continued with --resume (its wall_s excludes "
-                   "the pause; trials.csv cannot show it)")
+                   help="the run was cut off and continued with --resume (its code.json says so "
+                   "where it has one; its wall_s excludes the pause)")
     p.add_argument("--restarted", action="store_true",
                    help="the run was cut off and started again from trial 0")
     args = p.parse_args(argv)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
+from runs.names import optimizer_of
 from runs.record import DEFAULT_DEST, REPO, RUN_JSON, Machine, RecordError, RunMeta
 
 PUBLISHED = REPO / "tests" / "data" / "published_pets.json"
@@ -134,20 +135,13 @@ def load_record(path: Path) -> Record:
             path=path, task=config["task"], model=config["model"], preset=config["preset"],
             seed=int(config["seed"]), propagation=planner.get("propagation"),
             bonus=float(planner.get("epistemic_bonus") or 0.0),
-            optimizer=_optimizer(planner.get("cem") or {}),
+            optimizer=optimizer_of(planner.get("cem") or {}),
             trials_planned=config.get("trials"),
             trial=tuple(int(r["trial"]) for r in rows),
             returns=tuple(float(r["return"]) for r in rows), meta=meta,
         )
     except (OSError, KeyError, TypeError, ValueError) as err:
         raise RecordError(f"{path}: not a readable record ({type(err).__name__}: {err})") from None
-
-
-def _optimizer(cem: dict) -> str:
-    """``icem`` when a recorded CEM config has any iCEM field away from plain CEM's value."""
-    plain = (float(cem.get("noise_beta", 0.0)) == 0 and float(cem.get("population_decay", 1.0)) == 1
-             and float(cem.get("keep_elites", 0.0)) == 0 and not cem.get("execute_best", False))
-    return "cem" if plain else "icem"
 
 
 def load_records(root: Path = DEFAULT_DEST) -> list[Record]:
@@ -272,6 +266,8 @@ def _notes_cell(r: Record) -> str:
     notes = []
     if r.meta.resumed:
         notes.append("cut off and resumed (wall time excludes the pause)")
+    if r.meta.resumed_with:
+        notes.append("continued by code at " + ", ".join(f"`{c[:10]}`" for c in r.meta.resumed_with))
     if r.meta.restarted:
         notes.append("cut off and restarted from trial 0")
     if r.trials_planned is not None and r.meta.trials < r.trials_planned:

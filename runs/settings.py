@@ -17,6 +17,7 @@ from pets_torch.tasks.task import Task
 from runs.flags import launcher_parser
 from runs.launchers import Launcher
 from runs.models import model_entry
+from runs.names import run_name
 from runs.presets import Preset, get_preset
 from runs.results import jsonable
 
@@ -70,11 +71,10 @@ class RunSettings:
 
     @property
     def run_name(self) -> str:
-        """``<task>-<model>-<propagation>[-bonusB]-<preset>-s<seed>``: the run directory's name."""
+        """The run directory's name (:func:`runs.names.run_name`)."""
         planner = self.preset.planner
-        bonus = f"-bonus{planner.epistemic_bonus:g}" if planner.epistemic_bonus else ""
-        return (f"{self.task.name}-{self.model}-{planner.propagation}{bonus}-{self.preset_name}"
-                f"-s{self.seed}")
+        return run_name(self.task.name, self.model, planner.propagation, planner.cem.optimizer,
+                        planner.epistemic_bonus, self.preset_name, self.seed)
 
     def config(self) -> dict[str, Any]:
         """Every resolved setting that shapes the results: what ``config.json`` holds, as JSON

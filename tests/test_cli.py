@@ -1,11 +1,12 @@
 """The launcher: one-line errors with exit code 2, run directories, and same-seed determinism."""
+import json
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from runs import cli
+from runs import cli, record
 from runs.launchers import LAUNCHERS
 from runs.results import TRIAL_COLUMNS, read_trials
 
@@ -58,8 +59,11 @@ def test_run_writes_outputs_and_same_seed_gives_same_returns(tmp_path):
         run_dir = Path(proc.stdout.strip().splitlines()[-1].removeprefix("results: "))
         runs.append(run_dir)
     assert runs[0] != runs[1] and runs[0].parent == runs[1].parent == tmp_path  # no overwrite
+    head, dirty = record.git_commit(record.REPO, exclude=record.REPO / record.DEFAULT_DEST)
     for run_dir in runs:
         assert (run_dir / "config.json").is_file()
+        assert json.loads((run_dir / "code.json").read_text()) == {
+            "commit": head, "dirty": dirty, "resumed": []}
         assert (run_dir / "learning_curve.png").stat().st_size > 1000
         with (run_dir / "trials.csv").open() as f:
             assert tuple(f.readline().strip().split(",")) == TRIAL_COLUMNS

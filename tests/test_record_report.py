@@ -12,10 +12,12 @@ from pathlib import Path
 
 import pytest
 
+from pets_torch.cem import OPTIMIZERS, CEMConfig, with_optimizer
 from runs import record, report
 from runs.cli import resolved_settings
 from runs.launchers import LAUNCHERS
-from runs.results import TRIAL_COLUMNS, write_config
+from runs.names import optimizer_of
+from runs.results import TRIAL_COLUMNS, jsonable, write_config
 
 REPO = Path(__file__).resolve().parent.parent
 PNG = base64.b64decode(  # a 1x1 PNG: the record copies it, it need not show a curve
@@ -144,6 +146,26 @@ def test_recording_again_replaces_the_record_and_keeps_cut_off_flags(tmp_path, g
     assert (target / "learning_curve.png").stat().st_size > 1000
     assert not (target / "stale.txt").exists()
     assert [p.name for p in target.parent.iterdir()] == [target.name]  # no staging left
+
+
+def test_records_are_named_by_their_settings_not_their_directory(tmp_path, git_repo):
+    dest = tmp_path / "records"
+    cem = fake_run(tmp_path, "cartpole-ensemble-tsinf-fast-s0-2", [-5.0, 40.0])
+    icem = fake_run(tmp_path, "cartpole-ensemble-tsinf-fast-s0", [-5.0, 30.0],
+                    extra_argv=("--optimizer", "icem"))
+    assert record.record_run(cem, dest, repo=git_repo).name == "cartpole-ensemble-tsinf-fast-s0"
+    target = record.record_run(icem, dest, repo=git_repo)
+    assert target.name == "cartpole-ensemble-tsinf-icem-fast-s0"
+    assert json.loads((target / "run.json").read_text())["run"] == target.name
+    assert sorted(p.name for p in (dest / "cartpole").iterdir()) == [
+        "cartpole-ensemble-tsinf-fast-s0", "cartpole-ensemble-tsinf-icem-fast-s0"]
+
+
+def test_json_optimizer_rule_agrees_with_the_config():
+    for name in OPTIMIZERS:
+        cem = with_optimizer(CEMConfig(), name)
+        assert optimizer_of(json.loads(json.dumps(jsonable(cem)))) == cem.optimizer == name
+    assert optimizer_of({}) == "cem"
 
 
 def test_threads_null_when_not_given_with_the_default_named(tmp_path):
@@ -354,3 +376,24 @@ def test_hybrid_section_compares_over_the_trials_every_run_reached(records):
                                                      (171.0, 150.0, "ahead"), (140.0, 150.0, "level")])
 def test_verdict_uses_a_tenth_of_the_ensembles_absolute_value(epinet, ensemble, word):
     assert report.verdict(epinet, ensemble) == word
+
+
+def test_the_commit_is_the_code_that_ran_the_run(tmp_path, git_repo):
+    run = fake_run(tmp_path, "cartpole-ensemble-tsinf-fast-s0", [-5.0, 40.0, 50.0])
+    record.note_code(run, None, repo=git_repo)  # as the launcher does at the start
+    start = json.loads((run / record.CODE_JSON).read_text())
+    assert start == {"commit": _head(git_repo), "dirty": False, "resumed": []}
+    (git_repo / "code.py").write_text("x = 3\n")  # the code changes, then the run is resumed
+    git = ["git", "-C", str(git_repo), "-c", "user.name=t", "-c", "user.email=t@example.com"]
+    subprocess.run([*git, "commit", "-qam", "two"], check=True)
+    record.note_code(run, 1, repo=git_repo)
+    first = start["commit"]
+    (git_repo / "code.py").write_text("x = 4\n")  # recorded from a checkout that moved on, dirty
+    meta = json.loads((record.record_run(run, tmp_path / "records", repo=git_repo) / "run.json").read_text())
+    assert meta["commit"] == first and meta["dirty"] is False
+    assert meta["resumed_with"] == [_head(git_repo)] and meta["resumed"] is True
+    # a run from before code.json: the recording checkout's HEAD, as before
+    old = fake_run(tmp_path, "cartpole-ensemble-tsinf-fast-s1", [-5.0, 40.0], seed=1)
+    meta = json.loads((record.record_run(old, tmp_path / "records", repo=git_repo) / "run.json").read_text())
+    assert meta["commit"] == _head(git_repo) and meta["dirty"] is True
+    assert meta["resumed_with"] == [] and meta["resumed"] is False

@@ -1,4 +1,5 @@
 """--resume: a run killed midway continues to the same results as an uninterrupted run (CPU)."""
+import json
 import signal
 import subprocess
 import sys
@@ -8,7 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from runs import cli
+from runs import cli, record
 from runs.launchers import LAUNCHERS
 from runs.results import read_trials, write_config
 
@@ -52,6 +53,12 @@ def test_killed_run_resumes_to_identical_results(tmp_path, model):
     assert [r["trial"] for r in rows] == ["0", "1", "2", "3"]
     for col in ("return", "model_loss", "epistemic", "heldout_nll"):
         assert [r[col] for r in rows] == [r[col] for r in reference], col
+    # the code that ran it: the start, then the resume after the last checkpointed trial
+    code = json.loads((run_dir / "code.json").read_text())
+    head, _ = record.git_commit(record.REPO, exclude=record.REPO / record.DEFAULT_DEST)
+    assert code["commit"] == head
+    [resume] = code["resumed"]
+    assert resume["commit"] == head and 1 <= resume["after_trial"] <= 2
 
 
 def test_resume_of_a_non_run_is_a_clean_error(tmp_path):

@@ -1,0 +1,30 @@
+"""Names of runs, from their settings; torch-free, so the record and report tools use them too."""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+
+def optimizer_of(cem: Mapping[str, Any]) -> str:
+    """``icem`` when a CEM config (``config.json``'s ``planner.cem``) has any iCEM field away
+    from plain CEM's value, else ``cem``; :attr:`pets_torch.cem.CEMConfig.optimizer` on JSON."""
+    plain = (float(cem.get("noise_beta", 0.0)) == 0 and float(cem.get("population_decay", 1.0)) == 1
+             and float(cem.get("keep_elites", 0.0)) == 0 and not cem.get("execute_best", False))
+    return "cem" if plain else "icem"
+
+
+def run_name(task: str, model: str, propagation: str, optimizer: str, bonus: float, preset: str,
+             seed: int) -> str:
+    """``<task>-<model>-<propagation>[-icem][-bonusB]-<preset>-s<seed>``: a run directory's
+    name, and its record's."""
+    opt = "" if optimizer == "cem" else f"-{optimizer}"
+    extra = f"-bonus{bonus:g}" if bonus else ""
+    return f"{task}-{model}-{propagation}{opt}{extra}-{preset}-s{seed}"
+
+
+def config_run_name(config: Mapping[str, Any]) -> str:
+    """:func:`run_name` of a saved ``config.json``."""
+    planner = config.get("planner") or {}
+    return run_name(config["task"], config["model"], planner.get("propagation", "tsinf"),
+                    optimizer_of(planner.get("cem") or {}),
+                    float(planner.get("epistemic_bonus") or 0.0), config["preset"],
+                    int(config["seed"]))
