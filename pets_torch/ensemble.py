@@ -76,7 +76,10 @@ class EnsembleIndex:
         grouped = bool((members.view(num_members, -1)
                         == torch.arange(num_members, device=members.device)[:, None]).all())
         self.order: Tensor | None = None if grouped else torch.argsort(members, stable=True)
-        self.inverse: Tensor | None = None if grouped else torch.argsort(self.order)
+        self.inverse: Tensor | None = None
+        if self.order is not None:  # the permutation's inverse by a scatter, not a second sort
+            rows = torch.arange(members.numel(), device=members.device)
+            self.inverse = torch.empty_like(self.order).index_copy_(0, self.order, rows)
 
 
 def holdout_size(num_rows: int, fraction: float) -> int:

@@ -29,6 +29,10 @@ def test_shapes_and_protocol():
     em, elv = m.predict_expectation(x)
     assert em.shape == elv.shape == (70, 2)
     torch.testing.assert_close(em, allm.mean(0))
+    # the grouping permutation sorts by member, stably, and its inverse undoes it
+    assert torch.equal(idx.order, torch.argsort(idx.members, stable=True))
+    assert torch.equal(idx.order[idx.inverse], torch.arange(70))
+    assert torch.equal(idx.inverse, torch.argsort(idx.order))
 
 
 def test_batched_forward_equals_loop_over_members():
