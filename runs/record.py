@@ -50,7 +50,7 @@ class RunMeta:
     run: str
     task: str
     source: str
-    """The run directory recorded, as given."""
+    """The run directory recorded, as an absolute path."""
     commit: str | None
     """The code that ran the run, from its ``code.json`` (written by the launcher at the start);
     for a run without one, the recording checkout's HEAD."""
@@ -263,7 +263,7 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
             previous = json.loads((target / RUN_JSON).read_text())
         except json.JSONDecodeError:
             previous = {}
-        if previous.get("source") not in (None, str(run_dir)):
+        if previous.get("source") not in (None, str(run_dir.resolve())):
             print(f"note: {target} held a record of {previous['source']}; replacing it",
                   file=sys.stderr)
     # before writing, so the record itself does not count as a change
@@ -286,7 +286,7 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
 
         plot_learning_curve(staging, target.name)
     meta = RunMeta(
-        run=target.name, task=config["task"], source=str(run_dir),
+        run=target.name, task=config["task"], source=str(run_dir.resolve()),
         commit=sha, dirty=dirty, date=_utc(), last_trial_at=_utc(trials_csv.stat().st_mtime),
         machine=this_machine(), torch_threads=threads, torch_threads_note=threads_note,
         wall_s=float(rows[-1]["wall_s"]), trials=int(rows[-1]["trial"]),

@@ -137,6 +137,7 @@ def test_recording_again_replaces_the_record_and_keeps_cut_off_flags(tmp_path, g
                                 for c in TRIAL_COLUMNS])
     (run / "learning_curve.png").unlink()
     assert record.record_run(run, dest, restarted=True, repo=git_repo) == target
+    assert json.loads((target / "run.json").read_text())["source"] == str(run.resolve())
 
     meta = json.loads((target / "run.json").read_text())
     assert meta["trials"] == 2 and meta["wall_s"] == _wall(2)
