@@ -6,9 +6,11 @@
   development CPU, so on a CPU a cartpole run alone takes hours.
 - ``fast`` preset, 100 trials: the ensemble's best return on every seed 0-2 at least the
   published figure less its tolerance (reacher3d >= -55, pusher >= -87), and the epinet's best
-  within 10% (of the absolute value) of the ensemble's on the same seed. Each fast run takes
-  about an hour on one core of the development CPU (``docs/results.md`` has the measured wall
-  time of every recorded run).
+  within 10% (of the absolute value) of the ensemble's on the same seed. On one core of the
+  2-core development CPU an ensemble run takes about 80 minutes (pusher) and 2 hours
+  (reacher3d) when the other core is idle, and took 2.5 hours (pusher, seed 0) beside other
+  work; the epinet takes about twice as long. ``docs/results.md`` has the wall time of every
+  recorded run, ``docs/benchmarks.md`` the cost per trial.
 
 Cartpole at the fast preset is also checked in CI (tests/test_learning.py).
 """
