@@ -9,6 +9,7 @@ it is: what the planner costs, as against what the model costs.
 from __future__ import annotations
 
 import json
+import math
 import statistics
 import sys
 from dataclasses import dataclass, replace
@@ -18,16 +19,19 @@ from typing import Sequence
 import torch
 
 from pets_torch.buffer import ReplayBuffer
+from pets_torch.cem import OPTIMIZERS
 from pets_torch.loop import run_episode
 from pets_torch.mpc import MPCPlanner, PlannerConfig
 from runs.checkpoint import load_run_model
 from runs.flags import CleanParser, nonnegative_int, positive_int
 from runs.models import model_entry
+from runs.presets import Preset
 from runs.settings import CHECKPOINT, fail
 
-PLANNER_KEYS = ("population", "particles", "horizon", "iterations")
-"""What a ``--planner`` variant may set; the population sets the elites to a tenth, as the
-launchers' ``--population`` does."""
+PLANNER_KEYS = ("optimizer", "population", "particles", "horizon", "iterations", "noise_beta")
+"""What a ``--planner`` variant may set. ``optimizer`` (``cem`` or ``icem``) takes the run's
+preset's optimiser of that name and is applied first; the population sets the elites to a
+tenth, as the launchers' ``--population`` does; ``noise_beta`` is iCEM's noise exponent."""
 
 
 @dataclass(frozen=True)
@@ -47,29 +51,47 @@ class Evaluation:
         return statistics.mean(self.returns)
 
 
-def planner_variant(base: PlannerConfig, text: str) -> PlannerConfig:
+def planner_variant(base: PlannerConfig, text: str, preset: Preset) -> PlannerConfig:
     """``base`` with ``text``'s ``key=value,...`` (keys from :data:`PLANNER_KEYS`); ValueError
     with one line naming the bad key or value."""
-    values: dict[str, int] = {}
+    values: dict[str, str] = {}
     for item in (t for t in text.split(",") if t):
         key, sep, value = item.partition("=")
         if key not in PLANNER_KEYS or not sep:
             raise ValueError(f"--planner '{text}': '{item}' is not key=value with key one of "
                              f"{', '.join(PLANNER_KEYS)}")
-        try:
-            values[key] = int(value)
-        except ValueError:
-            raise ValueError(f"--planner '{text}': {key}={value} is not an integer") from None
-        if values[key] < 1:
-            raise ValueError(f"--planner '{text}': {key}={value} must be >= 1")
+        values[key] = value
     cem = base.cem
-    if "population" in values:
-        cem = replace(cem, population=values["population"], elites=max(1, values["population"] // 10))
-    if "iterations" in values:
-        cem = replace(cem, iterations=values["iterations"])
-    return replace(base, cem=cem, num_particles=values.get("particles", base.num_particles),
-                   horizon=values.get("horizon", base.horizon),
-                   replan_every=min(base.replan_every, values.get("horizon", base.horizon)))
+    if "optimizer" in values:
+        if values["optimizer"] not in OPTIMIZERS:
+            raise ValueError(f"--planner '{text}': optimizer={values['optimizer']} is not one of "
+                             f"{', '.join(OPTIMIZERS)}")
+        cem = preset.optimizer(values["optimizer"])
+    sizes: dict[str, int] = {}
+    for key in ("population", "particles", "horizon", "iterations"):
+        if key in values:
+            try:
+                sizes[key] = int(values[key])
+            except ValueError:
+                raise ValueError(f"--planner '{text}': {key}={values[key]} is not an integer") from None
+            if sizes[key] < 1:
+                raise ValueError(f"--planner '{text}': {key}={values[key]} must be >= 1")
+    if "noise_beta" in values:
+        try:
+            beta = float(values["noise_beta"])
+        except ValueError:
+            beta = math.nan
+        if not (math.isfinite(beta) and beta >= 0):
+            raise ValueError(f"--planner '{text}': noise_beta={values['noise_beta']} is not a "
+                             "number >= 0")
+        cem = replace(cem, noise_beta=beta)
+    if "population" in sizes:
+        cem = replace(cem, population=sizes["population"], elites=max(1, sizes["population"] // 10))
+    if "iterations" in sizes:
+        cem = replace(cem, iterations=sizes["iterations"])
+    horizon = sizes.get("horizon", base.horizon)
+    return replace(base, cem=cem, num_particles=sizes.get("particles", base.num_particles),
+                   horizon=horizon, replan_every=min(base.replan_every, horizon))
 
 
 def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
@@ -79,7 +101,7 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
     task, device = settings.task, device or settings.device
     planners = [("run", settings.preset.planner)]
     for text in variants:
-        planner = planner_variant(settings.preset.planner, text)
+        planner = planner_variant(settings.preset.planner, text, settings.preset)
         model_entry(settings.model).check(settings.model_config, planner)
         planners.append((text, planner))
     env = task.make_env()
@@ -102,11 +124,11 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
 
 def format_table(results: Sequence[Evaluation]) -> str:
     """Markdown: one row per planner, its sizes, the mean and each episode's return."""
-    lines = ["| planner | population | particles | horizon | iterations | ms / step | mean return | returns |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| planner | optimizer | population | particles | horizon | iterations | ms / step | mean return | returns |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in results:
         c = r.planner
-        lines.append(f"| {r.label} | {c.cem.population} | {c.num_particles} | {c.horizon} | "
+        lines.append(f"| {r.label} | {c.cem.optimizer} | {c.cem.population} | {c.num_particles} | {c.horizon} | "
                      f"{c.cem.iterations} | {r.ms_per_step:.0f} | {r.mean:.1f} | "
                      + ", ".join(f"{x:.1f}" for x in r.returns) + " |")
     return "\n".join(lines)
@@ -118,7 +140,8 @@ def build_parser() -> CleanParser:
                    help="a run directory (config.json, argv.json, trials.csv, checkpoint.pt)")
     p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE,...",
                    help=f"a planner variant to compare, keys from {', '.join(PLANNER_KEYS)}, "
-                   "e.g. population=400,particles=20; repeat for several")
+                   "e.g. population=400,particles=20 or optimizer=icem,noise_beta=1; repeat for "
+                   "several")
     p.add_argument("--episodes", type=positive_int, default=3, help="per planner (default: 3)")
     p.add_argument("--seed", type=nonnegative_int, default=1000,
                    help="reset and planning seed of the first episode, then +1 per episode "
@@ -144,7 +167,8 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
         try:
             args.out.write_text(json.dumps(
                 {"run_dir": str(args.run_dir), "episodes": args.episodes, "seed": args.seed,
-                 "results": [{"planner": r.label, "population": r.planner.cem.population,
+                 "results": [{"planner": r.label, "optimizer": r.planner.cem.optimizer,
+                              "population": r.planner.cem.population,
                               "particles": r.planner.num_particles, "horizon": r.planner.horizon,
                               "iterations": r.planner.cem.iterations, "ms_per_step": r.ms_per_step,
                               "returns": list(r.returns)} for r in results]}, indent=1) + "\n")

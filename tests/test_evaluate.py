@@ -33,21 +33,35 @@ def test_variants_replan_the_same_episodes(run_dir):
     assert results[0].returns != results[1].returns  # another planner, other actions
 
 
+def test_optimizer_variant_takes_the_presets_icem_then_the_other_keys(run_dir):
+    settings, _ = evaluate.load_run_model(run_dir)
+    base, preset = settings.preset.planner, settings.preset
+    icem = evaluate.planner_variant(base, "optimizer=icem", preset)
+    assert icem.cem == preset.optimizer("icem") and icem.cem.optimizer == "icem"
+    tuned = evaluate.planner_variant(base, "population=30,noise_beta=0.5,optimizer=icem", preset)
+    assert (tuned.cem.population, tuned.cem.elites, tuned.cem.noise_beta) == (30, 3, 0.5)
+    assert tuned.cem.population_decay == preset.optimizer("icem").population_decay
+    [own, other] = evaluate.evaluate(run_dir, ["optimizer=icem,population=20"], 1, seed=3)
+    assert other.planner.cem.optimizer == "icem" and own.returns != other.returns
+
+
 def test_table_and_json(run_dir, tmp_path, capsys):
     out = tmp_path / "eval.json"
     results = evaluate.main([str(run_dir), "--planner", "iterations=2", "--episodes", "1",
                              "--out", str(out)])
     table = capsys.readouterr().out
-    assert "| iterations=2 | 20 | 5 | 5 | 2 |" in table
+    assert "| iterations=2 | cem | 20 | 5 | 5 | 2 |" in table
     assert f"{results[1].returns[0]:.1f} |" in table
     assert out.read_text().count('"planner"') == 2
 
 
 @pytest.mark.parametrize("flags, message", [
     (["--planner", "particles=7"], "num_particles=7 must be a multiple of num_members=5"),
-    (["--planner", "elites=3"], "'elites=3' is not key=value with key one of population"),
+    (["--planner", "elites=3"], "'elites=3' is not key=value with key one of optimizer, population"),
     (["--planner", "horizon=x"], "horizon=x is not an integer"),
     (["--planner", "horizon=0"], "horizon=0 must be >= 1"),
+    (["--planner", "optimizer=mppi"], "optimizer=mppi is not one of cem, icem"),
+    (["--planner", "noise_beta=-1"], "noise_beta=-1 is not a number >= 0"),
     (["--episodes", "0"], "--episodes"),
 ])
 def test_bad_variants_are_one_line_and_exit_2(run_dir, capsys, flags, message):
