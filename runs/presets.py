@@ -138,9 +138,17 @@ PRESETS: dict[str, dict[str, Preset]] = {
 }
 """Presets by task family (:attr:`pets_torch.tasks.TaskEntry.family`) and name."""
 
+_REACHER_FAST = PRESETS["reacher"]["fast"]
+# reacher3d plans with the paper's 400 candidates: the fast preset's 200 left its learnt model
+# at -61 where 400 reach -38 on the same goals (docs/reproduction.md), a planner limit, not a
+# model one; more particles added nothing (-39 with 20).
+_REACHER3D_FAST_PLANNER = replace(
+    _REACHER_FAST.planner, cem=replace(_REACHER_FAST.planner.cem, population=400, elites=40))
+
 TASK_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     # Balancing from upright is learnt in fewer trials than the swing-up.
     "inverted_pendulum": {"fast": {"trials": 10}},
+    "reacher3d": {"fast": {"planner": _REACHER3D_FAST_PLANNER}},
 }
 """Preset fields a task variant sets differently from its family: task -> preset -> values."""
 

@@ -57,6 +57,9 @@ class Record:
     """Trial numbers, 0 = the random-action rollout."""
     returns: tuple[float, ...]
     meta: RunMeta
+    drift: str = ""
+    """How the record's planner differs from today's preset of the same name (e.g.
+    ``population 200``); empty when it plans as today's preset does."""
 
     @property
     def name(self) -> str:
@@ -72,6 +75,8 @@ class Record:
             parts.append(self.propagation)
         if self.bonus:
             parts.append(f"β={self.bonus:g}")
+        if self.drift:
+            parts.append(self.drift)
         return ", ".join(parts)
 
 
@@ -123,6 +128,34 @@ def load_published(path: Path = PUBLISHED) -> dict[str, Published]:
             for task, v in data.items() if not task.startswith("_")}
 
 
+DRIFT_FIELDS = (("cem", "population", "population"), ("cem", "iterations", "iterations"),
+                (None, "num_particles", "particles"), (None, "horizon", "horizon"))
+"""Planner settings (section, field, label) a record is checked against today's preset on."""
+
+
+def preset_drift(config: dict) -> str:
+    """The planner sizes in which a record's ``config.json`` differs from today's preset of the
+    same name and optimiser, as ``population 200, particles 10``; empty when they agree (or the
+    task has no preset today). Command-line overrides count as differences too: the tables
+    keep such runs apart from the preset's."""
+    from runs.presets import get_preset  # imports torch: only when records are read
+    from runs.results import jsonable
+
+    planner = config.get("planner") or {}
+    try:
+        preset = get_preset(config["task"], config["preset"])
+    except (KeyError, ValueError):
+        return ""
+    today = {"cem": jsonable(preset.optimizer(optimizer_of(planner.get("cem") or {}))),
+             None: jsonable(preset.planner)}
+    diffs = []
+    for section, key, label in DRIFT_FIELDS:
+        saved = (planner.get("cem") or {}) if section == "cem" else planner
+        if key in saved and saved[key] != today[section].get(key):
+            diffs.append(f"{label} {saved[key]}")
+    return ", ".join(diffs)
+
+
 def load_record(path: Path) -> Record:
     """The record in ``path``; ``RecordError`` if a file is missing or unreadable."""
     try:
@@ -139,6 +172,7 @@ def load_record(path: Path) -> Record:
             trials_planned=config.get("trials"),
             trial=tuple(int(r["trial"]) for r in rows),
             returns=tuple(float(r["return"]) for r in rows), meta=meta,
+            drift=preset_drift(config),
         )
     except (OSError, KeyError, TypeError, ValueError) as err:
         raise RecordError(f"{path}: not a readable record ({type(err).__name__}: {err})") from None
@@ -339,7 +373,9 @@ def render_report(records: Sequence[Record], published: dict[str, Published],
              "best return within the published trials with the published return minus its "
              "tolerance. Wall times are as the runs saw them, including whatever else shared "
              "the machine, which run.json does not record (docs/benchmarks.md has idle-machine "
-             "costs).", "", "## Summary", ""]
+             "costs). A run whose planner differs from today's preset of its name says how in "
+             "its model column (e.g. `population 200`) and is kept apart from the preset's "
+             "runs. What was found out about the runs: docs/reproduction.md.", "", "## Summary", ""]
     lines += _table(
         ("task", "model", "preset", "seeds", "trials", "best return mean (min–max)",
          "published", "check (mean vs published − tolerance)"),
@@ -420,17 +456,18 @@ def hybrid_section(records: Sequence[Record], published: dict[str, Published]) -
     records, per-trial costs, held-out NLL and epistemic JSD by trial, and a one-line verdict."""
     from runs.compare import summarise
 
-    pairs: dict[tuple[str, str, str], dict[str, list[Record]]] = {}
+    pairs: dict[tuple[str, str, str, str], dict[str, list[Record]]] = {}
     for r in records:
         if r.bonus == 0 and r.propagation in (None, "tsinf"):
-            pairs.setdefault((r.task, r.preset, r.optimizer), {}).setdefault(r.model, []).append(r)
+            key = (r.task, r.preset, r.optimizer, r.drift)
+            pairs.setdefault(key, {}).setdefault(r.model, []).append(r)
     lines: list[str] = []
-    for (task, preset, optimizer), by_model in sorted(pairs.items()):
+    for (task, preset, optimizer, drift), by_model in sorted(pairs.items()):
         if not {"ensemble", "epinet"} <= set(by_model):
             continue
         fig = published.get(task)
         target = fig.target if fig is not None else float("inf")
-        lines += ["", f"### {task}, {preset} preset, {optimizer}", ""]
+        lines += ["", f"### {task}, {preset} preset, {optimizer}" + (f", {drift}" if drift else ""), ""]
         rows = [summarise(m, [r.path for r in by_model[m]], target) for m in ("ensemble", "epinet")]
         cols = list(rows[0])
         lines += _table(cols, [[row[c] for c in cols] for row in rows])

@@ -398,3 +398,18 @@ def test_the_commit_is_the_code_that_ran_the_run(tmp_path, git_repo):
     meta = json.loads((record.record_run(old, tmp_path / "records", repo=git_repo) / "run.json").read_text())
     assert meta["commit"] == _head(git_repo) and meta["dirty"] is True
     assert meta["resumed_with"] == [] and meta["resumed"] is False
+
+
+def test_records_planned_unlike_todays_preset_are_labelled_and_kept_apart(tmp_path):
+    today = fake_run(tmp_path, "a", [-500.0, -60.0], env="reacher3d")
+    older = fake_run(tmp_path, "b", [-500.0, -50.0], env="reacher3d", seed=1,
+                     extra_argv=("--population", "200", "--particles", "10"))
+    config = json.loads((older / "config.json").read_text())
+    assert report.preset_drift(json.loads((today / "config.json").read_text())) == ""
+    assert report.preset_drift(config) == "population 200, particles 10"
+    assert report.preset_drift({**config, "task": "pong"}) == ""  # no preset today: nothing to say
+    dest = tmp_path / "records"
+    for run in (today, older):
+        record.record_run(run, dest)
+    records = [report.load_record(p) for p in sorted((dest / "reacher3d").iterdir())]
+    assert sorted(r.label for r in records) == ["ensemble", "ensemble, population 200, particles 10"]
