@@ -52,6 +52,7 @@ def test_help_explains_flags():
 
 @pytest.mark.slow
 def test_run_writes_outputs_and_same_seed_gives_same_returns(tmp_path):
+    head, dirty = record.git_commit(record.REPO, exclude=record.REPO / record.DEFAULT_DEST)
     runs = []
     for _ in range(2):
         proc = _run(*TINY, "--seed", "3", "--out", str(tmp_path))
@@ -59,7 +60,6 @@ def test_run_writes_outputs_and_same_seed_gives_same_returns(tmp_path):
         run_dir = Path(proc.stdout.strip().splitlines()[-1].removeprefix("results: "))
         runs.append(run_dir)
     assert runs[0] != runs[1] and runs[0].parent == runs[1].parent == tmp_path  # no overwrite
-    head, dirty = record.git_commit(record.REPO, exclude=record.REPO / record.DEFAULT_DEST)
     for run_dir in runs:
         assert (run_dir / "config.json").is_file()
         assert json.loads((run_dir / "code.json").read_text()) == {

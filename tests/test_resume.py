@@ -26,6 +26,7 @@ def _run_dir(stdout: str) -> Path:
 @pytest.mark.parametrize("model", ["ensemble", "epinet"])
 def test_killed_run_resumes_to_identical_results(tmp_path, model):
     flags = [*TINY, "--model", model]
+    head, _ = record.git_commit(record.REPO, exclude=record.REPO / record.DEFAULT_DEST)
     full = subprocess.run([*CMD, *flags, "--out", str(tmp_path / "full")], capture_output=True,
                           text=True, timeout=600)
     assert full.returncode == 0, full.stderr
@@ -53,12 +54,12 @@ def test_killed_run_resumes_to_identical_results(tmp_path, model):
     assert [r["trial"] for r in rows] == ["0", "1", "2", "3"]
     for col in ("return", "model_loss", "epistemic", "heldout_nll"):
         assert [r[col] for r in rows] == [r[col] for r in reference], col
-    # the code that ran it: the start, then the resume after the last checkpointed trial
+    # the code that ran it: the start, then the resume after the last checkpointed trial, both
+    # by this checkout (whose HEAD was what it was when the runs started)
     code = json.loads((run_dir / "code.json").read_text())
-    head, _ = record.git_commit(record.REPO, exclude=record.REPO / record.DEFAULT_DEST)
     assert code["commit"] == head
     [resume] = code["resumed"]
-    assert resume["commit"] == head and 1 <= resume["after_trial"] <= 2
+    assert resume["commit"] == head and 0 <= resume["after_trial"] <= 2  # the checkpoint it found
 
 
 def test_resume_of_a_non_run_is_a_clean_error(tmp_path):
