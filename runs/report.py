@@ -437,7 +437,7 @@ def _mean_at(records: Sequence[Record], column: str, trial: int) -> float | None
     return statistics.mean(values) if values else None
 
 
-_PREPOSITION = {"ahead": "of", "level": "with", "behind": "of"}
+_PREPOSITION = {"ahead": " of", "level": " with", "behind": ""}
 """How each verdict reads before "the ensemble"."""
 
 
@@ -490,7 +490,7 @@ def hybrid_section(records: Sequence[Record], published: dict[str, Published]) -
         cost = {m: (_mean_column(by_model[m], "plan_ms_per_step"),
                     _mean_column(by_model[m], "train_s")) for m in ("ensemble", "epinet")}
         lines += ["", f"Over the first {common} trials, which every run here reached, the epinet "
-                  f"is **{verdict(epi, ens)}** {_PREPOSITION[verdict(epi, ens)]} the ensemble "
+                  f"is **{verdict(epi, ens)}**{_PREPOSITION[verdict(epi, ens)]} the ensemble "
                   f"(mean best return {epi:.1f} "
                   f"against {ens:.1f}; level means within {100 * LEVEL_SHARE:g}% of the "
                   f"ensemble's absolute value). It plans at "

@@ -363,7 +363,7 @@ def test_hybrid_section_compares_over_the_trials_every_run_reached(records):
     assert "### cartpole, fast preset, cem" in text
     assert "inverted_pendulum" not in text  # no epinet record there
     # 3 trials common to all: ensemble best within them 24 (s0) and 42 (s1), epinet 181
-    assert "Over the first 3 trials" in text and "**ahead**" in text
+    assert "Over the first 3 trials" in text and "is **ahead** of the ensemble" in text
     assert "mean best return 181.0 against 33.0" in text
     assert "plans at 2.50x" in text and "trains at" in text
     nll_row = next(l for l in lines if l.startswith("| epinet | held-out NLL"))
