@@ -3,7 +3,9 @@
 Copies ``config.json``, ``trials.csv`` and ``learning_curve.png`` (never the checkpoint) into
 ``docs/results/<task>/<run-dir-name>/`` and writes ``run.json`` beside them: the commit, the
 date, the machine, the torch threads, the wall time, the trials run and whether the run was cut
-off. Recording a run again replaces its record, so a running run's record can be refreshed.
+off. Recording a run again replaces its record, so a running run's record can be refreshed;
+a record of a run planned with other sizes (population, iterations, particles, horizon) is kept
+unless ``--replace`` says otherwise, and ``--name`` records the new run beside it.
 """
 from __future__ import annotations
 
@@ -27,6 +29,31 @@ COPIED = ("config.json", "trials.csv", "learning_curve.png")
 """The files a record copies from its run directory."""
 RUN_JSON = "run.json"
 NEEDED_COLUMNS = ("trial", "return", "wall_s")
+
+
+PLANNER_SIZES = (("cem", "population", "population"), ("cem", "iterations", "iterations"),
+                 (None, "num_particles", "particles"), (None, "horizon", "horizon"))
+"""Planner settings (section of ``config.json``'s ``planner``, field, label) that make two runs
+of one name different experiments."""
+
+
+def planner_sizes(config: dict[str, Any]) -> dict[str, Any]:
+    """``{label: value}`` of :data:`PLANNER_SIZES` in a ``config.json`` (those it holds)."""
+    planner = config.get("planner") or {}
+    sizes = {}
+    for section, key, label in PLANNER_SIZES:
+        saved = (planner.get("cem") or {}) if section == "cem" else planner
+        if key in saved:
+            sizes[label] = saved[key]
+    return sizes
+
+
+def size_changes(old: dict[str, Any], new: dict[str, Any]) -> str:
+    """Where two configs' :func:`planner_sizes` differ, as ``population 200 -> 400``; empty when
+    they agree."""
+    a, b = planner_sizes(old), planner_sizes(new)
+    return ", ".join(f"{k} {a.get(k)} -> {b.get(k)}" for k in dict.fromkeys([*a, *b])
+                     if a.get(k) != b.get(k))
 
 
 class RecordError(ValueError):
@@ -242,21 +269,36 @@ def _utc(timestamp: float | None = None) -> str:
     return datetime.fromtimestamp(timestamp, timezone.utc).isoformat(timespec="seconds")
 
 
-def record_path(dest: Path, run_dir: Path, config: dict[str, Any]) -> Path:
+def record_path(dest: Path, run_dir: Path, config: dict[str, Any], name: str | None = None) -> Path:
     """Where the record of ``run_dir`` goes: ``dest/<task>/<name>``, the name made from its
-    settings (:func:`runs.names.config_run_name`), not the run directory's, which carries a
-    ``-2`` when another run took the name first."""
-    return dest / config["task"] / config_run_name(config)
+    settings (:func:`runs.names.config_run_name`) unless given, not the run directory's, which
+    carries a ``-2`` when another run took the name first."""
+    if name is not None and (not name or "/" in name or name.startswith(".")):
+        raise RecordError(f"record name '{name}' must be a plain folder name")
+    return dest / config["task"] / (name or config_run_name(config))
 
 
 def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = False,
-               restarted: bool = False, repo: Path = REPO) -> Path:
-    """Copy ``run_dir``'s results into its record under ``dest`` and write ``run.json``.
+               restarted: bool = False, repo: Path = REPO, name: str | None = None,
+               replace: bool = False) -> Path:
+    """Copy ``run_dir``'s results into its record under ``dest`` (named ``name``, else from its
+    settings) and write ``run.json``.
 
-    A record already there is replaced; ``resumed``/``restarted`` stay true once recorded,
-    since refreshing a resumed run's record does not undo its pause."""
+    A record already there is replaced, unless it was planned with other sizes and ``replace``
+    is false (``RecordError``): a rerun at a new preset must not erase the evidence of the old
+    one. ``resumed``/``restarted`` stay true once recorded, since refreshing a resumed run's
+    record does not undo its pause."""
     config, rows = read_run_dir(run_dir)
-    target = record_path(dest, run_dir, config)
+    target = record_path(dest, run_dir, config, name)
+    if not replace and (target / "config.json").is_file():
+        try:
+            changes = size_changes(json.loads((target / "config.json").read_text()), config)
+        except json.JSONDecodeError:
+            changes = ""
+        if changes:
+            raise RecordError(
+                f"{target} records a run planned otherwise ({changes}); keep it with "
+                f"--name {target.name}-new-name, or pass --replace")
     previous: dict[str, Any] = {}
     if (target / RUN_JSON).is_file():
         try:
@@ -313,12 +355,19 @@ def main(argv: Sequence[str] | None = None) -> None:
                    "where it has one; its wall_s excludes the pause)")
     p.add_argument("--restarted", action="store_true",
                    help="the run was cut off and started again from trial 0")
+    p.add_argument("--name", help="the record's folder name (default: from the run's settings); "
+                   "one RUN_DIR only")
+    p.add_argument("--replace", action="store_true",
+                   help="replace a record of the same name even if it was planned with other sizes")
     args = p.parse_args(argv)
+    if args.name is not None and len(args.run_dirs) > 1:
+        p.error(f"--name '{args.name}' names one record; got {len(args.run_dirs)} run directories")
     try:  # check every run before writing any record
         for run_dir in args.run_dirs:
             read_run_dir(run_dir)
         for run_dir in args.run_dirs:
-            target = record_run(run_dir, args.dest, resumed=args.resumed, restarted=args.restarted)
+            target = record_run(run_dir, args.dest, resumed=args.resumed, restarted=args.restarted,
+                                name=args.name, replace=args.replace)
             print(f"recorded {run_dir} -> {target}")
     except (RecordError, OSError) as err:
         p.error(str(err))

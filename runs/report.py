@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from runs.names import optimizer_of
-from runs.record import DEFAULT_DEST, REPO, RUN_JSON, Machine, RecordError, RunMeta
+from runs.record import (DEFAULT_DEST, REPO, RUN_JSON, Machine, RecordError,
+                         RunMeta, planner_sizes)
 
 PUBLISHED = REPO / "tests" / "data" / "published_pets.json"
 AT_TRIALS = (10, 25, 50, 100)
@@ -128,11 +129,6 @@ def load_published(path: Path = PUBLISHED) -> dict[str, Published]:
             for task, v in data.items() if not task.startswith("_")}
 
 
-DRIFT_FIELDS = (("cem", "population", "population"), ("cem", "iterations", "iterations"),
-                (None, "num_particles", "particles"), (None, "horizon", "horizon"))
-"""Planner settings (section, field, label) a record is checked against today's preset on."""
-
-
 def preset_drift(config: dict) -> str:
     """The planner sizes in which a record's ``config.json`` differs from today's preset of the
     same name and optimiser, as ``population 200, particles 10``; empty when they agree (or the
@@ -146,13 +142,11 @@ def preset_drift(config: dict) -> str:
         preset = get_preset(config["task"], config["preset"])
     except (KeyError, ValueError):
         return ""
-    today = {"cem": jsonable(preset.optimizer(optimizer_of(planner.get("cem") or {}))),
-             None: jsonable(preset.planner)}
-    diffs = []
-    for section, key, label in DRIFT_FIELDS:
-        saved = (planner.get("cem") or {}) if section == "cem" else planner
-        if key in saved and saved[key] != today[section].get(key):
-            diffs.append(f"{label} {saved[key]}")
+    today = {"planner": {**jsonable(preset.planner),
+                         "cem": jsonable(preset.optimizer(optimizer_of(planner.get("cem") or {})))}}
+    now = planner_sizes(today)
+    diffs = [f"{label} {value}" for label, value in planner_sizes(config).items()
+             if value != now.get(label)]
     return ", ".join(diffs)
 
 

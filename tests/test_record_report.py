@@ -162,6 +162,36 @@ def test_records_are_named_by_their_settings_not_their_directory(tmp_path, git_r
         "cartpole-ensemble-tsinf-fast-s0", "cartpole-ensemble-tsinf-icem-fast-s0"]
 
 
+def test_a_rerun_planned_otherwise_keeps_the_old_record_unless_told(tmp_path, git_repo, capsys):
+    dest = tmp_path / "records"
+    old = fake_run(tmp_path, "reacher3d-ensemble-tsinf-fast-s0", [-500.0, -56.0], env="reacher3d",
+                   extra_argv=("--population", "200"))
+    new = fake_run(tmp_path, "reacher3d-ensemble-tsinf-fast-s0-2", [-500.0, -40.0], env="reacher3d")
+    kept = record.record_run(old, dest, repo=git_repo)
+    with pytest.raises(record.RecordError, match=r"population 200 -> 400.*--name"):
+        record.record_run(new, dest, repo=git_repo)
+    assert json.loads((kept / "run.json").read_text())["source"] == str(old.resolve())
+
+    with pytest.raises(SystemExit) as exit_info:
+        record.main([str(new), "--dest", str(dest)])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and len(err.splitlines()) == 1 and "--replace" in err
+
+    record.main([str(new), "--dest", str(dest), "--name", "reacher3d-ensemble-tsinf-fast-pop400-s0"])
+    assert sorted(p.name for p in (dest / "reacher3d").iterdir()) == [
+        "reacher3d-ensemble-tsinf-fast-pop400-s0", "reacher3d-ensemble-tsinf-fast-s0"]
+    with pytest.raises(SystemExit):
+        record.main([str(new), str(old), "--dest", str(dest), "--name", "x"])
+    with pytest.raises(record.RecordError, match="plain folder name"):
+        record.record_run(new, dest, repo=git_repo, name="../x")
+
+    replaced = record.record_run(new, dest, repo=git_repo, replace=True)
+    assert replaced == kept
+    assert json.loads((kept / "run.json").read_text())["source"] == str(new.resolve())
+    assert record.size_changes(json.loads((old / "config.json").read_text()),
+                               json.loads((new / "config.json").read_text())) == "population 200 -> 400"
+
+
 def test_json_optimizer_rule_agrees_with_the_config():
     for name in OPTIMIZERS:
         cem = with_optimizer(CEMConfig(), name)
