@@ -120,6 +120,10 @@ _FLAGS: dict[str, dict[str, Any]] = {
         "icem = iCEM (Pinneri et al. 2020: coloured-noise samples, a population that "
         "shrinks each iteration, elites kept into the next iteration and the next "
         "step), with the preset's iCEM settings (default: %(default)s)"),
+    "--noise-beta": dict(
+        type=nonnegative_float, default=None, metavar="BETA",
+        help="iCEM's noise exponent: candidates' power spectrum ~ 1/f^BETA along the horizon, "
+        "0 = white noise; needs --optimizer icem (default: the preset's iCEM, 2)"),
     "--population": dict(
         type=positive_int, default=None,
         help="CEM candidates per iteration (elites stay a tenth) (default: the preset's)"),

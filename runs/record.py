@@ -4,8 +4,8 @@ Copies ``config.json``, ``trials.csv`` and ``learning_curve.png`` (never the che
 ``docs/results/<task>/<run-dir-name>/`` and writes ``run.json`` beside them: the commit, the
 date, the machine, the torch threads, the wall time, the trials run and whether the run was cut
 off. Recording a run again replaces its record, so a running run's record can be refreshed;
-a record of a run planned with other sizes (population, iterations, particles, horizon) is kept
-unless ``--replace`` says otherwise, and ``--name`` records the new run beside it.
+a record of a run planned otherwise (population, iterations, particles, horizon, iCEM's
+settings) is kept unless ``--replace`` says otherwise, and ``--name`` records the new run beside it.
 """
 from __future__ import annotations
 
@@ -31,27 +31,31 @@ RUN_JSON = "run.json"
 NEEDED_COLUMNS = ("trial", "return", "wall_s")
 
 
-PLANNER_SIZES = (("cem", "population", "population"), ("cem", "iterations", "iterations"),
-                 (None, "num_particles", "particles"), (None, "horizon", "horizon"))
+PLANNER_SETTINGS = (("cem", "population", "population"), ("cem", "iterations", "iterations"),
+                    (None, "num_particles", "particles"), (None, "horizon", "horizon"),
+                    ("cem", "noise_beta", "beta"), ("cem", "population_decay", "decay"),
+                    ("cem", "keep_elites", "kept elites"))
 """Planner settings (section of ``config.json``'s ``planner``, field, label) that make two runs
-of one name different experiments."""
+of one name different experiments: the sizes, and iCEM's settings (a run's name says only
+whether it ran iCEM)."""
 
 
-def planner_sizes(config: dict[str, Any]) -> dict[str, Any]:
-    """``{label: value}`` of :data:`PLANNER_SIZES` in a ``config.json`` (those it holds)."""
+def planner_settings(config: dict[str, Any]) -> dict[str, str]:
+    """``{label: value}`` of :data:`PLANNER_SETTINGS` in a ``config.json`` (those it holds),
+    the values as text (``200``, ``1.3``)."""
     planner = config.get("planner") or {}
-    sizes = {}
-    for section, key, label in PLANNER_SIZES:
+    found = {}
+    for section, key, label in PLANNER_SETTINGS:
         saved = (planner.get("cem") or {}) if section == "cem" else planner
         if key in saved:
-            sizes[label] = saved[key]
-    return sizes
+            found[label] = f"{saved[key]:g}" if isinstance(saved[key], float) else str(saved[key])
+    return found
 
 
-def size_changes(old: dict[str, Any], new: dict[str, Any]) -> str:
-    """Where two configs' :func:`planner_sizes` differ, as ``population 200 -> 400``; empty when
-    they agree."""
-    a, b = planner_sizes(old), planner_sizes(new)
+def setting_changes(old: dict[str, Any], new: dict[str, Any]) -> str:
+    """Where two configs' :func:`planner_settings` differ, as ``population 200 -> 400``; empty
+    when they agree."""
+    a, b = planner_settings(old), planner_settings(new)
     return ", ".join(f"{k} {a.get(k)} -> {b.get(k)}" for k in dict.fromkeys([*a, *b])
                      if a.get(k) != b.get(k))
 
@@ -284,15 +288,15 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
     """Copy ``run_dir``'s results into its record under ``dest`` (named ``name``, else from its
     settings) and write ``run.json``.
 
-    A record already there is replaced, unless it was planned with other sizes and ``replace``
-    is false (``RecordError``): a rerun at a new preset must not erase the evidence of the old
-    one. ``resumed``/``restarted`` stay true once recorded, since refreshing a resumed run's
+    A record already there is replaced, unless its run was planned otherwise
+    (:func:`setting_changes`) and ``replace`` is false (``RecordError``): a rerun at a new
+    preset must not erase the evidence of the old one. ``resumed``/``restarted`` stay true once recorded, since refreshing a resumed run's
     record does not undo its pause."""
     config, rows = read_run_dir(run_dir)
     target = record_path(dest, run_dir, config, name)
     if not replace and (target / "config.json").is_file():
         try:
-            changes = size_changes(json.loads((target / "config.json").read_text()), config)
+            changes = setting_changes(json.loads((target / "config.json").read_text()), config)
         except json.JSONDecodeError:
             changes = ""
         if changes:
@@ -358,7 +362,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--name", help="the record's folder name (default: from the run's settings); "
                    "one RUN_DIR only")
     p.add_argument("--replace", action="store_true",
-                   help="replace a record of the same name even if it was planned with other sizes")
+                   help="replace a record of the same name even if its run was planned otherwise")
     args = p.parse_args(argv)
     if args.name is not None and len(args.run_dirs) > 1:
         p.error(f"--name '{args.name}' names one record; got {len(args.run_dirs)} run directories")

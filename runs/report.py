@@ -16,7 +16,7 @@ from typing import Any, Sequence
 
 from runs.names import optimizer_of
 from runs.record import (DEFAULT_DEST, REPO, RUN_JSON, Machine, RecordError,
-                         RunMeta, planner_sizes)
+                         RunMeta, planner_settings)
 
 PUBLISHED = REPO / "tests" / "data" / "published_pets.json"
 AT_TRIALS = (10, 25, 50, 100)
@@ -130,8 +130,9 @@ def load_published(path: Path = PUBLISHED) -> dict[str, Published]:
 
 
 def preset_drift(config: dict) -> str:
-    """The planner sizes in which a record's ``config.json`` differs from today's preset of the
-    same name and optimiser, as ``population 200, particles 10``; empty when they agree (or the
+    """The planner settings (:data:`runs.record.PLANNER_SETTINGS`) in which a record's
+    ``config.json`` differs from today's preset of the same name and optimiser, as
+    ``population 200, particles 10``; empty when they agree (or the
     task has no preset today). Command-line overrides count as differences too: the tables
     keep such runs apart from the preset's."""
     from runs.presets import get_preset  # imports torch: only when records are read
@@ -144,8 +145,8 @@ def preset_drift(config: dict) -> str:
         return ""
     today = {"planner": {**jsonable(preset.planner),
                          "cem": jsonable(preset.optimizer(optimizer_of(planner.get("cem") or {})))}}
-    now = planner_sizes(today)
-    diffs = [f"{label} {value}" for label, value in planner_sizes(config).items()
+    now = planner_settings(today)
+    diffs = [f"{label} {value}" for label, value in planner_settings(config).items()
              if value != now.get(label)]
     return ", ".join(diffs)
 

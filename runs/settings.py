@@ -92,6 +92,11 @@ class RunSettings:
 def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
     """Apply command-line overrides to a preset."""
     planner, cem = preset.planner, preset.optimizer(args.optimizer)
+    if args.noise_beta is not None:
+        if args.optimizer != "icem":
+            raise ValueError(f"--noise-beta {args.noise_beta:g} needs --optimizer icem "
+                             f"(got --optimizer {args.optimizer}, which samples white noise)")
+        cem = replace(cem, noise_beta=args.noise_beta)
     if args.population is not None:
         cem = replace(cem, population=args.population, elites=max(1, args.population // 10))
     horizon = args.horizon or planner.horizon

@@ -188,7 +188,7 @@ def test_a_rerun_planned_otherwise_keeps_the_old_record_unless_told(tmp_path, gi
     replaced = record.record_run(new, dest, repo=git_repo, replace=True)
     assert replaced == kept
     assert json.loads((kept / "run.json").read_text())["source"] == str(new.resolve())
-    assert record.size_changes(json.loads((old / "config.json").read_text()),
+    assert record.setting_changes(json.loads((old / "config.json").read_text()),
                                json.loads((new / "config.json").read_text())) == "population 200 -> 400"
 
 
@@ -438,6 +438,9 @@ def test_records_planned_unlike_todays_preset_are_labelled_and_kept_apart(tmp_pa
     assert report.preset_drift(json.loads((today / "config.json").read_text())) == ""
     assert report.preset_drift(config) == "population 200, particles 10"
     assert report.preset_drift({**config, "task": "pong"}) == ""  # no preset today: nothing to say
+    white = fake_run(tmp_path, "c", [-500.0, -45.0], env="reacher3d",
+                     extra_argv=("--optimizer", "icem", "--noise-beta", "0"))
+    assert report.preset_drift(json.loads((white / "config.json").read_text())) == "beta 0"
     dest = tmp_path / "records"
     for run in (today, older):
         record.record_run(run, dest)

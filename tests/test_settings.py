@@ -86,6 +86,17 @@ def test_max_train_steps_zero_lifts_the_presets_cap():
         assert resolve(CARTPOLE, ["--model", model, "--max-train-steps", "0"]).model_config.max_train_steps is None
 
 
+def test_noise_beta_sets_icems_exponent_and_only_icems(capsys):
+    icem = resolve(CARTPOLE, ["--optimizer", "icem", "--noise-beta", "0"]).preset.planner.cem
+    shipped = resolve(CARTPOLE, ["--optimizer", "icem"]).preset.planner.cem
+    assert shipped.noise_beta == 2.0 and icem.noise_beta == 0.0
+    assert icem.optimizer == "icem"  # still decays and keeps elites
+    assert replace(icem, noise_beta=2.0) == shipped
+    line = _exit_line(capsys, CARTPOLE, ["--noise-beta", "1.5"])
+    assert "--noise-beta 1.5 needs --optimizer icem (got --optimizer cem" in line
+    assert "must be >= 0" in _exit_line(capsys, CARTPOLE, ["--optimizer", "icem", "--noise-beta", "-1"])
+
+
 def test_resolve_checks_the_model_against_the_planner(capsys):
     line = _exit_line(capsys, CARTPOLE, ["--particles", "7"])
     assert "num_particles=7 must be a multiple of num_members=5" in line
