@@ -26,7 +26,7 @@ from pets_torch.cem import OPTIMIZERS
 from pets_torch.loop import Streams
 from pets_torch.mpc import PROPAGATIONS, MPCPlanner
 from pets_torch.tasks import TASKS, make_task
-from runs.flags import CleanParser
+from runs.flags import CleanParser, finite_float, nonnegative_int, positive_int, widths
 from runs.models import MODELS, default_threads, make_model
 from runs.presets import PRESET_NAMES, Preset, get_preset
 
@@ -223,32 +223,28 @@ def bench_training(model_name: str, task_name: str, preset: Preset, rows: int) -
     return model.fit(x, y, g).seconds
 
 
-def _csv(cast: Callable[[str], object]) -> Callable[[str], tuple]:
-    return lambda text: tuple(cast(t) for t in text.split(",") if t)
-
-
 def build_parser() -> CleanParser:
     p = CleanParser(prog="python -m runs.bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--task", default="cartpole", choices=tuple(TASKS))
     p.add_argument("--preset", default="fast", choices=PRESET_NAMES)
     p.add_argument("--models", default="ensemble,epinet", help="comma-separated (default: %(default)s)")
-    p.add_argument("--members", type=int, default=None, help="ensemble members B")
-    p.add_argument("--hidden", type=_csv(int), default=None, help="hidden widths, e.g. 200,200,200,200")
-    p.add_argument("--population", type=int, default=None)
-    p.add_argument("--particles", type=int, default=None)
-    p.add_argument("--horizon", type=int, default=None)
-    p.add_argument("--iterations", type=int, default=None)
+    p.add_argument("--members", type=positive_int, default=None, help="ensemble members B")
+    p.add_argument("--hidden", type=widths, default=None, help="hidden widths, e.g. 200,200,200,200")
+    p.add_argument("--population", type=positive_int, default=None)
+    p.add_argument("--particles", type=positive_int, default=None)
+    p.add_argument("--horizon", type=positive_int, default=None)
+    p.add_argument("--iterations", type=positive_int, default=None)
     p.add_argument("--propagation", choices=PROPAGATIONS, default=None)
     p.add_argument("--dtype", choices=("float32", "bfloat16"), default=None,
                    help="ensemble planning dtype (the epinet plans in float32)")
     p.add_argument("--optimizer", choices=OPTIMIZERS, default="cem")
-    p.add_argument("--threads", type=int, default=None,
+    p.add_argument("--threads", type=positive_int, default=None,
                    help="torch threads (default: the launchers' choice per model)")
-    p.add_argument("--repeats", type=int, default=5, help="timed actions per setting")
-    p.add_argument("--warmup", type=int, default=2, help="untimed actions first (compilation)")
-    p.add_argument("--bonus", type=float, default=0.0,
+    p.add_argument("--repeats", type=positive_int, default=5, help="timed actions per setting")
+    p.add_argument("--warmup", type=nonnegative_int, default=2, help="untimed actions first (compilation)")
+    p.add_argument("--bonus", type=finite_float, default=0.0,
                    help="also time planning with this epistemic bonus beta and print the cost ratio")
-    p.add_argument("--train-rows", type=int, default=0,
+    p.add_argument("--train-rows", type=nonnegative_int, default=0,
                    help="also time one fit on this many transitions (default: off)")
     return p
 

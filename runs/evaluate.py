@@ -12,6 +12,7 @@ import json
 import math
 import statistics
 import sys
+import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Sequence
@@ -156,6 +157,14 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
     args = p.parse_args(argv)
     if not (args.run_dir / CHECKPOINT).is_file():
         p.error(f"{args.run_dir}: no {CHECKPOINT} (not a run directory?)")
+    if args.out is not None:  # before the episodes, not after them
+        try:
+            with tempfile.TemporaryFile(dir=args.out.resolve().parent):
+                pass
+            if args.out.is_dir():
+                raise IsADirectoryError(21, "a directory")
+        except OSError as err:
+            p.error(f"--out {args.out}: cannot write there ({err.strerror or err})")
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     try:

@@ -33,7 +33,7 @@ from pets_torch.loop import run_episode
 from pets_torch.mpc import MPCPlanner
 from pets_torch.tasks.task import Task
 from runs.checkpoint import load_run_model
-from runs.flags import CleanParser
+from runs.flags import CleanParser, finite_float, nonnegative_int, positive_int
 from runs.settings import CHECKPOINT
 
 GL_BACKENDS = ("egl", "osmesa")
@@ -312,29 +312,25 @@ def main(argv: Sequence[str] | None = None) -> Path:
                    help="a run directory (config.json, argv.json, trials.csv, checkpoint.pt)")
     p.add_argument("--out", type=Path, required=True,
                    help="output file; .gif for a looping GIF, .mp4 for H.264 video")
-    p.add_argument("--trial", type=int, default=None, metavar="K",
+    p.add_argument("--trial", type=positive_int, default=None, metavar="K",
                    help="refit a model on the data collected before trial K (>= 1) instead of "
                    "using the checkpoint's, i.e. the agent as it was at trial K")
-    p.add_argument("--seed", type=int, default=None,
+    p.add_argument("--seed", type=nonnegative_int, default=None,
                    help="seed of the episode's reset and the planner (default: the run's)")
-    p.add_argument("--scale", type=int, default=2,
+    p.add_argument("--scale", type=positive_int, default=2,
                    help="shrink frames by this factor (default: %(default)s: 480 px -> 240 px)")
-    p.add_argument("--stride", type=int, default=1,
+    p.add_argument("--stride", type=positive_int, default=1,
                    help="keep every k-th frame, played k times slower per frame so the clip "
                    "keeps real time (default: %(default)s)")
-    p.add_argument("--zoom", type=float, default=1.0,
+    p.add_argument("--zoom", type=finite_float, default=1.0,
                    help="keep the middle 1/ZOOM of each frame, a closer view (default: %(default)s)")
-    p.add_argument("--steps", type=int, default=None,
+    p.add_argument("--steps", type=positive_int, default=None,
                    help="stop the episode after this many steps (default: the task's length)")
     p.add_argument("--device", default=None, help="torch device (default: the run's)")
-    p.add_argument("--threads", type=int, default=None, help="CPU threads for torch")
+    p.add_argument("--threads", type=positive_int, default=None, help="CPU threads for torch")
     args = p.parse_args(argv)
-    if args.trial is not None and args.trial < 1:
-        p.error("--trial must be >= 1 (trial 0 is the random rollout)")
-    if args.scale < 1 or args.stride < 1 or (args.steps is not None and args.steps < 1):
-        p.error("--scale, --stride and --steps must be >= 1")
     if args.zoom < 1:
-        p.error("--zoom must be >= 1")
+        p.error(f"--zoom {args.zoom:g} must be >= 1")
     if not (args.run_dir / CHECKPOINT).is_file():
         p.error(f"{args.run_dir}: no {CHECKPOINT} (not a run directory?)")
     if args.threads is not None:

@@ -58,7 +58,11 @@ def test_bound_is_timed_on_the_given_shapes(monkeypatch):
 @pytest.mark.parametrize("args, needle", [(["--models", "mlp"], "model 'mlp' is not one of"),
                                           (["--preset", "slow"], "invalid choice: 'slow'"),
                                           (["--task", "pong"], "invalid choice: 'pong'"),
-                                          (["--particles", "7"], "num_particles=7 must be a multiple")])
+                                          (["--particles", "7"], "num_particles=7 must be a multiple"),
+                                          (["--members", "0"], "--members: 0 must be >= 1"),
+                                          (["--hidden", "200,0"], "'200,0' must list widths >= 1"),
+                                          (["--repeats", "0"], "--repeats: 0 must be >= 1"),
+                                          (["--bonus", "nan"], "'nan' must be finite")])
 def test_bad_input_is_one_line_and_exit_2(args, needle):
     proc = subprocess.run([sys.executable, "-m", "runs.bench", "--models", "ensemble", *args],
                           capture_output=True, text=True, timeout=300)

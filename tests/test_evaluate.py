@@ -72,6 +72,16 @@ def test_bad_variants_are_one_line_and_exit_2(run_dir, capsys, flags, message):
     assert err.count("\n") == 1 and message in err, err
 
 
+@pytest.mark.parametrize("where", ["missing/x.json", "."])
+def test_an_unwritable_out_stops_before_the_episodes(run_dir, tmp_path, capsys, monkeypatch, where):
+    monkeypatch.setattr(evaluate, "evaluate", lambda *a: pytest.fail("episodes ran"))
+    with pytest.raises(SystemExit) as exit_info:
+        evaluate.main([str(run_dir), "--out", str(tmp_path / where)])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and err.count("\n") == 1
+    assert f"--out {tmp_path / where}: cannot write there" in err
+
+
 def test_not_a_run_directory(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         evaluate.main([str(tmp_path)])

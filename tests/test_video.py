@@ -243,6 +243,22 @@ def test_replay_of_a_non_run_is_a_clean_error(tmp_path: Path) -> None:
     assert len(proc.stderr.strip().splitlines()) == 1 and "no checkpoint.pt" in proc.stderr
 
 
+@pytest.mark.parametrize("flags, message", [
+    (["--scale", "0"], "argument --scale: 0 must be >= 1"),
+    (["--trial", "0"], "argument --trial: 0 must be >= 1"),
+    (["--threads", "-2"], "argument --threads: -2 must be >= 1"),
+    (["--zoom", "0.5"], "--zoom 0.5 must be >= 1"),
+    (["--zoom", "inf"], "'inf' must be finite"),
+])
+def test_bad_numbers_are_one_line_naming_the_value(tmp_path: Path, capsys, flags, message) -> None:
+    from runs import video
+
+    with pytest.raises(SystemExit) as exit_info:
+        video.main([str(tmp_path), "--out", str(tmp_path / "x.gif"), *flags])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and len(err.strip().splitlines()) == 1 and message in err
+
+
 @pytest.mark.slow
 def test_launcher_records_video_and_tensorboard_beside_trials_csv(tmp_path: Path, gl: str) -> None:
     from runs import cli
