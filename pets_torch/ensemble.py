@@ -82,6 +82,11 @@ class EnsembleIndex:
             self.inverse = torch.empty_like(self.order).index_copy_(0, self.order, rows)
 
 
+SCRATCH_SHAPES = 8
+"""Pass shapes whose hidden-layer outputs an ensemble keeps for reuse (iCEM's shrinking
+population makes up to one per iteration)."""
+
+
 def holdout_size(num_rows: int, fraction: float) -> int:
     """Rows held out of ``num_rows`` for early stopping: ``round(fraction * M)``, at least one
     and at most ``M - 1`` when ``fraction > 0`` (the rule :func:`epinet_jax.train.split_holdout`
@@ -128,6 +133,7 @@ class ProbabilisticEnsemble(nn.Module):
         self.optimizer = torch.optim.Adam(self.parameters(), lr=config.learning_rate)
         self._infer_dtype = getattr(torch, config.inference_dtype)
         self._infer_cache: tuple[list[Tensor], list[Tensor]] | None = None
+        self._scratch: dict[tuple[int, int, torch.device], list[Tensor]] = {}
 
     @property
     def device(self) -> torch.device:
@@ -143,13 +149,35 @@ class ProbabilisticEnsemble(nn.Module):
         return self._head(self._mlp(self.normalizer(x), list(self.weights), list(self.biases)))
 
     @staticmethod
-    def _mlp(h: Tensor, weights: list[Tensor], biases: list[Tensor]) -> Tensor:
+    def _mlp(h: Tensor, weights: list[Tensor], biases: list[Tensor],
+             scratch: list[Tensor] | None = None) -> Tensor:
+        """The swish MLP on ``h [B, n, in]``. With ``scratch`` (one ``[B, n, width]`` tensor per
+        hidden layer) the hidden layers write into it and swish runs in place: the same values,
+        without two fresh activations per layer (no autograd: planning only)."""
         last = len(weights) - 1
         for i, (w, b) in enumerate(zip(weights, biases)):
+            if scratch is not None and i < last:
+                h = F.silu(torch.baddbmm(b, h, w, out=scratch[i]), inplace=True)
+                continue
             h = torch.baddbmm(b, h, w)
             if i < last:
                 h = F.silu(h)
         return h
+
+    def _scratch_for(self, batch: int, rows: int) -> list[Tensor]:
+        """Hidden-layer outputs reused by every planning pass of ``[batch, rows]`` (a plan makes
+        one or a few such shapes): on a CPU, writing each layer into fresh memory costs more
+        than the swish on it once a layer's output reaches a few hundred kB
+        (docs/benchmarks.md)."""
+        key = (batch, rows, self.device)
+        if key not in self._scratch:
+            if len(self._scratch) >= SCRATCH_SHAPES:  # oldest first: shapes seen once go
+                self._scratch.pop(next(iter(self._scratch)))
+            with torch.inference_mode(False):  # usable inside and outside inference mode
+                self._scratch[key] = [
+                    torch.empty(batch, rows, w.shape[-1], dtype=self._infer_dtype, device=self.device)
+                    for w in self.weights[:-1]]
+        return self._scratch[key]
 
     def _head(self, h: Tensor) -> tuple[Tensor, Tensor]:
         mean, raw = h[..., : self.out_dim], h[..., self.out_dim :]
@@ -173,7 +201,7 @@ class ProbabilisticEnsemble(nn.Module):
                 [w.detach().to(self._infer_dtype) for w in ws],
                 [b.detach().to(self._infer_dtype) for b in bs],
             )
-        h = self._mlp(x.to(self._infer_dtype), *self._infer_cache)
+        h = self._mlp(x.to(self._infer_dtype), *self._infer_cache, self._scratch_for(*x.shape[:2]))
         return self._head(h.float())
 
     # -- DynamicsModel ---------------------------------------------------------------------------

@@ -148,6 +148,38 @@ def test_bfloat16_inference_close_to_float32():
     assert float((a - b).abs().max()) < 0.05 * float(a.abs().max()) + 1e-3
 
 
+@pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
+def test_reused_activations_give_the_fresh_passes_values_and_never_alias(dtype):
+    m = _model(replace(SMALL, inference_dtype=dtype))
+    m.normalizer.fit(torch.randn(100, 3) * 2)
+    fresh = m._infer_cache  # built on the first call below
+    shapes = [(5, 40), (5, 7), (5, 40)]
+    inputs = [torch.randn(b, n, 3, generator=torch.Generator().manual_seed(n)) for b, n in shapes]
+    outs = [m._infer(x) for x in inputs]
+    ws, bs = m._infer_cache
+    assert fresh is None and len(m._scratch) == 2  # one set of buffers per shape
+    for x, (mean, logvar) in zip(inputs, outs):
+        h = m._mlp(x.to(ws[0].dtype), ws, bs)  # no scratch: fresh tensors, out-of-place swish
+        want_mean, want_logvar = m._head(h.float())
+        assert torch.equal(mean, want_mean) and torch.equal(logvar, want_logvar)
+    # a later pass of the same shape leaves the first pass's results alone
+    first = [t.clone() for t in outs[0]]
+    m._infer(torch.randn(5, 40, 3))
+    assert all(torch.equal(a, b) for a, b in zip(first, outs[0]))
+    with torch.inference_mode():  # buffers made outside inference mode serve inside it, too
+        assert torch.equal(m._infer(inputs[1])[0], outs[1][0])
+
+
+def test_scratch_keeps_a_bounded_number_of_shapes():
+    from pets_torch.ensemble import SCRATCH_SHAPES
+
+    m = _model()
+    for n in range(1, SCRATCH_SHAPES + 4):
+        m._infer(torch.randn(5, n, 3))
+    assert len(m._scratch) == SCRATCH_SHAPES
+    assert min(rows for _, rows, _ in m._scratch) == 4  # the oldest went first
+
+
 def test_bad_config_is_rejected():
     with pytest.raises(ValueError, match="weight_decays"):
         EnsembleConfig(hidden=(10, 10), weight_decays=(1.0,))
