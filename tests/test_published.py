@@ -7,10 +7,11 @@
 - ``fast`` preset, 100 trials: the ensemble's best return on every seed 0-2 at least the
   published figure less its tolerance (reacher3d >= -55, pusher >= -87), and the epinet's best
   within 10% (of the absolute value) of the ensemble's on the same seed. On one core of the
-  2-core development CPU an ensemble run takes about 80 minutes (pusher) and 2 hours
-  (reacher3d) when the other core is idle, and took 2.5 hours (pusher, seed 0) beside other
-  work; the epinet takes about twice as long. ``docs/results.md`` has the wall time of every
-  recorded run, ``docs/benchmarks.md`` the cost per trial.
+  2-core development CPU, beside another run on the other core (2026-12-15), an ensemble run
+  took 1.7-2.5 hours on pusher (seeds 1 and 0) and 3.1 hours on reacher3d (seed 1, 400
+  candidates); the pusher epinet took 3.4 hours. So the ensemble tests take about 6 hours per
+  task and the epinet tests about 10 on such a CPU. ``docs/results.md`` has the wall time of
+  every recorded run, ``docs/benchmarks.md`` the cost per trial.
 
 Cartpole at the fast preset is also checked in CI (tests/test_learning.py).
 """
