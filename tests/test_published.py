@@ -9,8 +9,9 @@
   within 10% (of the absolute value) of the ensemble's on the same seed. On one core of the
   2-core development CPU, beside another run on the other core (2026-12-15), an ensemble run
   took 1.7-2.5 hours on pusher (seeds 1 and 0) and 3.1 hours on reacher3d (seed 1, 400
-  candidates); the pusher epinet took 3.4 hours. So the ensemble tests take about 6 hours per
-  task and the epinet tests about 10 on such a CPU. ``docs/results.md`` has the wall time of
+  candidates); the pusher epinet took 3.4 hours. So the three ensemble tests of a task take
+  5-9 hours on such a CPU, and each epinet test, which runs the ensemble too, about 5 hours on
+  pusher. ``docs/results.md`` has the wall time of
   every recorded run, ``docs/benchmarks.md`` the cost per trial.
 
 Cartpole at the fast preset is also checked in CI (tests/test_learning.py).
