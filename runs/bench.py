@@ -8,6 +8,11 @@ matmuls it cannot avoid, and "outside the network" how much of an action is spen
 the matmuls nor in the rest of the bare network pass (activations, the log-variance head):
 gathers, noise, rewards, CEM, and for the epinet the bridge and JAX dispatch.
 
+The floor adds to the bound the swish of every hidden layer, timed the same way (torch's
+in-place ``silu`` on each ``[B, N/B, out]`` output): the least an exact swish network costs
+with this machine's kernels, however the planner around it is written. ``planner / floor``
+is how much is left to win without changing the arithmetic.
+
 FLOPs per action = (candidates scored) x particles x horizon x 2 sum(in x out over layers).
 """
 from __future__ import annotations
@@ -21,6 +26,7 @@ from typing import Callable, Iterator, Sequence
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from pets_torch.cem import OPTIMIZERS
 from pets_torch.loop import Streams
@@ -69,6 +75,13 @@ class NetworkShape:
     """B: members batched in one matmul (1 for the epinet)."""
     layers: tuple[tuple[int, int], ...]
     """``(in, out)`` per layer, in order (the epinet's heads follow its base)."""
+    swish: tuple[bool, ...] = ()
+    """Per layer, whether a swish follows it (empty: every layer but the last)."""
+
+    def swished(self) -> list[tuple[int, int]]:
+        """The ``(in, out)`` of the layers a swish follows."""
+        flags = self.swish or (True,) * (len(self.layers) - 1) + (False,)
+        return [layer for layer, f in zip(self.layers, flags) if f]
 
     def flops(self, rows: int) -> int:
         """Multiply-adds x 2 of one pass over ``rows`` particles."""
@@ -83,7 +96,9 @@ def network_shape(model_name: str, preset: Preset, in_dim: int, out_dim: int) ->
     cfg = preset.epinet
     head_in = in_dim + cfg.hidden[-1] + cfg.index_dim
     head = mlp_layers([head_in, *cfg.epinet_hidden, out_dim * cfg.index_dim])
-    return NetworkShape(1, tuple(mlp_layers([in_dim, *cfg.hidden, 2 * out_dim]) + head * 2))
+    base = mlp_layers([in_dim, *cfg.hidden, 2 * out_dim])
+    swish = tuple(i < len(mlp) - 1 for mlp in (base, head, head) for i in range(len(mlp)))
+    return NetworkShape(1, tuple(base + head * 2), swish)
 
 
 def matmul_bound_seconds(shape: NetworkShape, rows: int, dtype: torch.dtype,
@@ -98,6 +113,18 @@ def matmul_bound_seconds(shape: NetworkShape, rows: int, dtype: torch.dtype,
         w = torch.randn(shape.groups, i, o, generator=g).to(dtype)
         out = torch.empty(shape.groups, per, o, dtype=dtype)
         total += median_seconds(lambda: torch.bmm(a, w, out=out), 3, repeats)
+    return total
+
+
+def swish_seconds(shape: NetworkShape, rows: int, dtype: torch.dtype, repeats: int = 20) -> float:
+    """Measured seconds of the pass's swish alone: in-place ``silu`` on every swished layer's
+    output ``[B, rows/B, out]``, in ``dtype`` with this process's torch threads."""
+    per = rows // shape.groups
+    g = torch.Generator().manual_seed(0)
+    total = 0.0
+    for _, o in shape.swished():
+        h = torch.randn(shape.groups, per, o, generator=g).to(dtype)
+        total += median_seconds(lambda: F.silu(h, inplace=True), 3, repeats)
     return total
 
 
@@ -170,6 +197,8 @@ class BenchResult:
     """The bare network passes of one action (same row counts), timed alone."""
     bound_ms: float
     """The batched matmuls of one action, timed alone."""
+    swish_ms: float
+    """The hidden layers' swish of one action, timed alone (bound + swish = the floor)."""
     gflop_per_action: float
     dtype: str
 
@@ -177,6 +206,16 @@ class BenchResult:
     def over_bound(self) -> float:
         """planner / bound."""
         return self.ms_per_action / self.bound_ms
+
+    @property
+    def floor_ms(self) -> float:
+        """Matmuls plus swish: the exact network's least cost with these kernels."""
+        return self.bound_ms + self.swish_ms
+
+    @property
+    def over_floor(self) -> float:
+        """planner / floor."""
+        return self.ms_per_action / self.floor_ms
 
     @property
     def outside_network(self) -> float:
@@ -202,14 +241,16 @@ def bench(model_name: str, task_name: str, preset: Preset, repeats: int, warmup:
         particles *= shape.groups  # the ensemble evaluates every member at every candidate
     dtype_name = preset.ensemble.inference_dtype if model_name == "ensemble" else "float32"
     rows_per_iter = [cfg.cem.population_at(i) * particles for i in range(cfg.cem.iterations)]
-    net_s = bound_s = flops = 0.0
+    net_s = bound_s = swish_s = flops = 0.0
     for rows in sorted(set(rows_per_iter)):
         count = rows_per_iter.count(rows) * cfg.horizon
         rows -= rows % shape.groups
         net_s += count * network_seconds(model_name, model, rows, task.model_in_dim)
         bound_s += count * matmul_bound_seconds(shape, rows, getattr(torch, dtype_name))
+        swish_s += count * swish_seconds(shape, rows, getattr(torch, dtype_name))
         flops += count * shape.flops(rows)
-    return BenchResult(1000 * seconds, 1000 * net_s, 1000 * bound_s, flops / 1e9, dtype_name)
+    return BenchResult(1000 * seconds, 1000 * net_s, 1000 * bound_s, 1000 * swish_s, flops / 1e9,
+                       dtype_name)
 
 
 def bench_training(model_name: str, task_name: str, preset: Preset, rows: int) -> float:
@@ -278,7 +319,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             print(f"  {name:8s} {torch.get_num_threads()} threads {r.dtype:8s} "
                   f"{r.ms_per_action:8.1f} ms/action {r.gflop_per_action:7.2f} GFLOP/action  "
                   f"bound {r.bound_ms:7.1f} ms  planner/bound {r.over_bound:4.2f}x "
-                  f"({100 / r.over_bound:3.0f}% of it)  network {r.network_ms:7.1f} ms  "
+                  f"({100 / r.over_bound:3.0f}% of it)  floor {r.floor_ms:7.1f} ms  "
+                  f"planner/floor {r.over_floor:4.2f}x  network {r.network_ms:7.1f} ms  "
                   f"outside network {100 * r.outside_network:3.0f}%")
             if args.bonus:
                 rb = bench(name, args.task, preset, args.repeats, args.warmup, args.bonus)

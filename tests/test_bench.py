@@ -18,6 +18,7 @@ def test_ensemble_shape_is_the_members_batched_layers():
     assert shape.groups == 7
     assert shape.layers == ((6, 200), (200, 200), (200, 200), (200, 200), (200, 8))
     assert shape.flops(10) == 2 * 10 * (6 * 200 + 3 * 200 * 200 + 200 * 8)
+    assert shape.swished() == [(6, 200), (200, 200), (200, 200), (200, 200)]
     assert len(preset.ensemble.weight_decays) == 5 and len(preset.epinet.weight_decays) == 5
 
 
@@ -28,7 +29,9 @@ def test_epinet_shape_adds_learnable_and_prior_heads_to_one_base():
     head_in = 6 + cfg.hidden[-1] + cfg.index_dim
     head = bench.mlp_layers([head_in, *cfg.epinet_hidden, 4 * cfg.index_dim])
     assert shape.groups == 1
-    assert shape.layers == tuple(bench.mlp_layers([6, *cfg.hidden, 8]) + head + head)
+    base = bench.mlp_layers([6, *cfg.hidden, 8])
+    assert shape.layers == tuple(base + head + head)
+    assert shape.swished() == base[:-1] + head[:-1] + head[:-1]  # no swish on any output layer
 
 
 def test_overrides_reach_the_planner_and_every_iteration_runs():
@@ -53,6 +56,23 @@ def test_bound_is_timed_on_the_given_shapes(monkeypatch):
     assert bench.matmul_bound_seconds(shape, 30, torch.bfloat16, repeats=1) > 0
     assert set(seen) == {((3, 10, 5), (3, 5, 16), torch.bfloat16),
                          ((3, 10, 16), (3, 16, 4), torch.bfloat16)}
+
+
+def test_floor_times_swish_on_each_hidden_output(monkeypatch):
+    seen = []
+    real = bench.F.silu
+
+    def spy(h, inplace=False):
+        seen.append((tuple(h.shape), h.dtype, inplace))
+        return real(h, inplace=inplace)
+
+    monkeypatch.setattr(bench.F, "silu", spy)
+    shape = bench.NetworkShape(3, ((5, 16), (16, 12), (12, 4)))
+    assert bench.swish_seconds(shape, 30, torch.float32, repeats=1) > 0
+    assert set(seen) == {((3, 10, 16), torch.float32, True), ((3, 10, 12), torch.float32, True)}
+    r = bench.BenchResult(ms_per_action=30.0, network_ms=20.0, bound_ms=10.0, swish_ms=5.0,
+                          gflop_per_action=1.0, dtype="float32")
+    assert (r.floor_ms, r.over_floor, r.over_bound) == (15.0, 2.0, 3.0)
 
 
 @pytest.mark.parametrize("args, needle", [(["--models", "mlp"], "model 'mlp' is not one of"),

@@ -1,12 +1,6 @@
 #!/usr/bin/env bash
 # Benchmarks on an otherwise idle machine: background runs paused (SIGSTOP) for the duration.
-cd "$(dirname "$0")/../.."
-PY=${PY:-.venv/bin/python}
-PIDS=$(pgrep -f "runs\.(cartpole|pusher|reacher|halfcheetah)")
-[ -n "$PIDS" ] && kill -STOP $PIDS
-trap '[ -n "$PIDS" ] && kill -CONT $PIDS' EXIT
-echo "commit $(git rev-parse --short HEAD), $(date -u +%FT%TZ), $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2), $(nproc) cores"
-BIG="--members 7 --hidden 200,200,200,200 --population 350 --particles 21 --horizon 15 --iterations 5"
+source "$(dirname "$0")/quiet.sh"
 for prop in tsinf ts1; do for dt in float32 bfloat16; do
   $PY -m runs.bench --task cartpole --models ensemble $BIG --propagation $prop --dtype $dt --threads 2 --repeats 3 --warmup 1 | tail -1 | sed "s/^/[big $prop $dt] /"
 done; done
