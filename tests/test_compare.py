@@ -6,6 +6,7 @@ import json
 import pytest
 
 from runs import compare
+from usage import usage_error
 
 TINY = ["--episode-length", "10", "--population", "20", "--particles", "5", "--horizon", "4",
         "--epochs", "1"]
@@ -43,12 +44,10 @@ def test_compare_writes_table_and_reuses_only_matching_runs(tmp_path, capsys):
 
 def test_a_setting_that_cannot_run_fails_before_any_run_starts(tmp_path, capsys):
     """The epinet takes 7 particles, the ensemble's 5 members do not: neither runs."""
-    with pytest.raises(SystemExit) as exit_:
-        compare.main(["--env", "cartpole", "--models", "epinet,ensemble", "--seeds", "0,1",
-                      "--trials", "1", "--out", str(tmp_path), "--", "--particles", "7"])
-    assert exit_.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "num_particles=7 must be a multiple of num_members=5" in err[0]
+    err = usage_error(compare.main, ["--env", "cartpole", "--models", "epinet,ensemble",
+                                     "--seeds", "0,1", "--trials", "1", "--out", str(tmp_path),
+                                     "--", "--particles", "7"], capsys)
+    assert "num_particles=7 must be a multiple of num_members=5" in err
     assert not (tmp_path / "runs").exists()
 
 
@@ -61,11 +60,8 @@ def test_a_setting_that_cannot_run_fails_before_any_run_starts(tmp_path, capsys)
     (["--env", "pong"], "invalid choice: 'pong'"),
 ])
 def test_bad_flags_are_typed_as_the_launchers_type_them(tmp_path, capsys, args, needle):
-    with pytest.raises(SystemExit) as exit_:
-        compare.main([*args, "--out", str(tmp_path)])
-    assert exit_.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("python -m runs.compare: error:") and needle in err[0]
+    err = usage_error(compare.main, [*args, "--out", str(tmp_path)], capsys)
+    assert err.startswith("python -m runs.compare: error:") and needle in err
 
 
 def test_targets_come_from_the_task_registry():

@@ -6,6 +6,7 @@ import pytest
 
 from runs import cli, evaluate
 from runs.launchers import LAUNCHERS
+from usage import usage_error
 
 TINY = ["--trials", "1", "--episode-length", "10", "--population", "20", "--particles", "5",
         "--horizon", "5", "--threads", "1", "--no-progress", "--no-tensorboard"]
@@ -65,24 +66,15 @@ def test_table_and_json(run_dir, tmp_path, capsys):
     (["--episodes", "0"], "--episodes"),
 ])
 def test_bad_variants_are_one_line_and_exit_2(run_dir, capsys, flags, message):
-    with pytest.raises(SystemExit) as exit_info:
-        evaluate.main([str(run_dir), *flags])
-    assert exit_info.value.code == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and message in err, err
+    assert message in usage_error(evaluate.main, [str(run_dir), *flags], capsys)
 
 
 @pytest.mark.parametrize("where", ["missing/x.json", "."])
 def test_an_unwritable_out_stops_before_the_episodes(run_dir, tmp_path, capsys, monkeypatch, where):
     monkeypatch.setattr(evaluate, "evaluate", lambda *a: pytest.fail("episodes ran"))
-    with pytest.raises(SystemExit) as exit_info:
-        evaluate.main([str(run_dir), "--out", str(tmp_path / where)])
-    err = capsys.readouterr().err
-    assert exit_info.value.code == 2 and err.count("\n") == 1
+    err = usage_error(evaluate.main, [str(run_dir), "--out", str(tmp_path / where)], capsys)
     assert f"--out {tmp_path / where}: cannot write there" in err
 
 
 def test_not_a_run_directory(tmp_path, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        evaluate.main([str(tmp_path)])
-    assert exit_info.value.code == 2 and "no checkpoint.pt" in capsys.readouterr().err
+    assert "no checkpoint.pt" in usage_error(evaluate.main, [str(tmp_path)], capsys)

@@ -18,6 +18,7 @@ from runs.cli import resolved_settings
 from runs.launchers import LAUNCHERS
 from runs.names import optimizer_of
 from runs.results import TRIAL_COLUMNS, jsonable, write_config
+from usage import usage_error
 
 REPO = Path(__file__).resolve().parent.parent
 PNG = base64.b64decode(  # a 1x1 PNG: the record copies it, it need not show a curve
@@ -172,10 +173,7 @@ def test_a_rerun_planned_otherwise_keeps_the_old_record_unless_told(tmp_path, gi
         record.record_run(new, dest, repo=git_repo)
     assert json.loads((kept / "run.json").read_text())["source"] == str(old.resolve())
 
-    with pytest.raises(SystemExit) as exit_info:
-        record.main([str(new), "--dest", str(dest)])
-    err = capsys.readouterr().err
-    assert exit_info.value.code == 2 and len(err.splitlines()) == 1 and "--replace" in err
+    assert "--replace" in usage_error(record.main, [str(new), "--dest", str(dest)], capsys)
 
     record.main([str(new), "--dest", str(dest), "--name", "reacher3d-ensemble-tsinf-fast-pop400-s0"])
     assert sorted(p.name for p in (dest / "reacher3d").iterdir()) == [
@@ -235,11 +233,8 @@ def test_unusable_run_dirs_are_refused_before_anything_is_written(tmp_path, caps
         trials.write_text(",".join(TRIAL_COLUMNS) + "\n")
     else:
         trials.write_text(trials.read_text().replace("\n1,400,1.0,", "\n1,400,oops,"))
-    with pytest.raises(SystemExit) as exit_info:
-        record.main([str(good), str(bad), "--dest", str(tmp_path / "records")])
-    err = capsys.readouterr().err
-    assert exit_info.value.code == 2
-    assert len(err.splitlines()) == 1 and message in err
+    err = usage_error(record.main, [str(good), str(bad), "--dest", str(tmp_path / "records")], capsys)
+    assert message in err
     assert not (tmp_path / "records").exists()  # not even the good run
 
 
@@ -378,11 +373,9 @@ def test_readme_without_markers_is_left_untouched(records, tmp_path, capsys):
 
 
 def test_report_without_records_exits_2_with_one_line(tmp_path, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        report.main(["--records", str(tmp_path / "none"), "--out", str(tmp_path / "r.md")])
-    assert exit_info.value.code == 2
-    assert capsys.readouterr().err.splitlines() == [
-        f"python -m runs.report: error: {tmp_path / 'none'}: no such directory of records"]
+    err = usage_error(report.main, ["--records", str(tmp_path / "none"), "--out", str(tmp_path / "r.md")],
+                      capsys)
+    assert err == f"python -m runs.report: error: {tmp_path / 'none'}: no such directory of records"
     assert not (tmp_path / "r.md").exists()
 
 

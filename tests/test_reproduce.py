@@ -5,6 +5,7 @@ import math
 import pytest
 
 from runs.reproduce import main, published, report
+from usage import usage_error
 
 
 def test_published_figures_are_recorded_with_sources():
@@ -44,8 +45,5 @@ def test_report_puts_best_mpc_return_beside_published_figure(tmp_path):
     (["--threads", "x"], "'x' is not an integer"),
 ])
 def test_bad_flags_are_typed_as_the_launchers_type_them(capsys, args, needle):
-    with pytest.raises(SystemExit) as exit_:
-        main(["--task", "cartpole", *args])
-    assert exit_.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("python -m runs.reproduce: error:") and needle in err[0]
+    err = usage_error(main, ["--task", "cartpole", *args], capsys)
+    assert err.startswith("python -m runs.reproduce: error:") and needle in err

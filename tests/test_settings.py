@@ -11,17 +11,13 @@ from runs.launchers import LAUNCHERS, launcher_for
 from runs.models import MODELS, default_threads, model_entry
 from runs.presets import FAST_MAX_TRAIN_STEPS, PRESET_NAMES, PRESETS, get_preset
 from runs.settings import first_difference, resolve
+from usage import usage_error
 
 CARTPOLE = LAUNCHERS["cartpole"]
 
 
 def _exit_line(capsys, launcher, argv) -> str:
-    with pytest.raises(SystemExit) as exit_:
-        resolve(launcher, argv)
-    assert exit_.value.code == 2
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1
-    return lines[0]
+    return usage_error(lambda a: resolve(launcher, a), argv, capsys)
 
 
 def test_every_registered_model_has_a_config_in_every_preset_of_every_task():

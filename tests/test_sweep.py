@@ -13,6 +13,7 @@ import pytest
 from runs import cli, compare, sweep
 from runs.launchers import LAUNCHERS
 from runs.results import read_trials
+from usage import usage_error
 
 TINY = ["--episode-length", "10", "--population", "20", "--particles", "5", "--horizon", "5"]
 TIMING = {"train_s", "plan_ms_per_step", "episode_s", "wall_s"}
@@ -160,11 +161,7 @@ def test_failing_run_is_reported_and_the_others_finish(tmp_path):
     (["--", "--particles", "7"], "num_particles=7 must be a multiple of num_members=5"),
 ])
 def test_bad_flags_are_one_line_and_exit_2(tmp_path, capsys, flags, message):
-    with pytest.raises(SystemExit) as exit_info:
-        sweep.main(["--out", str(tmp_path), *flags])
-    assert exit_info.value.code == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and message in err, err
+    assert message in usage_error(sweep.main, ["--out", str(tmp_path), *flags], capsys)
     assert not (tmp_path / "runs").exists()  # refused before anything was written
 
 

@@ -24,6 +24,7 @@ from pets_torch.mpc import PlannerConfig
 from pets_torch.tasks import TASKS, make_task
 from pets_torch.tasks.cartpole import cartpole_swingup_task
 from runs.video import NO_GL_MESSAGE, VideoRecorder, make_video_recorder, video_path
+from usage import usage_error
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -253,10 +254,8 @@ def test_replay_of_a_non_run_is_a_clean_error(tmp_path: Path) -> None:
 def test_bad_numbers_are_one_line_naming_the_value(tmp_path: Path, capsys, flags, message) -> None:
     from runs import video
 
-    with pytest.raises(SystemExit) as exit_info:
-        video.main([str(tmp_path), "--out", str(tmp_path / "x.gif"), *flags])
-    err = capsys.readouterr().err
-    assert exit_info.value.code == 2 and len(err.strip().splitlines()) == 1 and message in err
+    err = usage_error(video.main, [str(tmp_path), "--out", str(tmp_path / "x.gif"), *flags], capsys)
+    assert message in err
 
 
 @pytest.mark.slow
