@@ -38,6 +38,9 @@ PLANNER_SETTINGS = (("cem", "population", "population"), ("cem", "iterations", "
 """Planner settings (section of ``config.json``'s ``planner``, field, label) that make two runs
 of one name different experiments: the sizes, and iCEM's settings (a run's name says only
 whether it ran iCEM)."""
+NAME_TAGS = {"population": "pop", "iterations": "iters", "particles": "p", "horizon": "h",
+             "beta": "beta", "decay": "decay", "kept elites": "keep"}
+"""The short tag of each :data:`PLANNER_SETTINGS` label in a suggested record name."""
 
 
 def planner_settings(config: dict[str, Any]) -> dict[str, str]:
@@ -58,6 +61,18 @@ def setting_changes(old: dict[str, Any], new: dict[str, Any]) -> str:
     a, b = planner_settings(old), planner_settings(new)
     return ", ".join(f"{k} {a.get(k)} -> {b.get(k)}" for k in dict.fromkeys([*a, *b])
                      if a.get(k) != b.get(k))
+
+
+def distinct_name(name: str, config: dict[str, Any], other: dict[str, Any]) -> str:
+    """``name`` with ``config``'s planner settings that differ from ``other``'s put before its
+    seed: ``reacher3d-ensemble-tsinf-fast-s0`` at population 400 against 200 gives
+    ``reacher3d-ensemble-tsinf-fast-pop400-s0``."""
+    mine, theirs = planner_settings(config), planner_settings(other)
+    tags = "-".join(f"{NAME_TAGS[k]}{v}" for k, v in mine.items() if theirs.get(k) != v)
+    stem, dash, seed = name.rpartition("-")
+    if not tags:
+        return name
+    return f"{stem}-{tags}-{seed}" if dash and seed.startswith("s") else f"{name}-{tags}"
 
 
 class RecordError(ValueError):
@@ -290,19 +305,20 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
 
     A record already there is replaced, unless its run was planned otherwise
     (:func:`setting_changes`) and ``replace`` is false (``RecordError``): a rerun at a new
-    preset must not erase the evidence of the old one. ``resumed``/``restarted`` stay true once recorded, since refreshing a resumed run's
-    record does not undo its pause."""
+    preset must not erase the evidence of the old one. ``resumed``/``restarted`` stay true once
+    recorded, since refreshing a resumed run's record does not undo its pause."""
     config, rows = read_run_dir(run_dir)
     target = record_path(dest, run_dir, config, name)
     if not replace and (target / "config.json").is_file():
         try:
-            changes = setting_changes(json.loads((target / "config.json").read_text()), config)
+            recorded = json.loads((target / "config.json").read_text())
         except json.JSONDecodeError:
-            changes = ""
+            recorded = {}
+        changes = setting_changes(recorded, config) if recorded else ""
         if changes:
             raise RecordError(
-                f"{target} records a run planned otherwise ({changes}); keep it with "
-                f"--name {target.name}-new-name, or pass --replace")
+                f"{target} records a run planned otherwise ({changes}); keep both with "
+                f"--name {distinct_name(target.name, config, recorded)}, or pass --replace")
     previous: dict[str, Any] = {}
     if (target / RUN_JSON).is_file():
         try:

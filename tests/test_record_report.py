@@ -169,7 +169,8 @@ def test_a_rerun_planned_otherwise_keeps_the_old_record_unless_told(tmp_path, gi
                    extra_argv=("--population", "200"))
     new = fake_run(tmp_path, "reacher3d-ensemble-tsinf-fast-s0-2", [-500.0, -40.0], env="reacher3d")
     kept = record.record_run(old, dest, repo=git_repo)
-    with pytest.raises(record.RecordError, match=r"population 200 -> 400.*--name"):
+    with pytest.raises(record.RecordError,
+                       match=r"population 200 -> 400.*--name reacher3d-ensemble-tsinf-fast-pop400-s0,"):
         record.record_run(new, dest, repo=git_repo)
     assert json.loads((kept / "run.json").read_text())["source"] == str(old.resolve())
 
@@ -370,6 +371,15 @@ def test_readme_without_markers_is_left_untouched(records, tmp_path, capsys):
     lines = capsys.readouterr().out.splitlines()
     assert sum("markers; left untouched" in l for l in lines) == 1
     assert report.replace_between_markers(f"{END}\n{START}\n", "x") is None  # out of order
+
+
+def test_a_distinct_name_tags_the_settings_that_differ():
+    old = {"planner": {"horizon": 25, "cem": {"population": 200, "noise_beta": 0.0}}}
+    new = {"planner": {"horizon": 30, "cem": {"population": 200, "noise_beta": 2.0}}}
+    assert record.distinct_name("pusher-ensemble-tsinf-fast-s1", new, old) == (
+        "pusher-ensemble-tsinf-fast-h30-beta2-s1")
+    assert record.distinct_name("mine", new, old) == "mine-h30-beta2"
+    assert record.distinct_name("mine", new, new) == "mine"
 
 
 def test_report_without_records_exits_2_with_one_line(tmp_path, capsys):
