@@ -109,6 +109,24 @@ def _initialize_from_spec(
     return model, mujoco.MjData(model)
 
 
+def init_arm_env(env: MujocoEnv, frame_skip: int, obs_dim: int, camera: dict[str, float],
+                 render_mode: str | None, kwargs: dict[str, Any]) -> None:
+    """The ``__init__`` shared by the envs built on gymnasium's 7-DOF arm (pusher, reacher3d):
+    ``MujocoEnv`` over ``pusher.xml``, which their ``_initialize_simulation`` edits into their
+    own model, with an unbounded ``[obs_dim]`` observation box."""
+    utils.EzPickle.__init__(env, frame_skip, render_mode, **kwargs)
+    MujocoEnv.__init__(
+        env,
+        gymnasium_asset("pusher.xml"),  # MujocoEnv checks it exists; the spec edits it
+        frame_skip,
+        observation_space=Box(low=-np.inf, high=np.inf, shape=(obs_dim,), dtype=np.float64),
+        render_mode=render_mode,
+        default_camera_config=camera,
+        **kwargs,
+    )
+    env.metadata = {**env.metadata, "render_fps": int(np.round(1.0 / env.dt))}
+
+
 class PETSPusherEnv(MujocoEnv, utils.EzPickle):
     """The PETS pusher; never terminates (TimeLimit truncates)."""
 
@@ -117,20 +135,8 @@ class PETSPusherEnv(MujocoEnv, utils.EzPickle):
     def __init__(
         self, frame_skip: int = 4, render_mode: str | None = None, **kwargs: Any
     ) -> None:
-        utils.EzPickle.__init__(self, frame_skip, render_mode, **kwargs)
-        observation_space = Box(
-            low=-np.inf, high=np.inf, shape=(PUSHER.obs_dim,), dtype=np.float64
-        )
-        MujocoEnv.__init__(
-            self,
-            gymnasium_asset("pusher.xml"),  # MujocoEnv checks it exists; the spec edits it
-            frame_skip,
-            observation_space=observation_space,
-            render_mode=render_mode,
-            default_camera_config={"trackbodyid": -1, "distance": 4.0},
-            **kwargs,
-        )
-        self.metadata = {**self.metadata, "render_fps": int(np.round(1.0 / self.dt))}
+        init_arm_env(self, frame_skip, PUSHER.obs_dim, {"trackbodyid": -1, "distance": 4.0},
+                     render_mode, kwargs)
 
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
         return _initialize_from_spec(self, pusher_spec())

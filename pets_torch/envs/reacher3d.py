@@ -34,11 +34,10 @@ import mujoco
 import numpy as np
 from gymnasium import utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
-from gymnasium.spaces import Box
 from numpy.typing import NDArray
 
 from pets_torch.envs.params import REACHER3D
-from pets_torch.envs.pusher import _initialize_from_spec, gymnasium_asset
+from pets_torch.envs.pusher import _initialize_from_spec, gymnasium_asset, init_arm_env
 
 GOAL_MEAN = (0.0, 0.25, 0.0)
 GOAL_STD = 0.1
@@ -123,22 +122,8 @@ class Reacher3DEnv(MujocoEnv, utils.EzPickle):
     def __init__(
         self, frame_skip: int = 2, render_mode: str | None = None, **kwargs: Any
     ) -> None:
-        utils.EzPickle.__init__(self, frame_skip, render_mode, **kwargs)
-        observation_space = Box(
-            low=-np.inf, high=np.inf, shape=(REACHER3D.obs_dim,), dtype=np.float64
-        )
-        MujocoEnv.__init__(
-            self,
-            gymnasium_asset("pusher.xml"),  # MujocoEnv checks it exists; the spec edits it
-            frame_skip,
-            observation_space=observation_space,
-            render_mode=render_mode,
-            default_camera_config={
-                "trackbodyid": 1, "distance": 2.5, "elevation": -30.0, "azimuth": 270.0,
-            },
-            **kwargs,
-        )
-        self.metadata = {**self.metadata, "render_fps": int(np.round(1.0 / self.dt))}
+        camera = {"trackbodyid": 1, "distance": 2.5, "elevation": -30.0, "azimuth": 270.0}
+        init_arm_env(self, frame_skip, REACHER3D.obs_dim, camera, render_mode, kwargs)
         self.goal = np.asarray(GOAL_MEAN, dtype=np.float64)
 
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
