@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import statistics
 import sys
@@ -208,6 +209,38 @@ def best_so_far(record: Record) -> tuple[list[int], list[float]]:
     return xs, ys
 
 
+@dataclass(frozen=True)
+class Projection:
+    """Where a run cut short of the published trials points: a line ``a + b ln(trial)``
+    through the last half of its best-so-far curve."""
+
+    from_trial: int
+    """First trial of the fit (the last half of the trials run)."""
+    per_doubling: float
+    """``b ln 2``: the best return gained per doubling of the trials, on the fitted line."""
+    at: int
+    """The trial projected to (the published figure's)."""
+    projected: float
+    """The line's value at trial ``at``."""
+
+
+PROJECTION_MIN_TRIALS = 6
+"""Fewer MPC trials than this are too few to draw a line through the last half of."""
+
+
+def projection(record: Record, to_trial: int) -> Projection | None:
+    """The best-so-far line of ``record`` projected to ``to_trial``; ``None`` when the run
+    already got there or has fewer than :data:`PROJECTION_MIN_TRIALS` MPC trials. A learning
+    curve bends, so this says where the run is heading, not where it will land."""
+    xs, ys = best_so_far(record)
+    if len(xs) < PROJECTION_MIN_TRIALS or xs[-1] >= to_trial:
+        return None
+    half = len(xs) // 2
+    slope, intercept = statistics.linear_regression([math.log(x) for x in xs[half:]], ys[half:])
+    return Projection(xs[half], slope * math.log(2), to_trial,
+                      intercept + slope * math.log(to_trial))
+
+
 def _groups(records: Sequence[Record]) -> dict[tuple[str, str, str], list[Record]]:
     groups: dict[tuple[str, str, str], list[Record]] = {}
     for r in records:
@@ -400,6 +433,23 @@ def render_report(records: Sequence[Record], published: dict[str, Published],
         lines += _table(("run", "model", "preset", "seed", "best return (trial)", "published",
                          *(f"return at trial {n}" for n in AT_TRIALS), "trials run",
                          "published trials", "wall time"), rows)
+        short = [r for r in runs
+                 if fig is not None and (run_summary(r).best or -math.inf) < fig.target]
+        heading = [(r, p) for r in short if (p := projection(r, fig.trials)) is not None]
+        if heading:
+            lines += ["", f"Where the runs short of both {fig.trials} trials and the target "
+                      f"({fig.target:g}) point: a straight line through the last half of each "
+                      "one's best-so-far curve against ln(trial), carried to trial "
+                      f"{fig.trials}. Learning curves bend and level off, so read it as a "
+                      "direction, not a forecast.", ""]
+            rows = []
+            for r, p in heading:
+                s = run_summary(r)
+                rows.append((r.name, str(s.trials), _num(s.best), str(p.from_trial),
+                             f"{p.per_doubling:+.1f}", f"{p.projected:.1f}", pub_ret))
+            lines += _table(("run", "trials run", "best so far", "line fitted from trial",
+                             "gain per doubling of trials", f"line at trial {fig.trials}",
+                             "published"), rows)
         lines += ["", "Provenance:", ""]
         lines += _table(("run", "commit", "recorded (UTC)", "last trial (UTC)", "machine",
                          "torch threads", "notes"),

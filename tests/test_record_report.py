@@ -4,12 +4,14 @@ figures worked out by hand from the CSVs, and the README summary between its mar
 import base64
 import csv
 import json
+import math
 import os
 import subprocess
 import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pets_torch.cem import OPTIMIZERS, CEMConfig, with_optimizer
@@ -329,7 +331,9 @@ def test_report_tables_plots_and_provenance(records, tmp_path, git_repo):
     assert "![cartpole: best return so far per trial](results/cartpole.png)" in md
     commit = f"`{_head(git_repo)[:10]}`"
     machine = f"{_cpu_model()}, {len(os.sched_getaffinity(0))} cores"
-    provenance = [l for l in md.splitlines() if l.startswith(("| cartpole-", "| inverted_pendulum-"))]
+    provenance = [l for part in md.split("Provenance:")[1:]
+                  for l in part.strip().split("\n\n")[0].splitlines()
+                  if l.startswith(("| cartpole-", "| inverted_pendulum-"))]
     assert len(provenance) == 4 and all(commit in l and machine in l for l in provenance)
     s1 = next(l for l in provenance if "-s1 |" in l)
     assert "cut off and resumed" in s1 and "12 of 15 planned trials" in s1
@@ -337,6 +341,35 @@ def test_report_tables_plots_and_provenance(records, tmp_path, git_repo):
     assert set(written.plots) == {"cartpole", "inverted_pendulum"}
     for task, path in written.plots.items():
         assert path == records / f"{task}.png" and path.read_bytes()[:8] == PNG[:8]
+
+
+def test_a_run_short_of_the_published_trials_is_projected_along_its_best_so_far_line(
+        records, tmp_path, git_repo):
+    log_line = [0.0] + [10 + 5 * math.log(t) for t in range(1, 9)]  # best so far = 10 + 5 ln t
+    dest = tmp_path / "more"
+    rec = report.load_record(record.record_run(
+        fake_run(tmp_path / "r2", "cartpole-ensemble-tsinf-fast-s3", log_line, seed=3), dest,
+        repo=git_repo))
+    p = report.projection(rec, 15)
+    assert p.from_trial == 5  # the last half of trials 1..8
+    assert p.per_doubling == pytest.approx(5 * math.log(2))
+    assert p.projected == pytest.approx(10 + 5 * math.log(15))
+
+    recs = report.load_records(records)
+    s1 = recs[1]  # 14 t up to trial 12, published at 15: the line through trials 7..12
+    xs, ys = np.log(np.arange(7, 13)), 14.0 * np.arange(7, 13)
+    slope, intercept = np.polyfit(xs, ys, 1)
+    got = report.projection(s1, 15)
+    assert got.projected == pytest.approx(intercept + slope * math.log(15))
+    assert report.projection(recs[0], 15) is None  # ran 20 trials: already there
+    assert report.projection(recs[2], 15) is None  # 3 trials: too few to fit
+
+    out = tmp_path / "docs" / "results.md"
+    report.write_report(records, out, readme=None)
+    row = next(l for l in out.read_text().splitlines()
+               if l.startswith("| cartpole-ensemble-tsinf-fast-s1 | 12 |"))
+    assert row == (f"| cartpole-ensemble-tsinf-fast-s1 | 12 | 168.0 | 7 | {got.per_doubling:+.1f} "
+                   f"| {got.projected:.1f} | 180 |")
 
 
 START, END = report.MARKERS
