@@ -49,7 +49,7 @@ class EpinetDynamics:
         self._net = Epinet(in_dim, out_dim, config)
         key = jax.random.PRNGKey(int(seed)) if isinstance(seed, (int, np.integer)) else seed
         params, state = self._net.init(key)
-        self._params = jax.device_put(params, self._jax_device)
+        self._set_params(jax.device_put(params, self._jax_device))
         self._state = jax.device_put(state, self._jax_device)
         self._opt_state = jax.device_put(
             epinet_jax.init_opt_state(self._net, self._params), self._jax_device)
@@ -69,6 +69,16 @@ class EpinetDynamics:
         """Current ``(params, state)`` jax pytrees (read-only use)."""
         return self._params, self._state
 
+    @property
+    def planning_params(self) -> tuple[epinet_jax.Params, EpinetState]:
+        """The ``(params, state)`` every prediction uses: :attr:`params` with the base weights
+        in ``config.inference_dtype`` (the same arrays in float32)."""
+        return self._plan_params, self._state
+
+    def _set_params(self, params: epinet_jax.Params) -> None:
+        self._params = params
+        self._plan_params = epinet_jax.with_base_dtype(params, self.config.inference_dtype)
+
     def fit(self, inputs: Tensor, targets: Tensor, generator: torch.Generator) -> FitReport:
         """Train on all data ``inputs [M, in]``, ``targets [M, out]`` (float64 is cast to float32).
 
@@ -80,7 +90,8 @@ class EpinetDynamics:
         result = epinet_jax.fit(
             self._net, self._params, self._state, self._opt_state,
             torch_to_jax(inputs, allow_cast=True), torch_to_jax(targets, allow_cast=True), key)
-        self._params, self._state, self._opt_state = result.params, result.state, result.opt_state
+        self._set_params(result.params)
+        self._state, self._opt_state = result.state, result.opt_state
         return FitReport(train_loss=result.train_loss, holdout_mse=result.holdout_mse,
                          epochs=result.epochs, seconds=result.seconds, steps=result.steps)
 
@@ -98,14 +109,14 @@ class EpinetDynamics:
     def predict(self, inputs: Tensor, index: Tensor) -> tuple[Tensor, Tensor]:
         """``inputs [N, in]`` float32, ``index [N, index_dim]`` -> ``(mean, logvar)`` ``[N, out]``."""
         self._check_index(inputs, index)
-        mean, logvar = epinet_jax.predict(self._net, self._params, self._state,
+        mean, logvar = epinet_jax.predict(self._net, self._plan_params, self._state,
                                           torch_to_jax(inputs), torch_to_jax(index))
         return jax_to_torch(mean), jax_to_torch(logvar)
 
     def predict_expectation(self, inputs: Tensor) -> tuple[Tensor, Tensor]:
         """Index-free base output ``(mean, logvar)``, each ``[N, out]`` (the ``z = 0`` prediction)."""
         self._check_rows(inputs, "inputs", self.in_dim)
-        mean, logvar = epinet_jax.predict_base(self._net, self._params, self._state,
+        mean, logvar = epinet_jax.predict_base(self._net, self._plan_params, self._state,
                                                torch_to_jax(inputs))
         return jax_to_torch(mean), jax_to_torch(logvar)
 
@@ -119,7 +130,7 @@ class EpinetDynamics:
         self._check_rows(inputs, "inputs", self.in_dim)
         z = torch.randn(num_indices, self.index_dim, generator=generator, device=generator.device)
         mean, logvar = epinet_jax.predict_many(
-            self._net, self._params, self._state, torch_to_jax(inputs),
+            self._net, self._plan_params, self._state, torch_to_jax(inputs),
             torch_to_jax(z.to(self.device)))
         return jax_to_torch(mean), jax_to_torch(logvar).expand(num_indices, -1, -1)
 
@@ -131,7 +142,7 @@ class EpinetDynamics:
         self._check_index(inputs, index)
         z = torch.randn(num_indices, self.index_dim, generator=generator, device=generator.device)
         mean, logvar, many = epinet_jax.predict_with_many(
-            self._net, self._params, self._state, torch_to_jax(inputs), torch_to_jax(index),
+            self._net, self._plan_params, self._state, torch_to_jax(inputs), torch_to_jax(index),
             torch_to_jax(z.to(self.device)))
         logvar = jax_to_torch(logvar)
         return jax_to_torch(mean), logvar, jax_to_torch(many), logvar.expand(num_indices, -1, -1)
@@ -163,7 +174,7 @@ class EpinetDynamics:
                 raise ValueError("checkpoint array shapes differ from this model's")
             return jax.device_put(jax.tree.unflatten(treedef, saved_leaves), self._jax_device)
 
-        self._params = restore(checkpoint["params"], self._params)
+        self._set_params(restore(checkpoint["params"], self._params))
         self._state = restore(EpinetState(**checkpoint["state"]), self._state)
         self._opt_state = restore(checkpoint["opt_state"], self._opt_state)
 

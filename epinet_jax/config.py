@@ -49,6 +49,11 @@ class EpinetConfig:
     a fit costs epochs x data and grows every trial."""
     logvar_bound_penalty: float = 0.01
     """Coefficient of ``sum(max_logvar) - sum(min_logvar)`` in the loss (PETS: 0.01)."""
+    inference_dtype: str = "float32"
+    """Dtype of the base network's matmuls when planning: ``bfloat16`` multiplies bfloat16
+    copies of the base weights (cast once per fit) and bfloat16 activations with float32
+    accumulation; biases, swish, the log-variance head, the epinet and its prior stay float32,
+    and training is float32 either way."""
     max_logvar_init: float = 0.5
     """Initial value of the learnable soft upper bound on the log-variance."""
     min_logvar_init: float = -10.0
@@ -64,5 +69,7 @@ class EpinetConfig:
             raise ValueError(f"holdout_fraction must be in [0, 1), got {self.holdout_fraction}")
         if self.max_train_steps is not None and self.max_train_steps < 1:
             raise ValueError(f"max_train_steps={self.max_train_steps} must be >= 1 or None")
+        if self.inference_dtype not in ("float32", "bfloat16"):
+            raise ValueError(f"inference_dtype '{self.inference_dtype}' is not one of float32, bfloat16")
         if self.index_dim < 1 or self.num_index_samples < 1 or self.batch_size < 1:
             raise ValueError("index_dim, num_index_samples and batch_size must be >= 1")

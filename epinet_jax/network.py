@@ -48,6 +48,23 @@ def _pets_init(fan_in: int) -> hk.initializers.Initializer:
     return hk.initializers.TruncatedNormal(stddev=1.0 / (2.0 * math.sqrt(fan_in)))
 
 
+class Dense(hk.Module):
+    """``hk.Linear``'s parameters (``w [in, out]``, ``b [out]``, same names and init) computed in
+    the weight's dtype: float32 weights give exactly ``hk.Linear``'s ``x @ w + b``; bfloat16
+    weights (the planning copy, :func:`with_base_dtype`) multiply bfloat16 inputs with float32
+    accumulation, and the output, bias and what follows stay float32."""
+
+    def __init__(self, size: int, w_init: hk.initializers.Initializer, name: str):
+        super().__init__(name=name)
+        self.size = size
+        self.w_init = w_init
+
+    def __call__(self, x: jax.Array) -> jax.Array:
+        w = hk.get_parameter("w", [x.shape[-1], self.size], init=self.w_init)
+        b = hk.get_parameter("b", [self.size], init=jnp.zeros)
+        return jnp.dot(x.astype(w.dtype), w, preferred_element_type=jnp.float32) + b
+
+
 class GaussianMLP(hk.Module):
     """Swish MLP to ``(mean, log-variance)`` with PETS' learnable soft log-variance bounds."""
 
@@ -63,9 +80,8 @@ class GaussianMLP(hk.Module):
         """``x [N, in]`` (normalised) -> ``mean [N, out]``, ``logvar [N, out]``, ``features [N, in+h]``."""
         h = x
         for i, size in enumerate(self.hidden):
-            h = jax.nn.swish(hk.Linear(size, w_init=_pets_init(h.shape[-1]), name=f"layer_{i}")(h))
-        out = hk.Linear(2 * self.out_dim, w_init=_pets_init(h.shape[-1]),
-                        name=f"layer_{len(self.hidden)}")(h)
+            h = jax.nn.swish(Dense(size, _pets_init(h.shape[-1]), name=f"layer_{i}")(h))
+        out = Dense(2 * self.out_dim, _pets_init(h.shape[-1]), name=f"layer_{len(self.hidden)}")(h)
         mean, raw_logvar = out[..., : self.out_dim], out[..., self.out_dim:]
         max_lv = hk.get_parameter("max_logvar", [self.out_dim],
                                   init=hk.initializers.Constant(self.max_logvar_init))
@@ -113,6 +129,17 @@ class IndexMLP(hk.Module):
             h = hk.Linear(size, w_init=w_init, name=f"layer_{i + 1}")(jax.nn.relu(h))
         h = h.reshape(*h.shape[:-1], self.out_dim, self.index_dim)
         return jnp.einsum("...od,...d->...o", h, z)
+
+
+def with_base_dtype(params: Params, dtype: str) -> Params:
+    """The planning copy of ``params``: the base network's weight matrices cast to ``dtype``
+    (``float32`` returns ``params`` itself). Its biases and log-variance bounds and the whole
+    epinet stay float32, so :class:`Dense` multiplies in ``dtype`` and adds in float32."""
+    if dtype == "float32":
+        return params
+    base = {name: {**leaves, "w": leaves["w"].astype(dtype)} if "w" in leaves else leaves
+            for name, leaves in params["base"].items()}
+    return {**params, "base": base}
 
 
 @functools.lru_cache(maxsize=None)

@@ -138,7 +138,7 @@ def network_seconds(model_name: str, model, rows: int, in_dim: int) -> float:
     from bridge import torch_to_jax
 
     index = model.sample_index(1, rows, torch.Generator().manual_seed(0))
-    net, (params, state) = model.network, model.params
+    net, (params, state) = model.network, model.planning_params
     xj, zj = torch_to_jax(x), torch_to_jax(index)
     return median_seconds(
         lambda: epinet_jax.predict(net, params, state, xj, zj)[0].block_until_ready(), 5, 30)
@@ -163,7 +163,8 @@ class Overrides:
     propagation: str | None = None
     """``ts1``, ``tsinf`` or ``expectation``."""
     dtype: str | None = None
-    """Ensemble planning dtype, ``float32`` or ``bfloat16`` (the epinet is float32)."""
+    """Planning dtype of both models' matmuls, ``float32`` or ``bfloat16`` (the epinet's
+    base network; its heads stay float32)."""
     optimizer: str = "cem"
     """``cem`` or ``icem``."""
 
@@ -185,6 +186,7 @@ def apply_overrides(preset: Preset, o: Overrides) -> Preset:
         epi = replace(epi, hidden=o.hidden, weight_decays=decays)
     ens = replace(ens, num_members=o.members or ens.num_members,
                   inference_dtype=o.dtype or ens.inference_dtype)
+    epi = replace(epi, inference_dtype=o.dtype or epi.inference_dtype)
     return replace(preset, planner=planner, ensemble=ens, epinet=epi)
 
 
@@ -239,7 +241,7 @@ def bench(model_name: str, task_name: str, preset: Preset, repeats: int, warmup:
     shape = network_shape(model_name, preset, task.model_in_dim, task.model_out_dim)
     if cfg.propagation == "expectation":
         particles *= shape.groups  # the ensemble evaluates every member at every candidate
-    dtype_name = preset.ensemble.inference_dtype if model_name == "ensemble" else "float32"
+    dtype_name = (preset.ensemble if model_name == "ensemble" else preset.epinet).inference_dtype
     rows_per_iter = [cfg.cem.population_at(i) * particles for i in range(cfg.cem.iterations)]
     net_s = bound_s = swish_s = flops = 0.0
     for rows in sorted(set(rows_per_iter)):
@@ -277,7 +279,8 @@ def build_parser() -> CleanParser:
     p.add_argument("--iterations", type=positive_int, default=None)
     p.add_argument("--propagation", choices=PROPAGATIONS, default=None)
     p.add_argument("--dtype", choices=("float32", "bfloat16"), default=None,
-                   help="ensemble planning dtype (the epinet plans in float32)")
+                   help="planning dtype of the matmuls (the epinet's base network; its heads "
+                        "stay float32)")
     p.add_argument("--optimizer", choices=OPTIMIZERS, default="cem")
     p.add_argument("--threads", type=positive_int, default=None,
                    help="torch threads (default: the launchers' choice per model)")

@@ -67,12 +67,12 @@ _CARTPOLE_PAPER = Preset(
 
 # fast: narrower members; 25 epochs per trial, because 5 leave the model far from converged on
 # the little data of early trials (seed 0 reached 73 by trial 4 with 5 epochs, 177 with 25);
-# an eighth of the paper's candidate x particle rollouts; bfloat16 network passes (AMX).
+# an eighth of the paper's candidate x particle rollouts; bfloat16 matmuls when planning (AMX).
 _CARTPOLE_FAST = Preset(
     ensemble=replace(_CARTPOLE_PAPER.ensemble, hidden=(200, 200, 200), epochs=25,
                      inference_dtype="bfloat16", max_train_steps=FAST_MAX_TRAIN_STEPS),
     epinet=replace(_CARTPOLE_PAPER.epinet, hidden=(200, 200, 200), epochs=25,
-                   max_train_steps=FAST_MAX_TRAIN_STEPS),
+                   inference_dtype="bfloat16", max_train_steps=FAST_MAX_TRAIN_STEPS),
     planner=PlannerConfig(horizon=25, num_particles=5, cem=CEMConfig(population=200, elites=20)),
     trials=15,
     icem=FAST_ICEM,
@@ -97,6 +97,7 @@ def _fast(paper: Preset, trials: int, horizon: int | None = None) -> Preset:
     return replace(
         fast,
         ensemble=replace(fast.ensemble, inference_dtype="bfloat16"),
+        epinet=replace(fast.epinet, inference_dtype="bfloat16"),
         planner=PlannerConfig(horizon=horizon or paper.planner.horizon, num_particles=5,
                               cem=CEMConfig(population=200, elites=20)),
         trials=trials,

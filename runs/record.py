@@ -38,20 +38,29 @@ PLANNER_SETTINGS = (("cem", "population", "population"), ("cem", "iterations", "
 """Planner settings (section of ``config.json``'s ``planner``, field, label) that make two runs
 of one name different experiments: the sizes, and iCEM's settings (a run's name says only
 whether it ran iCEM)."""
+MODEL_SETTINGS = (("inference_dtype", "dtype", "float32"),)
+"""Model settings (field of ``config.json``'s ``model_config``, label, the value when the field
+is absent: runs recorded before it existed ran so) that also make two runs of one name
+different experiments: the planning dtype."""
 NAME_TAGS = {"population": "pop", "iterations": "iters", "particles": "p", "horizon": "h",
-             "beta": "beta", "decay": "decay", "kept elites": "keep"}
+             "beta": "beta", "decay": "decay", "kept elites": "keep", "dtype": ""}
 """The short tag of each :data:`PLANNER_SETTINGS` label in a suggested record name."""
 
 
 def planner_settings(config: dict[str, Any]) -> dict[str, str]:
-    """``{label: value}`` of :data:`PLANNER_SETTINGS` in a ``config.json`` (those it holds),
-    the values as text (``200``, ``1.3``)."""
+    """``{label: value}`` of :data:`PLANNER_SETTINGS` in a ``config.json`` (those it holds)
+    and, where it has a ``model_config``, of :data:`MODEL_SETTINGS`, the values as text
+    (``200``, ``1.3``, ``bfloat16``)."""
     planner = config.get("planner") or {}
     found = {}
     for section, key, label in PLANNER_SETTINGS:
         saved = (planner.get("cem") or {}) if section == "cem" else planner
         if key in saved:
             found[label] = f"{saved[key]:g}" if isinstance(saved[key], float) else str(saved[key])
+    model = config.get("model_config")
+    if isinstance(model, dict):
+        for key, label, absent in MODEL_SETTINGS:
+            found[label] = str(model.get(key, absent))
     return found
 
 

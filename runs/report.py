@@ -62,6 +62,14 @@ class Record:
     drift: str = ""
     """How the record's planner differs from today's preset of the same name (e.g.
     ``population 200``); empty when it plans as today's preset does."""
+    dtype: str = "float32"
+    """The model's planning dtype (``float32`` for records from before it was a setting)."""
+
+    @property
+    def planner_drift(self) -> str:
+        """:attr:`drift` without the planning dtype: what makes two models' runs different
+        experiments, rather than the same experiment at another precision."""
+        return ", ".join(d for d in self.drift.split(", ") if d and not d.startswith("dtype "))
 
     @property
     def name(self) -> str:
@@ -131,9 +139,9 @@ def load_published(path: Path = PUBLISHED) -> dict[str, Published]:
 
 
 def preset_drift(config: dict) -> str:
-    """The planner settings (:data:`runs.record.PLANNER_SETTINGS`) in which a record's
-    ``config.json`` differs from today's preset of the same name and optimiser, as
-    ``population 200, particles 10``; empty when they agree (or the
+    """The planner settings (:data:`runs.record.PLANNER_SETTINGS`, and the model's planning
+    dtype) in which a record's ``config.json`` differs from today's preset of the same name
+    and optimiser, as ``population 200, particles 10``; empty when they agree (or the
     task has no preset today). Command-line overrides count as differences too: the tables
     keep such runs apart from the preset's."""
     from runs.presets import get_preset  # imports torch: only when records are read
@@ -146,6 +154,8 @@ def preset_drift(config: dict) -> str:
         return ""
     today = {"planner": {**jsonable(preset.planner),
                          "cem": jsonable(preset.optimizer(optimizer_of(planner.get("cem") or {})))}}
+    if config.get("model") in ("ensemble", "epinet"):
+        today["model_config"] = jsonable(getattr(preset, config["model"]))
     now = planner_settings(today)
     diffs = [f"{label} {value}" for label, value in planner_settings(config).items()
              if value != now.get(label)]
@@ -169,6 +179,7 @@ def load_record(path: Path) -> Record:
             trial=tuple(int(r["trial"]) for r in rows),
             returns=tuple(float(r["return"]) for r in rows), meta=meta,
             drift=preset_drift(config),
+            dtype=str((config.get("model_config") or {}).get("inference_dtype", "float32")),
         )
     except (OSError, KeyError, TypeError, ValueError) as err:
         raise RecordError(f"{path}: not a readable record ({type(err).__name__}: {err})") from None
@@ -504,7 +515,7 @@ def hybrid_section(records: Sequence[Record], published: dict[str, Published]) -
     pairs: dict[tuple[str, str, str, str], dict[str, list[Record]]] = {}
     for r in records:
         if r.bonus == 0 and r.propagation in (None, "tsinf"):
-            key = (r.task, r.preset, r.optimizer, r.drift)
+            key = (r.task, r.preset, r.optimizer, r.planner_drift)
             pairs.setdefault(key, {}).setdefault(r.model, []).append(r)
     lines: list[str] = []
     for (task, preset, optimizer, drift), by_model in sorted(pairs.items()):
@@ -513,6 +524,9 @@ def hybrid_section(records: Sequence[Record], published: dict[str, Published]) -
         fig = published.get(task)
         target = fig.target if fig is not None else float("inf")
         lines += ["", f"### {task}, {preset} preset, {optimizer}" + (f", {drift}" if drift else ""), ""]
+        dtypes = {m: ", ".join(f"seed {r.seed} {r.dtype}" for r in by_model[m])
+                  for m in ("ensemble", "epinet")}
+        lines += [f"Planning dtype: ensemble {dtypes['ensemble']}; epinet {dtypes['epinet']}.", ""]
         rows = [summarise(m, [r.path for r in by_model[m]], target) for m in ("ensemble", "epinet")]
         cols = list(rows[0])
         lines += _table(cols, [[row[c] for c in cols] for row in rows])

@@ -1,6 +1,7 @@
 """The torch <-> jax bridge: DLPack conversion and EpinetDynamics behind the DynamicsModel protocol."""
 from __future__ import annotations
 
+import dataclasses
 import pickle
 
 import jax
@@ -233,3 +234,25 @@ def test_checkpoint_round_trip(fitted):
     with pytest.raises(ValueError, match="config"):
         EpinetDynamics(3, 2, EpinetConfig(**{**SMALL.__dict__, "index_dim": 5})).set_state(
             pickle.loads(blob))
+
+
+def test_bfloat16_planning_trains_the_same_and_predicts_close(fitted):
+    """Training is float32 whatever the planning dtype: the same seed fits the same weights,
+    and the bfloat16 planning copy predicts within bfloat16's precision of float32."""
+    model = fitted[0]
+    g = torch.Generator().manual_seed(0)
+    x, y = _pendulum_data(800, g)  # the fixture's data and generator stream
+    half = EpinetDynamics(3, 2, dataclasses.replace(SMALL, inference_dtype="bfloat16"), seed=0)
+    half.fit(x[:400], y[:400], g)
+    half.fit(x, y, g)
+    assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(half.params[0]),
+                                                    jax.tree.leaves(model.params[0])))
+    z = model.sample_index(10, 3, torch.Generator().manual_seed(10))
+    (m32, v32), (m16, v16) = model.predict(x[:30], z), half.predict(x[:30], z)
+    assert not torch.equal(m32, m16)
+    scale = y.abs().max(dim=0).values
+    assert torch.all((m16 - m32).abs().max(dim=0).values < 0.02 * scale), (m16 - m32).abs().max()
+    torch.testing.assert_close(v16, v32, rtol=0.02, atol=0.05)
+    restored = EpinetDynamics(3, 2, half.config, seed=5)
+    restored.set_state(half.get_state())  # the planning copy follows restored weights
+    assert torch.equal(restored.predict(x[:30], z)[0], m16)

@@ -233,3 +233,41 @@ def test_zero_init_epinet_leaves_only_the_prior_at_init():
     # the prior is the same either way (same key), so with zero init it is all that is left
     np.testing.assert_allclose(offsets[True, 1.0], offsets[False, 1.0] - offsets[False, 0.0],
                                atol=1e-6)
+
+
+def test_float32_base_is_the_swish_mlp_of_its_parameters(tiny):
+    """``Dense`` keeps ``hk.Linear``'s parameters and, in float32, its exact ``x @ w + b``."""
+    net, params, state = tiny
+    x = jax.random.normal(jax.random.PRNGKey(3), (7, 3))
+    layers = {name.rsplit("/", 1)[-1]: leaves for name, leaves in params["base"].items()}
+    assert sorted(layers) == ["base", "layer_0", "layer_1", "layer_2"]
+    h = (x - state.input_mean) / state.input_std
+    for i in range(2):
+        h = jax.nn.swish(h @ layers[f"layer_{i}"]["w"] + layers[f"layer_{i}"]["b"])
+    out = h @ layers["layer_2"]["w"] + layers["layer_2"]["b"]
+    mean, _, features = jax.jit(lambda p, s, x: net.base(p, s, x))(params, state, x)
+    np.testing.assert_array_equal(mean, jax.jit(lambda o: o[:, :2])(out))
+    np.testing.assert_allclose(features[:, 3:], h, rtol=1e-6, atol=1e-7)
+
+
+def test_bfloat16_planning_copy_casts_only_the_base_weights(tiny):
+    net, params, state = tiny
+    assert epinet_jax.with_base_dtype(params, "float32") is params
+    plan = epinet_jax.with_base_dtype(params, "bfloat16")
+    kinds = {(path[-1].key, str(leaf.dtype))
+             for path, leaf in jax.tree_util.tree_leaves_with_path(plan["base"])}
+    assert kinds == {("w", "bfloat16"), ("b", "float32"), ("max_logvar", "float32"),
+                     ("min_logvar", "float32")}
+    assert all(leaf.dtype == jnp.float32 for leaf in jax.tree.leaves(plan["epinet"]))
+    x = jax.random.normal(jax.random.PRNGKey(4), (50, 3))
+    z = jax.random.normal(jax.random.PRNGKey(5), (50, TINY.index_dim))
+    full, half = (epinet_jax.predict(net, p, state, x, z) for p in (params, plan))
+    for a, b in zip(full, half):
+        assert b.dtype == jnp.float32
+        assert not np.array_equal(a, b)  # the matmuls really ran in bfloat16
+        np.testing.assert_allclose(b, a, rtol=0.05, atol=0.02)  # bf16 keeps 8 bits
+
+
+def test_inference_dtype_is_checked():
+    with pytest.raises(ValueError, match="inference_dtype 'float16' is not one of float32, bfloat16"):
+        dataclasses.replace(TINY, inference_dtype="float16")

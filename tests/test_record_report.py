@@ -482,3 +482,27 @@ def test_records_planned_unlike_todays_preset_are_labelled_and_kept_apart(tmp_pa
         record.record_run(run, dest)
     records = [report.load_record(p) for p in sorted((dest / "reacher3d").iterdir())]
     assert sorted(r.label for r in records) == ["ensemble", "ensemble, population 200, particles 10"]
+
+
+def test_an_epinet_recorded_before_bf16_planning_is_labelled_but_still_compared(tmp_path, git_repo):
+    """A config.json without the epinet's inference_dtype ran in float32: the tables say so,
+    and the hybrid comparison still pairs it with the ensemble, naming each run's dtype."""
+    runs, dest = tmp_path / "results", tmp_path / "records"
+    ens = fake_run(runs, "cartpole-ensemble-tsinf-fast-s0", S1)
+    old = fake_run(runs, "cartpole-epinet-tsinf-fast-s0", EPINET, model="epinet")
+    config = json.loads((old / "config.json").read_text())
+    assert config["model_config"].pop("inference_dtype") == "bfloat16"  # today's preset
+    (old / "config.json").write_text(json.dumps(config))
+    assert report.preset_drift(config) == "dtype float32"
+    for run in (ens, old):
+        record.record_run(run, dest, repo=git_repo)
+    recs = report.load_records(dest)
+    assert [(r.label, r.dtype, r.planner_drift) for r in recs] == [
+        ("ensemble", "bfloat16", ""), ("epinet, dtype float32", "float32", "")]
+    text = "\n".join(report.hybrid_section(recs, report.load_published()))
+    assert "### cartpole, fast preset, cem\n" in text
+    assert "Planning dtype: ensemble seed 0 bfloat16; epinet seed 0 float32." in text
+    refused = fake_run(runs, "cartpole-epinet-tsinf-fast-s0-2", EPINET, model="epinet")
+    with pytest.raises(record.RecordError, match=r"dtype float32 -> bfloat16.*--name "
+                                                 r"cartpole-epinet-tsinf-fast-bfloat16-s0,"):
+        record.record_run(refused, dest, repo=git_repo)
