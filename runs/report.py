@@ -395,6 +395,11 @@ def plot_task(task: str, records: Sequence[Record], fig: Published | None, path:
     return path
 
 
+def _short_of(best: float | None, target: float) -> bool:
+    """A run with no MPC trial yet, or whose best return is below ``target``."""
+    return best is None or best < target
+
+
 def _rel(path: Path, start: Path) -> str:
     return Path(os.path.relpath(path.resolve(), start.resolve())).as_posix()
 
@@ -444,8 +449,7 @@ def render_report(records: Sequence[Record], published: dict[str, Published],
         lines += _table(("run", "model", "preset", "seed", "best return (trial)", "published",
                          *(f"return at trial {n}" for n in AT_TRIALS), "trials run",
                          "published trials", "wall time"), rows)
-        short = [r for r in runs
-                 if fig is not None and (run_summary(r).best or -math.inf) < fig.target]
+        short = [r for r in runs if fig is not None and _short_of(run_summary(r).best, fig.target)]
         heading = [(r, p) for r in short if (p := projection(r, fig.trials)) is not None]
         if heading:
             lines += ["", f"Where the runs short of both {fig.trials} trials and the target "
