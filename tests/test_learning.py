@@ -19,7 +19,9 @@ def test_learns_cartpole_swingup_fast_preset(model_name):
     Why these numbers: on seed 0 the ensemble scored 20, 64, 163, 179, 179 in trials 1-5 and
     the epinet 3, 55, 142, 122, 167 (docs/hybrid.md, at commit 75cf3c9, before the member-major
     ordering and the separate measurement stream changed the draws; the full runs passed 170
-    at trials 4 and 6; the test still passes after that change). Random
+    at trials 4 and 6; the test still passes after that change). Since the epinet plans with
+    bfloat16 matmuls (commit 3c69993) it scores -0.8, 45.3, 158.3, 129.3, 176.3 on seed 0
+    (docs/hybrid.md, "Planning with bfloat16 matmuls"). Random
     actions score about -5 and a controller that has not learnt the swing-up stays under ~100,
     so 150 within 5 trials catches a real regression in the model, planner or task, with
     margin for float differences between machines, at about 2.5 (ensemble) and 6 (epinet)
