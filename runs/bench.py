@@ -76,12 +76,19 @@ class NetworkShape:
     layers: tuple[tuple[int, int], ...]
     """``(in, out)`` per layer, in order (the epinet's heads follow its base)."""
     swish: tuple[bool, ...] = ()
-    """Per layer, whether a swish follows it (empty: every layer but the last)."""
+    """Per layer, whether a swish follows it (empty: every layer but the last). The epinet's
+    heads use relu; at 15 units wide they are timed as swish."""
+    float32_tail: int = 0
+    """The last layers that run in float32 whatever the planning dtype (the epinet's heads)."""
 
-    def swished(self) -> list[tuple[int, int]]:
-        """The ``(in, out)`` of the layers a swish follows."""
+    def layer_dtype(self, index: int, dtype: torch.dtype) -> torch.dtype:
+        """The dtype layer ``index`` multiplies in when the network plans in ``dtype``."""
+        return torch.float32 if index >= len(self.layers) - self.float32_tail else dtype
+
+    def swished(self) -> list[tuple[int, int, int]]:
+        """``(index, in, out)`` of the layers a swish follows."""
         flags = self.swish or (True,) * (len(self.layers) - 1) + (False,)
-        return [layer for layer, f in zip(self.layers, flags) if f]
+        return [(k, i, o) for k, ((i, o), f) in enumerate(zip(self.layers, flags)) if f]
 
     def flops(self, rows: int) -> int:
         """Multiply-adds x 2 of one pass over ``rows`` particles."""
@@ -98,20 +105,22 @@ def network_shape(model_name: str, preset: Preset, in_dim: int, out_dim: int) ->
     head = mlp_layers([head_in, *cfg.epinet_hidden, out_dim * cfg.index_dim])
     base = mlp_layers([in_dim, *cfg.hidden, 2 * out_dim])
     swish = tuple(i < len(mlp) - 1 for mlp in (base, head, head) for i in range(len(mlp)))
-    return NetworkShape(1, tuple(base + head * 2), swish)
+    return NetworkShape(1, tuple(base + head * 2), swish, float32_tail=2 * len(head))
 
 
 def matmul_bound_seconds(shape: NetworkShape, rows: int, dtype: torch.dtype,
                          repeats: int = 20) -> float:
     """Measured seconds of the pass's batched matmuls alone, ``[B, rows/B, in] x [B, in, out]``
-    per layer, in ``dtype`` with this process's torch threads."""
+    per layer, in ``dtype`` (float32 for :attr:`NetworkShape.float32_tail`) with this process's
+    torch threads."""
     per = rows // shape.groups
     g = torch.Generator().manual_seed(0)
     total = 0.0
-    for i, o in shape.layers:
-        a = torch.randn(shape.groups, per, i, generator=g).to(dtype)
-        w = torch.randn(shape.groups, i, o, generator=g).to(dtype)
-        out = torch.empty(shape.groups, per, o, dtype=dtype)
+    for k, (i, o) in enumerate(shape.layers):
+        dt = shape.layer_dtype(k, dtype)
+        a = torch.randn(shape.groups, per, i, generator=g).to(dt)
+        w = torch.randn(shape.groups, i, o, generator=g).to(dt)
+        out = torch.empty(shape.groups, per, o, dtype=dt)
         total += median_seconds(lambda: torch.bmm(a, w, out=out), 3, repeats)
     return total
 
@@ -122,8 +131,8 @@ def swish_seconds(shape: NetworkShape, rows: int, dtype: torch.dtype, repeats: i
     per = rows // shape.groups
     g = torch.Generator().manual_seed(0)
     total = 0.0
-    for _, o in shape.swished():
-        h = torch.randn(shape.groups, per, o, generator=g).to(dtype)
+    for k, _, o in shape.swished():
+        h = torch.randn(shape.groups, per, o, generator=g).to(shape.layer_dtype(k, dtype))
         total += median_seconds(lambda: F.silu(h, inplace=True), 3, repeats)
     return total
 

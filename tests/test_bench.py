@@ -18,7 +18,8 @@ def test_ensemble_shape_is_the_members_batched_layers():
     assert shape.groups == 7
     assert shape.layers == ((6, 200), (200, 200), (200, 200), (200, 200), (200, 8))
     assert shape.flops(10) == 2 * 10 * (6 * 200 + 3 * 200 * 200 + 200 * 8)
-    assert shape.swished() == [(6, 200), (200, 200), (200, 200), (200, 200)]
+    assert shape.swished() == [(0, 6, 200), (1, 200, 200), (2, 200, 200), (3, 200, 200)]
+    assert shape.layer_dtype(4, torch.bfloat16) == torch.bfloat16  # no float32 tail
     assert len(preset.ensemble.weight_decays) == 5 and len(preset.epinet.weight_decays) == 5
 
 
@@ -31,7 +32,12 @@ def test_epinet_shape_adds_learnable_and_prior_heads_to_one_base():
     assert shape.groups == 1
     base = bench.mlp_layers([6, *cfg.hidden, 8])
     assert shape.layers == tuple(base + head + head)
-    assert shape.swished() == base[:-1] + head[:-1] + head[:-1]  # no swish on any output layer
+    swished = [(k, *shape.layers[k]) for k in range(len(shape.layers))
+               if k not in (len(base) - 1, len(base) + len(head) - 1, len(shape.layers) - 1)]
+    assert shape.swished() == swished  # no swish on any output layer
+    # the heads multiply in float32 when the base plans in bfloat16
+    assert [shape.layer_dtype(k, torch.bfloat16) for k in range(len(shape.layers))] == (
+        [torch.bfloat16] * len(base) + [torch.float32] * 2 * len(head))
 
 
 def test_overrides_reach_the_planner_and_every_iteration_runs():
@@ -67,9 +73,9 @@ def test_floor_times_swish_on_each_hidden_output(monkeypatch):
         return real(h, inplace=inplace)
 
     monkeypatch.setattr(bench.F, "silu", spy)
-    shape = bench.NetworkShape(3, ((5, 16), (16, 12), (12, 4)))
-    assert bench.swish_seconds(shape, 30, torch.float32, repeats=1) > 0
-    assert set(seen) == {((3, 10, 16), torch.float32, True), ((3, 10, 12), torch.float32, True)}
+    shape = bench.NetworkShape(3, ((5, 16), (16, 12), (12, 4)), float32_tail=2)
+    assert bench.swish_seconds(shape, 30, torch.bfloat16, repeats=1) > 0
+    assert set(seen) == {((3, 10, 16), torch.bfloat16, True), ((3, 10, 12), torch.float32, True)}
     r = bench.BenchResult(ms_per_action=30.0, network_ms=20.0, bound_ms=10.0, swish_ms=5.0,
                           gflop_per_action=1.0, dtype="float32")
     assert (r.floor_ms, r.over_floor, r.over_bound) == (15.0, 2.0, 3.0)
