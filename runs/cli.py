@@ -13,7 +13,7 @@ import torch
 from pets_torch.loop import Hooks, Streams, TrialResult, check_resumable, run_pets
 from runs.flags import CleanParser, launcher_parser
 from runs.launchers import Launcher
-from runs.models import MODELS, default_threads, make_model
+from runs.models import MODELS, default_threads, keep_xla_to_one_thread, make_model
 from runs.record import CODE_JSON, note_code
 from runs.results import TrialLog, new_run_dir, plot_learning_curve, write_config
 from runs.settings import (ARGV, CHECKPOINT, RunSettings, fail, resolve,
@@ -52,6 +52,8 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None) -
     """Run PETS as ``settings`` say, into a fresh run directory or the one it resumes."""
     if settings.threads is not None:
         torch.set_num_threads(settings.threads)
+    if settings.one_core:
+        keep_xla_to_one_thread()
     checkpoint = _load_checkpoint(settings) if settings.resume is not None else None
     run_dir = settings.resume if settings.resume is not None else _new_run(settings)
     try:

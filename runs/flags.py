@@ -170,7 +170,8 @@ _FLAGS: dict[str, dict[str, Any]] = {
         type=positive_int, default=None,
         help="CPU threads for torch (default: each model's: all cores for the ensemble; 1 for "
         "the epinet, whose torch side is only small elementwise work and whose spinning "
-        "OpenMP threads would otherwise steal the cores from XLA's pool)"),
+        "OpenMP threads would otherwise steal the cores from XLA's pool); 1 also keeps an "
+        "epinet run's XLA work on one thread, unless XLA_FLAGS says otherwise"),
     "--resume": dict(
         type=Path, default=None, metavar="RUN_DIR",
         help="continue a killed run from its last finished trial, with its own saved "

@@ -7,6 +7,8 @@ elsewhere (only its config in the presets, which hold every model's hyperparamet
 """
 from __future__ import annotations
 
+import os
+import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable
 
@@ -38,6 +40,9 @@ class ModelEntry:
     from ``streams.init``. Imports the model's framework only when called."""
     default_threads: int | None = None
     """torch threads when ``--threads`` is not given; None leaves torch's default (all cores)."""
+    uses_xla: bool = False
+    """Whether the model computes with JAX, whose XLA pool ``--threads 1`` must also keep to one
+    core (:func:`keep_xla_to_one_thread`)."""
     check: Callable[[Any, PlannerConfig], None] = _no_check
     """``check(config, planner)`` raises ValueError where the planner cannot drive the model, so
     a command line fails before any run starts, not at the first plan."""
@@ -73,7 +78,7 @@ MODELS: dict[str, ModelEntry] = {
         "DLPack bridge", "epinet", _epinet,
         # Its torch side is small elementwise work; spinning OpenMP threads would take the
         # cores from XLA's pool (310 vs 380 ms per fast-preset action on 2 cores).
-        default_threads=1,
+        default_threads=1, uses_xla=True,
     ),
 }
 """Registered models by name (the ``--model`` values)."""
@@ -85,6 +90,22 @@ def model_entry(name: str) -> ModelEntry:
         return MODELS[name]
     except KeyError:
         raise ValueError(f"model '{name}' is not one of {', '.join(MODELS)}") from None
+
+
+XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false"
+"""The XLA flag that runs XLA:CPU's work on the calling thread instead of its own pool."""
+
+
+def keep_xla_to_one_thread() -> bool:
+    """Add :data:`XLA_ONE_THREAD` to ``XLA_FLAGS`` so that an epinet run of ``--threads 1``
+    uses one core, as torch does (XLA sizes its pool from the machine, not from torch's
+    threads). It must happen before jax is first imported: False, and nothing changed, when jax
+    is loaded already or ``XLA_FLAGS`` already sets the multi-threading flag."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "jax" in sys.modules or "xla_cpu_multi_thread_eigen" in flags:
+        return False
+    os.environ["XLA_FLAGS"] = f"{flags} {XLA_ONE_THREAD}".strip()
+    return True
 
 
 def default_threads(name: str) -> int | None:

@@ -63,6 +63,10 @@ class RunSettings:
     """Render every this many trials' episode to an MP4 in the run directory; 0 never."""
     tensorboard: bool = True
     """Write TensorBoard scalars into the run directory."""
+    one_core: bool = False
+    """``--threads 1`` given for a model that computes with JAX: its XLA work stays on one
+    thread too (:func:`runs.models.keep_xla_to_one_thread`); the model's default thread count
+    leaves XLA's pool as it is."""
 
     @property
     def model_config(self) -> Any:
@@ -151,7 +155,8 @@ def from_args(launcher: Launcher, args: argparse.Namespace, argv: Sequence[str])
                        preset=preset, seed=args.seed, device=args.device, threads=threads,
                        eval_every=args.eval_every, out=args.out, progress=not args.no_progress,
                        argv=tuple(argv), record_video=args.record_video,
-                       tensorboard=not args.no_tensorboard)
+                       tensorboard=not args.no_tensorboard,
+                       one_core=args.threads == 1 and entry.uses_xla)
 
 
 def first_difference(saved: Any, today: Any, key: str = "") -> str | None:

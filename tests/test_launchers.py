@@ -1,5 +1,7 @@
 """Every launcher runs end to end on tiny settings, for each of its task variants, and rejects
 bad input in one line with exit code 2."""
+import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -48,3 +50,40 @@ def test_every_family_has_its_launcher_module():
     root = Path(__file__).resolve().parents[1] / "runs"
     for family in LAUNCHERS:
         assert (root / f"{family}.py").is_file(), family
+
+
+_XLA_PROBE = """
+import json, os, sys
+from runs import cli
+import runs.models as models
+seen = {}
+real = models.make_model
+def spy(name, *args):  # the env as the model is built, then stop: the flags are the point
+    seen["flags"], seen["jax"] = os.environ.get("XLA_FLAGS"), "jax" in sys.modules
+    raise SystemExit(0)
+cli.make_model = spy
+try:
+    cli.main("python -m runs.cartpole", {"cartpole": ""}, "cartpole", sys.argv[1:])
+finally:
+    print(json.dumps(seen))
+"""
+
+
+@pytest.mark.parametrize("argv, env, flags", [
+    (["--model", "epinet", "--threads", "1"], {}, "--xla_cpu_multi_thread_eigen=false"),
+    (["--model", "epinet", "--threads", "1"], {"XLA_FLAGS": "--xla_dump_to=/tmp/x"},
+     "--xla_dump_to=/tmp/x --xla_cpu_multi_thread_eigen=false"),
+    (["--model", "epinet", "--threads", "1"], {"XLA_FLAGS": "--xla_cpu_multi_thread_eigen=true"},
+     "--xla_cpu_multi_thread_eigen=true"),  # the user's own setting wins
+    (["--model", "epinet", "--threads", "2"], {}, None),
+    (["--model", "epinet"], {}, None),
+    (["--model", "ensemble", "--threads", "1"], {}, None),
+])
+def test_one_thread_keeps_an_epinet_runs_xla_on_one_thread(tmp_path, argv, env, flags):
+    base = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    proc = subprocess.run([sys.executable, "-c", _XLA_PROBE, *argv, "--trials", "1",
+                           "--out", str(tmp_path), "--no-tensorboard", "--no-progress"],
+                          capture_output=True, text=True, timeout=120, env={**base, **env},
+                          cwd=Path(__file__).resolve().parents[1])
+    seen = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert seen == {"flags": flags if flags is not None else env.get("XLA_FLAGS"), "jax": False}
