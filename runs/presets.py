@@ -105,15 +105,24 @@ def _fast(paper: Preset, trials: int, horizon: int | None = None) -> Preset:
     )
 
 
+def _with_prior(preset: Preset, scale: float) -> Preset:
+    """``preset`` with its epinet's prior network scaled by ``scale``."""
+    return replace(preset, epinet=replace(preset.epinet, prior_scale=scale))
+
+
 _REACHER_PAPER = _paper((200,) * 4, (2.5e-4, 5e-4, 5e-4, 5e-4, 7.5e-4), 7.5e-4, 25, 400, 100)
 _PUSHER_PAPER = _paper((200,) * 3, (2.5e-4, 5e-4, 5e-4, 7.5e-4), 1e-3, 25, 500, 100)
 # The epinet's prior at 0.1 on pusher: seed 0 reached -146 by trial 2 and -121 by trial 8 (the
 # ensemble -111), at 1 only -169 in 6 trials (docs/hybrid.md, "The epinet on pusher and
 # reacher3d"; both after the zero-spread target fix, which was the cause of the earlier
 # failure at 1).
-_PUSHER_FAST = _fast(_PUSHER_PAPER, 30)
-_PUSHER_FAST = replace(_PUSHER_FAST, epinet=replace(_PUSHER_FAST.epinet, prior_scale=0.1))
+_PUSHER_FAST = _with_prior(_fast(_PUSHER_PAPER, 30), 0.1)
 _CHEETAH_PAPER = _paper((200,) * 4, (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4), 1e-3, 30, 500, 300)
+# The epinet's prior at 0.1 on halfcheetah too: fitted on a run's first 6,000 transitions
+# (2,500 steps) and scored on the next 2,000, its mean's squared error is 0.60 at 0.1 and 6.07
+# at 1 (the ensemble's 0.47); at 1 its first 5 trials stayed below -250 (docs/hybrid.md, "The
+# epinet's prior on halfcheetah"). Reacher3d fits as well at 1 as at 0.1, and keeps 1.
+_CHEETAH_FAST = _with_prior(_fast(_CHEETAH_PAPER, 20), 0.1)
 # Mountain car has no paper column; its model is the cartpole's small one and its horizon the
 # paper's default. Plain PETS rarely reaches the goal: the epistemic reward's test bed.
 _MOUNTAIN_PAPER = replace(_CARTPOLE_PAPER, trials=30)
@@ -134,7 +143,7 @@ PRESETS: dict[str, dict[str, Preset]] = {
     "cartpole": {"paper": _CARTPOLE_PAPER, "fast": _CARTPOLE_FAST},
     "reacher": {"paper": _REACHER_PAPER, "fast": _fast(_REACHER_PAPER, 30)},
     "pusher": {"paper": _PUSHER_PAPER, "fast": _PUSHER_FAST},
-    "halfcheetah": {"paper": _CHEETAH_PAPER, "fast": _fast(_CHEETAH_PAPER, 20)},
+    "halfcheetah": {"paper": _CHEETAH_PAPER, "fast": _CHEETAH_FAST},
     "mountain_car": {"paper": _MOUNTAIN_PAPER, "fast": _MOUNTAIN_FAST},
 }
 """Presets by task family (:attr:`pets_torch.tasks.TaskEntry.family`) and name."""

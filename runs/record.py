@@ -38,12 +38,14 @@ PLANNER_SETTINGS = (("cem", "population", "population"), ("cem", "iterations", "
 """Planner settings (section of ``config.json``'s ``planner``, field, label) that make two runs
 of one name different experiments: the sizes, and iCEM's settings (a run's name says only
 whether it ran iCEM)."""
-MODEL_SETTINGS = (("inference_dtype", "dtype", "float32"),)
+MODEL_SETTINGS = (("inference_dtype", "dtype", "float32"), ("prior_scale", "prior", None))
 """Model settings (field of ``config.json``'s ``model_config``, label, the value when the field
-is absent: runs recorded before it existed ran so) that also make two runs of one name
-different experiments: the planning dtype."""
+is absent: runs recorded before it existed ran so; ``None``: a model without the setting) that
+also make two runs of one name different experiments: the planning dtype, the epinet's prior
+scale."""
 NAME_TAGS = {"population": "pop", "iterations": "iters", "particles": "p", "horizon": "h",
-             "beta": "beta", "decay": "decay", "kept elites": "keep", "dtype": ""}
+             "beta": "beta", "decay": "decay", "kept elites": "keep", "dtype": "",
+             "prior": "prior"}
 """The short tag of each :data:`PLANNER_SETTINGS` label in a suggested record name."""
 
 
@@ -60,7 +62,9 @@ def planner_settings(config: dict[str, Any]) -> dict[str, str]:
     model = config.get("model_config")
     if isinstance(model, dict):
         for key, label, absent in MODEL_SETTINGS:
-            found[label] = str(model.get(key, absent))
+            value = model.get(key, absent)
+            if value is not None:
+                found[label] = f"{value:g}" if isinstance(value, float) else str(value)
     return found
 
 

@@ -506,3 +506,41 @@ def test_an_epinet_recorded_before_bf16_planning_is_labelled_but_still_compared(
     with pytest.raises(record.RecordError, match=r"dtype float32 -> bfloat16.*--name "
                                                  r"cartpole-epinet-tsinf-fast-bfloat16-s0,"):
         record.record_run(refused, dest, repo=git_repo)
+
+
+def test_an_epinet_at_another_prior_scale_is_kept_apart_from_the_presets(tmp_path, git_repo):
+    """The epinet's prior scale makes another experiment: its record is labelled and compared
+    with the ensemble apart from today's preset's runs; an ensemble has no prior to name."""
+    runs, dest = tmp_path / "results", tmp_path / "records"
+    ens = fake_run(runs, "cartpole-ensemble-tsinf-fast-s0", S1)
+    today = fake_run(runs, "cartpole-epinet-tsinf-fast-s0", EPINET, model="epinet")
+    other = fake_run(runs, "cartpole-epinet-tsinf-fast-s0-2", EPINET, model="epinet",
+                     extra_argv=("--prior-scale", "0.3"))
+    configs = [json.loads((r / "config.json").read_text()) for r in (ens, today, other)]
+    assert "prior" not in record.planner_settings(configs[0])
+    assert record.planner_settings(configs[1])["prior"] == "1"
+    assert [report.preset_drift(c) for c in configs] == ["", "", "prior 0.3"]
+    assert record.distinct_name("cartpole-epinet-tsinf-fast-s0", configs[2], configs[1]) == (
+        "cartpole-epinet-tsinf-fast-prior0.3-s0")
+    for run in (ens, today):
+        record.record_run(run, dest, repo=git_repo)
+    with pytest.raises(record.RecordError, match=r"prior 1 -> 0.3.*--name "
+                                                 r"cartpole-epinet-tsinf-fast-prior0.3-s0,"):
+        record.record_run(other, dest, repo=git_repo)
+    record.record_run(other, dest, name="cartpole-epinet-tsinf-fast-prior0.3-s0", repo=git_repo)
+    recs = report.load_records(dest)
+    assert [(r.label, r.planner_drift) for r in recs] == [
+        ("ensemble", ""), ("epinet", ""), ("epinet, prior 0.3", "prior 0.3")]
+    text = "\n".join(report.hybrid_section(recs, report.load_published()))
+    assert text.count("### cartpole, fast preset, cem") == 1  # only today's epinet is paired
+
+
+def test_the_fast_presets_prior_scales():
+    """Pusher and halfcheetah fit their data only with a small prior (docs/hybrid.md)."""
+    from runs.presets import get_preset
+
+    fast = {t: get_preset(t, "fast").epinet.prior_scale
+            for t in ("cartpole", "reacher3d", "pusher", "halfcheetah", "halfcheetah_gym")}
+    assert fast == {"cartpole": 1.0, "reacher3d": 1.0, "pusher": 0.1, "halfcheetah": 0.1,
+                    "halfcheetah_gym": 0.1}
+    assert get_preset("halfcheetah", "paper").epinet.prior_scale == 1.0
