@@ -513,7 +513,9 @@ def verdict(epinet_best: float, ensemble_best: float) -> str:
 def hybrid_section(records: Sequence[Record], published: dict[str, Published]) -> list[str]:
     """Markdown comparing the hybrid (epinet) with the ensemble wherever both were recorded
     with the same task, preset, optimiser and no bonus: ``runs.compare``'s table over the
-    records, per-trial costs, held-out NLL and epistemic JSD by trial, and a one-line verdict."""
+    records, per-trial costs, held-out NLL and epistemic JSD by trial, and a one-line verdict:
+    the mean best return within the most trials that both models reached, over the runs that
+    reached them."""
     from runs.compare import summarise
 
     pairs: dict[tuple[str, str, str, str], dict[str, list[Record]]] = {}
@@ -547,12 +549,19 @@ def hybrid_section(records: Sequence[Record], published: dict[str, Published]) -
                          for m in ("ensemble", "epinet")
                          for col, label in (("heldout_nll", "held-out NLL"),
                                             ("epistemic", "epistemic JSD"))])
-        common = min(r.meta.trials for rs in by_model.values() for r in rs)
-        ens = statistics.mean(best_within(r, common) for r in by_model["ensemble"])
-        epi = statistics.mean(best_within(r, common) for r in by_model["epinet"])
+        # The longest span both models reached; a run short of it is left out of the verdict.
+        common = min(max(r.meta.trials for r in by_model[m]) for m in ("ensemble", "epinet"))
+        counted = {m: [r for r in by_model[m] if r.meta.trials >= common]
+                   for m in ("ensemble", "epinet")}
+        short = [f"{m} seed {r.seed} at {r.meta.trials}" for m in ("ensemble", "epinet")
+                 for r in by_model[m] if r.meta.trials < common]
+        reached = (", which every run here reached," if not short else
+                   f" (runs short of them left out: {', '.join(short)} trials)")
+        ens = statistics.mean(best_within(r, common) for r in counted["ensemble"])
+        epi = statistics.mean(best_within(r, common) for r in counted["epinet"])
         cost = {m: (_mean_column(by_model[m], "plan_ms_per_step"),
                     _mean_column(by_model[m], "train_s")) for m in ("ensemble", "epinet")}
-        lines += ["", f"Over the first {common} trials, which every run here reached, the epinet "
+        lines += ["", f"Over the first {common} trials{reached} the epinet "
                   f"is **{verdict(epi, ens)}**{_PREPOSITION[verdict(epi, ens)]} the ensemble "
                   f"(mean best return {epi:.1f} "
                   f"against {ens:.1f}; level means within {100 * LEVEL_SHARE:g}% of the "

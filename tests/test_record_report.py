@@ -544,3 +544,19 @@ def test_the_fast_presets_prior_scales():
     assert fast == {"cartpole": 1.0, "reacher3d": 1.0, "pusher": 0.1, "halfcheetah": 0.1,
                     "halfcheetah_gym": 0.1}
     assert get_preset("halfcheetah", "paper").epinet.prior_scale == 1.0
+
+
+def test_hybrid_verdict_spans_the_trials_both_models_reached(tmp_path, git_repo):
+    """A short ensemble run does not cut the comparison short: the verdict spans the most
+    trials both models reached and names the run it leaves out."""
+    runs, dest = tmp_path / "results", tmp_path / "records"
+    epinet = [-5.0] + [10.0 * t for t in range(1, 16)]  # 15 trials, best 150
+    for name, rets, kw in [("cartpole-ensemble-tsinf-fast-s0", S0, {}),
+                           ("cartpole-ensemble-tsinf-fast-s1", S1, {"seed": 1}),
+                           ("cartpole-epinet-tsinf-fast-s0", epinet, {"model": "epinet"})]:
+        record.record_run(fake_run(runs, name, rets, **kw), dest, repo=git_repo)
+    text = "\n".join(report.hybrid_section(report.load_records(dest), report.load_published()))
+    # ensemble seed 0 within 15 trials: 165 (trial 12); seed 1 (12 trials) is left out
+    assert ("Over the first 15 trials (runs short of them left out: ensemble seed 1 at 12 "
+            "trials) the epinet is **level** with the ensemble (mean best return 150.0 against "
+            "165.0;") in text
