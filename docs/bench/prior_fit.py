@@ -5,9 +5,10 @@ a run's replay buffer (trial 0 on), as a run's trial would (fast preset, its ste
 scores each on the next ``HELD`` transitions, which no fit saw: held-out predictive NLL
 (nats), mean aleatoric variance, mean epistemic JSD and the MSE of the index-mean prediction.
 
-``python docs/bench/prior_fit.py RUN_DIR TRAIN HELD [SCALES]``, e.g.
+``python docs/bench/prior_fit.py RUN_DIR TRAIN HELD [SCALES [STEPS]]``, e.g.
 ``python docs/bench/prior_fit.py results/repro/halfcheetah-ensemble-tsinf-fast-s0 6000 2000
-1,0.3,0.1``. One torch thread, XLA on one thread.
+1,0.3,0.1``. ``STEPS`` (e.g. ``2500,10000``) fits both models at each cap on gradient steps
+instead of the preset's. One torch thread, XLA on one thread.
 """
 import os
 
@@ -32,6 +33,7 @@ from runs.settings import CHECKPOINT, CONFIG
 torch.set_num_threads(1)
 run_dir, train, held = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 scales = [float(s) for s in (sys.argv[4] if len(sys.argv) > 4 else "1,0.3,0.1").split(",")]
+caps = [int(c) for c in sys.argv[5].split(",")] if len(sys.argv) > 5 else [None]
 task_name = json.loads((run_dir / CONFIG).read_text())["task"]
 task = make_task(task_name)
 preset = get_preset(task_name, "fast")
@@ -41,11 +43,16 @@ x, y = model_data(task, obs[:train], act[:train], nxt[:train])
 hx, hy = model_data(task, obs[train:train + held], act[train:train + held], nxt[train:train + held])
 print(f"{task_name}: fit on transitions 0-{train}, scored on {train}-{train + held}")
 print("model | fit s | held-out NLL | aleatoric var | epistemic JSD | mean MSE")
-rows = [("ensemble", preset)] + [
-    (f"epinet prior {s:g}", replace(preset, epinet=replace(preset.epinet, prior_scale=s))) for s in scales]
+rows = []
+for cap in caps:
+    p = preset if cap is None else preset.map_models(lambda c: replace(c, max_train_steps=cap))
+    steps = "" if cap is None else f", {cap} steps"
+    rows += [(f"ensemble{steps}", p)] + [
+        (f"epinet prior {s:g}{steps}", replace(p, epinet=replace(p.epinet, prior_scale=s)))
+        for s in scales]
 for label, p in rows:
     streams = Streams.from_seed(0)
-    model = make_model(label.split()[0], task, p, streams, "cpu")
+    model = make_model(label.split()[0].rstrip(","), task, p, streams, "cpu")
     t0 = time.perf_counter()
     model.fit(x, y, streams.train)
     fit_s = time.perf_counter() - t0
