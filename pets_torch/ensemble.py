@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 import torch.nn.functional as F
@@ -327,6 +327,24 @@ class ProbabilisticEnsemble(nn.Module):
             self.load_state_dict(best_state)
             hold_mse = best_mse
         return FitReport(epoch_loss, hold_mse, epochs_run, time.perf_counter() - start, steps)
+
+    def subset(self, num_members: int) -> "ProbabilisticEnsemble":
+        """The first ``num_members`` members as an ensemble of their own: copies of their
+        weights, with this one's normaliser and log-variance bounds. Planning with it asks what
+        the planner gains from the members' disagreement (``num_members=1``: one model, no
+        epistemic spread); ValueError unless ``1 <= num_members <= B``."""
+        if not 1 <= num_members <= self.num_members:
+            raise ValueError(f"num_members={num_members} must be in 1..{self.num_members}")
+        part = ProbabilisticEnsemble(self.in_dim, self.out_dim,
+                                     replace(self.config, num_members=num_members),
+                                     device=self.device)
+        with torch.no_grad():
+            for mine, theirs in zip([*part.weights, *part.biases], [*self.weights, *self.biases]):
+                mine.copy_(theirs[:num_members])
+            part.max_logvar.copy_(self.max_logvar)
+            part.min_logvar.copy_(self.min_logvar)
+        part.normalizer.load_state_dict(self.normalizer.state_dict())
+        return part
 
     # -- checkpointing ---------------------------------------------------------------------------
     def get_state(self) -> dict:

@@ -4,7 +4,9 @@ Plays ``--episodes`` episodes from resets seeded ``--seed``, ``--seed + 1``, ...
 of the run's checkpoint: once with the run's own planner and once per ``--planner`` variant.
 The episodes of every planner start from the same states (the same goals), so the returns say
 how much a larger population, more particles or a longer horizon would gain with the model as
-it is: what the planner costs, as against what the model costs.
+it is: what the planner costs, as against what the model costs. ``members=M`` plans an
+ensemble run's model with its first ``M`` members only: what the members' disagreement is worth
+to the planner.
 """
 from __future__ import annotations
 
@@ -21,6 +23,8 @@ import torch
 
 from pets_torch.buffer import ReplayBuffer
 from pets_torch.cem import OPTIMIZERS
+from pets_torch.dynamics import DynamicsModel
+from pets_torch.ensemble import ProbabilisticEnsemble
 from pets_torch.loop import run_episode
 from pets_torch.mpc import MPCPlanner, PlannerConfig
 from runs.checkpoint import load_run_model
@@ -33,6 +37,9 @@ PLANNER_KEYS = ("optimizer", "population", "particles", "horizon", "iterations",
 """What a ``--planner`` variant may set. ``optimizer`` (``cem`` or ``icem``) takes the run's
 preset's optimiser of that name and is applied first; the population sets the elites to a
 tenth, as the launchers' ``--population`` does; ``noise_beta`` is iCEM's noise exponent."""
+VARIANT_KEYS = (*PLANNER_KEYS, "members")
+"""What a ``--planner`` variant may set: the planner's keys and, for an ensemble run,
+``members``, the number of its members the planner uses (the first ones)."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +49,8 @@ class Evaluation:
     label: str
     """``run`` for the run's own planner, else the variant as given."""
     planner: PlannerConfig
+    members: int | None
+    """Ensemble members planned with; ``None`` for an epinet run."""
     returns: tuple[float, ...]
     """Per episode, in reset-seed order."""
     ms_per_step: float
@@ -52,16 +61,22 @@ class Evaluation:
         return statistics.mean(self.returns)
 
 
-def planner_variant(base: PlannerConfig, text: str, preset: Preset) -> PlannerConfig:
-    """``base`` with ``text``'s ``key=value,...`` (keys from :data:`PLANNER_KEYS`); ValueError
-    with one line naming the bad key or value."""
+def _variant_values(text: str) -> dict[str, str]:
+    """``key=value,...`` -> ``{key: value}``; ValueError naming an item that is not one."""
     values: dict[str, str] = {}
     for item in (t for t in text.split(",") if t):
         key, sep, value = item.partition("=")
-        if key not in PLANNER_KEYS or not sep:
+        if key not in VARIANT_KEYS or not sep:
             raise ValueError(f"--planner '{text}': '{item}' is not key=value with key one of "
-                             f"{', '.join(PLANNER_KEYS)}")
+                             f"{', '.join(VARIANT_KEYS)}")
         values[key] = value
+    return values
+
+
+def planner_variant(base: PlannerConfig, text: str, preset: Preset) -> PlannerConfig:
+    """``base`` with ``text``'s ``key=value,...`` (keys from :data:`PLANNER_KEYS`; ``members``
+    is left to :func:`model_variant`); ValueError with one line naming the bad key or value."""
+    values = _variant_values(text)
     cem = base.cem
     if "optimizer" in values:
         if values["optimizer"] not in OPTIMIZERS:
@@ -95,19 +110,42 @@ def planner_variant(base: PlannerConfig, text: str, preset: Preset) -> PlannerCo
                    horizon=horizon, replan_every=min(base.replan_every, horizon))
 
 
+def model_variant(model: DynamicsModel, text: str) -> DynamicsModel:
+    """``model``, or for ``members=M`` in ``text`` its first ``M`` members
+    (:meth:`~pets_torch.ensemble.ProbabilisticEnsemble.subset`); ValueError with one line for a
+    bad ``M`` or a model that is not an ensemble."""
+    values = _variant_values(text)
+    if "members" not in values:
+        return model
+    if not isinstance(model, ProbabilisticEnsemble):
+        raise ValueError(f"--planner '{text}': members applies to ensemble runs only")
+    try:
+        members = int(values["members"])
+    except ValueError:
+        raise ValueError(f"--planner '{text}': members={values['members']} is not an integer") from None
+    if not 1 <= members <= model.num_members:
+        raise ValueError(f"--planner '{text}': members={members} must be in 1..{model.num_members}")
+    return model.subset(members)
+
+
 def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
              device: str | None = None) -> list[Evaluation]:
     """The run's own planner and each variant, ``episodes`` episodes each from the same resets."""
     settings, model = load_run_model(run_dir, device=device)
     task, device = settings.task, device or settings.device
-    planners = [("run", settings.preset.planner)]
+    planners = [("run", settings.preset.planner, model)]
     for text in variants:
         planner = planner_variant(settings.preset.planner, text, settings.preset)
-        model_entry(settings.model).check(settings.model_config, planner)
-        planners.append((text, planner))
+        variant_model = model_variant(model, text)
+        if variant_model is model:
+            model_entry(settings.model).check(settings.model_config, planner)
+        elif planner.num_particles % variant_model.num_members:
+            raise ValueError(f"--planner '{text}': particles={planner.num_particles} must be a "
+                             f"multiple of members={variant_model.num_members}")
+        planners.append((text, planner, variant_model))
     env = task.make_env()
     results = []
-    for label, config in planners:
+    for label, config, model in planners:
         returns, times = [], []
         for i in range(episodes):
             # each episode's planning noise as its own, so a variant's episode i and the run's
@@ -118,19 +156,22 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
                                       task.episode_length)
             returns.append(ret)
             times += step_s
-        results.append(Evaluation(label, config, tuple(returns), 1000 * statistics.mean(times)))
+        members = model.num_members if isinstance(model, ProbabilisticEnsemble) else None
+        results.append(Evaluation(label, config, members, tuple(returns),
+                                  1000 * statistics.mean(times)))
     env.close()
     return results
 
 
 def format_table(results: Sequence[Evaluation]) -> str:
     """Markdown: one row per planner, its sizes, the mean and each episode's return."""
-    lines = ["| planner | optimizer | population | particles | horizon | iterations | ms / step | mean return | returns |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| planner | optimizer | population | particles | horizon | iterations | members | ms / step | mean return | returns |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in results:
         c = r.planner
         lines.append(f"| {r.label} | {c.cem.optimizer} | {c.cem.population} | {c.num_particles} | {c.horizon} | "
-                     f"{c.cem.iterations} | {r.ms_per_step:.0f} | {r.mean:.1f} | "
+                     f"{c.cem.iterations} | {'–' if r.members is None else r.members} | "
+                     f"{r.ms_per_step:.0f} | {r.mean:.1f} | "
                      + ", ".join(f"{x:.1f}" for x in r.returns) + " |")
     return "\n".join(lines)
 
@@ -140,9 +181,9 @@ def build_parser() -> CleanParser:
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR",
                    help="a run directory (config.json, argv.json, trials.csv, checkpoint.pt)")
     p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE,...",
-                   help=f"a planner variant to compare, keys from {', '.join(PLANNER_KEYS)}, "
-                   "e.g. population=400,particles=20 or optimizer=icem,noise_beta=1; repeat for "
-                   "several")
+                   help=f"a planner variant to compare, keys from {', '.join(VARIANT_KEYS)}, "
+                   "e.g. population=400,particles=20 or optimizer=icem,noise_beta=1, or "
+                   "members=1 (an ensemble run's first member alone); repeat for several")
     p.add_argument("--episodes", type=positive_int, default=3, help="per planner (default: 3)")
     p.add_argument("--seed", type=nonnegative_int, default=1000,
                    help="reset and planning seed of the first episode, then +1 per episode "
@@ -179,7 +220,8 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
                  "results": [{"planner": r.label, "optimizer": r.planner.cem.optimizer,
                               "population": r.planner.cem.population,
                               "particles": r.planner.num_particles, "horizon": r.planner.horizon,
-                              "iterations": r.planner.cem.iterations, "ms_per_step": r.ms_per_step,
+                              "iterations": r.planner.cem.iterations, "members": r.members,
+                              "ms_per_step": r.ms_per_step,
                               "returns": list(r.returns)} for r in results]}, indent=1) + "\n")
         except OSError as err:
             fail(p.prog, f"--out {args.out}: cannot write there ({err.strerror or err})")

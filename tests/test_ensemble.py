@@ -180,6 +180,25 @@ def test_scratch_keeps_a_bounded_number_of_shapes():
     assert min(rows for _, rows, _ in m._scratch) == 4  # the oldest went first
 
 
+def test_subset_predicts_as_its_members_did():
+    m = _model()
+    g = torch.Generator().manual_seed(3)
+    m.fit(torch.randn(64, 3, generator=g) * 2 + 1, torch.randn(64, 2, generator=g), g)
+    x = torch.randn(20, 3, generator=g)
+    full_mean, full_logvar = m.predict_all(x)
+    two = m.subset(2)
+    assert two.num_members == 2 and two.config.hidden == m.config.hidden
+    mean, logvar = two.predict_all(x)
+    # equal up to the batched kernel's blocking, which can follow the number of members
+    torch.testing.assert_close(mean, full_mean[:2], rtol=0, atol=1e-6)
+    torch.testing.assert_close(logvar, full_logvar[:2], rtol=0, atol=1e-6)
+    two.weights[0].data.zero_()  # copies, not views: the full ensemble is untouched
+    assert torch.equal(m.predict_all(x)[0], full_mean)
+    for bad in (0, 6):
+        with pytest.raises(ValueError, match=f"num_members={bad} must be in 1..5"):
+            m.subset(bad)
+
+
 def test_bad_config_is_rejected():
     with pytest.raises(ValueError, match="weight_decays"):
         EnsembleConfig(hidden=(10, 10), weight_decays=(1.0,))

@@ -46,14 +46,25 @@ def test_optimizer_variant_takes_the_presets_icem_then_the_other_keys(run_dir):
     assert other.planner.cem.optimizer == "icem" and own.returns != other.returns
 
 
+def test_members_variant_plans_with_the_first_members(run_dir):
+    settings, model = evaluate.load_run_model(run_dir)
+    one = evaluate.model_variant(model, "members=1,population=40")
+    assert one.num_members == 1 and evaluate.model_variant(model, "horizon=3") is model
+    [own, single] = evaluate.evaluate(run_dir, ["members=1"], 1, seed=5)
+    assert (own.members, single.members) == (5, 1) and single.planner == own.planner
+    assert single.returns != own.returns  # one model's plans, not five's
+    [again] = evaluate.evaluate(run_dir, ["members=5"], 1, seed=5)[1:]
+    assert again.returns == own.returns  # all five members: the run's own planner
+
+
 def test_table_and_json(run_dir, tmp_path, capsys):
     out = tmp_path / "eval.json"
     results = evaluate.main([str(run_dir), "--planner", "iterations=2", "--episodes", "1",
                              "--out", str(out)])
     table = capsys.readouterr().out
-    assert "| iterations=2 | cem | 20 | 5 | 5 | 2 |" in table
+    assert "| iterations=2 | cem | 20 | 5 | 5 | 2 | 5 |" in table
     assert f"{results[1].returns[0]:.1f} |" in table
-    assert out.read_text().count('"planner"') == 2
+    assert out.read_text().count('"planner"') == 2 and '"members": 5' in out.read_text()
 
 
 @pytest.mark.parametrize("flags, message", [
@@ -63,6 +74,10 @@ def test_table_and_json(run_dir, tmp_path, capsys):
     (["--planner", "horizon=0"], "horizon=0 must be >= 1"),
     (["--planner", "optimizer=mppi"], "optimizer=mppi is not one of cem, icem"),
     (["--planner", "noise_beta=-1"], "noise_beta=-1 is not a number >= 0"),
+    (["--planner", "members=0"], "members=0 must be in 1..5"),
+    (["--planner", "members=6"], "members=6 must be in 1..5"),
+    (["--planner", "members=two"], "members=two is not an integer"),
+    (["--planner", "members=2"], "particles=5 must be a multiple of members=2"),
     (["--episodes", "0"], "--episodes"),
 ])
 def test_bad_variants_are_one_line_and_exit_2(run_dir, capsys, flags, message):
