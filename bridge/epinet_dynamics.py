@@ -165,7 +165,11 @@ class EpinetDynamics:
         saved_config = EpinetConfig(**{
             k: tuple(v) if isinstance(v, list) else v for k, v in checkpoint["config"].items()})
         if saved_config != self.config:
-            raise ValueError(f"checkpoint config {saved_config} differs from {self.config}")
+            diff = ", ".join(
+                f"{f.name}={getattr(saved_config, f.name)!r} (this model: {getattr(self.config, f.name)!r})"
+                for f in dataclasses.fields(EpinetConfig)
+                if getattr(saved_config, f.name) != getattr(self.config, f.name))
+            raise ValueError(f"checkpoint config differs from this model's: {diff}")
 
         def restore(saved: Any, like: Any) -> Any:
             leaves, treedef = jax.tree.flatten(like)

@@ -231,7 +231,7 @@ def test_checkpoint_round_trip(fitted):
         m.fit(x[:64], y[:64], torch.Generator().manual_seed(9))
     assert torch.equal(clone.predict(x[:20], z)[0], other.predict(x[:20], z)[0])
     assert not torch.equal(clone.predict(x[:20], z)[0], model.predict(x[:20], z)[0])
-    with pytest.raises(ValueError, match="config"):
+    with pytest.raises(ValueError, match=r"differs from this model's: index_dim=\d+ \(this model: 5\)$"):
         EpinetDynamics(3, 2, EpinetConfig(**{**SMALL.__dict__, "index_dim": 5})).set_state(
             pickle.loads(blob))
 
