@@ -123,9 +123,10 @@ def model_variant(model: DynamicsModel, text: str) -> DynamicsModel:
         members = int(values["members"])
     except ValueError:
         raise ValueError(f"--planner '{text}': members={values['members']} is not an integer") from None
-    if not 1 <= members <= model.num_members:
-        raise ValueError(f"--planner '{text}': members={members} must be in 1..{model.num_members}")
-    return model.subset(members)
+    try:
+        return model.subset(members)
+    except ValueError as err:  # the range is subset's to check; the message names the flag
+        raise ValueError(f"--planner '{text}': {err}") from None
 
 
 def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
