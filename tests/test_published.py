@@ -9,9 +9,9 @@
   within 10% (of the absolute value) of the ensemble's on the same seed. On one core of the
   2-core development CPU, beside another run on the other core (2026-12-15), an ensemble run
   took 1.7-2.5 hours on pusher (seeds 0-2) and 3.1 hours on reacher3d (seed 1, 400
-  candidates); the pusher epinet took 3.4 hours (float32 planning, before its bf16 matmuls).
-  So the three ensemble tests of a task take 5-9 hours on such a CPU, and each epinet test,
-  which runs the ensemble too, about 6 hours on pusher. ``docs/results.md`` has the wall time
+  candidates); the pusher epinet took 3.4 hours (float32 planning) and 2.0 hours (bf16 base
+  matmuls, the preset). So the three ensemble tests of a task take 5-9 hours on such a CPU,
+  and each pusher epinet test, which runs the ensemble too, 4-6 hours. ``docs/results.md`` has the wall time
   of every recorded run, ``docs/benchmarks.md`` the cost per trial.
 
 Cartpole at the fast preset is also checked in CI (tests/test_learning.py).
