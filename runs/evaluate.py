@@ -7,6 +7,11 @@ how much a larger population, more particles or a longer horizon would gain with
 it is: what the planner costs, as against what the model costs. ``members=M`` plans an
 ensemble run's model with its first ``M`` members only: what the members' disagreement is worth
 to the planner.
+
+``--trial K`` plans with a model refit from the run's own initialisation on the transitions
+collected before trial K; ``--data OTHER_RUN`` with one refit the same way on another run's
+transitions (all of them, or those before its trial K): the same model on other data, so that
+what a model is worth can be told from what the data its run collected are worth.
 """
 from __future__ import annotations
 
@@ -29,7 +34,7 @@ from pets_torch.loop import run_episode
 from pets_torch.mpc import MPCPlanner, PlannerConfig
 from runs.checkpoint import load_run_model
 from runs.flags import CleanParser, nonnegative_int, positive_int
-from runs.models import model_entry
+from runs.models import keep_xla_to_one_thread, model_entry
 from runs.presets import Preset
 from runs.settings import CHECKPOINT, fail
 
@@ -130,9 +135,11 @@ def model_variant(model: DynamicsModel, text: str) -> DynamicsModel:
 
 
 def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
-             device: str | None = None) -> list[Evaluation]:
-    """The run's own planner and each variant, ``episodes`` episodes each from the same resets."""
-    settings, model = load_run_model(run_dir, device=device)
+             device: str | None = None, trial: int | None = None,
+             data_dir: Path | None = None) -> list[Evaluation]:
+    """The run's own planner and each variant, ``episodes`` episodes each from the same resets,
+    with the checkpoint's model or one refit (``trial``, ``data_dir``: :func:`load_run_model`)."""
+    settings, model = load_run_model(run_dir, trial, device, data_dir)
     task, device = settings.task, device or settings.device
     planners = [("run", settings.preset.planner, model)]
     for text in variants:
@@ -189,7 +196,14 @@ def build_parser() -> CleanParser:
     p.add_argument("--seed", type=nonnegative_int, default=1000,
                    help="reset and planning seed of the first episode, then +1 per episode "
                    "(default: %(default)s, away from the run's own seeds)")
-    p.add_argument("--threads", type=positive_int, default=None, help="CPU threads for torch")
+    p.add_argument("--trial", type=positive_int, default=None, metavar="K",
+                   help="plan with a model refit on the transitions collected before trial K "
+                   "(of --data's run if given) instead of the checkpoint's")
+    p.add_argument("--data", type=Path, default=None, metavar="OTHER_RUN",
+                   help="refit the run's model (its configuration and initialisation) on this "
+                   "run's transitions, a run of the same task")
+    p.add_argument("--threads", type=positive_int, default=None,
+                   help="CPU threads for torch; 1 keeps an epinet's XLA work on one thread too")
     p.add_argument("--out", type=Path, default=None, help="also write the results as JSON here")
     return p
 
@@ -209,8 +223,11 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
             p.error(f"--out {args.out}: cannot write there ({err.strerror or err})")
     if args.threads is not None:
         torch.set_num_threads(args.threads)
+    if args.threads == 1:  # an epinet's XLA work on one core too, as a launcher's run
+        keep_xla_to_one_thread()
     try:
-        results = evaluate(args.run_dir, args.planner, args.episodes, args.seed)
+        results = evaluate(args.run_dir, args.planner, args.episodes, args.seed,
+                           trial=args.trial, data_dir=args.data)
     except ValueError as err:
         p.error(str(err))
     print(format_table(results))
@@ -218,6 +235,7 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
         try:
             args.out.write_text(json.dumps(
                 {"run_dir": str(args.run_dir), "episodes": args.episodes, "seed": args.seed,
+                 "trial": args.trial, "data": None if args.data is None else str(args.data),
                  "results": [{"planner": r.label, "optimizer": r.planner.cem.optimizer,
                               "population": r.planner.cem.population,
                               "particles": r.planner.num_particles, "horizon": r.planner.horizon,

@@ -34,6 +34,7 @@ from pets_torch.mpc import MPCPlanner
 from pets_torch.tasks.task import Task
 from runs.checkpoint import load_run_model
 from runs.flags import CleanParser, finite_float, nonnegative_int, positive_int
+from runs.models import keep_xla_to_one_thread
 from runs.settings import CHECKPOINT
 
 GL_BACKENDS = ("egl", "osmesa")
@@ -327,7 +328,8 @@ def main(argv: Sequence[str] | None = None) -> Path:
     p.add_argument("--steps", type=positive_int, default=None,
                    help="stop the episode after this many steps (default: the task's length)")
     p.add_argument("--device", default=None, help="torch device (default: the run's)")
-    p.add_argument("--threads", type=positive_int, default=None, help="CPU threads for torch")
+    p.add_argument("--threads", type=positive_int, default=None,
+                   help="CPU threads for torch; 1 keeps an epinet's XLA work on one thread too")
     args = p.parse_args(argv)
     if args.zoom < 1:
         p.error(f"--zoom {args.zoom:g} must be >= 1")
@@ -335,6 +337,8 @@ def main(argv: Sequence[str] | None = None) -> Path:
         p.error(f"{args.run_dir}: no {CHECKPOINT} (not a run directory?)")
     if args.threads is not None:
         torch.set_num_threads(args.threads)
+    if args.threads == 1:  # an epinet's XLA work on one core too, as a launcher's run
+        keep_xla_to_one_thread()
     try:
         out, ret = replay(args.run_dir, args.out, args.trial, args.seed, args.scale, args.stride,
                           args.zoom, args.steps, args.device)

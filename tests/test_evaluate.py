@@ -3,6 +3,7 @@ resets; one-line errors for bad variants."""
 from pathlib import Path
 
 import pytest
+import torch
 
 from runs import cli, evaluate
 from runs.launchers import LAUNCHERS
@@ -57,6 +58,31 @@ def test_members_variant_plans_with_the_first_members(run_dir):
     assert again.returns == own.returns  # all five members: the run's own planner
 
 
+@pytest.fixture(scope="module")
+def other_seed(tmp_path_factory) -> Path:
+    """A second cartpole run (seed 1): other transitions, the same task."""
+    launcher = LAUNCHERS["cartpole"]
+    out = tmp_path_factory.mktemp("other")
+    return cli.main(launcher.prog, launcher.envs, launcher.default_env,
+                    [*TINY, "--seed", "1", "--out", str(out)])
+
+
+def test_refits_plan_with_the_run_init_on_the_chosen_data(run_dir, other_seed):
+    [checkpoint] = evaluate.evaluate(run_dir, [], 1, seed=4)
+    [refit] = evaluate.evaluate(run_dir, [], 1, seed=4, trial=2)
+    [same] = evaluate.evaluate(run_dir, [], 1, seed=4, trial=2, data_dir=run_dir)
+    [other] = evaluate.evaluate(run_dir, [], 1, seed=4, trial=2, data_dir=other_seed)
+    [all_other] = evaluate.evaluate(run_dir, [], 1, seed=4, data_dir=other_seed)
+    assert refit.returns == same.returns  # --data of the run itself: its own transitions
+    assert refit.returns != checkpoint.returns  # one fit from the init, not the run's model
+    assert other.returns != refit.returns  # the other run's transitions, another model
+    assert all_other.returns == other.returns  # before trial 2 of a 1-trial run: all of them
+    _, model = evaluate.load_run_model(run_dir, 2, data_dir=other_seed)
+    _, again = evaluate.load_run_model(run_dir, 2, data_dir=other_seed)
+    for mine, theirs in zip(model.state_dict().values(), again.state_dict().values()):
+        assert torch.equal(mine, theirs)  # the refit is deterministic
+
+
 def test_table_and_json(run_dir, tmp_path, capsys):
     out = tmp_path / "eval.json"
     results = evaluate.main([str(run_dir), "--planner", "iterations=2", "--episodes", "1",
@@ -89,6 +115,18 @@ def test_an_unwritable_out_stops_before_the_episodes(run_dir, tmp_path, capsys, 
     monkeypatch.setattr(evaluate, "evaluate", lambda *a: pytest.fail("episodes ran"))
     err = usage_error(evaluate.main, [str(run_dir), "--out", str(tmp_path / where)], capsys)
     assert f"--out {tmp_path / where}: cannot write there" in err
+
+
+def test_bad_refits_are_one_line_and_exit_2(run_dir, tmp_path, capsys):
+    launcher = LAUNCHERS["mountain_car"]
+    car = cli.main(launcher.prog, launcher.envs, launcher.default_env, [*TINY, "--out", str(tmp_path)])
+    err = usage_error(evaluate.main, [str(run_dir), "--data", str(car)], capsys)
+    assert f"--data {car}: a run of mountain_car" in err and "not of cartpole" in err
+    err = usage_error(evaluate.main, [str(run_dir), "--data", str(tmp_path)], capsys)
+    assert f"--data {tmp_path}: no checkpoint.pt and config.json" in err
+    err = usage_error(evaluate.main, [str(run_dir), "--trial", "3"], capsys)
+    assert "--trial 3:" in err and "ends at trial 1, so --trial must be in 1..2" in err
+    assert "--trial" in usage_error(evaluate.main, [str(run_dir), "--trial", "0"], capsys)
 
 
 def test_not_a_run_directory(tmp_path, capsys):
