@@ -16,15 +16,15 @@ from runs.results import read_trials
 from runs.settings import ARGV, CHECKPOINT, CONFIG, RunSettings, resolve
 
 
-def _trial_start(run_dir: Path, trial: int) -> int:
-    """Transitions collected before trial ``trial`` (``env_steps`` of the trial before it)."""
-    rows = read_trials(run_dir / "trials.csv")
-    for row in rows:
-        if int(row["trial"]) == trial - 1:
-            return int(row["env_steps"])
-    last = max((int(row["trial"]) for row in rows), default=-1)
-    raise ValueError(f"--trial {trial}: the trials.csv of {run_dir} ends at trial {last}, so "
-                     f"--trial must be in 1..{last + 1}")
+def _fit_sizes(run_dir: Path, trial: int) -> list[int]:
+    """The data of the fits of trials 1..``trial``, in transitions (the ``env_steps`` of trials
+    0..``trial - 1``); ValueError naming ``--trial`` when the run ends before it."""
+    steps = {int(row["trial"]): int(row["env_steps"]) for row in read_trials(run_dir / "trials.csv")}
+    if not all(t in steps for t in range(trial)):
+        last = max(steps, default=-1)
+        raise ValueError(f"--trial {trial}: the trials.csv of {run_dir} ends at trial {last}, so "
+                         f"--trial must be in 1..{last + 1}")
+    return [steps[t] for t in range(trial)]
 
 
 def load_run_model(run_dir: Path, trial: int | None = None, device: str | None = None,
@@ -32,34 +32,39 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
     """``(settings, model)`` of a run directory: its command line resolved as ``--resume``
     would, and the model as :func:`replay` uses it, on ``device`` (default: the run's).
 
-    The model is the checkpoint's; with ``trial``, one refit from the run's own initialisation
-    on the transitions collected before trial ``trial``; with ``data_dir`` (another run of the
-    same task), one refit the same way on that run's transitions: all of them, or those before
-    its trial ``trial``. ValueError with one line for a ``data_dir`` of another task or
-    without a checkpoint."""
+    The model is the checkpoint's, or with ``trial`` the run's training replayed up to trial
+    ``trial``: from the run's own initialisation and training stream, one fit per trial on the
+    transitions collected before it, each starting from the weights of the last, as the run
+    trained. On the run's device and thread count that is trial ``trial``'s model bit for bit.
+    With ``data_dir`` (another run of the same task) the same fits are made on that run's
+    transitions, trial by trial: up to its trial ``trial``, or through all its trials and one
+    more fit on all its transitions. ValueError with one line for a ``data_dir`` of another
+    task or without a checkpoint, or a ``trial`` past the end of the data's run."""
     config = json.loads((run_dir / CONFIG).read_text())
     settings = resolve(launcher_for(config["task"]), json.loads((run_dir / ARGV).read_text()))
     device = device or settings.device
     task = settings.task
     streams = Streams.from_seed(settings.seed, device)  # the run's own model initialisation
     model = make_model(settings.model, task, settings.preset, streams, device)
-    checkpoint = torch.load(run_dir / CHECKPOINT, map_location=device, weights_only=False)
-    if data_dir is not None:
-        source = data_dir / CHECKPOINT
-        if not (source.is_file() and (data_dir / CONFIG).is_file()):
-            raise ValueError(f"--data {data_dir}: no {CHECKPOINT} and {CONFIG} (not a run "
-                             "directory?)")
+    if data_dir is None:
+        data_dir = run_dir
+        if trial is None:
+            checkpoint = torch.load(run_dir / CHECKPOINT, map_location=device, weights_only=False)
+            model.set_state(checkpoint["model"])
+            return settings, model
+    elif not ((data_dir / CHECKPOINT).is_file() and (data_dir / CONFIG).is_file()):
+        raise ValueError(f"--data {data_dir}: no {CHECKPOINT} and {CONFIG} (not a run directory?)")
+    else:
         theirs = json.loads((data_dir / CONFIG).read_text())
         if (theirs["task"], theirs["env_id"]) != (config["task"], config["env_id"]):
             raise ValueError(f"--data {data_dir}: a run of {theirs['task']} ({theirs['env_id']}), "
                              f"not of {config['task']} ({config['env_id']}) as {run_dir} is")
-        data_checkpoint = torch.load(source, map_location=device, weights_only=False)
-    elif trial is None:
-        model.set_state(checkpoint["model"])
-        return settings, model
-    else:
-        data_dir, data_checkpoint = run_dir, checkpoint
-    obs, act, next_obs = ReplayBuffer.from_state(data_checkpoint["buffer"]).tensors(device=device)
-    n = len(obs) if trial is None else _trial_start(data_dir, trial)
-    model.fit(*model_data(task, obs[:n], act[:n], next_obs[:n]), streams.train)
+    rows = len(read_trials(data_dir / "trials.csv"))
+    # trial t's fit is on the env_steps of trial t - 1; with no trial, every trial's fit and
+    # then one on all the data's transitions (the fit its next trial would have planned with)
+    sizes = _fit_sizes(data_dir, rows if trial is None else trial)
+    checkpoint = torch.load(data_dir / CHECKPOINT, map_location=device, weights_only=False)
+    obs, act, next_obs = ReplayBuffer.from_state(checkpoint["buffer"]).tensors(device=device)
+    for n in sizes:
+        model.fit(*model_data(task, obs[:n], act[:n], next_obs[:n]), streams.train)
     return settings, model

@@ -8,10 +8,11 @@ it is: what the planner costs, as against what the model costs. ``members=M`` pl
 ensemble run's model with its first ``M`` members only: what the members' disagreement is worth
 to the planner.
 
-``--trial K`` plans with a model refit from the run's own initialisation on the transitions
-collected before trial K; ``--data OTHER_RUN`` with one refit the same way on another run's
-transitions (all of them, or those before its trial K): the same model on other data, so that
-what a model is worth can be told from what the data its run collected are worth.
+``--trial K`` plans with trial K's model, made again by replaying the run's fits up to that
+trial; ``--data OTHER_RUN`` replays the same fits (the run's configuration, initialisation and
+training stream) on another run's transitions, trial by trial: the same model trained on other
+data, so that what a model is worth can be told from what the data its run collected are
+worth.
 """
 from __future__ import annotations
 
@@ -197,11 +198,11 @@ def build_parser() -> CleanParser:
                    help="reset and planning seed of the first episode, then +1 per episode "
                    "(default: %(default)s, away from the run's own seeds)")
     p.add_argument("--trial", type=positive_int, default=None, metavar="K",
-                   help="plan with a model refit on the transitions collected before trial K "
-                   "(of --data's run if given) instead of the checkpoint's")
+                   help="plan with trial K's model, the run's fits replayed up to trial K (on "
+                   "--data's transitions if given), instead of the checkpoint's")
     p.add_argument("--data", type=Path, default=None, metavar="OTHER_RUN",
-                   help="refit the run's model (its configuration and initialisation) on this "
-                   "run's transitions, a run of the same task")
+                   help="replay the run's fits (its configuration, initialisation and training "
+                   "stream) on this run's transitions, a run of the same task")
     p.add_argument("--threads", type=positive_int, default=None,
                    help="CPU threads for torch; 1 keeps an epinet's XLA work on one thread too")
     p.add_argument("--out", type=Path, default=None, help="also write the results as JSON here")

@@ -5,8 +5,8 @@ line saying what is missing) to pass as ``run_pets``'s ``Hooks.frame_hook``; it 
 N-th trial's frames to ``RUN_DIR/video_trialTTT.mp4`` through imageio-ffmpeg's own ffmpeg.
 
 After a run, ``python -m runs.video RUN_DIR --out FILE.gif|FILE.mp4`` plans one episode with
-the model of the run's ``checkpoint.pt`` and renders it (``--trial K``: with a model refit on
-the data trial K's model was trained on).
+the model of the run's ``checkpoint.pt`` and renders it (``--trial K``: with trial K's model, the
+run's fits replayed up to that trial).
 
 MuJoCo renders offscreen through EGL or OSMesa, chosen with ``MUJOCO_GL``. PyOpenGL fixes its
 platform at its first import, so a backend that fails in this process cannot be swapped for
@@ -284,9 +284,8 @@ def replay(run_dir: Path, out: Path, trial: int | None = None, seed: int | None 
     """Plan and render one episode with a run's model; returns ``(out, return)``.
 
     The model is the checkpoint's (the one that planned the last finished trial) or, with
-    ``trial``, one refit on the transitions collected before that trial, from the run's own
-    initialisation (the same data and init as trial ``trial``'s model; not bit-identical, as
-    the training stream differs). ``steps`` cuts the episode short; ``zoom`` crops the frames'
+    ``trial``, trial ``trial``'s, made again by replaying the run's fits up to that trial
+    (:func:`~runs.checkpoint.load_run_model`). ``steps`` cuts the episode short; ``zoom`` crops the frames'
     middle, ``scale`` then shrinks them, ``stride`` keeps every k-th one."""
     settings, model = load_run_model(run_dir, trial, device)
     task = settings.task
@@ -314,8 +313,8 @@ def main(argv: Sequence[str] | None = None) -> Path:
     p.add_argument("--out", type=Path, required=True,
                    help="output file; .gif for a looping GIF, .mp4 for H.264 video")
     p.add_argument("--trial", type=positive_int, default=None, metavar="K",
-                   help="refit a model on the data collected before trial K (>= 1) instead of "
-                   "using the checkpoint's, i.e. the agent as it was at trial K")
+                   help="replay the run's fits up to trial K (>= 1) instead of using the "
+                   "checkpoint's model: the agent as it was at trial K")
     p.add_argument("--seed", type=nonnegative_int, default=None,
                    help="seed of the episode's reset and the planner (default: the run's)")
     p.add_argument("--scale", type=positive_int, default=2,

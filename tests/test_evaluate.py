@@ -2,6 +2,7 @@
 resets; one-line errors for bad variants."""
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -60,27 +61,53 @@ def test_members_variant_plans_with_the_first_members(run_dir):
 
 @pytest.fixture(scope="module")
 def other_seed(tmp_path_factory) -> Path:
-    """A second cartpole run (seed 1): other transitions, the same task."""
+    """A second cartpole run (seed 1, 2 trials): other transitions, the same task."""
     launcher = LAUNCHERS["cartpole"]
     out = tmp_path_factory.mktemp("other")
     return cli.main(launcher.prog, launcher.envs, launcher.default_env,
-                    [*TINY, "--seed", "1", "--out", str(out)])
+                    [*TINY, "--trials", "2", "--seed", "1", "--out", str(out)])
+
+
+def leaves(state) -> list[np.ndarray]:
+    """Every array of a ``get_state()`` checkpoint, in order."""
+    if isinstance(state, dict):
+        return [x for k in sorted(state) for x in leaves(state[k])]
+    if isinstance(state, (list, tuple)):
+        return [x for v in state for x in leaves(v)]
+    return [np.asarray(state.detach().cpu() if isinstance(state, torch.Tensor) else state)]
+
+
+def same_state(a, b) -> bool:
+    """Whether two models' parameters, normalisers and optimiser states are equal bit for bit."""
+    x, y = leaves(a.get_state()), leaves(b.get_state())
+    return len(x) == len(y) and all(np.array_equal(u, v) for u, v in zip(x, y))
+
+
+@pytest.mark.parametrize("model", ["ensemble", "epinet"])
+def test_replayed_fits_give_the_checkpoints_model_bit_for_bit(tmp_path, model):
+    launcher = LAUNCHERS["cartpole"]
+    run = cli.main(launcher.prog, launcher.envs, launcher.default_env,
+                   [*TINY, "--trials", "3", "--model", model, "--out", str(tmp_path)])
+    _, saved = evaluate.load_run_model(run)
+    _, replayed = evaluate.load_run_model(run, 3)
+    _, earlier = evaluate.load_run_model(run, 2)
+    _, more = evaluate.load_run_model(run, data_dir=run)  # trials 1-3's fits and one on all
+    assert same_state(saved, replayed)
+    assert not same_state(saved, earlier) and not same_state(saved, more)
 
 
 def test_refits_plan_with_the_run_init_on_the_chosen_data(run_dir, other_seed):
     [checkpoint] = evaluate.evaluate(run_dir, [], 1, seed=4)
-    [refit] = evaluate.evaluate(run_dir, [], 1, seed=4, trial=2)
-    [same] = evaluate.evaluate(run_dir, [], 1, seed=4, trial=2, data_dir=run_dir)
-    [other] = evaluate.evaluate(run_dir, [], 1, seed=4, trial=2, data_dir=other_seed)
-    [all_other] = evaluate.evaluate(run_dir, [], 1, seed=4, data_dir=other_seed)
-    assert refit.returns == same.returns  # --data of the run itself: its own transitions
-    assert refit.returns != checkpoint.returns  # one fit from the init, not the run's model
-    assert other.returns != refit.returns  # the other run's transitions, another model
-    assert all_other.returns == other.returns  # before trial 2 of a 1-trial run: all of them
+    [own] = evaluate.evaluate(run_dir, [], 1, seed=4, trial=1)
+    [same] = evaluate.evaluate(run_dir, [], 1, seed=4, trial=1, data_dir=run_dir)
+    [other] = evaluate.evaluate(run_dir, [], 1, seed=4, trial=1, data_dir=other_seed)
+    [later] = evaluate.evaluate(run_dir, [], 1, seed=4, trial=2, data_dir=other_seed)
+    assert own.returns == same.returns == checkpoint.returns  # a 1-trial run: trial 1's model
+    assert other.returns != own.returns  # the other run's random rollout, another model
+    assert later.returns != other.returns  # and its trial 1 as well: a second fit
     _, model = evaluate.load_run_model(run_dir, 2, data_dir=other_seed)
     _, again = evaluate.load_run_model(run_dir, 2, data_dir=other_seed)
-    for mine, theirs in zip(model.state_dict().values(), again.state_dict().values()):
-        assert torch.equal(mine, theirs)  # the refit is deterministic
+    assert same_state(model, again)  # the replay is deterministic
 
 
 def test_table_and_json(run_dir, tmp_path, capsys):
