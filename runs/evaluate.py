@@ -32,17 +32,20 @@ from pets_torch.cem import OPTIMIZERS
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.ensemble import ProbabilisticEnsemble
 from pets_torch.loop import run_episode
-from pets_torch.mpc import MPCPlanner, PlannerConfig
+from pets_torch.mpc import PROPAGATIONS, MPCPlanner, PlannerConfig
 from runs.checkpoint import load_run_model
 from runs.flags import CleanParser, nonnegative_int, positive_int
 from runs.models import keep_xla_to_one_thread, model_entry
 from runs.presets import Preset
 from runs.settings import CHECKPOINT, fail
 
-PLANNER_KEYS = ("optimizer", "population", "particles", "horizon", "iterations", "noise_beta")
+PLANNER_KEYS = ("optimizer", "population", "particles", "horizon", "iterations", "noise_beta",
+                "propagation")
 """What a ``--planner`` variant may set. ``optimizer`` (``cem`` or ``icem``) takes the run's
 preset's optimiser of that name and is applied first; the population sets the elites to a
-tenth, as the launchers' ``--population`` does; ``noise_beta`` is iCEM's noise exponent."""
+tenth, as the launchers' ``--population`` does; ``noise_beta`` is iCEM's noise exponent;
+``propagation`` is ``ts1``, ``tsinf`` or ``expectation`` (the mean over the members or
+indices as one deterministic model: the planner without the model's spread)."""
 VARIANT_KEYS = (*PLANNER_KEYS, "members")
 """What a ``--planner`` variant may set: the planner's keys and, for an ensemble run,
 ``members``, the number of its members the planner uses (the first ones)."""
@@ -111,9 +114,14 @@ def planner_variant(base: PlannerConfig, text: str, preset: Preset) -> PlannerCo
         cem = replace(cem, population=sizes["population"], elites=max(1, sizes["population"] // 10))
     if "iterations" in sizes:
         cem = replace(cem, iterations=sizes["iterations"])
+    propagation = values.get("propagation", base.propagation)
+    if propagation not in PROPAGATIONS:
+        raise ValueError(f"--planner '{text}': propagation={propagation} is not one of "
+                         f"{', '.join(PROPAGATIONS)}")
     horizon = sizes.get("horizon", base.horizon)
     return replace(base, cem=cem, num_particles=sizes.get("particles", base.num_particles),
-                   horizon=horizon, replan_every=min(base.replan_every, horizon))
+                   propagation=propagation, horizon=horizon,
+                   replan_every=min(base.replan_every, horizon))
 
 
 def model_variant(model: DynamicsModel, text: str) -> DynamicsModel:
@@ -148,7 +156,7 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
         variant_model = model_variant(model, text)
         if variant_model is model:
             model_entry(settings.model).check(settings.model_config, planner)
-        elif planner.num_particles % variant_model.num_members:
+        elif planner.propagation != "expectation" and planner.num_particles % variant_model.num_members:
             raise ValueError(f"--planner '{text}': particles={planner.num_particles} must be a "
                              f"multiple of members={variant_model.num_members}")
         planners.append((text, planner, variant_model))
@@ -174,11 +182,11 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
 
 def format_table(results: Sequence[Evaluation]) -> str:
     """Markdown: one row per planner, its sizes, the mean and each episode's return."""
-    lines = ["| planner | optimizer | population | particles | horizon | iterations | members | ms / step | mean return | returns |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| planner | optimizer | propagation | population | particles | horizon | iterations | members | ms / step | mean return | returns |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in results:
         c = r.planner
-        lines.append(f"| {r.label} | {c.cem.optimizer} | {c.cem.population} | {c.num_particles} | {c.horizon} | "
+        lines.append(f"| {r.label} | {c.cem.optimizer} | {c.propagation} | {c.cem.population} | {c.num_particles} | {c.horizon} | "
                      f"{c.cem.iterations} | {'–' if r.members is None else r.members} | "
                      f"{r.ms_per_step:.0f} | {r.mean:.1f} | "
                      + ", ".join(f"{x:.1f}" for x in r.returns) + " |")
@@ -192,7 +200,8 @@ def build_parser() -> CleanParser:
     p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE,...",
                    help=f"a planner variant to compare, keys from {', '.join(VARIANT_KEYS)}, "
                    "e.g. population=400,particles=20 or optimizer=icem,noise_beta=1, or "
-                   "members=1 (an ensemble run's first member alone); repeat for several")
+                   "members=1 (an ensemble run's first member alone) or propagation=expectation (the "
+                   "mean model, without its spread); repeat for several")
     p.add_argument("--episodes", type=positive_int, default=3, help="per planner (default: 3)")
     p.add_argument("--seed", type=nonnegative_int, default=1000,
                    help="reset and planning seed of the first episode, then +1 per episode "
@@ -238,6 +247,7 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
                 {"run_dir": str(args.run_dir), "episodes": args.episodes, "seed": args.seed,
                  "trial": args.trial, "data": None if args.data is None else str(args.data),
                  "results": [{"planner": r.label, "optimizer": r.planner.cem.optimizer,
+                              "propagation": r.planner.propagation,
                               "population": r.planner.cem.population,
                               "particles": r.planner.num_particles, "horizon": r.planner.horizon,
                               "iterations": r.planner.cem.iterations, "members": r.members,

@@ -110,12 +110,22 @@ def test_refits_plan_with_the_run_init_on_the_chosen_data(run_dir, other_seed):
     assert same_state(model, again)  # the replay is deterministic
 
 
+def test_propagation_variant_plans_the_mean_model(run_dir):
+    [own, mean, one] = evaluate.evaluate(run_dir, ["propagation=expectation",
+                                                   "propagation=ts1,members=1"], 1, seed=6)
+    assert (own.planner.propagation, mean.planner.propagation) == ("tsinf", "expectation")
+    assert mean.planner.cem == own.planner.cem and mean.returns != own.returns
+    assert (one.members, one.planner.propagation) == (1, "ts1")
+    [also] = evaluate.evaluate(run_dir, ["propagation=expectation,members=2"], 1, seed=6)[1:]
+    assert also.members == 2  # one particle per candidate: any number of members plans
+
+
 def test_table_and_json(run_dir, tmp_path, capsys):
     out = tmp_path / "eval.json"
     results = evaluate.main([str(run_dir), "--planner", "iterations=2", "--episodes", "1",
                              "--out", str(out)])
     table = capsys.readouterr().out
-    assert "| iterations=2 | cem | 20 | 5 | 5 | 2 | 5 |" in table
+    assert "| iterations=2 | cem | tsinf | 20 | 5 | 5 | 2 | 5 |" in table
     assert f"{results[1].returns[0]:.1f} |" in table
     assert out.read_text().count('"planner"') == 2 and '"members": 5' in out.read_text()
 
@@ -128,6 +138,7 @@ def test_table_and_json(run_dir, tmp_path, capsys):
     (["--planner", "optimizer=mppi"], "optimizer=mppi is not one of cem, icem"),
     (["--planner", "noise_beta=-1"], "noise_beta=-1 is not a number >= 0"),
     (["--planner", "members=0"], "members=0 must be in 1..5"),
+    (["--planner", "propagation=ts2"], "propagation=ts2 is not one of ts1, tsinf, expectation"),
     (["--planner", "members=6"], "members=6 must be in 1..5"),
     (["--planner", "members=two"], "members=two is not an integer"),
     (["--planner", "members=2"], "particles=5 must be a multiple of members=2"),
