@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import torch
 
 from pets_torch.buffer import ReplayBuffer, model_data
@@ -68,3 +70,13 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
     for n in sizes:
         model.fit(*model_data(task, obs[:n], act[:n], next_obs[:n]), streams.train)
     return settings, model
+
+
+def state_arrays(state: Any) -> list[np.ndarray]:
+    """Every array of a model's ``get_state()`` checkpoint (nested dicts in key order, lists),
+    as numpy: two models are the same bit for bit when these are equal one by one."""
+    if isinstance(state, dict):
+        return [x for k in sorted(state) for x in state_arrays(state[k])]
+    if isinstance(state, (list, tuple)):
+        return [x for v in state for x in state_arrays(v)]
+    return [np.asarray(state.detach().cpu() if isinstance(state, torch.Tensor) else state)]

@@ -4,9 +4,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from runs import cli, evaluate
+from runs.checkpoint import state_arrays
 from runs.launchers import LAUNCHERS
 from usage import usage_error
 
@@ -68,18 +68,9 @@ def other_seed(tmp_path_factory) -> Path:
                     [*TINY, "--trials", "2", "--seed", "1", "--out", str(out)])
 
 
-def leaves(state) -> list[np.ndarray]:
-    """Every array of a ``get_state()`` checkpoint, in order."""
-    if isinstance(state, dict):
-        return [x for k in sorted(state) for x in leaves(state[k])]
-    if isinstance(state, (list, tuple)):
-        return [x for v in state for x in leaves(v)]
-    return [np.asarray(state.detach().cpu() if isinstance(state, torch.Tensor) else state)]
-
-
 def same_state(a, b) -> bool:
     """Whether two models' parameters, normalisers and optimiser states are equal bit for bit."""
-    x, y = leaves(a.get_state()), leaves(b.get_state())
+    x, y = state_arrays(a.get_state()), state_arrays(b.get_state())
     return len(x) == len(y) and all(np.array_equal(u, v) for u, v in zip(x, y))
 
 

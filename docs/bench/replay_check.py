@@ -14,18 +14,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from runs.checkpoint import load_run_model
+from runs.checkpoint import load_run_model, state_arrays
 from runs.models import keep_xla_to_one_thread
 from runs.results import read_trials
-
-
-def leaves(state) -> list[np.ndarray]:
-    """Every array of a ``get_state()`` checkpoint, in order."""
-    if isinstance(state, dict):
-        return [x for k in sorted(state) for x in leaves(state[k])]
-    if isinstance(state, (list, tuple)):
-        return [x for v in state for x in leaves(v)]
-    return [np.asarray(state.detach().cpu() if isinstance(state, torch.Tensor) else state)]
 
 
 def main(run_dir: Path, threads: int) -> None:
@@ -35,7 +26,7 @@ def main(run_dir: Path, threads: int) -> None:
     last = int(read_trials(run_dir / "trials.csv")[-1]["trial"])
     _, saved = load_run_model(run_dir)
     _, replayed = load_run_model(run_dir, last)
-    a, b = leaves(saved.get_state()), leaves(replayed.get_state())
+    a, b = state_arrays(saved.get_state()), state_arrays(replayed.get_state())
     differ = [i for i, (x, y) in enumerate(zip(a, b)) if not np.array_equal(x, y)]
     worst = max((float(np.max(np.abs(a[i].astype(np.float64) - b[i].astype(np.float64))))
                  for i in differ), default=0.0)
