@@ -147,7 +147,8 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
              device: str | None = None, trial: int | None = None,
              data_dir: Path | None = None) -> list[Evaluation]:
     """The run's own planner and each variant, ``episodes`` episodes each from the same resets,
-    with the checkpoint's model or one refit (``trial``, ``data_dir``: :func:`load_run_model`)."""
+    with the checkpoint's model or the run's fits replayed (``trial``, ``data_dir``:
+    :func:`~runs.checkpoint.load_run_model`)."""
     settings, model = load_run_model(run_dir, trial, device, data_dir)
     task, device = settings.task, device or settings.device
     planners = [("run", settings.preset.planner, model)]
