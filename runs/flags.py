@@ -12,6 +12,7 @@ from typing import Any, Callable
 
 from pets_torch.cem import OPTIMIZERS
 from pets_torch.mpc import PROPAGATIONS
+from pets_torch.precision import DTYPES
 from runs.launchers import Launcher
 from runs.models import MODELS
 from runs.presets import PRESET_NAMES
@@ -167,6 +168,12 @@ _FLAGS: dict[str, dict[str, Any]] = {
     "--episode-length": dict(
         type=positive_int, default=None,
         help="override the task's episode length (for quick tries)"),
+    "--dtype": dict(
+        default="auto", choices=("auto", *DTYPES),
+        help="dtype of the models' matmuls when planning (training stays float32): auto = the "
+        "preset's (bfloat16 in the fast presets), float32 on a device that does not multiply "
+        "bfloat16 in hardware (AMX, AVX512-BF16 or a CUDA GPU), where torch emulates it many "
+        "times slower (default: %(default)s)"),
     "--threads": dict(
         type=positive_int, default=None,
         help="CPU threads for torch (default: each model's: all cores for the ensemble; 1 for "

@@ -12,6 +12,7 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, NoReturn, Sequence
 
+from pets_torch.precision import planning_dtype
 from pets_torch.tasks import make_task
 from pets_torch.tasks.task import Task
 from runs.flags import launcher_parser
@@ -63,6 +64,9 @@ class RunSettings:
     """Render every this many trials' episode to an MP4 in the run directory; 0 never."""
     tensorboard: bool = True
     """Write TensorBoard scalars into the run directory."""
+    dtype_fallback: bool = False
+    """``--dtype auto`` planned in float32 where the preset asks for bfloat16, because the
+    device has no bfloat16 matmuls in hardware (:func:`pets_torch.precision.planning_dtype`)."""
     one_core: bool = False
     """``--threads 1`` given for a model that computes with JAX: its XLA work stays on one
     thread too (:func:`runs.models.keep_xla_to_one_thread`); the model's default thread count
@@ -121,6 +125,9 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
     if given.get("max_train_steps") == 0:  # --max-train-steps 0: no cap
         given["max_train_steps"] = None
     preset = preset.map_models(lambda config: _with_fields(config, given))
+    preset = preset.map_models(lambda config: replace(
+        config, inference_dtype=planning_dtype(config.inference_dtype, args.device)
+        if args.dtype == "auto" else args.dtype))
     return replace(preset, planner=planner, trials=args.trials or preset.trials)
 
 
@@ -151,11 +158,13 @@ def from_args(launcher: Launcher, args: argparse.Namespace, argv: Sequence[str])
     entry = model_entry(args.model)
     entry.check(preset.model_config(args.model), preset.planner)
     threads = args.threads if args.threads is not None else entry.default_threads
+    asked = get_preset(args.env, args.preset).model_config(args.model).inference_dtype
+    fallback = args.dtype == "auto" and asked != preset.model_config(args.model).inference_dtype
     return RunSettings(launcher=launcher, task=task, model=args.model, preset_name=args.preset,
                        preset=preset, seed=args.seed, device=args.device, threads=threads,
                        eval_every=args.eval_every, out=args.out, progress=not args.no_progress,
                        argv=tuple(argv), record_video=args.record_video,
-                       tensorboard=not args.no_tensorboard,
+                       tensorboard=not args.no_tensorboard, dtype_fallback=fallback,
                        one_core=args.threads == 1 and entry.uses_xla)
 
 
@@ -191,8 +200,12 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     saved_args = parser.parse_args(saved_argv)
     if saved_args.resume is not None:
         raise ValueError(f"--resume {run_dir}: its {ARGV} is itself a --resume")
+    saved = json.loads(paths[1].read_text())
+    if saved_args.dtype == "auto":
+        # auto depends on the machine: a run goes on in the dtype it started in, here too
+        saved_args.dtype = _lookup(saved, "model_config.inference_dtype") or "float32"
     settings = from_args(launcher, saved_args, saved_argv)
-    saved, today = json.loads(paths[1].read_text()), settings.config()
+    today = settings.config()
     key = first_difference(saved, today)
     if key is not None:
         raise ValueError(
