@@ -31,6 +31,7 @@ import torch.nn.functional as F
 from pets_torch.cem import OPTIMIZERS
 from pets_torch.loop import Streams
 from pets_torch.mpc import PROPAGATIONS, MPCPlanner
+from pets_torch.precision import planning_dtype
 from pets_torch.tasks import TASKS, make_task
 from runs.flags import CleanParser, finite_float, nonnegative_int, positive_int, widths
 from runs.models import MODELS, default_threads, make_model
@@ -193,9 +194,10 @@ def apply_overrides(preset: Preset, o: Overrides) -> Preset:
         decays = (ens.weight_decays[0],) * len(o.hidden) + (ens.weight_decays[-1],)
         ens = replace(ens, hidden=o.hidden, weight_decays=decays)
         epi = replace(epi, hidden=o.hidden, weight_decays=decays)
+    # unset: what a launcher's --dtype auto plans in on this CPU
     ens = replace(ens, num_members=o.members or ens.num_members,
-                  inference_dtype=o.dtype or ens.inference_dtype)
-    epi = replace(epi, inference_dtype=o.dtype or epi.inference_dtype)
+                  inference_dtype=o.dtype or planning_dtype(ens.inference_dtype, "cpu"))
+    epi = replace(epi, inference_dtype=o.dtype or planning_dtype(epi.inference_dtype, "cpu"))
     return replace(preset, planner=planner, ensemble=ens, epinet=epi)
 
 
@@ -289,7 +291,7 @@ def build_parser() -> CleanParser:
     p.add_argument("--propagation", choices=PROPAGATIONS, default=None)
     p.add_argument("--dtype", choices=("float32", "bfloat16"), default=None,
                    help="planning dtype of the matmuls (the epinet's base network; its heads "
-                        "stay float32)")
+                        "stay float32) (default: the launchers' --dtype auto on this CPU)")
     p.add_argument("--optimizer", choices=OPTIMIZERS, default="cem")
     p.add_argument("--threads", type=positive_int, default=None,
                    help="torch threads (default: the launchers' choice per model)")

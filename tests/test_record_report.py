@@ -19,6 +19,7 @@ from runs import record, report
 from runs.cli import resolved_settings
 from runs.launchers import LAUNCHERS
 from runs.names import optimizer_of
+from runs.presets import get_preset
 from runs.results import TRIAL_COLUMNS, jsonable, write_config
 from usage import usage_error
 
@@ -39,12 +40,15 @@ def fake_run(root: Path, name: str, returns: list[float], *, model: str = "ensem
              seed: int = 0, env: str = "cartpole", planned: int = 20,
              extra_argv: tuple[str, ...] = ()) -> Path:
     """A run directory in the launchers' format: config.json as they resolve it today,
-    argv.json, trials.csv (trial t ends at wall_s 10 t + 0.5), a plot and a checkpoint."""
+    argv.json, trials.csv (trial t ends at wall_s 10 t + 0.5), a plot and a checkpoint. It
+    plans in the preset's dtype whatever this machine's CPU would choose (``--dtype auto``)."""
     run = root / name
     run.mkdir(parents=True)
     launcher = next(l for l in LAUNCHERS.values() if env in l.envs)
     argv = ["--env", env, "--model", model, "--seed", str(seed), "--trials", str(planned),
             *extra_argv]
+    if "--dtype" not in extra_argv:
+        argv += ["--dtype", get_preset(env, "fast").model_config(model).inference_dtype]
     write_config(run, resolved_settings(launcher.prog, launcher.envs, launcher.default_env, argv))
     (run / "argv.json").write_text(json.dumps(argv))
     with (run / "trials.csv").open("w", newline="") as f:

@@ -109,3 +109,22 @@ def test_resume_refuses_a_checkpoint_without_todays_random_streams(tmp_path):
            "generators": {name: torch.Generator().get_state() for name in ("init", "train", "plan")}}
     err = _resume_error(_fake_run_dir(tmp_path, old))
     assert "holds the random streams init, plan, train" in err
+
+
+def test_resume_keeps_the_dtype_the_run_started_in(tmp_path, monkeypatch):
+    """``--dtype auto`` depends on the CPU: a bfloat16 run moved to a CPU without bfloat16
+    matmuls goes on in bfloat16 (same results), and one started in float32 stays float32."""
+    from pets_torch import precision
+    from runs.settings import resolve
+
+    launcher = LAUNCHERS["cartpole"]
+    for native, dtype in ((True, "bfloat16"), (False, "float32")):
+        monkeypatch.setattr(precision, "native_bfloat16", lambda device, native=native: native)
+        (tmp_path / dtype).mkdir()
+        run_dir = _fake_run_dir(tmp_path / dtype, {})
+        saved = json.loads((run_dir / "config.json").read_text())
+        assert saved["model_config"]["inference_dtype"] == dtype
+        monkeypatch.setattr(precision, "native_bfloat16", lambda device, native=native: not native)
+        settings = resolve(launcher, ["--resume", str(run_dir)])
+        assert settings.model_config.inference_dtype == dtype and not settings.dtype_fallback
+        assert settings.config() == saved

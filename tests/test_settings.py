@@ -5,6 +5,7 @@ from dataclasses import fields, replace
 import pytest
 
 from epinet_jax import EpinetConfig
+from pets_torch import precision
 from pets_torch.ensemble import EnsembleConfig
 from pets_torch.tasks import TASKS
 from runs.launchers import LAUNCHERS, launcher_for
@@ -107,3 +108,41 @@ def test_first_difference_names_the_dotted_key():
     assert first_difference(saved, today) == "planner.cem.population"
     assert first_difference(saved, {**saved, "new": 1}) == "new"
     assert first_difference({**saved, "old": 1}, saved) == "old"
+
+
+@pytest.mark.parametrize("model", ["ensemble", "epinet"])
+def test_auto_dtype_plans_in_float32_where_bfloat16_is_not_in_hardware(monkeypatch, model):
+    launcher = LAUNCHERS["reacher"]
+    assert get_preset("reacher3d", "fast").model_config(model).inference_dtype == "bfloat16"
+    monkeypatch.setattr(precision, "native_bfloat16", lambda device: False)
+    s = resolve(launcher, ["--model", model])
+    assert (s.model_config.inference_dtype, s.dtype_fallback) == ("float32", True)
+    assert s.config()["model_config"]["inference_dtype"] == "float32"
+    s = resolve(launcher, ["--model", model, "--dtype", "bfloat16"])  # insisting is allowed
+    assert (s.model_config.inference_dtype, s.dtype_fallback) == ("bfloat16", False)
+    monkeypatch.setattr(precision, "native_bfloat16", lambda device: True)
+    s = resolve(launcher, ["--model", model])
+    assert (s.model_config.inference_dtype, s.dtype_fallback) == ("bfloat16", False)
+    s = resolve(launcher, ["--model", model, "--dtype", "float32"])
+    assert (s.model_config.inference_dtype, s.dtype_fallback) == ("float32", False)
+    # a preset in float32 is left alone: auto never raises the dtype to bfloat16
+    mountain = resolve(LAUNCHERS["mountain_car"], ["--model", model])
+    assert get_preset("mountain_car", "fast").model_config(model).inference_dtype == "float32"
+    assert (mountain.model_config.inference_dtype, mountain.dtype_fallback) == ("float32", False)
+
+
+def test_planning_dtype_follows_the_hardware_probe():
+    import torch
+
+    probes = [getattr(torch.cpu, n, lambda: False)() for n in
+              ("_is_amx_tile_supported", "_is_avx512_bf16_supported")]
+    assert precision.native_bfloat16("cpu") == any(probes)
+    assert precision.planning_dtype("bfloat16", "cpu") == ("bfloat16" if any(probes) else "float32")
+    assert precision.planning_dtype("float32", "cpu") == "float32"
+    with pytest.raises(ValueError, match="planning dtype 'float16' is not one of float32, bfloat16"):
+        precision.planning_dtype("float16", "cpu")
+
+
+def test_bad_dtype_is_a_one_line_error(capsys):
+    line = _exit_line(capsys, LAUNCHERS["reacher"], ["--dtype", "half"])
+    assert "invalid choice: 'half' (choose from 'auto', 'float32', 'bfloat16')" in line
