@@ -54,11 +54,11 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None) -
         torch.set_num_threads(settings.threads)
     if settings.one_core:
         keep_xla_to_one_thread()
-    if settings.dtype_fallback:
-        print(f"note: planning in float32, not the preset's bfloat16: {settings.device} has no "
-              "bfloat16 matmuls in hardware (--dtype bfloat16 insists)", file=sys.stderr)
     checkpoint = _load_checkpoint(settings) if settings.resume is not None else None
     run_dir = settings.resume if settings.resume is not None else _new_run(settings)
+    if settings.dtype_fallback:  # after the checks above: their errors stay one line
+        print(f"note: planning in float32, not the preset's bfloat16: {settings.device} has no "
+              "bfloat16 matmuls in hardware (--dtype bfloat16 insists)", file=sys.stderr)
     try:
         note_code(run_dir, None if checkpoint is None else int(checkpoint["trial"]))
     except OSError as err:  # provenance is not worth stopping a run for

@@ -8,7 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from pets_torch.precision import planning_dtype
 from runs.launchers import LAUNCHERS
+from runs.presets import get_preset
 from runs.results import read_trials
 
 TINY = ["--trials", "1", "--episode-length", "6", "--population", "10", "--particles", "5",
@@ -27,6 +29,11 @@ def test_launcher_runs_each_variant(tmp_path, launcher, env):
     rows = read_trials(run_dir / "trials.csv")
     assert [r["trial"] for r in rows] == ["0", "1"]
     assert all(r["return"] not in ("", "nan") for r in rows)
+    # --dtype auto: the preset's planning dtype, float32 where this CPU lacks bfloat16 hardware
+    asked = get_preset(env, "fast").ensemble.inference_dtype
+    planned = json.loads((run_dir / "config.json").read_text())["model_config"]["inference_dtype"]
+    assert planned == planning_dtype(asked, "cpu")
+    assert ("note: planning in float32" in proc.stderr) == (planned != asked)
 
 
 @pytest.mark.parametrize("launcher", sorted(LAUNCHERS))
