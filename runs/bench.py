@@ -31,11 +31,10 @@ import torch.nn.functional as F
 from pets_torch.cem import OPTIMIZERS
 from pets_torch.loop import Streams
 from pets_torch.mpc import PROPAGATIONS, MPCPlanner
-from pets_torch.precision import planning_dtype
 from pets_torch.tasks import TASKS, make_task
 from runs.flags import CleanParser, finite_float, nonnegative_int, positive_int, widths
 from runs.models import MODELS, default_threads, make_model
-from runs.presets import PRESET_NAMES, Preset, get_preset
+from runs.presets import PRESET_NAMES, Preset, get_preset, on_device
 
 
 def mlp_layers(sizes: Sequence[int]) -> list[tuple[int, int]]:
@@ -194,10 +193,9 @@ def apply_overrides(preset: Preset, o: Overrides) -> Preset:
         decays = (ens.weight_decays[0],) * len(o.hidden) + (ens.weight_decays[-1],)
         ens = replace(ens, hidden=o.hidden, weight_decays=decays)
         epi = replace(epi, hidden=o.hidden, weight_decays=decays)
-    # unset: what a launcher's --dtype auto plans in on this CPU
     ens = replace(ens, num_members=o.members or ens.num_members,
-                  inference_dtype=o.dtype or planning_dtype(ens.inference_dtype, "cpu"))
-    epi = replace(epi, inference_dtype=o.dtype or planning_dtype(epi.inference_dtype, "cpu"))
+                  inference_dtype=o.dtype or ens.inference_dtype)
+    epi = replace(epi, inference_dtype=o.dtype or epi.inference_dtype)
     return replace(preset, planner=planner, ensemble=ens, epinet=epi)
 
 
@@ -314,7 +312,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     o = Overrides(args.members, args.hidden, args.population, args.particles, args.horizon,
                   args.iterations, args.propagation, args.dtype, args.optimizer)
     try:
-        preset = apply_overrides(get_preset(args.task, args.preset), o)
+        # without --dtype: what a launcher's --dtype auto plans in on this CPU
+        preset = apply_overrides(on_device(get_preset(args.task, args.preset), "cpu"), o)
     except ValueError as err:
         p.error(str(err))
     c = preset.planner

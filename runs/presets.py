@@ -10,6 +10,7 @@ from epinet_jax import EpinetConfig  # jax-free: the package loads jax on first 
 from pets_torch.cem import CEMConfig, with_optimizer
 from pets_torch.ensemble import EnsembleConfig
 from pets_torch.mpc import PlannerConfig
+from pets_torch.precision import planning_dtype
 from pets_torch.tasks import TASKS
 from runs.models import MODELS, model_entry
 
@@ -174,3 +175,11 @@ def get_preset(task: str, name: str) -> Preset:
     if family not in PRESETS:
         raise ValueError(f"no presets for task family '{family}'; known: {', '.join(PRESETS)}")
     return replace(PRESETS[family][name], **TASK_OVERRIDES.get(task, {}).get(name, {}))
+
+
+def on_device(preset: Preset, device: str) -> Preset:
+    """``preset`` as ``--dtype auto`` plans with it on ``device``: a bfloat16 planning dtype
+    becomes float32 where the device has no bfloat16 matmuls in hardware
+    (:func:`pets_torch.precision.planning_dtype`)."""
+    return preset.map_models(
+        lambda config: replace(config, inference_dtype=planning_dtype(config.inference_dtype, device)))

@@ -12,14 +12,13 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, NoReturn, Sequence
 
-from pets_torch.precision import planning_dtype
 from pets_torch.tasks import make_task
 from pets_torch.tasks.task import Task
 from runs.flags import launcher_parser
 from runs.launchers import Launcher
 from runs.models import model_entry
 from runs.names import run_name
-from runs.presets import Preset, get_preset
+from runs.presets import Preset, get_preset, on_device
 from runs.results import jsonable
 
 CHECKPOINT = "checkpoint.pt"
@@ -125,9 +124,10 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
     if given.get("max_train_steps") == 0:  # --max-train-steps 0: no cap
         given["max_train_steps"] = None
     preset = preset.map_models(lambda config: _with_fields(config, given))
-    preset = preset.map_models(lambda config: replace(
-        config, inference_dtype=planning_dtype(config.inference_dtype, args.device)
-        if args.dtype == "auto" else args.dtype))
+    if args.dtype == "auto":
+        preset = on_device(preset, args.device)
+    else:
+        preset = preset.map_models(lambda config: replace(config, inference_dtype=args.dtype))
     return replace(preset, planner=planner, trials=args.trials or preset.trials)
 
 

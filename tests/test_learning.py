@@ -5,7 +5,7 @@ import torch
 from pets_torch.loop import Streams, run_pets
 from pets_torch.tasks import make_task
 from runs.cli import default_threads, make_model
-from runs.presets import get_preset
+from runs.presets import get_preset, on_device
 
 CARTPOLE_TRIALS = 5
 CARTPOLE_THRESHOLD = 150.0
@@ -32,7 +32,7 @@ def test_learns_cartpole_swingup_fast_preset(model_name):
     if default_threads(model_name) is not None:  # as the launcher runs it
         torch.set_num_threads(default_threads(model_name))
     task = make_task("cartpole")
-    preset = get_preset("cartpole", "fast")
+    preset = on_device(get_preset("cartpole", "fast"), "cpu")  # the launcher's --dtype auto
     streams = Streams.from_seed(0)
     model = make_model(model_name, task, preset, streams, "cpu")
     try:

@@ -22,7 +22,7 @@ import torch
 from pets_torch.loop import Streams, run_pets
 from pets_torch.tasks import make_task
 from runs.cli import default_threads, make_model
-from runs.presets import get_preset
+from runs.presets import get_preset, on_device
 from runs.reproduce import published
 
 DEVICE = "cuda" if torch.cuda.is_available() else "cpu"
@@ -33,7 +33,7 @@ EPINET_SHARE = 0.10
 def best_return(task_name: str, preset_name: str, model_name: str, seed: int, trials: int) -> float:
     """Best MPC return of one run, made as the launcher makes it (threads included)."""
     task = make_task(task_name)
-    preset = get_preset(task_name, preset_name)
+    preset = on_device(get_preset(task_name, preset_name), DEVICE)  # --dtype auto
     streams = Streams.from_seed(seed, DEVICE)
     threads = torch.get_num_threads()
     if DEVICE == "cpu" and default_threads(model_name) is not None:
