@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +13,7 @@ import torch
 from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Streams
+from pets_torch.precision import planning_dtype
 from runs.launchers import launcher_for
 from runs.models import make_model
 from runs.results import read_trials
@@ -29,10 +31,22 @@ def _fit_sizes(run_dir: Path, trial: int) -> list[int]:
     return [steps[t] for t in range(trial)]
 
 
+def run_dtype(config: dict[str, Any]) -> str:
+    """The planning dtype a run's ``config.json`` says it planned in (float32 before the
+    setting existed)."""
+    return (config.get("model_config") or {}).get("inference_dtype", "float32")
+
+
 def load_run_model(run_dir: Path, trial: int | None = None, device: str | None = None,
-                   data_dir: Path | None = None) -> tuple[RunSettings, DynamicsModel]:
+                   data_dir: Path | None = None,
+                   dtype: str = "auto") -> tuple[RunSettings, DynamicsModel]:
     """``(settings, model)`` of a run directory: its command line resolved as ``--resume``
     would, and the model as :func:`replay` uses it, on ``device`` (default: the run's).
+
+    The model plans in ``dtype``; ``auto`` is the run's own planning dtype, float32 where it
+    was bfloat16 and ``device`` has no bfloat16 matmuls in hardware
+    (:func:`pets_torch.precision.planning_dtype`). Training is float32 in every dtype, so the
+    replayed fits below do not depend on it.
 
     The model is the checkpoint's, or with ``trial`` the run's training replayed up to trial
     ``trial``: from the run's own initialisation and training stream, one fit per trial on the
@@ -43,8 +57,14 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
     more fit on all its transitions. ValueError with one line for a ``data_dir`` of another
     task or without a checkpoint, or a ``trial`` past the end of the data's run."""
     config = json.loads((run_dir / CONFIG).read_text())
-    settings = resolve(launcher_for(config["task"]), json.loads((run_dir / ARGV).read_text()))
-    device = device or settings.device
+    device = device or config["device"]
+    if dtype == "auto":
+        dtype = planning_dtype(run_dtype(config), device)
+        if dtype != run_dtype(config):
+            print(f"note: planning in {dtype}, not the run's {run_dtype(config)}: {device} has "
+                  "no bfloat16 matmuls in hardware (--dtype bfloat16 insists)", file=sys.stderr)
+    argv = [*json.loads((run_dir / ARGV).read_text()), "--dtype", dtype]  # the last one counts
+    settings = resolve(launcher_for(config["task"]), argv)
     task = settings.task
     streams = Streams.from_seed(settings.seed, device)  # the run's own model initialisation
     model = make_model(settings.model, task, settings.preset, streams, device)
@@ -80,3 +100,8 @@ def state_arrays(state: Any) -> list[np.ndarray]:
     if isinstance(state, (list, tuple)):
         return [x for v in state for x in state_arrays(v)]
     return [np.asarray(state.detach().cpu() if isinstance(state, torch.Tensor) else state)]
+
+
+DTYPE_HELP = ("planning dtype of the model's matmuls: auto = the run's own, float32 where it "
+              "was bfloat16 and this device has no bfloat16 hardware (default: %(default)s)")
+"""``--dtype``'s help in the tools that replan a run (:func:`load_run_model`'s ``dtype``)."""

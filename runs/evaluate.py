@@ -33,7 +33,8 @@ from pets_torch.dynamics import DynamicsModel
 from pets_torch.ensemble import ProbabilisticEnsemble
 from pets_torch.loop import run_episode
 from pets_torch.mpc import PROPAGATIONS, MPCPlanner, PlannerConfig
-from runs.checkpoint import load_run_model
+from pets_torch.precision import DTYPES
+from runs.checkpoint import DTYPE_HELP, load_run_model
 from runs.flags import CleanParser, nonnegative_int, positive_int
 from runs.models import keep_xla_to_one_thread, model_entry
 from runs.presets import Preset
@@ -64,6 +65,8 @@ class Evaluation:
     """Per episode, in reset-seed order."""
     ms_per_step: float
     """Mean planning time per step."""
+    dtype: str = "float32"
+    """The dtype of the model's matmuls when planning."""
 
     @property
     def mean(self) -> float:
@@ -145,11 +148,11 @@ def model_variant(model: DynamicsModel, text: str) -> DynamicsModel:
 
 def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
              device: str | None = None, trial: int | None = None,
-             data_dir: Path | None = None) -> list[Evaluation]:
+             data_dir: Path | None = None, dtype: str = "auto") -> list[Evaluation]:
     """The run's own planner and each variant, ``episodes`` episodes each from the same resets,
-    with the checkpoint's model or the run's fits replayed (``trial``, ``data_dir``:
-    :func:`~runs.checkpoint.load_run_model`)."""
-    settings, model = load_run_model(run_dir, trial, device, data_dir)
+    with the checkpoint's model or the run's fits replayed (``trial``, ``data_dir``), planning
+    in ``dtype`` (:func:`~runs.checkpoint.load_run_model`)."""
+    settings, model = load_run_model(run_dir, trial, device, data_dir, dtype)
     task, device = settings.task, device or settings.device
     planners = [("run", settings.preset.planner, model)]
     for text in variants:
@@ -176,19 +179,19 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
             times += step_s
         members = model.num_members if isinstance(model, ProbabilisticEnsemble) else None
         results.append(Evaluation(label, config, members, tuple(returns),
-                                  1000 * statistics.mean(times)))
+                                  1000 * statistics.mean(times), settings.model_config.inference_dtype))
     env.close()
     return results
 
 
 def format_table(results: Sequence[Evaluation]) -> str:
     """Markdown: one row per planner, its sizes, the mean and each episode's return."""
-    lines = ["| planner | optimizer | propagation | population | particles | horizon | iterations | members | ms / step | mean return | returns |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| planner | optimizer | propagation | population | particles | horizon | iterations | members | dtype | ms / step | mean return | returns |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in results:
         c = r.planner
         lines.append(f"| {r.label} | {c.cem.optimizer} | {c.propagation} | {c.cem.population} | {c.num_particles} | {c.horizon} | "
-                     f"{c.cem.iterations} | {'–' if r.members is None else r.members} | "
+                     f"{c.cem.iterations} | {'–' if r.members is None else r.members} | {r.dtype} | "
                      f"{r.ms_per_step:.0f} | {r.mean:.1f} | "
                      + ", ".join(f"{x:.1f}" for x in r.returns) + " |")
     return "\n".join(lines)
@@ -215,6 +218,7 @@ def build_parser() -> CleanParser:
                    "stream) on this run's transitions, a run of the same task")
     p.add_argument("--threads", type=positive_int, default=None,
                    help="CPU threads for torch; 1 keeps an epinet's XLA work on one thread too")
+    p.add_argument("--dtype", default="auto", choices=("auto", *DTYPES), help=DTYPE_HELP)
     p.add_argument("--out", type=Path, default=None, help="also write the results as JSON here")
     return p
 
@@ -238,7 +242,7 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
         keep_xla_to_one_thread()
     try:
         results = evaluate(args.run_dir, args.planner, args.episodes, args.seed,
-                           trial=args.trial, data_dir=args.data)
+                           trial=args.trial, data_dir=args.data, dtype=args.dtype)
     except ValueError as err:
         p.error(str(err))
     print(format_table(results))
@@ -252,6 +256,7 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
                               "population": r.planner.cem.population,
                               "particles": r.planner.num_particles, "horizon": r.planner.horizon,
                               "iterations": r.planner.cem.iterations, "members": r.members,
+                              "dtype": r.dtype,
                               "ms_per_step": r.ms_per_step,
                               "returns": list(r.returns)} for r in results]}, indent=1) + "\n")
         except OSError as err:

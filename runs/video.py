@@ -31,8 +31,9 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from pets_torch.buffer import ReplayBuffer
 from pets_torch.loop import run_episode
 from pets_torch.mpc import MPCPlanner
+from pets_torch.precision import DTYPES
 from pets_torch.tasks.task import Task
-from runs.checkpoint import load_run_model
+from runs.checkpoint import DTYPE_HELP, load_run_model
 from runs.flags import CleanParser, finite_float, nonnegative_int, positive_int
 from runs.models import keep_xla_to_one_thread
 from runs.settings import CHECKPOINT
@@ -280,14 +281,15 @@ def render_episode(task: Task, policy: Callable[[np.ndarray], np.ndarray], seed:
 
 def replay(run_dir: Path, out: Path, trial: int | None = None, seed: int | None = None,
            scale: int = 2, stride: int = 1, zoom: float = 1.0, steps: int | None = None,
-           device: str | None = None) -> tuple[Path, float]:
+           device: str | None = None, dtype: str = "auto") -> tuple[Path, float]:
     """Plan and render one episode with a run's model; returns ``(out, return)``.
 
     The model is the checkpoint's (the one that planned the last finished trial) or, with
     ``trial``, trial ``trial``'s, made again by replaying the run's fits up to that trial
     (:func:`~runs.checkpoint.load_run_model`). ``steps`` cuts the episode short; ``zoom`` crops the frames'
-    middle, ``scale`` then shrinks them, ``stride`` keeps every k-th one."""
-    settings, model = load_run_model(run_dir, trial, device)
+    middle, ``scale`` then shrinks them, ``stride`` keeps every k-th one; the model plans in
+    ``dtype`` (:func:`~runs.checkpoint.load_run_model`)."""
+    settings, model = load_run_model(run_dir, trial, device, dtype=dtype)
     task = settings.task
     reason = video_unavailable(task)
     if reason is not None:
@@ -329,6 +331,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
     p.add_argument("--device", default=None, help="torch device (default: the run's)")
     p.add_argument("--threads", type=positive_int, default=None,
                    help="CPU threads for torch; 1 keeps an epinet's XLA work on one thread too")
+    p.add_argument("--dtype", default="auto", choices=("auto", *DTYPES), help=DTYPE_HELP)
     args = p.parse_args(argv)
     if args.zoom < 1:
         p.error(f"--zoom {args.zoom:g} must be >= 1")
@@ -340,7 +343,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
         keep_xla_to_one_thread()
     try:
         out, ret = replay(args.run_dir, args.out, args.trial, args.seed, args.scale, args.stride,
-                          args.zoom, args.steps, args.device)
+                          args.zoom, args.steps, args.device, args.dtype)
     except (RuntimeError, ValueError) as err:  # no GL, no such trial
         p.error(str(err))
     print(f"{out}: return {ret:.1f}")

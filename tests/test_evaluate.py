@@ -160,3 +160,26 @@ def test_bad_refits_are_one_line_and_exit_2(run_dir, tmp_path, capsys):
 
 def test_not_a_run_directory(tmp_path, capsys):
     assert "no checkpoint.pt" in usage_error(evaluate.main, [str(tmp_path)], capsys)
+
+
+def test_replanning_dtype_is_the_runs_unless_the_cpu_lacks_bfloat16(tmp_path, monkeypatch, capsys):
+    """``--dtype auto`` replans a bfloat16 run in bfloat16 where the CPU multiplies it, else in
+    float32 with a note; the fits replayed do not depend on the dtype (training is float32)."""
+    from pets_torch import precision
+
+    launcher = LAUNCHERS["cartpole"]
+    run = cli.main(launcher.prog, launcher.envs, launcher.default_env,
+                   [*TINY, "--trials", "2", "--dtype", "bfloat16", "--out", str(tmp_path)])
+    capsys.readouterr()
+    monkeypatch.setattr(precision, "native_bfloat16", lambda device: True)
+    settings, model16 = evaluate.load_run_model(run, 2)
+    assert settings.model_config.inference_dtype == "bfloat16" and capsys.readouterr().err == ""
+    monkeypatch.setattr(precision, "native_bfloat16", lambda device: False)
+    settings, model32 = evaluate.load_run_model(run, 2)
+    assert settings.model_config.inference_dtype == "float32"
+    assert "note: planning in float32, not the run's bfloat16" in capsys.readouterr().err
+    assert same_state(model16, model32)
+    settings, _ = evaluate.load_run_model(run, dtype="bfloat16")  # insisting is allowed
+    assert settings.model_config.inference_dtype == "bfloat16"
+    [own] = evaluate.evaluate(run, [], 1, seed=2, dtype="float32")
+    assert own.dtype == "float32" and "| float32 |" in evaluate.format_table([own])
