@@ -515,21 +515,24 @@ def hybrid_section(records: Sequence[Record], published: dict[str, Published]) -
     with the same task, preset, optimiser and no bonus: ``runs.compare``'s table over the
     records, per-trial costs, held-out NLL and epistemic JSD by trial, and a one-line verdict:
     the mean best return within the most trials that both models reached, over the runs that
-    reached them."""
+    reached them. Runs on different CPUs are compared apart (their times and float kernels
+    differ), the CPU named in the heading when the records span more than one."""
     from runs.compare import summarise
 
-    pairs: dict[tuple[str, str, str, str], dict[str, list[Record]]] = {}
+    pairs: dict[tuple[str, str, str, str, str], dict[str, list[Record]]] = {}
     for r in records:
         if r.bonus == 0 and r.propagation in (None, "tsinf"):
-            key = (r.task, r.preset, r.optimizer, r.planner_drift)
+            key = (r.task, r.preset, r.optimizer, r.planner_drift, _cpu(r))
             pairs.setdefault(key, {}).setdefault(r.model, []).append(r)
+    several_cpus = len({_cpu(r) for r in records}) > 1
     lines: list[str] = []
-    for (task, preset, optimizer, drift), by_model in sorted(pairs.items()):
+    for (task, preset, optimizer, drift, cpu), by_model in sorted(pairs.items()):
         if not {"ensemble", "epinet"} <= set(by_model):
             continue
         fig = published.get(task)
         target = fig.target if fig is not None else float("inf")
-        lines += ["", f"### {task}, {preset} preset, {optimizer}" + (f", {drift}" if drift else ""), ""]
+        lines += ["", f"### {task}, {preset} preset, {optimizer}" + (f", {drift}" if drift else "")
+                  + (f", on {cpu}" if several_cpus else ""), ""]
         dtypes = {m: ", ".join(f"seed {r.seed} {r.dtype}" for r in by_model[m])
                   for m in ("ensemble", "epinet")}
         lines += [f"Planning dtype: ensemble {dtypes['ensemble']}; epinet {dtypes['epinet']}.", ""]
@@ -569,6 +572,11 @@ def hybrid_section(records: Sequence[Record], published: dict[str, Published]) -
                   f"{cost['epinet'][0] / cost['ensemble'][0]:.2f}x the ensemble's ms per step and "
                   f"trains at {cost['epinet'][1] / cost['ensemble'][1]:.2f}x its seconds per trial."]
     return lines
+
+
+def _cpu(record: Record) -> str:
+    """The CPU a record ran on, as its ``run.json`` names it."""
+    return record.meta.machine.cpu or "unknown CPU"
 
 
 def _mean_column(records: Sequence[Record], column: str) -> float:

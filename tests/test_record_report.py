@@ -564,3 +564,28 @@ def test_hybrid_verdict_spans_the_trials_both_models_reached(tmp_path, git_repo)
     assert ("Over the first 15 trials (runs short of them left out: ensemble seed 1 at 12 "
             "trials) the epinet is **level** with the ensemble (mean best return 150.0 against "
             "165.0;") in text
+
+
+def test_runs_on_other_cpus_are_compared_apart(tmp_path, git_repo):
+    """The hybrid comparison pairs runs of one CPU: their times and float kernels differ, and
+    a seed rerun on another CPU must not count twice."""
+    runs, dest = tmp_path / "results", tmp_path / "records"
+    made = [fake_run(runs, "cartpole-ensemble-tsinf-fast-s0", S1),
+            fake_run(runs, "cartpole-epinet-tsinf-fast-s0", EPINET, model="epinet"),
+            fake_run(runs, "cartpole-epinet-tsinf-fast-s1", EPINET, model="epinet", seed=1)]
+    for run in made:
+        record.record_run(run, dest, repo=git_repo)
+    recs = report.load_records(dest)
+    text = "\n".join(report.hybrid_section(recs, report.load_published()))
+    assert "### cartpole, fast preset, cem\n" in text  # one CPU: not named
+    assert "epinet seed 0 bfloat16, seed 1 bfloat16." in text
+    moved = dest / "cartpole" / "cartpole-epinet-tsinf-fast-s1" / "run.json"
+    meta = json.loads(moved.read_text())
+    meta["machine"]["cpu"] = "Other CPU"
+    moved.write_text(json.dumps(meta))
+    recs = report.load_records(dest)
+    text = "\n".join(report.hybrid_section(recs, report.load_published()))
+    here = recs[0].meta.machine.cpu
+    assert f"### cartpole, fast preset, cem, on {here}\n" in text
+    assert "Other CPU" not in text  # no ensemble ran there: nothing to pair it with
+    assert "epinet seed 0 bfloat16." in text and "| epinet | 1 |" in text
