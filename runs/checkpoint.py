@@ -20,6 +20,11 @@ from runs.results import read_trials
 from runs.settings import ARGV, CHECKPOINT, CONFIG, RunSettings, resolve
 
 
+DTYPE_HELP = ("planning dtype of the model's matmuls: auto = the run's own, float32 where it "
+              "was bfloat16 and this device has no bfloat16 hardware (default: %(default)s)")
+"""``--dtype``'s help in the tools that replan a run (:func:`load_run_model`'s ``dtype``)."""
+
+
 def _fit_sizes(run_dir: Path, trial: int) -> list[int]:
     """The data of the fits of trials 1..``trial``, in transitions (the ``env_steps`` of trials
     0..``trial - 1``); ValueError naming ``--trial`` when the run ends before it."""
@@ -41,7 +46,7 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
                    data_dir: Path | None = None,
                    dtype: str = "auto") -> tuple[RunSettings, DynamicsModel]:
     """``(settings, model)`` of a run directory: its command line resolved as ``--resume``
-    would, and the model as :func:`replay` uses it, on ``device`` (default: the run's).
+    would (but for the planning dtype, below), and the model as :func:`replay` uses it, on ``device`` (default: the run's).
 
     The model plans in ``dtype``; ``auto`` is the run's own planning dtype, float32 where it
     was bfloat16 and ``device`` has no bfloat16 matmuls in hardware
@@ -100,8 +105,3 @@ def state_arrays(state: Any) -> list[np.ndarray]:
     if isinstance(state, (list, tuple)):
         return [x for v in state for x in state_arrays(v)]
     return [np.asarray(state.detach().cpu() if isinstance(state, torch.Tensor) else state)]
-
-
-DTYPE_HELP = ("planning dtype of the model's matmuls: auto = the run's own, float32 where it "
-              "was bfloat16 and this device has no bfloat16 hardware (default: %(default)s)")
-"""``--dtype``'s help in the tools that replan a run (:func:`load_run_model`'s ``dtype``)."""
