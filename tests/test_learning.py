@@ -27,7 +27,8 @@ def test_learns_cartpole_swingup_fast_preset(model_name):
     margin for float differences between machines, at about 2.5 (ensemble) and 6 (epinet)
     minutes of CI on the development Xeon (AMX, bfloat16 planning). A CPU without bfloat16
     hardware plans both in float32, as the launchers' ``--dtype auto`` does: on a 2-core AVX2
-    EPYC the ensemble's passed in 10-25 minutes beside two other processes.
+    EPYC the ensemble's passed in 10-25 minutes and the epinet's in 13 minutes, each beside
+    two other processes.
     """
     torch.manual_seed(0)  # nothing may depend on it; guards against hidden global RNG use
     threads = torch.get_num_threads()
