@@ -97,6 +97,13 @@ def with_optimizer(config: CEMConfig, name: str) -> CEMConfig:
     raise ValueError(f"optimizer '{name}' is not one of {', '.join(OPTIMIZERS)}")
 
 
+def worst_if_not_finite(costs: Tensor) -> Tensor:
+    """``costs`` (any shape) with every NaN, +inf and -inf replaced by +inf, the worst cost.
+
+    (``torch.nan_to_num(c, nan=inf)`` would turn -inf into the most negative float, the best.)"""
+    return torch.where(torch.isfinite(costs), costs, torch.full_like(costs, math.inf))
+
+
 def truncated_normal(shape: tuple[int, ...], generator: torch.Generator, device: torch.device) -> Tensor:
     """Standard normal samples truncated at +-2 std, by redrawing the rejects (as TF's op does)."""
     out = torch.randn(shape, generator=generator, device=device)
@@ -126,6 +133,48 @@ def colored_noise(num: int, horizon: int, act_dim: int, beta: float,
     return colored.transpose(1, 2)
 
 
+MAX_REDRAW_ROUNDS = 10_000
+"""Rounds of redrawing after which :func:`truncated_colored_noise` gives up: a whole sequence
+must land inside 2 std, which at horizon 50 happens to about 10% of near-white sequences (50%
+of brown ones), so this bound is only met by horizons far beyond any plan's."""
+
+
+def truncated_colored_noise(num: int, horizon: int, act_dim: int, beta: float,
+                            generator: torch.Generator, device: torch.device) -> Tensor:
+    """:func:`colored_noise` ``[num, horizon, act_dim]`` conditioned on every entry lying
+    within +-2 std: the planner's one sampling rule, for CEM (beta 0) and iCEM alike.
+
+    A sequence (one action dimension along the horizon) with an entry outside is redrawn whole,
+    so what is kept is still a sample of the coloured process, only conditioned; truncating
+    entries one by one would whiten it, and clipping them piles mass on the bounds. White noise's
+    entries are independent, so its whole-sequence condition is the per-entry one and beta 0 is
+    :func:`truncated_normal` itself; as beta -> 0 the two agree in distribution. Every entry is
+    within 2 std; the variance per entry is 0.77 for white noise and falls with beta (about
+    0.65 for beta 2 at horizon 25).
+    """
+    if beta == 0:
+        return truncated_normal((num, horizon, act_dim), generator, device)
+    out = colored_noise(num, horizon, act_dim, beta, generator, device)
+    bad = (out.abs() > 2).any(dim=1)  # [num, a]: sequences to redraw
+    for _ in range(MAX_REDRAW_ROUNDS):
+        if not bool(bad.any()):
+            return out
+        rows = bad.any(dim=1).nonzero().squeeze(1)
+        redraw = colored_noise(rows.numel(), horizon, act_dim, beta, generator, device)
+        mask = bad[rows].unsqueeze(1)  # [r, 1, a]
+        out[rows] = torch.where(mask, redraw, out[rows])
+        bad = (out.abs() > 2).any(dim=1)
+    raise RuntimeError(f"no coloured sequence of horizon {horizon} (beta {beta}) stayed within "
+                       f"2 std in {MAX_REDRAW_ROUNDS} rounds; shorten the horizon")
+
+
+def initial_std(mean: Tensor, low: Tensor, high: Tensor) -> Tensor:
+    """The std a plan's sampling starts from at ``mean [H, a]``: ``(high - low) / 4`` (PETS's
+    reset variance), capped so that 2 std stay inside the bounds -> ``[H, a]``."""
+    var = ((high - low) ** 2 / 16).expand_as(mean)
+    return torch.minimum(torch.minimum((mean - low) ** 2 / 4, (high - mean) ** 2 / 4), var).sqrt()
+
+
 @dataclass(frozen=True)
 class PlanResult:
     """What one optimisation returns."""
@@ -143,15 +192,22 @@ class PlanResult:
         return self.best if config.execute_best else self.mean
 
 
-def shift_kept(kept: Tensor, steps: int, low: Tensor, high: Tensor, generator: torch.Generator
-               ) -> Tensor:
-    """Kept elites ``[k, H, a]`` advanced by ``steps`` executed actions; the freed last steps are
-    drawn uniformly within the bounds (iCEM resamples them)."""
+def shift_kept(kept: Tensor, steps: int, next_mean: Tensor, low: Tensor, high: Tensor,
+               generator: torch.Generator, noise_beta: float = 0.0) -> Tensor:
+    """Kept elites ``[k, H, a]`` advanced by ``steps`` executed actions, for the plan warm-started
+    at ``next_mean [H, a]``.
+
+    The freed last ``steps`` are drawn from that plan's own sampling distribution at its last
+    steps (mean ``next_mean[-steps:]``, std :func:`initial_std`, the same truncated noise of
+    exponent ``noise_beta``), as iCEM's authors do: a carried elite then differs from a fresh
+    sample only where it was optimised, not by a random tail that no distribution proposed."""
     if kept.shape[0] == 0:
         return kept
-    tail = torch.rand((kept.shape[0], steps, kept.shape[2]), generator=generator,
-                      device=kept.device)
-    return torch.cat([kept[:, steps:], low + tail * (high - low)], dim=1)
+    tail_mean = next_mean[-steps:]
+    noise = truncated_colored_noise(kept.shape[0], steps, kept.shape[2], noise_beta, generator,
+                                    kept.device)
+    tail = tail_mean + noise * initial_std(tail_mean, low, high)
+    return torch.cat([kept[:, steps:], tail], dim=1)
 
 
 def plan_actions(
@@ -169,7 +225,10 @@ def plan_actions(
     ``init_mean [H, a]`` is the warm start, ``low``/``high [a]`` the action bounds, ``carried
     [k, H, a]`` the previous plan's kept elites already shifted (iCEM; joins iteration 0). The
     variance starts at ``(high - low)^2 / 16`` and is capped each iteration so that 2 std stay
-    inside the bounds; CEM's samples are truncated at 2 std, iCEM's coloured ones clipped there.
+    inside the bounds; every sample is drawn by :func:`truncated_colored_noise` (noise within
+    2 std, white for CEM), so the noise exponent is the only difference between the two.
+    Every non-finite cost (NaN, +-inf) counts as the worst: a cost can only reach -inf by a
+    diverged rollout, which must not win.
     """
     mean = init_mean.clone()
     var = ((high - low) ** 2 / 16).expand_as(mean).clone()
@@ -181,18 +240,15 @@ def plan_actions(
             break
         capped = torch.minimum(torch.minimum((mean - low) ** 2 / 4, (high - mean) ** 2 / 4), var)
         shape = (config.population_at(i), *mean.shape)
-        if config.noise_beta == 0:
-            noise = truncated_normal(shape, generator, mean.device)
-        else:
-            noise = colored_noise(shape[0], shape[1], shape[2], config.noise_beta, generator,
-                                  mean.device).clamp_(-2, 2)
+        noise = truncated_colored_noise(shape[0], shape[1], shape[2], config.noise_beta,
+                                        generator, mean.device)
         samples = mean + noise * capped.sqrt()
         extra = [kept]
         if config.execute_best and i == config.iterations - 1:
             extra.append(mean[None])
         if any(e.shape[0] for e in extra):
             samples = torch.cat([samples, *extra])
-        costs = torch.nan_to_num(cost_fn(samples), nan=float("inf"))
+        costs = worst_if_not_finite(cost_fn(samples))
         elite_cost, elite_idx = torch.topk(costs, config.elites, largest=False,
                                            sorted=num_kept > 0 or config.execute_best)
         elites = samples[elite_idx]

@@ -7,7 +7,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from pets_torch.cem import CEMConfig, plan_actions, shift_kept
+from pets_torch.cem import CEMConfig, plan_actions, shift_kept, worst_if_not_finite
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.tasks.task import Task, never_terminates
 from pets_torch.uncertainty import epistemic_jsd
@@ -143,14 +143,17 @@ class MPCPlanner:
     def cost(self, obs: Tensor, actions: Tensor) -> Tensor:
         """Mean negative predicted return over particles: ``actions [C, H, a]`` -> ``[C]``.
 
-        A NaN particle counts as the worst cost, not as missing."""
+        A particle whose return is not finite (NaN, +inf or -inf: a diverged rollout) costs the
+        worst, +inf, before the mean, so one such particle makes its candidate the worst rather
+        than the best (a +inf return) or missing (NaN). The mean is taken in float64 so that
+        large finite costs cannot overflow into an infinite mean."""
         returns = rollout_returns(
             self.task, self.model, obs, actions, self.config.num_particles,
             self.config.propagation, self.generator, self.config.epistemic_bonus,
             self.config.bonus_indices,
         )
-        costs = torch.nan_to_num(-returns, nan=float("inf"))
-        return costs.mean(dim=1)
+        costs = worst_if_not_finite(-returns)
+        return costs.double().mean(dim=1).to(returns.dtype)
 
     @torch.inference_mode()
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -168,7 +171,8 @@ class MPCPlanner:
         mid = ((self.low + self.high) / 2).expand(k, -1)
         self.plan = torch.cat([result.mean[k:], mid])
         if cem.kept_count():
-            self._kept = shift_kept(result.kept, k, self.low, self.high, self.generator)
+            self._kept = shift_kept(result.kept, k, self.plan, self.low, self.high,
+                                    self.generator, cem.noise_beta)
         actions = list(plan[:k].cpu().numpy())
         self._queued = actions[1:]
         return actions[0]

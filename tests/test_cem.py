@@ -39,3 +39,41 @@ def test_truncated_normal_is_truncated_and_seeded():
     assert float(a.abs().max()) <= 2.0
     torch.testing.assert_close(a, b)
     assert 0.85 < float(a.std()) < 0.9  # std of N(0,1) truncated at 2 is 0.880
+
+
+def test_minus_inf_costs_are_worst_too():
+    # A -inf cost (a diverged rollout) on the half-space a > 0: if it ranked as the most negative
+    # float, the mean would be driven positive.
+    def cost(a):
+        c = (a[:, 0, 0] - 0.5) ** 2
+        return torch.where(a[:, 0, 0] > 0, torch.full_like(c, float("-inf")), c)
+
+    low, high = torch.tensor([-1.0]), torch.tensor([1.0])
+    cfg = CEMConfig(population=200, elites=20, iterations=10)
+    best = cem_optimize(cost, torch.zeros(1, 1), low, high, cfg, torch.Generator().manual_seed(0))
+    assert float(best) <= 0.0
+
+
+def test_planner_cost_ranks_every_non_finite_particle_worst(monkeypatch):
+    """One NaN, +inf or -inf particle makes its candidate the worst, before the particle mean;
+    large finite returns do not overflow the mean."""
+    import pets_torch.mpc as mpc
+    from pets_torch.tasks import make_task
+
+    returns = torch.tensor([
+        [1.0, 2.0],                      # 0: cost -1.5
+        [float("nan"), 5.0],             # 1: worst
+        [float("inf"), 5.0],             # 2: worst (a +inf return is a diverged rollout)
+        [float("-inf"), 5.0],            # 3: worst
+        [3e38, 3e38],                    # 4: cost -3e38, best (a float32 sum would overflow)
+        [3.0, 3.0],                      # 5: cost -3
+    ])
+    monkeypatch.setattr(mpc, "rollout_returns", lambda *args, **kwargs: returns)
+    planner = mpc.MPCPlanner.__new__(mpc.MPCPlanner)
+    planner.task, planner.model, planner.generator = make_task("cartpole"), None, None
+    planner.config = mpc.PlannerConfig(horizon=2, num_particles=2)
+    costs = planner.cost(torch.zeros(4), torch.zeros(6, 2, 1))
+    assert costs.shape == (6,) and costs.dtype == torch.float32
+    assert torch.equal(costs[[1, 2, 3]], torch.full((3,), float("inf")))
+    torch.testing.assert_close(costs[[0, 4, 5]], torch.tensor([-1.5, -3e38, -3.0]))
+    assert torch.argsort(costs, stable=True).tolist() == [4, 5, 0, 1, 2, 3]

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from pets_torch.cem import (CEMConfig, colored_noise, plan_actions, shift_kept,
-                            with_optimizer)
+                            truncated_colored_noise, with_optimizer)
 
 
 def _quadratic(target: torch.Tensor):
@@ -100,13 +100,79 @@ def test_icem_finds_the_optimum_with_fewer_samples():
     torch.testing.assert_close(out.mean, target, atol=0.05, rtol=0)
 
 
-def test_shift_kept_advances_and_resamples_inside_the_bounds():
-    kept = torch.arange(2 * 5 * 1, dtype=torch.float32).view(2, 5, 1) / 10
-    low, high = torch.tensor([-0.5]), torch.tensor([0.5])
-    out = shift_kept(kept, 2, low, high, torch.Generator().manual_seed(0))
-    torch.testing.assert_close(out[:, :3], kept[:, 2:])
+def test_shift_kept_advances_and_draws_the_freed_steps_from_the_next_plan():
+    """The freed steps come from the next plan's distribution at its tail (mean, capped initial
+    std, truncated at 2 std), not uniformly over the box."""
+    k = 20000
+    kept = torch.arange(k * 5, dtype=torch.float32).view(k, 5, 1) / (10 * k)
+    low, high = torch.tensor([-1.0]), torch.tensor([1.0])
+    next_mean = torch.tensor([[0.0], [0.0], [0.0], [0.3], [-0.2]])
+    out = shift_kept(kept, 2, next_mean, low, high, torch.Generator().manual_seed(0))
     assert out.shape == kept.shape
-    assert bool(((out[:, 3:] >= -0.5) & (out[:, 3:] <= 0.5)).all())
+    torch.testing.assert_close(out[:, :3], kept[:, 2:])
+    # std: min(|mean - bound| / 2, (high - low) / 4) = 0.35 at 0.3 and 0.4 at -0.2; a 2-std
+    # truncated normal has std 0.880 of that and its mean at the centre.
+    for step, mu, std in ((3, 0.3, 0.35), (4, -0.2, 0.4)):
+        tail = out[:, step, 0]
+        assert float(tail.mean()) == pytest.approx(mu, abs=0.01)
+        assert float(tail.std()) == pytest.approx(0.880 * std, rel=0.03)
+        assert float((tail - mu).abs().max()) <= 2 * std + 1e-6
+    # (uniform over the box: mean 0, std 0.577, and values past -0.2 + 0.8 = 0.6 at step 4)
+
+
+def test_shift_kept_tail_is_coloured_like_the_samples():
+    kept = torch.zeros(4000, 20, 1)
+    mean = torch.zeros(20, 1)
+    low, high = torch.tensor([-2.0]), torch.tensor([2.0])
+    g = torch.Generator().manual_seed(3)
+    step = lambda n: float((n[:, 1:] - n[:, :-1]).pow(2).mean())  # noqa: E731
+    white = shift_kept(kept, 10, mean, low, high, g, 0.0)[:, 10:]
+    brown = shift_kept(kept, 10, mean, low, high, g, 2.0)[:, 10:]
+    assert step(brown) < 0.5 * step(white)  # 0.36 at this length
+
+
+def _first_samples(beta: float, population: int = 20000, horizon: int = 25) -> torch.Tensor:
+    """The first iteration's candidates of a plan at mean 0 in [-2, 2] (std 1): its raw noise."""
+    seen = []
+
+    def cost(a):
+        seen.append(a.clone())
+        return (a**2).sum(dim=(1, 2))
+
+    cfg = CEMConfig(population=population, elites=10, iterations=1, noise_beta=beta)
+    plan_actions(cost, torch.zeros(horizon, 1), torch.tensor([-2.0]), torch.tensor([2.0]), cfg,
+                 torch.Generator().manual_seed(4))
+    return seen[0]
+
+
+def test_near_white_coloured_noise_samples_like_cem():
+    """beta -> 0 gives CEM's sampler: a normal truncated at 2 std (variance 0.774, nothing on the
+    edge), where clipping would give variance 0.92 with 4.6% of entries on the edge."""
+    white, near = _first_samples(0.0), _first_samples(1e-6)
+    for noise in (white, near):
+        assert float(noise.abs().max()) <= 2.0
+        assert float((noise.abs() > 2 - 1e-4).float().mean()) < 1e-4
+        assert float(noise.var()) == pytest.approx(0.774, abs=0.01)
+        assert float(noise.mean()) == pytest.approx(0.0, abs=0.01)
+    # the same shape of distribution: matching quantiles
+    q = torch.tensor([0.05, 0.25, 0.5, 0.75, 0.95])
+    torch.testing.assert_close(torch.quantile(near.flatten(), q),
+                               torch.quantile(white.flatten(), q), atol=0.02, rtol=0)
+
+
+@pytest.mark.parametrize("beta", [1.0, 2.0])
+def test_truncated_coloured_noise_keeps_its_colour(beta):
+    noise = truncated_colored_noise(4000, 32, 2, beta, torch.Generator().manual_seed(0),
+                                    torch.device("cpu"))
+    assert noise.shape == (4000, 32, 2) and float(noise.abs().max()) <= 2.0
+    power = (torch.fft.rfft(noise.transpose(1, 2)).abs() ** 2).mean(dim=(0, 1))
+    f = torch.fft.rfftfreq(32)[1:]
+    slope = np.polyfit(np.log(f.numpy()), np.log(power[1:].numpy()), 1)[0]
+    # Conditioning rejects the sequences with the largest slow excursions, so the slope comes out
+    # a little flatter (-0.81 for beta 1, -1.83 for beta 2 at this horizon); white would be 0.
+    assert slope == pytest.approx(-beta, abs=0.25)
+    # conditioning on staying inside shrinks the variance below the white 0.774
+    assert 0.55 < float(noise.var()) < 0.774
 
 
 def test_bad_icem_values_are_rejected():
