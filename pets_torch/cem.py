@@ -168,10 +168,11 @@ def truncated_colored_noise(num: int, horizon: int, act_dim: int, beta: float,
                        f"2 std in {MAX_REDRAW_ROUNDS} rounds; shorten the horizon")
 
 
-def initial_std(mean: Tensor, low: Tensor, high: Tensor) -> Tensor:
-    """The std a plan's sampling starts from at ``mean [H, a]``: ``(high - low) / 4`` (PETS's
-    reset variance), capped so that 2 std stay inside the bounds -> ``[H, a]``."""
-    var = ((high - low) ** 2 / 16).expand_as(mean)
+def initial_std(mean: Tensor, low: Tensor, high: Tensor, scale: float = 1.0) -> Tensor:
+    """The std a plan's sampling starts from at ``mean [H, a]``: ``scale * (high - low) / 4``
+    (PETS's reset variance at scale 1), capped so that 2 std stay inside the bounds
+    -> ``[H, a]``."""
+    var = ((scale * (high - low)) ** 2 / 16).expand_as(mean)
     return torch.minimum(torch.minimum((mean - low) ** 2 / 4, (high - mean) ** 2 / 4), var).sqrt()
 
 
@@ -193,20 +194,22 @@ class PlanResult:
 
 
 def shift_kept(kept: Tensor, steps: int, next_mean: Tensor, low: Tensor, high: Tensor,
-               generator: torch.Generator, noise_beta: float = 0.0) -> Tensor:
+               generator: torch.Generator, noise_beta: float = 0.0,
+               init_std_scale: float = 1.0) -> Tensor:
     """Kept elites ``[k, H, a]`` advanced by ``steps`` executed actions, for the plan warm-started
     at ``next_mean [H, a]``.
 
     The freed last ``steps`` are drawn from that plan's own sampling distribution at its last
-    steps (mean ``next_mean[-steps:]``, std :func:`initial_std`, the same truncated noise of
-    exponent ``noise_beta``), as iCEM's authors do: a carried elite then differs from a fresh
-    sample only where it was optimised, not by a random tail that no distribution proposed."""
+    steps (mean ``next_mean[-steps:]``, std :func:`initial_std` at ``init_std_scale``, the same
+    truncated noise of exponent ``noise_beta``), as iCEM's authors do: a carried elite then
+    differs from a fresh sample only where it was optimised, not by a random tail that no
+    distribution proposed."""
     if kept.shape[0] == 0:
         return kept
     tail_mean = next_mean[-steps:]
     noise = truncated_colored_noise(kept.shape[0], steps, kept.shape[2], noise_beta, generator,
                                     kept.device)
-    tail = tail_mean + noise * initial_std(tail_mean, low, high)
+    tail = tail_mean + noise * initial_std(tail_mean, low, high, init_std_scale)
     return torch.cat([kept[:, steps:], tail], dim=1)
 
 
@@ -218,20 +221,23 @@ def plan_actions(
     config: CEMConfig,
     generator: torch.Generator,
     carried: Tensor | None = None,
+    init_std_scale: float = 1.0,
 ) -> PlanResult:
     """Minimise ``cost_fn`` over action sequences by CEM, or iCEM when its fields are set.
 
     ``cost_fn`` maps candidates ``[pop, H, a]`` to costs ``[pop]``; NaN costs count as the worst.
     ``init_mean [H, a]`` is the warm start, ``low``/``high [a]`` the action bounds, ``carried
     [k, H, a]`` the previous plan's kept elites already shifted (iCEM; joins iteration 0). The
-    variance starts at ``(high - low)^2 / 16`` and is capped each iteration so that 2 std stay
-    inside the bounds; every sample is drawn by :func:`truncated_colored_noise` (noise within
-    2 std, white for CEM), so the noise exponent is the only difference between the two.
+    variance starts at ``(init_std_scale * (high - low))^2 / 16`` (PETS's at scale 1) and is
+    capped each iteration so that 2 std stay inside the bounds (so a scale above 1 changes
+    nothing where the mean is mid-range); every sample is drawn by
+    :func:`truncated_colored_noise` (noise within 2 std, white for CEM), so the noise exponent
+    is the only difference between the two.
     Every non-finite cost (NaN, +-inf) counts as the worst: a cost can only reach -inf by a
     diverged rollout, which must not win.
     """
     mean = init_mean.clone()
-    var = ((high - low) ** 2 / 16).expand_as(mean).clone()
+    var = ((init_std_scale * (high - low)) ** 2 / 16).expand_as(mean).clone()
     num_kept = config.kept_count()
     kept = carried if carried is not None and num_kept else init_mean.new_empty((0, *mean.shape))
     best, best_cost = mean, math.inf

@@ -127,8 +127,12 @@ class MPCPlanner:
         config: PlannerConfig,
         generator: torch.Generator,
         device: torch.device | str = "cpu",
+        init_std_scale: float = 1.0,
     ) -> None:
+        """``init_std_scale`` scales the std each plan's sampling starts from (1: PETS's
+        ``(high - low) / 4``; :func:`pets_torch.cem.plan_actions`)."""
         self.task, self.model, self.config, self.generator = task, model, config, generator
+        self.init_std_scale = init_std_scale
         self.device = torch.device(device)
         self.low, self.high = task.action_bounds(self.device)
         self.reset()
@@ -164,7 +168,7 @@ class MPCPlanner:
         o = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
         cem = self.config.cem
         result = plan_actions(lambda a: self.cost(o, a), self.plan, self.low, self.high, cem,
-                              self.generator, self._kept)
+                              self.generator, self._kept, self.init_std_scale)
         plan = result.action_sequence(cem)
         # Warm start: shift the plan by the steps it will execute, pad with the range's middle.
         k = self.config.replan_every
@@ -172,7 +176,7 @@ class MPCPlanner:
         self.plan = torch.cat([result.mean[k:], mid])
         if cem.kept_count():
             self._kept = shift_kept(result.kept, k, self.plan, self.low, self.high,
-                                    self.generator, cem.noise_beta)
+                                    self.generator, cem.noise_beta, self.init_std_scale)
         actions = list(plan[:k].cpu().numpy())
         self._queued = actions[1:]
         return actions[0]
