@@ -35,19 +35,26 @@ class ReplayBuffer:
         sl = slice(start, self.size)
         return tuple(torch.as_tensor(a[sl], device=device) for a in (self.obs, self.act, self.next_obs))
 
-    def state(self) -> dict[str, np.ndarray]:
-        """The stored transitions, for checkpoints."""
-        return {"obs": self.obs[: self.size].copy(), "act": self.act[: self.size].copy(),
-                "next_obs": self.next_obs[: self.size].copy()}
+    def state(self) -> dict[str, Tensor]:
+        """The stored transitions as CPU tensors, for checkpoints (which hold tensors, not
+        numpy arrays: loading those would need full pickle)."""
+        return {name: torch.from_numpy(getattr(self, name)[: self.size].copy())
+                for name in ("obs", "act", "next_obs")}
 
     @classmethod
-    def from_state(cls, state: dict[str, np.ndarray]) -> "ReplayBuffer":
-        size = len(state["obs"])
-        buf = cls(state["obs"].shape[1], state["act"].shape[1], max(1024, size))
-        for name in ("obs", "act", "next_obs"):
-            getattr(buf, name)[:size] = state[name]
+    def from_state(cls, state: dict[str, Tensor | np.ndarray]) -> "ReplayBuffer":
+        """The buffer :meth:`state` saved (tensors on any device, or numpy arrays)."""
+        arrays = {name: _numpy(state[name]) for name in ("obs", "act", "next_obs")}
+        size = len(arrays["obs"])
+        buf = cls(arrays["obs"].shape[1], arrays["act"].shape[1], max(1024, size))
+        for name, values in arrays.items():
+            getattr(buf, name)[:size] = values
         buf.size = size
         return buf
+
+
+def _numpy(values: Tensor | np.ndarray) -> np.ndarray:
+    return values.detach().cpu().numpy() if isinstance(values, Tensor) else np.asarray(values)
 
 
 def model_data(task: Task, obs: Tensor, act: Tensor, next_obs: Tensor) -> tuple[Tensor, Tensor]:

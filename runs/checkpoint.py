@@ -2,7 +2,6 @@
 ``runs.evaluate``)."""
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -12,11 +11,12 @@ import torch
 
 from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.dynamics import DynamicsModel
-from pets_torch.loop import Streams
+from pets_torch.loop import Streams, check_resumable
 from pets_torch.precision import planning_dtype
 from runs.launchers import launcher_for
 from runs.models import make_model
 from runs.results import read_trials
+from runs.run_files import RunFileError, load_checkpoint, read_argv, read_config
 from runs.settings import ARGV, CHECKPOINT, CONFIG, RunSettings, resolve
 
 
@@ -61,40 +61,53 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
     transitions, trial by trial: up to its trial ``trial``, or through all its trials and one
     more fit on all its transitions. ValueError with one line for a ``data_dir`` of another
     task or without a checkpoint, or a ``trial`` past the end of the data's run."""
-    config = json.loads((run_dir / CONFIG).read_text())
-    device = device or config["device"]
+    config = read_config(run_dir / CONFIG)
+    argv = read_argv(run_dir / ARGV)
+    if data_dir is not None:
+        if not ((data_dir / CHECKPOINT).is_file() and (data_dir / CONFIG).is_file()):
+            raise ValueError(f"--data {data_dir}: no {CHECKPOINT} and {CONFIG} (not a run directory?)")
+        theirs = read_config(data_dir / CONFIG)
+        if (theirs["task"], theirs["env_id"]) != (config["task"], config["env_id"]):
+            raise ValueError(f"--data {data_dir}: a run of {theirs['task']} ({theirs['env_id']}), "
+                             f"not of {config['task']} ({config['env_id']}) as {run_dir} is")
+    device = device or config.get("device")
+    if not isinstance(device, str):
+        raise RunFileError(f"{run_dir / CONFIG}: not a run's config (no \"device\")")
+    # the checkpoint whose model or transitions are used, read before any model is built
+    checkpoint = _checkpoint(data_dir or run_dir, device)
     if dtype == "auto":
         dtype = planning_dtype(run_dtype(config), device)
         if dtype != run_dtype(config):
             print(f"note: planning in {dtype}, not the run's {run_dtype(config)}: {device} has "
                   "no bfloat16 matmuls in hardware (--dtype bfloat16 insists)", file=sys.stderr)
-    argv = [*json.loads((run_dir / ARGV).read_text()), "--dtype", dtype]  # the last one counts
-    settings = resolve(launcher_for(config["task"]), argv)
+    settings = resolve(launcher_for(config["task"]), [*argv, "--dtype", dtype])  # the last counts
     task = settings.task
     streams = Streams.from_seed(settings.seed, device)  # the run's own model initialisation
     model = make_model(settings.model, task, settings.preset, streams, device)
-    if data_dir is None:
-        data_dir = run_dir
-        if trial is None:
-            checkpoint = torch.load(run_dir / CHECKPOINT, map_location=device, weights_only=False)
-            model.set_state(checkpoint["model"])
-            return settings, model
-    elif not ((data_dir / CHECKPOINT).is_file() and (data_dir / CONFIG).is_file()):
-        raise ValueError(f"--data {data_dir}: no {CHECKPOINT} and {CONFIG} (not a run directory?)")
-    else:
-        theirs = json.loads((data_dir / CONFIG).read_text())
-        if (theirs["task"], theirs["env_id"]) != (config["task"], config["env_id"]):
-            raise ValueError(f"--data {data_dir}: a run of {theirs['task']} ({theirs['env_id']}), "
-                             f"not of {config['task']} ({config['env_id']}) as {run_dir} is")
+    if data_dir is None and trial is None:
+        model.set_state(checkpoint["model"])
+        return settings, model
+    data_dir = data_dir or run_dir
     rows = len(read_trials(data_dir / "trials.csv"))
     # trial t's fit is on the env_steps of trial t - 1; with no trial, every trial's fit and
     # then one on all the data's transitions (the fit its next trial would have planned with)
     sizes = _fit_sizes(data_dir, rows if trial is None else trial)
-    checkpoint = torch.load(data_dir / CHECKPOINT, map_location=device, weights_only=False)
     obs, act, next_obs = ReplayBuffer.from_state(checkpoint["buffer"]).tensors(device=device)
     for n in sizes:
         model.fit(*model_data(task, obs[:n], act[:n], next_obs[:n]), streams.train)
     return settings, model
+
+
+def _checkpoint(run_dir: Path, device: str) -> dict[str, Any]:
+    """``run_dir``'s checkpoint, loaded safely (:func:`runs.run_files.load_checkpoint`);
+    RunFileError (one line) unless it is one this version can use."""
+    path = run_dir / CHECKPOINT
+    checkpoint = load_checkpoint(path, map_location=device)
+    try:
+        check_resumable(checkpoint)
+    except ValueError as err:
+        raise RunFileError(f"{path}: {err}") from None
+    return checkpoint
 
 
 def state_arrays(state: Any) -> list[np.ndarray]:

@@ -3,7 +3,6 @@ resolve the flags (:mod:`runs.settings`), run PETS, write the run directory."""
 from __future__ import annotations
 
 import json
-import os
 import sys
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -16,6 +15,7 @@ from runs.launchers import Launcher
 from runs.models import MODELS, default_threads, keep_xla_to_one_thread, make_model
 from runs.record import CODE_JSON, note_code
 from runs.results import TrialLog, new_run_dir, plot_learning_curve, write_config
+from runs.run_files import RunFileError, load_checkpoint, save_checkpoint
 from runs.settings import (ARGV, CHECKPOINT, RunSettings, fail, resolve,
                            resolve_task_and_preset)
 from runs.tensorboard_log import TensorBoardLog
@@ -63,6 +63,8 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None) -
         note_code(run_dir, None if checkpoint is None else int(checkpoint["trial"]))
     except OSError as err:  # provenance is not worth stopping a run for
         print(f"note: could not write {run_dir / CODE_JSON} ({err.strerror or err})", file=sys.stderr)
+    except RunFileError as err:  # a damaged code.json: left as it is, the run goes on
+        print(f"note: did not add this resume to {CODE_JSON}: {err}", file=sys.stderr)
     if on_start is not None:
         on_start(run_dir)
     streams = Streams.from_seed(settings.seed, settings.device)
@@ -105,17 +107,15 @@ def _new_run(settings: RunSettings) -> Path:
 
 
 def _load_checkpoint(settings: RunSettings) -> dict[str, Any]:
-    """The checkpoint of the run ``settings`` resume; exit 2 when this version cannot continue it."""
+    """The checkpoint of the run ``settings`` resume, loaded without running anything in it;
+    exit 2 when it holds anything else, is damaged, or this version cannot continue it."""
     path = settings.resume / CHECKPOINT
     try:
-        checkpoint = torch.load(path, weights_only=False)
-    except Exception as err:  # noqa: BLE001 - truncated or not a checkpoint: pickle, zip, EOF errors
-        fail(settings.launcher.prog, f"--resume {settings.resume}: cannot read {CHECKPOINT} "
-             f"({type(err).__name__})")
-    try:
+        checkpoint = load_checkpoint(path)
         check_resumable(checkpoint)
-    except ValueError as err:
-        fail(settings.launcher.prog, f"--resume {settings.resume}: {err}")
+    except ValueError as err:  # RunFileError names the file itself
+        fail(settings.launcher.prog, str(err) if isinstance(err, RunFileError)
+             else f"--resume {settings.resume}: {err}")
     return checkpoint
 
 
@@ -131,13 +131,8 @@ def _hooks(settings: RunSettings, run_dir: Path, log: TrialLog, bar: Any,
             video.finish(r.trial)  # in place before the trial's checkpoint
         bar.set_postfix_str(f"trial {r.trial}/{settings.preset.trials} return {r.ret:.1f}")
 
-    def save(state: dict) -> None:
-        # Write then rename: a kill during the save leaves the previous checkpoint intact.
-        tmp = run_dir / (CHECKPOINT + ".tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, run_dir / CHECKPOINT)
-
-    return Hooks(on_trial=on_trial, on_step=lambda: bar.update(1), save_checkpoint=save,
+    return Hooks(on_trial=on_trial, on_step=lambda: bar.update(1),
+                 save_checkpoint=lambda state: save_checkpoint(state, run_dir / CHECKPOINT),
                  frame_hook=video)
 
 

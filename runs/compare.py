@@ -22,6 +22,7 @@ from runs.flags import CleanParser, add_flag, csv_of, finite_float, model_name, 
 from runs.launchers import launcher_for
 from runs.models import MODELS
 from runs.results import read_trials
+from runs.run_files import RunFileError, read_argv, read_json
 from runs.settings import RunSettings, fail, resolve
 
 TARGETS: dict[str, float] = {name: entry.target_return for name, entry in TASKS.items()
@@ -76,9 +77,10 @@ def find_finished_run(runs_dir: Path, argv: Sequence[str], trials: int, settings
         meta, trials_csv, config = run / TAG, run / "trials.csv", run / "config.json"
         if not (meta.is_file() and trials_csv.is_file()):
             continue
-        if canonical_argv(json.loads(meta.read_text())) != wanted:
-            continue
-        if not config.is_file() or json.loads(config.read_text()) != settings:
+        try:  # read as data; a tag or config that is not what compare writes is not a match
+            if canonical_argv(read_argv(meta)) != wanted or read_json(config) != settings:
+                continue
+        except RunFileError:
             continue
         if len(read_trials(trials_csv)) >= trials + 1:
             return run

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from runs.names import config_run_name
+from runs.run_files import RunFileError, read_argv, read_json
 
 REPO = Path(__file__).resolve().parent.parent
 DEFAULT_DEST = Path("docs") / "results"
@@ -158,8 +159,10 @@ def note_code(run_dir: Path, after_trial: int | None, repo: Path = REPO) -> None
             code["commit"] = code["dirty"] = None
             code["resumed"].append({"after_trial": after_trial, "commit": sha, "dirty": dirty})
     else:
-        code = json.loads(path.read_text())
-        code.setdefault("resumed", []).append({"after_trial": after_trial, "commit": sha, "dirty": dirty})
+        code = read_json(path)  # RunFileError (one line) for a file that is not JSON
+        if not isinstance(code.setdefault("resumed", []), list):
+            raise RunFileError(f"{path}: not a code record (\"resumed\" is not a list)")
+        code["resumed"].append({"after_trial": after_trial, "commit": sha, "dirty": dirty})
     path.write_text(json.dumps(code, indent=1) + "\n")
 
 
@@ -172,15 +175,23 @@ def run_code(run_dir: Path, repo: Path, exclude: Path | None = None,
     if not path.is_file():
         sha, dirty = git_commit(repo, exclude=exclude)
         return sha, dirty, (), False
+    code = _read_json(path)
     try:
-        code = json.loads(path.read_text())
         resumes = code.get("resumed") or []
         dirty = code.get("dirty") or any(r.get("dirty") for r in resumes)
         others = tuple(dict.fromkeys(r["commit"] for r in resumes
                                      if r.get("commit") and r["commit"] != code.get("commit")))
         return code.get("commit"), dirty, others, bool(resumes)
-    except (json.JSONDecodeError, AttributeError, KeyError, TypeError) as err:
+    except (AttributeError, KeyError, TypeError) as err:
         raise RecordError(f"{path}: not a readable code record ({type(err).__name__})") from None
+
+
+def _read_json(path: Path, kind: type = dict) -> Any:
+    """:func:`runs.run_files.read_json`, its error a ``RecordError`` (the same one line)."""
+    try:
+        return read_json(path, kind)
+    except RunFileError as err:
+        raise RecordError(str(err)) from None
 
 
 def read_run_dir(run_dir: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
@@ -191,11 +202,8 @@ def read_run_dir(run_dir: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
     for path in (config_path, trials_path):
         if not path.is_file():
             raise RecordError(f"{run_dir}: not a run directory (no {path.name})")
-    try:
-        config = json.loads(config_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise RecordError(f"{config_path}: not JSON ({err})") from None
-    if not isinstance(config, dict) or not isinstance(config.get("task"), str):
+    config = _read_json(config_path)
+    if not isinstance(config.get("task"), str):
         raise RecordError(f"{config_path}: no \"task\"")
     with trials_path.open(newline="") as f:
         reader = csv.DictReader(f)
@@ -278,8 +286,8 @@ def torch_threads(run_dir: Path, config: dict[str, Any]) -> tuple[int | None, st
                else "default: torch's, all usable cores")
     argv_path = run_dir / "argv.json"
     try:
-        argv = json.loads(argv_path.read_text())
-    except (OSError, json.JSONDecodeError):
+        argv = read_argv(argv_path)
+    except RunFileError:
         return None, "not known (no argv.json)"
     for i, arg in enumerate(argv):
         value = None
@@ -324,8 +332,8 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
     target = record_path(dest, run_dir, config, name)
     if not replace and (target / "config.json").is_file():
         try:
-            recorded = json.loads((target / "config.json").read_text())
-        except json.JSONDecodeError:
+            recorded = read_json(target / "config.json")
+        except RunFileError:  # a damaged record is replaced, as one of the same settings
             recorded = {}
         changes = setting_changes(recorded, config) if recorded else ""
         if changes:
@@ -335,8 +343,8 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
     previous: dict[str, Any] = {}
     if (target / RUN_JSON).is_file():
         try:
-            previous = json.loads((target / RUN_JSON).read_text())
-        except json.JSONDecodeError:
+            previous = read_json(target / RUN_JSON)
+        except RunFileError:
             previous = {}
         if previous.get("source") not in (None, str(run_dir.resolve())):
             print(f"note: {target} held a record of {previous['source']}; replacing it",

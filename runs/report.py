@@ -18,6 +18,7 @@ from typing import Any, Sequence
 from runs.names import optimizer_of
 from runs.record import (DEFAULT_DEST, REPO, RUN_JSON, Machine, RecordError,
                          RunMeta, planner_settings)
+from runs.run_files import RunFileError, read_json
 
 PUBLISHED = REPO / "tests" / "data" / "published_pets.json"
 AT_TRIALS = (10, 25, 50, 100)
@@ -163,10 +164,18 @@ def preset_drift(config: dict) -> str:
 
 
 def load_record(path: Path) -> Record:
-    """The record in ``path``; ``RecordError`` if a file is missing or unreadable."""
+    """The record in ``path``; ``RecordError`` (one line naming the file where one is at fault)
+    if a file is missing or unreadable."""
+    try:  # read as data: records are committed by anyone
+        config, data = read_json(path / "config.json"), read_json(path / RUN_JSON)
+    except RunFileError as err:
+        raise RecordError(str(err)) from None
     try:
-        config = json.loads((path / "config.json").read_text())
-        meta = RunMeta.from_json(json.loads((path / RUN_JSON).read_text()))
+        meta = RunMeta.from_json(data)
+    except (KeyError, TypeError, ValueError) as err:
+        raise RecordError(f"{path / RUN_JSON}: not a run record ({type(err).__name__}: "
+                          f"{err})") from None
+    try:
         with (path / "trials.csv").open(newline="") as f:
             rows = list(csv.DictReader(f))
         planner = config.get("planner") or {}

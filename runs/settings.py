@@ -20,6 +20,7 @@ from runs.models import model_entry
 from runs.names import run_name
 from runs.presets import Preset, get_preset, on_device
 from runs.results import jsonable
+from runs.run_files import read_argv, read_config
 
 CHECKPOINT = "checkpoint.pt"
 """Saved after every trial in the run directory; what ``--resume`` continues from."""
@@ -196,11 +197,11 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     if not all(p.is_file() for p in paths):
         raise ValueError(f"--resume {run_dir}: not a run directory with {ARGV}, {CONFIG} and "
                          f"{CHECKPOINT}")
-    saved_argv = json.loads(paths[0].read_text())
+    saved_argv = read_argv(paths[0])  # read as data: a run directory may come from anyone
     saved_args = parser.parse_args(saved_argv)
     if saved_args.resume is not None:
         raise ValueError(f"--resume {run_dir}: its {ARGV} is itself a --resume")
-    saved = json.loads(paths[1].read_text())
+    saved = read_config(paths[1])
     if saved_args.dtype == "auto":
         # auto depends on the machine: a run goes on in the dtype it started in, here too
         saved_args.dtype = _lookup(saved, "model_config.inference_dtype") or "float32"

@@ -32,6 +32,7 @@ from runs.compare import TAG, canonical_argv, find_finished_run
 from runs.flags import positive_int
 from runs.launchers import LAUNCHERS
 from runs.results import read_trials
+from runs.run_files import RunFileError, read_argv, read_json
 
 SWEEP_RECORD = "sweep.json"
 """``--out/sweep.json``: the sweep's own command line, rewritten at every start; its mtime is
@@ -259,8 +260,8 @@ def tagged_runs(runs_dir: Path) -> dict[tuple, list[Path]]:
         return found
     for run in sorted(runs_dir.iterdir()):
         try:
-            argv = canonical_argv(json.loads((run / TAG).read_text()))
-        except (OSError, ValueError):  # not a tagged run, or its tag is being written
+            argv = canonical_argv(read_argv(run / TAG))
+        except ValueError:  # not a tagged run, or its tag is being written
             continue
         found.setdefault(argv, []).append(run)
     return found
@@ -281,9 +282,9 @@ def find_resumable_run(runs_dir: Path, argv: Sequence[str], settings: dict) -> P
         if not ((run / cli.CHECKPOINT).is_file() and (run / "argv.json").is_file()):
             continue  # killed before its first checkpoint: nothing to continue
         try:
-            if json.loads((run / "config.json").read_text()) != settings:
+            if read_json(run / "config.json") != settings:
                 continue
-        except (OSError, ValueError):
+        except RunFileError:
             continue
         rows = len(_trial_rows(run))
         if rows > best_rows:

@@ -142,7 +142,8 @@ def test_failing_run_is_reported_and_the_others_finish(tmp_path):
     assert len(failed) == 1 and failed[0].startswith("failed: cartpole ensemble β=0 s0: "), failed
     reason, where = failed[0].removeprefix("failed: cartpole ensemble β=0 s0: ").split(" (in ")
     assert where == f"{run})"
-    assert "Unpickling" in reason  # torch.load's own error, in one line
+    assert reason.endswith(f"{run / 'checkpoint.pt'}: not a readable checkpoint (not the zip "
+                           "archive torch.save writes: cut short, or another file)")
     table_line = next(line for line in reversed(lines) if line.startswith("cartpole ensemble β=0 s0"))
     assert "failed" in table_line and table_line.endswith(reason)
     assert [r["trial"] for r in read_trials(_sweep_run(tmp_path / "runs", 1) / "trials.csv")] == ["0", "1"]
