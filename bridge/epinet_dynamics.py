@@ -27,8 +27,16 @@ def jax_key_from_generator(generator: torch.Generator) -> jax.Array:
     return jax.random.PRNGKey(seed)
 
 
-def _to_numpy(tree: Any) -> Any:
-    return jax.tree.map(lambda a: np.array(a), tree)
+def _to_tensors(tree: Any) -> Any:
+    """A pytree of jax arrays as CPU torch tensors of the same dtype and bits (a checkpoint holds
+    tensors, which load without full pickle)."""
+    return jax.tree.map(lambda a: torch.from_numpy(np.array(a)), tree)
+
+
+def _leaf_array(leaf: Any) -> np.ndarray:
+    """A checkpoint leaf (a :func:`_to_tensors` tensor, or a numpy array of older checkpoints)
+    as numpy, bits unchanged."""
+    return leaf.detach().cpu().numpy() if isinstance(leaf, Tensor) else np.asarray(leaf)
 
 
 class EpinetDynamics:
@@ -148,14 +156,15 @@ class EpinetDynamics:
         return jax_to_torch(mean), logvar, jax_to_torch(many), logvar.expand(num_indices, -1, -1)
 
     def get_state(self) -> dict[str, Any]:
-        """Picklable checkpoint: numpy copies of params, prior, normaliser and adam state."""
+        """Checkpoint of tensors, numbers, strings, lists and dicts only: CPU tensor copies of
+        params, prior, normaliser and adam state (the adam state as its list of leaves)."""
         return {
             "in_dim": self.in_dim,
             "out_dim": self.out_dim,
             "config": dataclasses.asdict(self.config),
-            "params": _to_numpy(self._params),
-            "state": _to_numpy(self._state._asdict()),
-            "opt_state": [np.array(leaf) for leaf in jax.tree.leaves(self._opt_state)],
+            "params": _to_tensors(self._params),
+            "state": _to_tensors(self._state._asdict()),
+            "opt_state": _to_tensors(jax.tree.leaves(self._opt_state)),
         }
 
     def set_state(self, checkpoint: dict[str, Any]) -> None:
@@ -173,9 +182,10 @@ class EpinetDynamics:
 
         def restore(saved: Any, like: Any) -> Any:
             leaves, treedef = jax.tree.flatten(like)
-            saved_leaves = jax.tree.leaves(saved)
-            if [np.shape(s) for s in saved_leaves] != [np.shape(l) for l in leaves]:
-                raise ValueError("checkpoint array shapes differ from this model's")
+            saved_leaves = [_leaf_array(leaf) for leaf in jax.tree.leaves(saved)]
+            if ([(np.shape(s), s.dtype) for s in saved_leaves]
+                    != [(np.shape(l), l.dtype) for l in leaves]):  # device_put would cast
+                raise ValueError("checkpoint array shapes or dtypes differ from this model's")
             return jax.device_put(jax.tree.unflatten(treedef, saved_leaves), self._jax_device)
 
         self._set_params(restore(checkpoint["params"], self._params))

@@ -20,6 +20,7 @@ from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.uncertainty import measure
 from runs.checkpoint import load_run_model
 from runs.results import read_trials
+from runs.run_files import load_checkpoint
 from runs.settings import CHECKPOINT
 
 INDICES = 8
@@ -29,7 +30,7 @@ def last_trial(run_dir: Path, task) -> tuple[torch.Tensor, torch.Tensor]:
     """``(inputs, targets)`` of the run's last trial."""
     rows = read_trials(run_dir / "trials.csv")
     start = int(rows[-2]["env_steps"])
-    buffer = ReplayBuffer.from_state(torch.load(run_dir / CHECKPOINT, weights_only=False)["buffer"])
+    buffer = ReplayBuffer.from_state(load_checkpoint(run_dir / CHECKPOINT)["buffer"])
     return model_data(task, *buffer.tensors(start))
 
 

@@ -28,6 +28,7 @@ from pets_torch.tasks import make_task
 from pets_torch.uncertainty import measure
 from runs.models import make_model
 from runs.presets import get_preset
+from runs.run_files import load_checkpoint
 from runs.settings import CHECKPOINT, CONFIG
 
 torch.set_num_threads(1)
@@ -37,7 +38,7 @@ caps = [int(c) for c in sys.argv[5].split(",")] if len(sys.argv) > 5 else [None]
 task_name = json.loads((run_dir / CONFIG).read_text())["task"]
 task = make_task(task_name)
 preset = get_preset(task_name, "fast")
-buffer = ReplayBuffer.from_state(torch.load(run_dir / CHECKPOINT, weights_only=False)["buffer"])
+buffer = ReplayBuffer.from_state(load_checkpoint(run_dir / CHECKPOINT)["buffer"])
 obs, act, nxt = buffer.tensors()
 x, y = model_data(task, obs[:train], act[:train], nxt[:train])
 hx, hy = model_data(task, obs[train:train + held], act[train:train + held], nxt[train:train + held])
