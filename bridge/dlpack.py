@@ -13,7 +13,10 @@ Sharing memory means aliasing: writing into a torch tensor after handing it to j
 """
 from __future__ import annotations
 
+import contextlib
 import functools
+from dataclasses import dataclass
+from typing import Iterator
 
 import jax
 import torch
@@ -57,6 +60,49 @@ def jax_device_for(device: torch.device) -> jax.Device:
     raise RuntimeError(f"torch device type {device.type!r} cannot cross to jax (cpu or cuda only)")
 
 
+@dataclass(frozen=True)
+class Crossing:
+    """One conversion seen by :func:`watch_crossings`."""
+
+    direction: str
+    """``torch->jax`` or ``jax->torch``."""
+    source: str
+    """Device of the input, in torch's spelling (``cpu``, ``cuda:0``)."""
+    target: str
+    """Device of the output, in torch's spelling."""
+    shared: bool
+    """Whether the output's data pointer is the input's: no copy at all."""
+
+
+_watchers: list[list[Crossing]] = []
+"""The record lists of the :func:`watch_crossings` blocks now open (empty: nothing recorded)."""
+
+
+@contextlib.contextmanager
+def watch_crossings() -> Iterator[list[Crossing]]:
+    """Record every :func:`torch_to_jax` and :func:`jax_to_torch` call made in the block, in
+    order, into the list it yields: the check that planning on a GPU keeps its arrays there."""
+    seen: list[Crossing] = []
+    _watchers.append(seen)
+    try:
+        yield seen
+    finally:
+        _watchers.remove(seen)
+
+
+def _jax_device_name(a: jax.Array) -> str:
+    """The torch spelling of the device holding single-device array ``a``."""
+    d = next(iter(a.devices()))
+    return "cpu" if d.platform == "cpu" else f"cuda:{d.id}"
+
+
+def _note(direction: str, t: torch.Tensor, a: jax.Array) -> None:
+    record = Crossing(direction, str(t.device), _jax_device_name(a),
+                      a.unsafe_buffer_pointer() == t.data_ptr())
+    for seen in _watchers:
+        seen.append(record)
+
+
 def torch_to_jax(t: torch.Tensor, *, allow_cast: bool = False,
                  require_zero_copy: bool = False) -> jax.Array:
     """Torch tensor -> jax array on the matching device, sharing memory when possible.
@@ -66,6 +112,13 @@ def torch_to_jax(t: torch.Tensor, *, allow_cast: bool = False,
     float64 -> float32, int64 -> int32, complex128 -> complex64). ``require_zero_copy`` turns every
     would-be copy (non-contiguous, unaligned, cast) into a ``ValueError``.
     """
+    a = _torch_to_jax(t, allow_cast, require_zero_copy)
+    if _watchers:
+        _note("torch->jax", t, a)
+    return a
+
+
+def _torch_to_jax(t: torch.Tensor, allow_cast: bool, require_zero_copy: bool) -> jax.Array:
     if not isinstance(t, torch.Tensor):
         raise TypeError(f"torch_to_jax expects a torch.Tensor, got {type(t).__name__}")
     if t.requires_grad:
@@ -129,4 +182,7 @@ def jax_to_torch(a: jax.Array) -> torch.Tensor:
     """
     if not isinstance(a, jax.Array):
         raise TypeError(f"jax_to_torch expects a jax.Array, got {type(a).__name__}")
-    return torch.from_dlpack(a)
+    t = torch.from_dlpack(a)
+    if _watchers:
+        _note("jax->torch", t, a)
+    return t
