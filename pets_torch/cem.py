@@ -150,7 +150,9 @@ def truncated_colored_noise(num: int, horizon: int, act_dim: int, beta: float,
     entries are independent, so its whole-sequence condition is the per-entry one and beta 0 is
     :func:`truncated_normal` itself; as beta -> 0 the two agree in distribution. Every entry is
     within 2 std; the variance per entry is 0.77 for white noise and falls with beta (about
-    0.65 for beta 2 at horizon 25).
+    0.65 for beta 2 at horizon 25). The condition rejects mostly sequences with large slow
+    excursions, so the spectrum comes out a little flatter: slope -1.81 for beta 2 and -0.81
+    for beta 1 at horizon 25 (docs/benchmarks.md).
     """
     if beta == 0:
         return truncated_normal((num, horizon, act_dim), generator, device)
