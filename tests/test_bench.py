@@ -88,8 +88,91 @@ def test_floor_times_swish_on_each_hidden_output(monkeypatch):
                                           (["--members", "0"], "--members: 0 must be >= 1"),
                                           (["--hidden", "200,0"], "'200,0' must list widths >= 1"),
                                           (["--repeats", "0"], "--repeats: 0 must be >= 1"),
-                                          (["--bonus", "nan"], "'nan' must be finite")])
+                                          (["--bonus", "nan"], "'nan' must be finite"),
+                                          (["--device", "tpu"], "invalid choice: 'tpu'")])
 def test_bad_input_is_one_line_and_exit_2(args, needle):
     proc = subprocess.run([sys.executable, "-m", "runs.bench", "--models", "ensemble", *args],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2 and needle in proc.stderr and len(proc.stderr.splitlines()) == 1
+
+
+def test_median_seconds_counts_a_share_of_each_synchronised_sample(monkeypatch):
+    clock = [0.0]
+    calls = {"fn": 0, "sync": 0}
+    monkeypatch.setattr(bench.time, "perf_counter", lambda: clock[0])
+
+    def fn():
+        calls["fn"] += 1
+        clock[0] += 0.5 if calls["fn"] % 2 else 1.5  # alternating call costs: mean 1.0
+
+    def sync():
+        calls["sync"] += 1
+        clock[0] += 0.25  # the wait before the clock starts and after the last call counts
+
+    s = bench.median_seconds(fn, warmup=2, repeats=3, sync=sync, inner=4)
+    assert calls == {"fn": 2 + 3 * 4, "sync": 2 * 3}
+    assert s == (4 * 1.0 + 0.25) / 4  # one sync (the closing one) inside each timed sample
+
+
+def test_synchronizer_is_torch_cuda_synchronize_only_on_cuda(monkeypatch):
+    seen = []
+    monkeypatch.setattr(torch.cuda, "synchronize", lambda device=None: seen.append(device))
+    bench.synchronizer("cpu")()
+    assert seen == []
+    bench.synchronizer("cuda")()
+    assert seen == ["cuda"]
+    assert bench._inner("cpu") == 1 and bench._inner("cuda") == bench.GPU_INNER
+
+
+def test_check_device_names_the_bad_value_and_the_choices():
+    bench.check_device("cpu")
+    with pytest.raises(ValueError, match=r"--device 'tpu' is not one of cpu, cuda"):
+        bench.check_device("tpu")
+    assert bench.default_device() == ("cuda" if torch.cuda.is_available() else "cpu")
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has a CUDA device")
+def test_device_cuda_without_a_gpu_is_one_line_and_exit_2():
+    proc = subprocess.run([sys.executable, "-m", "runs.bench", "--device", "cuda"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.splitlines() == [
+        f"python -m runs.bench: error: --device cuda: torch {torch.__version__} sees no CUDA "
+        "device here; use --device cpu"]
+
+
+def test_check_bridge_counts_shared_copied_and_host_crossings():
+    import jax
+    import numpy as np
+
+    from bridge import jax_to_torch, torch_to_jax
+
+    def act():
+        a = torch_to_jax(torch.randn(8, 4))
+        jax_to_torch(a + a)  # two zero-copy crossings (``a * 2`` would transfer the 2)
+        torch_to_jax(torch.randn(4, 8).t())  # non-contiguous: copied first
+
+    c = bench.check_bridge(act, "cpu")
+    assert (c.crossings, c.shared, c.host, c.devices, c.transfer_error) == (3, 2, 0, ("cpu",), "")
+    assert not c.clean and c.summary() == "3 crossings per action on cpu: 2 zero-copy, 0 through host memory"
+    # a model meant for a GPU whose arrays cross in host memory: every crossing counts
+    on_gpu = bench.check_bridge(lambda: jax_to_torch(torch_to_jax(torch.randn(8, 4))), "cuda")
+    assert (on_gpu.crossings, on_gpu.shared, on_gpu.host) == (2, 2, 2) and not on_gpu.clean
+    # a numpy array handed to jitted code is an implicit host-to-device transfer
+    implicit = bench.check_bridge(lambda: jax.jit(lambda v: v * 2)(np.ones(3, np.float32)), "cpu")
+    assert implicit.crossings == 0 and "host-to-device" in implicit.transfer_error
+    assert not implicit.clean
+
+
+@pytest.mark.slow
+def test_epinet_bench_on_cpu_reports_every_crossing_zero_copy():
+    preset = bench.bench_preset("cartpole", "fast", bench.Overrides(
+        hidden=(16, 16), population=8, particles=5, horizon=2, iterations=1, dtype="float32"),
+        "cpu")
+    r = bench.bench("epinet", "cartpole", preset, repeats=1, warmup=1, device="cpu")
+    b = r.bridge
+    assert r.device == "cpu" and r.dtype == "float32" and r.ms_per_action > 0 and r.bound_ms > 0
+    # the same crossings at every step of every iteration, all sharing memory
+    steps = preset.planner.horizon * preset.planner.cem.iterations
+    assert b.crossings > 0 and b.crossings % steps == 0 and b.shared == b.crossings
+    assert (b.host, b.devices, b.transfer_error, b.clean) == (0, ("cpu",), "", True)

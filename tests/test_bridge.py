@@ -100,7 +100,37 @@ def test_jax_result_is_ready_when_torch_sees_it():
     np.testing.assert_array_equal(jax_to_torch(f(big)).numpy(), expected)
 
 
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_watch_crossings_records_device_and_sharing_of_each_conversion():
+    from bridge.dlpack import Crossing, watch_crossings
+
+    t = torch.randn(16, 4)
+    torch_to_jax(t)  # outside the block: not recorded
+    with watch_crossings() as outer:
+        a = torch_to_jax(t)
+        with watch_crossings() as inner:
+            jax_to_torch(a)
+            torch_to_jax(torch.randn(10, 3)[1:])  # 12 bytes in: jax copies it
+    assert inner == [Crossing("jax->torch", "cpu", "cpu", True),
+                     Crossing("torch->jax", "cpu", "cpu", False)]
+    assert outer == [Crossing("torch->jax", "cpu", "cpu", True), *inner]
+    torch_to_jax(t)
+    assert len(outer) == 3  # closed blocks record nothing more
+
+
+def _jax_sees_a_gpu() -> bool:
+    try:
+        return bool(jax.devices("gpu"))
+    except RuntimeError:
+        return False
+
+
+# The CUDA tests: named test_cuda_* so that ``pytest -k cuda`` (tools/gpu_check.py) selects them.
+needs_cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+needs_jax_gpu = pytest.mark.skipif(not (torch.cuda.is_available() and _jax_sees_a_gpu()),
+                                   reason="needs a CUDA device that torch and jax both see")
+
+
+@needs_cuda
 def test_cuda_tensor_stays_on_gpu_zero_copy():
     t = torch.randn(32, 4, device="cuda")
     try:
@@ -115,6 +145,48 @@ def test_cuda_tensor_stays_on_gpu_zero_copy():
     back = jax_to_torch(a * 2)
     assert back.device.type == "cuda"
     torch.testing.assert_close(back, t * 2)
+
+
+@needs_jax_gpu
+def test_cuda_bfloat16_and_row_slices_cross_zero_copy():
+    from bridge.dlpack import watch_crossings
+
+    base = torch.randn(64, 32, device="cuda")
+    with watch_crossings() as seen:
+        for t in (base.to(torch.bfloat16), base[16:]):
+            a = torch_to_jax(t, require_zero_copy=True)
+            assert a.dtype == (jnp.bfloat16 if t.dtype == torch.bfloat16 else jnp.float32)
+            assert a.shape == tuple(t.shape)
+            np.testing.assert_array_equal(np.asarray(a.astype(jnp.float32)),
+                                          t.float().cpu().numpy())
+    assert [(c.source, c.target, c.shared) for c in seen] == [("cuda:0", "cuda:0", True)] * 2
+
+
+@needs_jax_gpu
+def test_cuda_jax_reads_what_a_torch_side_stream_just_wrote():
+    # torch queues the matmul asynchronously on its own stream; DLPack's stream handshake must
+    # make jax wait for it, or jax reads the buffer before it is written
+    m = torch.randn(2048, 2048, device="cuda")
+    side = torch.cuda.Stream()
+    with torch.cuda.stream(side):
+        for _ in range(3):
+            m = torch.tanh(m @ m / 2048)
+        expected_sum = m.sum(dim=0)  # queued on the side stream too
+        a = torch_to_jax(m)
+        got = jnp.sum(a, axis=0)
+        side.synchronize()
+    torch.testing.assert_close(jax_to_torch(got), expected_sum, rtol=1e-3, atol=1e-3)
+
+
+@needs_jax_gpu
+def test_cuda_torch_reads_what_jax_just_computed():
+    big = jax.device_put(jnp.asarray(np.random.default_rng(0).normal(size=(2048, 2048)),
+                                     dtype=jnp.float32), jax.devices("gpu")[0])
+    f = jax.jit(lambda m: jnp.tanh(m @ m / 2048) @ m)
+    expected = np.asarray(f(big))
+    back = jax_to_torch(f(big))  # still running when handed over
+    assert back.device.type == "cuda"
+    np.testing.assert_allclose(back.cpu().numpy(), expected, rtol=1e-4, atol=1e-4)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -256,3 +328,30 @@ def test_bfloat16_planning_trains_the_same_and_predicts_close(fitted):
     restored = EpinetDynamics(3, 2, half.config, seed=5)
     restored.set_state(half.get_state())  # the planning copy follows restored weights
     assert torch.equal(restored.predict(x[:30], z)[0], m16)
+
+
+@needs_jax_gpu
+def test_cuda_epinet_fits_and_predicts_on_the_gpu_like_on_the_cpu():
+    """The same seed gives the same initial weights on both devices; a GPU fit and predict keep
+    every array on the GPU, each crossing sharing memory; predictions agree with the CPU twin's
+    to float32 matmul precision (XLA may use TF32 on the GPU)."""
+    from bridge.dlpack import watch_crossings
+
+    g = torch.Generator().manual_seed(0)
+    x, y = _pendulum_data(256, g)
+    gpu = EpinetDynamics(3, 2, SMALL, seed=0, device="cuda")
+    cpu = EpinetDynamics(3, 2, SMALL, seed=0, device="cpu")
+    assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(gpu.params[0]),
+                                                    jax.tree.leaves(cpu.params[0])))
+    z = cpu.sample_index(8, 4, torch.Generator().manual_seed(1))
+    with watch_crossings() as seen:
+        mean, logvar = gpu.predict(x[:32].cuda(), z.cuda())
+    assert mean.device.type == logvar.device.type == "cuda" and mean.shape == (32, 2)
+    assert seen and all((c.source, c.target, c.shared) == ("cuda:0", "cuda:0", True) for c in seen)
+    m_cpu, v_cpu = cpu.predict(x[:32], z)
+    torch.testing.assert_close(mean.cpu(), m_cpu, rtol=1e-2, atol=1e-3)
+    torch.testing.assert_close(logvar.cpu(), v_cpu, rtol=1e-2, atol=1e-3)
+    report = gpu.fit(x.cuda(), y.cuda(), torch.Generator(device="cuda").manual_seed(2))
+    assert report.epochs == SMALL.epochs and np.isfinite(report.train_loss)
+    after, _ = gpu.predict(x[:32].cuda(), z.cuda())
+    assert after.device.type == "cuda" and not torch.equal(after.cpu(), mean.cpu())
