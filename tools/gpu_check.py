@@ -78,7 +78,8 @@ def parse_table(text: str) -> list[dict[str, str]]:
         if not line.startswith("| ") or line.startswith("| part "):
             continue
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        out.append(dict(zip(COLUMNS, cells)))
+        if set(cells) != {"---"}:
+            out.append(dict(zip(COLUMNS, cells)))
     return out
 
 
@@ -196,7 +197,7 @@ def run_launchers(report: Report, args: argparse.Namespace) -> None:
             proc = subprocess.run(launcher_command(model, out, args), capture_output=True, text=True)
             wall = time.perf_counter() - t0
             found = sorted(out.glob("*/trials.csv"))
-            if proc.returncode != 0 or not found:
+            if proc.returncode != 0 or not found or len(read_trials(found[0])) < 2:
                 tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
                 report.failures += 1
                 report.note(f"cartpole paper {model} launcher run failed (exit "
@@ -209,10 +210,9 @@ def run_launchers(report: Report, args: argparse.Namespace) -> None:
             cells = {"ms/action": _fmt(statistics.mean(plan)) if plan else "-",
                      "s/trial": _fmt(statistics.mean(per_trial)),
                      "return": f"{returns[-1]:.1f} ({max(returns):.1f})"}
-            report.add(Row(f"run ({len(rows)} trials)", "cartpole", "paper",
-                           "auto", model, cells))
-            report.note(f"cartpole paper {model} run: {wall:.0f} s wall in all, process start "
-                        "and the random rollout included")
+            report.add(Row("run", "cartpole", "paper", "auto", model, cells))
+            report.note(f"cartpole paper {model} run: {len(rows)} trials after the random one, "
+                        f"{wall:.0f} s wall in all (process start and the random one included)")
 
 
 def check_targets(report: Report, results: dict[tuple[str, ...], object]) -> None:
