@@ -426,6 +426,36 @@ def test_report_without_records_exits_2_with_one_line(tmp_path, capsys):
     assert not (tmp_path / "r.md").exists()
 
 
+@pytest.mark.parametrize("name, content, message", [
+    ("run.json", '{"run": ', "not valid JSON (Expecting value at line 1 column 9)"),
+    ("run.json", '["not", "a", "record"]', "holds a JSON list where a JSON object belongs"),
+    ("run.json", '{"run": "x"}', "not a run record (KeyError: 'machine')"),
+    ("config.json", b'{"task": "\x80"}', "not valid JSON (not UTF-8 text)"),
+])
+def test_a_malformed_record_is_one_line_naming_its_file(records, tmp_path, capsys, name, content,
+                                                          message):
+    """Records are committed by anyone: a broken file is named, not a traceback."""
+    broken = records / "cartpole" / "cartpole-epinet-tsinf-fast-s0" / name
+    if isinstance(content, bytes):
+        broken.write_bytes(content)
+    else:
+        broken.write_text(content)
+    out = tmp_path / "r.md"
+    err = usage_error(report.main, ["--records", str(records), "--out", str(out),
+                                    "--readme", str(tmp_path / "README.md")], capsys)
+    assert err == f"python -m runs.report: error: {broken}: {message}"
+    assert not out.exists()
+
+
+def test_a_malformed_config_json_is_refused_by_record_naming_it(tmp_path, capsys):
+    run = fake_run(tmp_path, "run", [0.0, 1.0])
+    (run / "config.json").write_text("{'task': 'cartpole'}")
+    err = usage_error(record.main, [str(run), "--dest", str(tmp_path / "records")], capsys)
+    assert err == (f"python -m runs.record: error: {run / 'config.json'}: not valid JSON "
+                   "(Expecting property name enclosed in double quotes at line 1 column 2)")
+    assert not (tmp_path / "records").exists()
+
+
 def test_hybrid_section_compares_over_the_trials_every_run_reached(records):
     recs = report.load_records(records)
     lines = report.hybrid_section(recs, report.load_published())
