@@ -264,6 +264,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=positive_int, default=5, help="timed actions per bench")
     p.add_argument("--warmup", type=positive_int, default=2, help="untimed actions first")
     p.add_argument("--trials", type=positive_int, default=5, help="launcher run's trials")
+    p.add_argument("--commit", default=None,
+                   help="commit named in the header (default: git's HEAD; a copied tree has no .git)")
     g = p.add_argument_group("sizes (default: the presets'; toy values make a CPU smoke run)")
     g.add_argument("--members", type=positive_int, default=None, help="bench only")
     g.add_argument("--hidden", type=widths, default=None, help="bench only")
@@ -294,7 +296,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     header = (f"gpu_check on {bench.device_name(args.device)}: torch {torch.__version__}, "
               f"jax {jax.__version__} ({jax.default_backend()}), python "
-              f"{sys.version.split()[0]}, commit {_commit()}")
+              f"{sys.version.split()[0]}, commit {args.commit or _commit()}")
     report = Report(args.out, header)
     print(header, flush=True)
     results: dict[tuple[str, ...], object] = {}
