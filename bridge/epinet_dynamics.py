@@ -83,6 +83,11 @@ class EpinetDynamics:
         in ``config.inference_dtype`` (the same arrays in float32)."""
         return self._plan_params, self._state
 
+    def logvar_bounds(self) -> tuple[Tensor, Tensor]:
+        """The learned soft bounds ``(max_logvar [out], min_logvar [out])`` as torch tensors."""
+        max_lv, min_lv = self._net.logvar_bounds(self._params)
+        return torch.from_numpy(np.array(max_lv)), torch.from_numpy(np.array(min_lv))
+
     def _set_params(self, params: epinet_jax.Params) -> None:
         self._params = params
         self._plan_params = epinet_jax.with_base_dtype(params, self.config.inference_dtype)

@@ -47,8 +47,10 @@ class EpinetConfig:
     max_train_steps: int | None = None
     """Cap on the optimiser steps of one ``fit`` call; ``None`` runs all ``epochs``. Without it
     a fit costs epochs x data and grows every trial."""
-    logvar_bound_penalty: float = 0.01
-    """Coefficient of ``sum(max_logvar) - sum(min_logvar)`` in the loss (PETS: 0.01)."""
+    logvar_bound_penalty: float = 0.002
+    """Coefficient of ``sum(max_logvar) - sum(min_logvar)`` in the loss of this one network:
+    PETS adds 0.01 to the sum of its 5 members' NLLs, 0.002 per network, which is what the
+    ensemble's per-network coefficient also defaults to."""
     inference_dtype: str = "float32"
     """Dtype of the base network's matmuls when planning: ``bfloat16`` multiplies bfloat16
     copies of the base weights (cast once per fit) and bfloat16 activations with float32

@@ -20,6 +20,7 @@ from typing import NamedTuple
 import haiku as hk
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from epinet_jax.config import EpinetConfig
 
@@ -65,8 +66,30 @@ class Dense(hk.Module):
         return jnp.dot(x.astype(w.dtype), w, preferred_element_type=jnp.float32) + b
 
 
+def inverse_softplus(y: float) -> float:
+    """``x`` with ``softplus(x) = y``, for ``y > 0``."""
+    return y + math.log(-math.expm1(-y))
+
+
+def upgrade_params(params: Params) -> Params:
+    """``params`` with the log-variance bounds as ``(min_logvar, raw_logvar_gap)``: parameters
+    saved with a free ``max_logvar`` (before the gap) are converted, ValueError where their
+    bounds had crossed (no gap to keep); current parameters come back unchanged."""
+    own = params["base"]["base"]
+    if "max_logvar" not in own:
+        return params
+    gap = np.asarray(own["max_logvar"], np.float64) - np.asarray(own["min_logvar"], np.float64)
+    if (gap <= 0).any():
+        raise ValueError(f"the checkpoint's log-variance bounds have crossed on "
+                         f"{int((gap <= 0).sum())} of {gap.size} output dimensions")
+    raw_gap = (gap + np.log(-np.expm1(-gap))).astype(np.float32)
+    base = {**params["base"], "base": {"min_logvar": own["min_logvar"], "raw_logvar_gap": raw_gap}}
+    return {**params, "base": base}
+
+
 class GaussianMLP(hk.Module):
-    """Swish MLP to ``(mean, log-variance)`` with PETS' learnable soft log-variance bounds."""
+    """Swish MLP to ``(mean, log-variance)`` with PETS' learnable soft log-variance bounds,
+    the upper one kept above the lower one by a softplus gap."""
 
     def __init__(self, hidden: tuple[int, ...], out_dim: int, max_logvar_init: float,
                  min_logvar_init: float, name: str = "base"):
@@ -83,10 +106,14 @@ class GaussianMLP(hk.Module):
             h = jax.nn.swish(Dense(size, _pets_init(h.shape[-1]), name=f"layer_{i}")(h))
         out = Dense(2 * self.out_dim, _pets_init(h.shape[-1]), name=f"layer_{len(self.hidden)}")(h)
         mean, raw_logvar = out[..., : self.out_dim], out[..., self.out_dim:]
-        max_lv = hk.get_parameter("max_logvar", [self.out_dim],
-                                  init=hk.initializers.Constant(self.max_logvar_init))
         min_lv = hk.get_parameter("min_logvar", [self.out_dim],
                                   init=hk.initializers.Constant(self.min_logvar_init))
+        # The upper bound is the lower one plus a softplus gap, so the two cannot cross (crossed
+        # bounds pin every log-variance at the lower one, whatever the input).
+        raw_gap = hk.get_parameter(
+            "raw_logvar_gap", [self.out_dim], init=hk.initializers.Constant(
+                inverse_softplus(self.max_logvar_init - self.min_logvar_init)))
+        max_lv = min_lv + jax.nn.softplus(raw_gap)
         logvar = max_lv - jax.nn.softplus(max_lv - raw_logvar)
         logvar = min_lv + jax.nn.softplus(logvar - min_lv)
         features = jax.lax.stop_gradient(jnp.concatenate([x, h], axis=-1))
@@ -182,9 +209,10 @@ class Epinet:
         return [by_layer[f"layer_{i}"]["w"] for i in range(len(self.config.hidden) + 1)]
 
     def logvar_bounds(self, params: Params) -> tuple[jax.Array, jax.Array]:
-        """The learnable soft bounds ``(max_logvar [out], min_logvar [out])``."""
+        """The learnable soft bounds ``(max_logvar [out], min_logvar [out])``, ``max = min +
+        softplus(raw_logvar_gap)``."""
         own = params["base"]["base"]
-        return own["max_logvar"], own["min_logvar"]
+        return own["min_logvar"] + jax.nn.softplus(own["raw_logvar_gap"]), own["min_logvar"]
 
     def init(self, key: jax.Array) -> tuple[Params, EpinetState]:
         """Fresh ``(params, state)``; the prior weights drawn here never change afterwards."""

@@ -98,7 +98,7 @@ def loss_fn(net: Epinet, params: Params, state: EpinetState, x: jax.Array, y: ja
     mu = mean[None] + offsets
     nll = jnp.mean(jnp.square(mu - y[None]) * jnp.exp(-logvar)[None] + logvar[None])
     max_logvar, min_logvar = net.logvar_bounds(params)
-    bounds = net.config.logvar_bound_penalty * (jnp.sum(max_logvar) - jnp.sum(min_logvar))
+    bounds = net.config.logvar_bound_penalty * jnp.sum(max_logvar - min_logvar)
     return nll + weight_decay(net, params) + bounds, nll
 
 

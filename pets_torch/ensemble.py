@@ -40,8 +40,11 @@ class EnsembleConfig:
     """Initial soft upper bound of the log-variance."""
     min_logvar_init: float = -10.0
     """Initial soft lower bound of the log-variance."""
-    logvar_bound_penalty: float = 0.01
-    """Coefficient of ``sum(max_logvar) - sum(min_logvar)`` in the loss."""
+    logvar_bound_penalty: float = 0.002
+    """Per-network coefficient ``c`` of the bound penalty: the loss, a sum of the B members'
+    NLLs, adds ``B c (sum(max_logvar) - sum(min_logvar))``, so each member feels ``c`` (PETS's
+    0.01 on the sum at B = 5), the same as one epinet with
+    :attr:`epinet_jax.EpinetConfig.logvar_bound_penalty`."""
     inference_dtype: str = "float32"
     """dtype of the network passes when planning: ``float32`` or ``bfloat16`` (about 4x the matmul
     throughput on CPUs with AMX and on GPUs; the state, noise and rewards stay float32). Training
@@ -96,6 +99,12 @@ def holdout_size(num_rows: int, fraction: float) -> int:
     return min(max(int(round(fraction * num_rows)), 1), num_rows - 1)
 
 
+def inverse_softplus(y: float | Tensor) -> Tensor:
+    """``x`` with ``softplus(x) = y`` for ``y > 0`` (exact in float64, then float32)."""
+    y64 = torch.as_tensor(y, dtype=torch.float64)
+    return (y64 + torch.log(-torch.expm1(-y64))).float()
+
+
 def _truncated_normal_(w: Tensor, std: float, generator: torch.Generator) -> None:
     nn.init.trunc_normal_(w, std=std, a=-2 * std, b=2 * std, generator=generator)
 
@@ -126,7 +135,12 @@ class ProbabilisticEnsemble(nn.Module):
             _truncated_normal_(w, 1.0 / (2.0 * math.sqrt(fan_in)), gen)
             self.weights.append(nn.Parameter(w))
             self.biases.append(nn.Parameter(torch.zeros(b, 1, fan_out)))
-        self.max_logvar = nn.Parameter(torch.full((1, 1, out_dim), config.max_logvar_init))
+        # The upper bound is the lower one plus a softplus gap, so the two cannot cross: once
+        # crossed, PETS's bounds pin every log-variance at the lower one whatever the input.
+        # (Declared in the order of the old max_logvar, min_logvar pair: an older checkpoint's
+        # optimiser state then lines up.)
+        self.raw_logvar_gap = nn.Parameter(torch.full(
+            (1, 1, out_dim), float(inverse_softplus(config.max_logvar_init - config.min_logvar_init))))
         self.min_logvar = nn.Parameter(torch.full((1, 1, out_dim), config.min_logvar_init))
         self.to(device)
         self.normalizer = Normalizer(in_dim, device)
@@ -137,7 +151,16 @@ class ProbabilisticEnsemble(nn.Module):
 
     @property
     def device(self) -> torch.device:
-        return self.max_logvar.device
+        return self.min_logvar.device
+
+    @property
+    def max_logvar(self) -> Tensor:
+        """The soft upper bound ``min_logvar + softplus(raw_logvar_gap)``, ``[1, 1, out]``."""
+        return self.min_logvar + F.softplus(self.raw_logvar_gap)
+
+    def logvar_bounds(self) -> tuple[Tensor, Tensor]:
+        """The learned soft bounds ``(max_logvar [out], min_logvar [out])``, detached."""
+        return self.max_logvar.detach().reshape(-1), self.min_logvar.detach().reshape(-1)
 
     @property
     def num_members(self) -> int:
@@ -181,7 +204,8 @@ class ProbabilisticEnsemble(nn.Module):
 
     def _head(self, h: Tensor) -> tuple[Tensor, Tensor]:
         mean, raw = h[..., : self.out_dim], h[..., self.out_dim :]
-        logvar = self.max_logvar - F.softplus(self.max_logvar - raw)
+        max_logvar = self.max_logvar
+        logvar = max_logvar - F.softplus(max_logvar - raw)
         logvar = self.min_logvar + F.softplus(logvar - self.min_logvar)
         return mean, logvar
 
@@ -263,7 +287,10 @@ class ProbabilisticEnsemble(nn.Module):
         mean, logvar = self.forward(x)
         nll = ((mean - y) ** 2 * torch.exp(-logvar) + logvar).mean(dim=(1, 2)).sum()
         decay = sum(wd * 0.5 * (w**2).sum() for wd, w in zip(self.config.weight_decays, self.weights))
-        bounds = self.config.logvar_bound_penalty * (self.max_logvar.sum() - self.min_logvar.sum())
+        # sum(max) - sum(min) is the summed gap; B x the per-network coefficient, as the NLL
+        # is B members' sum.
+        bounds = (self.num_members * self.config.logvar_bound_penalty
+                  * F.softplus(self.raw_logvar_gap).sum())
         return nll + decay + bounds
 
     @torch.no_grad()
@@ -341,7 +368,7 @@ class ProbabilisticEnsemble(nn.Module):
         with torch.no_grad():
             for mine, theirs in zip([*part.weights, *part.biases], [*self.weights, *self.biases]):
                 mine.copy_(theirs[:num_members])
-            part.max_logvar.copy_(self.max_logvar)
+            part.raw_logvar_gap.copy_(self.raw_logvar_gap)
             part.min_logvar.copy_(self.min_logvar)
         part.normalizer.load_state_dict(self.normalizer.state_dict())
         return part
@@ -356,7 +383,17 @@ class ProbabilisticEnsemble(nn.Module):
         }
 
     def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state`; a state whose bounds are ``max_logvar`` and ``min_logvar``
+        (before the gap parameterisation) loads with the gap ``max - min``, ValueError where
+        they had crossed (such a model's log-variance no longer depends on its input)."""
         self._infer_cache = None
-        self.load_state_dict(state["params"])
+        params = dict(state["params"])
+        if "max_logvar" in params:
+            gap = params.pop("max_logvar") - params["min_logvar"]
+            if bool((gap <= 0).any()):
+                raise ValueError(f"the checkpoint's log-variance bounds have crossed on "
+                                 f"{int((gap <= 0).sum())} of {gap.numel()} output dimensions")
+            params["raw_logvar_gap"] = inverse_softplus(gap)
+        self.load_state_dict(params)
         self.normalizer.load_state_dict(state["normalizer"])
         self.optimizer.load_state_dict(state["optimizer"])

@@ -91,6 +91,12 @@ class TrialResult:
     """Predictive NLL of this trial's transitions before the model trained on them."""
     eval_return: float | None = None
     """Return of an extra episode planned without the epistemic bonus (``eval_every``)."""
+    bound_gap: float | None = None
+    """Smallest ``max_logvar - min_logvar`` over output dimensions of the model that planned
+    the trial (near 0 or falling: the variance head is collapsing)."""
+    at_bound: float | None = None
+    """Share of that model's predicted log-variances on this trial's transitions within
+    :data:`~pets_torch.uncertainty.BOUND_TOLERANCE` of either bound."""
 
 
 FrameHook = Callable[[int], Callable[[Any], None] | None]
@@ -269,12 +275,12 @@ def _mpc_trial(run: _Run, planner: MPCPlanner, trial: int, uncertainty_indices: 
     ret, times = run.episode(trial, planner.act)
     episode_s = time.perf_counter() - t0
     new_inputs, new_targets = model_data(run.task, *run.buffer.tensors(start, device=run.device))
-    alea, epi, nll = measure(run.model, new_inputs, new_targets, uncertainty_indices,
-                             run.streams.measure)
+    scores = measure(run.model, new_inputs, new_targets, uncertainty_indices, run.streams.measure)
     eval_ret = run.evaluation.episode(trial) if run.evaluation is not None else None
     result = TrialResult(trial, len(run.buffer), ret, report.train_loss, report.holdout_mse,
                          report.seconds, 1000 * float(np.mean(times)), episode_s,
-                         alea, epi, nll, eval_ret)
+                         scores.aleatoric, scores.epistemic, scores.nll, eval_ret,
+                         scores.bound_gap, scores.at_bound)
     run.finish(result)
     return result
 

@@ -11,7 +11,7 @@ upper bound; both are exactly 0 when all K agree and at most log K.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import torch
 from torch import Tensor
@@ -119,12 +119,49 @@ def predictive_nll(mean: Tensor, logvar: Tensor, targets: Tensor) -> Tensor:
     return -(torch.logsumexp(logp, dim=0) - math.log(mean.shape[0]))
 
 
+BOUND_TOLERANCE = 0.1
+"""Distance (nats of log-variance) from a soft bound within which a prediction counts as
+sitting on it (:func:`share_at_bounds`)."""
+
+
+def share_at_bounds(logvar: Tensor, max_logvar: Tensor, min_logvar: Tensor,
+                    tolerance: float = BOUND_TOLERANCE) -> float:
+    """Share of the predicted log-variances ``logvar [..., out]`` within ``tolerance`` of the
+    soft bounds ``max_logvar [out]`` or ``min_logvar [out]``. Near 1: the variance head no
+    longer depends on its input (it is pinned at a bound)."""
+    near = ((logvar - min_logvar).abs() < tolerance) | ((max_logvar - logvar).abs() < tolerance)
+    return float(near.float().mean())
+
+
+class Measures(NamedTuple):
+    """What :func:`measure` reports of a model on a set of transitions."""
+
+    aleatoric: float
+    """Mean predicted variance."""
+    epistemic: float
+    """Mean generalised JSD of the K predictions (nats)."""
+    nll: float
+    """Mean NLL of the targets under the K predictions' mixture (nats per transition)."""
+    bound_gap: float | None
+    """Smallest ``max_logvar - min_logvar`` over output dimensions; ``None`` for a model
+    without learned bounds."""
+    at_bound: float | None
+    """:func:`share_at_bounds` of the predictions; ``None`` without learned bounds."""
+
+
 @torch.no_grad()
 def measure(model, inputs: Tensor, targets: Tensor, num_indices: int,
-            generator: torch.Generator) -> tuple[float, float, float]:
-    """Mean aleatoric variance, mean epistemic JSD and mean predictive NLL of a
-    :class:`~pets_torch.dynamics.DynamicsModel` on transitions ``inputs [N, in]``,
-    ``targets [N, out]``; K = ``num_indices`` (B for an ensemble)."""
+            generator: torch.Generator) -> Measures:
+    """Aleatoric variance, epistemic JSD, predictive NLL and the state of the log-variance
+    bounds of a :class:`~pets_torch.dynamics.DynamicsModel` on transitions ``inputs [N, in]``,
+    ``targets [N, out]``; K = ``num_indices`` (B for an ensemble). The bounds come from the
+    model's ``logvar_bounds()`` (``(max [out], min [out])``) where it has one."""
     mean, logvar = model.predict_all(inputs, num_indices, generator)
-    return (float(aleatoric(logvar).mean()), float(epistemic_jsd(mean, logvar).mean()),
-            float(predictive_nll(mean, logvar, targets).mean()))
+    gap = at_bound = None
+    bounds = getattr(model, "logvar_bounds", None)
+    if bounds is not None:
+        max_lv, min_lv = (b.to(logvar.device) for b in bounds())
+        gap = float((max_lv - min_lv).min())
+        at_bound = share_at_bounds(logvar, max_lv, min_lv)
+    return Measures(float(aleatoric(logvar).mean()), float(epistemic_jsd(mean, logvar).mean()),
+                    float(predictive_nll(mean, logvar, targets).mean()), gap, at_bound)

@@ -12,7 +12,7 @@ from pets_torch.loop import TrialResult
 
 TRIAL_COLUMNS = ("trial", "env_steps", "return", "model_loss", "holdout_mse", "train_s",
                  "plan_ms_per_step", "episode_s", "wall_s", "aleatoric", "epistemic",
-                 "heldout_nll", "eval_return")
+                 "heldout_nll", "eval_return", "bound_gap", "at_bound")
 
 
 def new_run_dir(root: Path, name: str) -> Path:
@@ -73,6 +73,7 @@ class TrialLog:
             "episode_s": fmt(r.episode_s, 4), "wall_s": f"{time.perf_counter() - self.start:.2f}",
             "aleatoric": fmt(r.aleatoric), "epistemic": fmt(r.epistemic),
             "heldout_nll": fmt(r.heldout_nll), "eval_return": fmt(r.eval_return, 8),
+            "bound_gap": fmt(r.bound_gap), "at_bound": fmt(r.at_bound, 4),
         }
         self.rows.append(row)
         with self.path.open("a", newline="") as f:

@@ -256,7 +256,7 @@ def test_bfloat16_planning_copy_casts_only_the_base_weights(tiny):
     plan = epinet_jax.with_base_dtype(params, "bfloat16")
     kinds = {(path[-1].key, str(leaf.dtype))
              for path, leaf in jax.tree_util.tree_leaves_with_path(plan["base"])}
-    assert kinds == {("w", "bfloat16"), ("b", "float32"), ("max_logvar", "float32"),
+    assert kinds == {("w", "bfloat16"), ("b", "float32"), ("raw_logvar_gap", "float32"),
                      ("min_logvar", "float32")}
     assert all(leaf.dtype == jnp.float32 for leaf in jax.tree.leaves(plan["epinet"]))
     x = jax.random.normal(jax.random.PRNGKey(4), (50, 3))

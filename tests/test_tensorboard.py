@@ -25,6 +25,7 @@ def _trial(t: int, offset: float = 0.0) -> TrialResult:
         holdout_mse=0.25 * base, train_s=2.0 * base, plan_ms_per_step=100.0 + base,
         episode_s=30.0 + base, aleatoric=0.125 * base, epistemic=0.0625 * base,
         heldout_nll=-1.0 * base, eval_return=20.0 * base if t % 2 == 0 else None,
+        bound_gap=4.0 + base, at_bound=0.125 * t,
     )
 
 
@@ -56,6 +57,8 @@ def test_scalars_and_steps_read_back_exactly(tmp_path: Path) -> None:
     assert got["model/train_loss"] == [(1, 0.5), (2, 1.0), (3, 1.5)]  # none for trial 0
     assert got["return/eval"] == [(2, 40.0)]  # only where an evaluation episode ran
     assert got["time/plan_ms_per_step"] == [(1, 101.0), (2, 102.0), (3, 103.0)]
+    assert got["model/logvar_bound_gap"] == [(1, 5.0), (2, 6.0), (3, 7.0)]
+    assert got["model/share_at_logvar_bound"] == [(1, 0.125), (2, 0.25), (3, 0.375)]
 
 
 def test_each_trial_is_visible_before_close(tmp_path: Path) -> None:

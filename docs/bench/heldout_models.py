@@ -49,7 +49,7 @@ def main(run_dirs: list[Path]) -> None:
             mean, logvar = model.predict_all(inputs, INDICES, torch.Generator().manual_seed(0))
             error = float(((mean.mean(0) - targets) ** 2).mean())
             variance = float((logvar.exp().mean(0) + mean.var(0, unbiased=False)).mean())
-            _, _, nll = measure(model, inputs, targets, INDICES, torch.Generator().manual_seed(0))
+            nll = measure(model, inputs, targets, INDICES, torch.Generator().manual_seed(0)).nll
             cells.append(f"{error:.4f} / {variance:.4f} / {nll:.1f}")
         print(f"| {name} | " + " | ".join(cells) + " |")
 

@@ -57,7 +57,7 @@ for label, p in rows:
     t0 = time.perf_counter()
     model.fit(x, y, streams.train)
     fit_s = time.perf_counter() - t0
-    alea, epi, nll = measure(model, hx, hy, 8, streams.measure)
+    alea, epi, nll, _, _ = measure(model, hx, hy, 8, streams.measure)
     mean, _ = model.predict_all(hx, 8, streams.measure)
     mse = float(((mean.mean(0) - hy) ** 2).mean())
     print(f"{label} | {fit_s:.1f} | {nll:.2f} | {alea:.3f} | {epi:.3f} | {mse:.4f}", flush=True)
