@@ -1,0 +1,108 @@
+"""Model-quality scores on synthetic data whose answers are known."""
+import math
+
+import pytest
+import torch
+
+from pets_torch.quality import (calibration, consecutive_sets, dyadic_sets, joint_nll,
+                                random_sets, score)
+from pets_torch.uncertainty import predictive_nll
+
+SIGMA = 0.1
+SHIFT = 0.5
+
+
+class KnownModel:
+    """``predict_all`` from fixed per-index offsets added to the true mean ``sin(x)``:
+    ``offsets [K, N, d]`` (zeros: the true model)."""
+
+    def __init__(self, offsets: torch.Tensor, sigma: float = SIGMA):
+        self.offsets, self.sigma = offsets, sigma
+
+    def predict_all(self, inputs, num_indices, generator):
+        mean = torch.sin(inputs)[None] + self.offsets
+        return mean, torch.full_like(mean, 2 * math.log(self.sigma))
+
+
+def episodes(num: int, length: int, shift: float, gen: torch.Generator):
+    """``num`` episodes of ``length`` rows, ``y = sin(x) + c_e + noise``, ``c_e ~ N(0, shift^2)``
+    shared by each episode's rows (an error that a trajectory's steps share)."""
+    x = torch.rand(num * length, 2, generator=gen) * 4 - 2
+    c = (torch.randn(num, 1, 2, generator=gen) * shift).expand(num, length, 2).reshape(-1, 2)
+    y = torch.sin(x) + c + SIGMA * torch.randn(num * length, 2, generator=gen)
+    return x, y, c
+
+
+def test_the_true_model_scores_the_true_log_likelihood():
+    gen = torch.Generator().manual_seed(0)
+    x, y, _ = episodes(40, 50, 0.0, gen)
+    s = score(KnownModel(torch.zeros(4, x.shape[0], 2)), x, y, gen, episode_lengths=[50] * 40)
+    entropy = 2 * 0.5 * math.log(2 * math.pi * math.e * SIGMA**2)  # two dims
+    for value in (s.marginal_nll, s.joint_random, s.joint_dyadic, s.joint_consecutive):
+        assert value == pytest.approx(entropy, abs=0.05)
+    assert s.mse == pytest.approx(SIGMA**2, rel=0.1)
+    assert s.epistemic_var == 0.0
+    assert s.aleatoric_var == pytest.approx(SIGMA**2, rel=1e-6)
+
+
+def test_spread_that_ignores_shared_errors_scores_worse_jointly_than_marginally():
+    gen = torch.Generator().manual_seed(1)
+    k, num, length = 64, 60, 20
+    x, y, _ = episodes(num, length, SHIFT, gen)
+    n = x.shape[0]
+    # Same marginal spread, two structures: one offset per index for all rows (a shared error,
+    # as the data have) against a fresh offset for every row.
+    shared = KnownModel((torch.randn(k, 1, 2, generator=gen) * SHIFT).expand(k, n, 2))
+    independent = KnownModel(torch.randn(k, n, 2, generator=gen) * SHIFT)
+    lengths = [length] * num
+    s_shared = score(shared, x, y, gen, num_indices=k, episode_lengths=lengths)
+    s_indep = score(independent, x, y, gen, num_indices=k, episode_lengths=lengths)
+    assert s_indep.marginal_nll == pytest.approx(s_shared.marginal_nll, abs=0.3)
+    assert s_indep.joint_consecutive > s_indep.marginal_nll + 0.3
+    assert s_shared.joint_consecutive < s_shared.marginal_nll - 0.1
+    assert s_shared.joint_consecutive < s_indep.joint_consecutive - 0.5
+    # An overconfident model (no spread at all, the true noise) is punished jointly as much
+    # as marginally: its indices act as one.
+    one = score(KnownModel(torch.zeros(k, n, 2)), x, y, gen, num_indices=k, episode_lengths=lengths)
+    assert one.joint_consecutive == pytest.approx(one.marginal_nll, abs=1e-9)
+    assert one.marginal_nll > s_shared.marginal_nll + 1.0
+
+
+def test_joint_nll_of_one_index_is_the_mean_marginal_nll():
+    gen = torch.Generator().manual_seed(2)
+    mean, logvar = torch.randn(1, 30, 3, generator=gen), torch.randn(1, 30, 3, generator=gen)
+    y = torch.randn(30, 3, generator=gen)
+    sets = torch.arange(30).view(3, 10)
+    marginal = predictive_nll(mean, logvar, y)
+    assert torch.allclose(joint_nll(mean, logvar, y, sets), marginal.view(3, 10).mean(1))
+
+
+def test_sets_of_each_kind():
+    gen = torch.Generator().manual_seed(3)
+    r = random_sets(50, 10, 7, gen)
+    assert r.shape == (7, 10) and all(len(set(row.tolist())) == 10 for row in r)
+    c = consecutive_sets([25, 12, 30], 10)
+    assert c.tolist()[:2] == [list(range(0, 10)), list(range(10, 20))]
+    assert c.tolist()[2] == list(range(25, 35))  # never across the end of an episode
+    assert c.shape == (2 + 1 + 3, 10)
+    with pytest.raises(ValueError, match="tau=40"):
+        consecutive_sets([25, 30], 40)
+    # Two tight clusters far apart: a dyadic set's rows come from its anchors' neighbourhoods.
+    x = torch.cat([torch.randn(40, 2, generator=gen) * 0.01 + 5 * i for i in range(4)])
+    d = dyadic_sets(x, 10, 20, gen)
+    assert d.shape == (20, 10)
+    clusters = d // 40
+    for row in clusters:
+        assert len(set(row[0::2].tolist())) == 1 and len(set(row[1::2].tolist())) == 1
+
+
+def test_calibration_ranks_inputs_as_their_errors():
+    gen = torch.Generator().manual_seed(4)
+    var = torch.rand(2000, generator=gen) + 0.01
+    err = var * torch.randn(2000, generator=gen) ** 2  # squared error with expectation var
+    cal = calibration(var, err, bins=5)
+    assert len(cal.predicted) == 5 and list(cal.predicted) == sorted(cal.predicted)
+    assert cal.rank_correlation > 0.3
+    for p, o in zip(cal.predicted, cal.observed):
+        assert o == pytest.approx(p, rel=0.35)
+    assert calibration(var, torch.rand(2000, generator=gen), 5).rank_correlation < 0.1
