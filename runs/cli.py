@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -48,8 +49,10 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
     return run(resolve(Launcher(prog, envs, default_env), argv), on_start)
 
 
-def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None) -> Path:
-    """Run PETS as ``settings`` say, into a fresh run directory or the one it resumes."""
+def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
+        on_trial: Callable[[TrialResult], None] | None = None) -> Path:
+    """Run PETS as ``settings`` say, into a fresh run directory or the one it resumes;
+    ``on_trial(result)`` sees each trial once it is logged (the Python API yields them)."""
     if settings.threads is not None:
         torch.set_num_threads(settings.threads)
     if settings.one_core:
@@ -73,10 +76,14 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None) -
     bar = _progress(settings, after)
     tb = TensorBoardLog(run_dir, after, settings.config()) if settings.tensorboard else None
     video = make_video_recorder(run_dir, settings.record_video, settings.task)
+    hooks = _hooks(settings, run_dir, TrialLog(run_dir, after), bar, tb, video)
+    if on_trial is not None:
+        logged = hooks.on_trial
+        hooks = replace(hooks, on_trial=lambda r: (logged(r), on_trial(r)))
     try:
         run_pets(settings.task, model, settings.preset.planner, settings.preset.trials, streams,
                  settings.device,
-                 hooks=_hooks(settings, run_dir, TrialLog(run_dir, after), bar, tb, video),
+                 hooks=hooks,
                  eval_every=settings.eval_every, resume=checkpoint)
     except KeyboardInterrupt:
         bar.close()

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Callable
 
 from pets_torch.tasks import TASKS
+from pets_torch.tasks.custom import CUSTOM_PREFIX
 
 
 @dataclass(frozen=True)
@@ -17,6 +19,11 @@ class Launcher:
     """Task names it accepts with ``--env``, with a one-line description each."""
     default_env: str
     """The ``--env`` default."""
+    parser: Callable[["Launcher"], Any] | None = None
+    """Builds its flags' parser; None: :func:`runs.flags.launcher_parser` (the task launchers)."""
+    settings: Callable[..., Any] | None = None
+    """``settings(launcher, args, argv)``: a parsed fresh-run command line's
+    :class:`runs.settings.RunSettings`; None: :func:`runs.settings.from_args`."""
 
 
 def _launchers() -> dict[str, Launcher]:
@@ -46,4 +53,8 @@ def launcher_for(task: str) -> Launcher:
     for launcher in LAUNCHERS.values():
         if task in launcher.envs:
             return launcher
+    if task.startswith(CUSTOM_PREFIX):  # a custom env's run (python -m runs.custom)
+        from runs.custom import LAUNCHER  # imports this module: only when asked
+
+        return LAUNCHER
     raise ValueError(f"task '{task}' is not one of {', '.join(TASKS)}")

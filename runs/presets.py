@@ -183,3 +183,26 @@ def on_device(preset: Preset, device: str) -> Preset:
     (:func:`pets_torch.precision.planning_dtype`)."""
     return preset.map_models(
         lambda config: replace(config, inference_dtype=planning_dtype(config.inference_dtype, device)))
+
+
+def derived_width(obs_dim: int, act_dim: int) -> int:
+    """The hidden width of a derived preset's fast networks: 16 units per model input
+    (observation plus action), at least 64 and at most the fast presets' 200."""
+    return min(200, max(64, 16 * (obs_dim + act_dim)))
+
+
+def derived_preset(obs_dim: int, act_dim: int, name: str) -> tuple[Preset, str]:
+    """The preset ``name`` of a task nobody tuned (a custom env), derived from its sizes, and
+    one line saying how (``config.json``'s ``preset_source``).
+
+    ``fast``: the cartpole fast preset (its planner, epochs, step cap, planning dtype and iCEM)
+    with three hidden layers of :func:`derived_width`; ``paper``: the cartpole paper preset as
+    it is (3 x 500), the PETS paper's smallest task."""
+    get_preset("cartpole", name)  # the same error for an unknown preset name
+    if name == "paper":
+        return _CARTPOLE_PAPER, "derived: the cartpole paper preset unchanged (3 x 500)"
+    width = derived_width(obs_dim, act_dim)
+    hidden = (width,) * 3
+    preset = _CARTPOLE_FAST.map_models(lambda config: replace(config, hidden=hidden))
+    return preset, (f"derived from sizes (obs {obs_dim}, act {act_dim}): the cartpole fast "
+                    f"preset with 3 x {width} hidden (16 per input, 64 to 200)")

@@ -139,27 +139,33 @@ def _with_fields(config: Any, values: dict[str, Any]) -> Any:
     return replace(config, **{k: v for k, v in values.items() if k in names})
 
 
-def resolve_task_and_preset(args: argparse.Namespace) -> tuple[Task, Preset]:
-    """The task and preset a parsed command line asks for, overrides applied."""
-    task = make_task(args.env)
+def resolve_task_and_preset(args: argparse.Namespace,
+                            base: tuple[Task, Preset] | None = None) -> tuple[Task, Preset]:
+    """The task and preset a parsed command line asks for, overrides applied; ``base`` gives
+    them before the overrides instead of ``--env`` and ``--preset`` (a custom env's)."""
+    task, preset = base if base is not None else (make_task(args.env),
+                                                  get_preset(args.env, args.preset))
     if args.episode_length is not None:
         task = replace(task, episode_length=args.episode_length)
-    return task, resolve_preset(args, get_preset(args.env, args.preset))
+    return task, resolve_preset(args, preset)
 
 
-def from_args(launcher: Launcher, args: argparse.Namespace, argv: Sequence[str]) -> RunSettings:
+def from_args(launcher: Launcher, args: argparse.Namespace, argv: Sequence[str],
+              base: tuple[Task, Preset] | None = None) -> RunSettings:
     """The settings of a parsed fresh-run command line ``argv``; ValueError (one line) when
-    they cannot run: a bad combination of flags, or no CUDA for ``--device cuda``."""
+    they cannot run: a bad combination of flags, or no CUDA for ``--device cuda``. ``base``:
+    the task and preset before overrides (:func:`resolve_task_and_preset`)."""
     if args.device == "cuda":
         import torch
 
         if not torch.cuda.is_available():
             raise ValueError("--device cuda: no CUDA device is available here; use --device cpu")
-    task, preset = resolve_task_and_preset(args)
+    task, preset = resolve_task_and_preset(args, base)
     entry = model_entry(args.model)
     entry.check(preset.model_config(args.model), preset.planner)
     threads = args.threads if args.threads is not None else entry.default_threads
-    asked = get_preset(args.env, args.preset).model_config(args.model).inference_dtype
+    asked = (base[1] if base is not None else get_preset(args.env, args.preset)
+             ).model_config(args.model).inference_dtype
     fallback = args.dtype == "auto" and asked != preset.model_config(args.model).inference_dtype
     return RunSettings(launcher=launcher, task=task, model=args.model, preset_name=args.preset,
                        preset=preset, seed=args.seed, device=args.device, threads=threads,
@@ -205,7 +211,7 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     if saved_args.dtype == "auto":
         # auto depends on the machine: a run goes on in the dtype it started in, here too
         saved_args.dtype = _lookup(saved, "model_config.inference_dtype") or "float32"
-    settings = from_args(launcher, saved_args, saved_argv)
+    settings = (launcher.settings or from_args)(launcher, saved_args, saved_argv)
     today = settings.config()
     key = first_difference(saved, today)
     if key is not None:
@@ -219,13 +225,13 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
 def resolve(launcher: Launcher, argv: Sequence[str] | None = None) -> RunSettings:
     """Parse and check a launcher command line (``sys.argv[1:]`` when None). Anything wrong
     exits with one line on stderr and code 2, before the run starts."""
-    parser = launcher_parser(launcher)
+    parser = (launcher.parser or launcher_parser)(launcher)
     given = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(given)
     try:
         if args.resume is not None:
             return _resumed(launcher, parser, args)
-        return from_args(launcher, args, given)
+        return (launcher.settings or from_args)(launcher, args, given)
     except ValueError as err:  # configs validate themselves; report as a CLI error
         fail(parser.prog, str(err))
 
