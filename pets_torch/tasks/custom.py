@@ -177,8 +177,9 @@ def _check_output(out: Any, what: str, n: int, device: torch.device,
         raise ValueError(f"{what} returned shape {list(out.shape)} on a batch of {n}, not [{n}]")
     want = torch.bool if dtype is None else dtype
     if out.dtype != want:
-        raise ValueError(f"{what} returned dtype {str(out.dtype).removeprefix('torch.')} on "
-                         f"{kind} inputs, not {kind}")
+        inputs = "" if dtype is None else f" on {kind} inputs"
+        raise ValueError(f"{what} returned dtype {str(out.dtype).removeprefix('torch.')}"
+                         f"{inputs}, not {kind}")
     if out.device != device:
         raise ValueError(f"{what} returned a tensor on {out.device}, not on its inputs' device "
                          f"{device}")
