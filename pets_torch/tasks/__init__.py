@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from pets_torch.tasks import cartpole, halfcheetah, inverted_pendulum, mountain_car, pusher, reacher
+from pets_torch.tasks.custom import CUSTOM_PREFIX
 from pets_torch.tasks.task import Task
 
 
@@ -99,6 +100,8 @@ def _by_name(entries: tuple[TaskEntry, ...]) -> dict[str, TaskEntry]:
         name = entry.name
         if name in by_name:
             raise ValueError(f"task {name!r} is registered twice")
+        if name.startswith(CUSTOM_PREFIX):  # the tools would take its runs for a custom env's
+            raise ValueError(f"task {name!r}: registered names do not start with {CUSTOM_PREFIX!r}")
         by_name[name] = entry
     return by_name
 
