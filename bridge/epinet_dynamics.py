@@ -193,7 +193,8 @@ class EpinetDynamics:
                 raise ValueError("checkpoint array shapes or dtypes differ from this model's")
             return jax.device_put(jax.tree.unflatten(treedef, saved_leaves), self._jax_device)
 
-        self._set_params(restore(checkpoint["params"], self._params))
+        # (A checkpoint from before the bounds' gap parameterisation holds max_logvar.)
+        self._set_params(restore(epinet_jax.upgrade_params(checkpoint["params"]), self._params))
         self._state = restore(EpinetState(**checkpoint["state"]), self._state)
         self._opt_state = restore(checkpoint["opt_state"], self._opt_state)
 

@@ -160,8 +160,7 @@ _FLAGS: dict[str, dict[str, Any]] = {
     "--prior-scale": dict(
         type=nonnegative_float, default=None,
         help="epinet: scale of the fixed random prior network; sets the epistemic spread "
-        "away from the data (default: the preset's: 1.0; 0.1 for the fast presets of the "
-        "pushers and half cheetahs)"),
+        "away from the data (default: the preset's; its config.json records it)"),
     "--epinet-hidden": dict(
         type=widths, default=None,
         help="epinet: hidden widths of the epinet and its prior, e.g. 15,15 (default: the preset's)"),

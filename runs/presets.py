@@ -113,11 +113,13 @@ def _with_prior(preset: Preset, scale: float) -> Preset:
 
 _REACHER_PAPER = _paper((200,) * 4, (2.5e-4, 5e-4, 5e-4, 5e-4, 7.5e-4), 7.5e-4, 25, 400, 100)
 _PUSHER_PAPER = _paper((200,) * 3, (2.5e-4, 5e-4, 5e-4, 7.5e-4), 1e-3, 25, 500, 100)
-# The epinet's prior at 0.1 on pusher: seed 0 reached -146 by trial 2 and -121 by trial 8 (the
-# ensemble -111), at 1 only -169 in 6 trials (docs/hybrid.md, "The epinet on pusher and
-# reacher3d"; both after the zero-spread target fix, which was the cause of the earlier
-# failure at 1).
-_PUSHER_FAST = _with_prior(_fast(_PUSHER_PAPER, 30), 0.1)
+# The pusher's epinet: prior 1 and heads of (50, 50), chosen by held-out joint NLL and the
+# epistemic spread, not by the mean's error (docs/hybrid.md, "The epinet's settings by model
+# quality"). At the 0.1 chosen by the mean's error its spread was 1/30 of the ensemble's and
+# its NLL the worst; at 1 with (50, 50) heads its NLL on MPC transitions beats the ensemble's.
+_PUSHER_FAST = _fast(_PUSHER_PAPER, 30)
+_PUSHER_FAST = replace(_PUSHER_FAST, epinet=replace(_PUSHER_FAST.epinet, prior_scale=1.0,
+                                                    epinet_hidden=(50, 50)))
 _CHEETAH_PAPER = _paper((200,) * 4, (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4), 1e-3, 30, 500, 300)
 # The epinet's prior at 0.1 on halfcheetah too: fitted on a run's first 6,000 transitions
 # (2,500 steps) and scored on the next 2,000, its mean's squared error is 0.60 at 0.1 and 6.07
