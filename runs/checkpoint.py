@@ -79,7 +79,8 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
         dtype = planning_dtype(run_dtype(config), device)
         if dtype != run_dtype(config):
             print(f"note: planning in {dtype}, not the run's {run_dtype(config)}: {device} has "
-                  "no bfloat16 matmuls in hardware (--dtype bfloat16 insists)", file=sys.stderr)
+                  "no bfloat16 matmuls in hardware; pass --dtype bfloat16 to plan in bfloat16 "
+                  "anyway (emulated, many times slower)", file=sys.stderr)
     settings = resolve(launcher_for(config["task"]), [*argv, "--dtype", dtype])  # the last counts
     task = settings.task
     streams = Streams.from_seed(settings.seed, device)  # the run's own model initialisation

@@ -12,12 +12,12 @@ import torch
 
 from pets_torch.loop import Hooks, Streams, TrialResult, check_resumable, run_pets
 from runs.flags import CleanParser, launcher_parser
-from runs.launchers import Launcher
+from runs.launchers import Launcher, launcher_for
 from runs.models import MODELS, default_threads, keep_xla_to_one_thread, make_model
 from runs.record import CODE_JSON, note_code
-from runs.results import TrialLog, new_run_dir, plot_learning_curve, write_config
-from runs.run_files import RunFileError, load_checkpoint, save_checkpoint
-from runs.settings import (ARGV, CHECKPOINT, RunSettings, fail, resolve,
+from runs.results import TrialLog, new_run_dir, plot_learning_curve, read_trials, write_config
+from runs.run_files import RunFileError, load_checkpoint, read_config, save_checkpoint
+from runs.settings import (ARGV, CHECKPOINT, CONFIG, RunSettings, fail, resolve,
                            resolve_task_and_preset)
 from runs.tensorboard_log import TensorBoardLog
 from runs.video import VideoRecorder, make_video_recorder
@@ -46,7 +46,31 @@ def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] 
     """Parse flags, run PETS, write the run directory; returns its path.
 
     ``on_start(run_dir)`` runs once the directory exists (the compare tool tags its runs)."""
-    return run(resolve(Launcher(prog, envs, default_env), argv), on_start)
+    launcher = Launcher(prog, envs, default_env)
+    _check_resume_launcher(launcher, argv)
+    return run(resolve(launcher, argv), on_start)
+
+
+def _check_resume_launcher(launcher: Launcher, argv: Sequence[str] | None) -> None:
+    """Exit 2 naming the right command when ``--resume`` is given a run of a task this
+    launcher does not run: resolving its flags here would only report a setting that
+    differs, and suggest a fresh run."""
+    given = list(sys.argv[1:] if argv is None else argv)
+    args = launcher_parser(launcher).parse_args(given)  # a bad flag: its one line, as resolve's
+    if args.resume is None:
+        return
+    try:
+        task = read_config(args.resume / CONFIG)["task"]
+    except RunFileError:
+        return  # resolve reports what is wrong with the directory
+    if task in launcher.envs:
+        return
+    try:
+        owner = launcher_for(task).prog
+    except ValueError as err:
+        fail(launcher.prog, f"--resume {args.resume}: {err}")
+    fail(launcher.prog, f"--resume {args.resume}: a run of {task}, which {launcher.prog} does "
+         f"not run; continue it with {owner} --resume {args.resume}")
 
 
 def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
@@ -58,10 +82,18 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
     if settings.one_core:
         keep_xla_to_one_thread()
     checkpoint = _load_checkpoint(settings) if settings.resume is not None else None
+    if checkpoint is not None and int(checkpoint["trial"]) >= settings.preset.trials:
+        # nothing to continue: code.json, trials.csv and the checkpoint stay as they are
+        print(f"{settings.launcher.prog}: --resume {settings.resume}: already finished "
+              f"({settings.preset.trials} of {settings.preset.trials} trials); nothing to run",
+              file=sys.stderr)
+        _print_outcome(settings.resume)
+        return settings.resume
     run_dir = settings.resume if settings.resume is not None else _new_run(settings)
     if settings.dtype_fallback:  # after the checks above: their errors stay one line
         print(f"note: planning in float32, not the preset's bfloat16: {settings.device} has no "
-              "bfloat16 matmuls in hardware (--dtype bfloat16 insists)", file=sys.stderr)
+              "bfloat16 matmuls in hardware; pass --dtype bfloat16 to plan in bfloat16 anyway "
+              "(emulated, many times slower)", file=sys.stderr)
     try:
         note_code(run_dir, None if checkpoint is None else int(checkpoint["trial"]))
     except OSError as err:  # provenance is not worth stopping a run for
@@ -87,7 +119,8 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
                  eval_every=settings.eval_every, resume=checkpoint)
     except KeyboardInterrupt:
         bar.close()
-        print(f"interrupted; finished trials are in {run_dir / 'trials.csv'}", file=sys.stderr)
+        print(f"interrupted; finished trials are in {run_dir / 'trials.csv'}; continue with: "
+              f"{settings.launcher.prog} --resume {run_dir}", file=sys.stderr)
         plot_learning_curve(run_dir, settings.run_name)
         raise SystemExit(130)
     finally:
@@ -97,8 +130,28 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
             tb.close()
     bar.close()
     plot_learning_curve(run_dir, settings.run_name)
-    print(f"results: {run_dir}")
+    _print_outcome(run_dir)
     return run_dir
+
+
+def outcome(run_dir: Path) -> str:
+    """``best return 179.0 (trial 12), last 175.3 (trial 15)``: the MPC trials of a run's
+    ``trials.csv`` (trial 0, random actions, left out); empty before its first MPC trial."""
+    rows = [r for r in read_trials(run_dir / "trials.csv") if int(r["trial"]) > 0]
+    if not rows:
+        return ""
+    best = max(rows, key=lambda r: float(r["return"]))
+    return (f"best return {float(best['return']):.1f} (trial {best['trial']}), "
+            f"last {float(rows[-1]['return']):.1f} (trial {rows[-1]['trial']})")
+
+
+def _print_outcome(run_dir: Path) -> None:
+    """The returns, then ``results: RUN_DIR``: scripts take the run directory from the last
+    line, so it stays alone there."""
+    line = outcome(run_dir)
+    if line:
+        print(line)
+    print(f"results: {run_dir}")
 
 
 def _new_run(settings: RunSettings) -> Path:

@@ -4,8 +4,9 @@ Copies ``config.json``, ``trials.csv`` and ``learning_curve.png`` (never the che
 ``docs/results/<task>/<run-dir-name>/`` and writes ``run.json`` beside them: the commit, the
 date, the machine, the torch threads, the wall time, the trials run and whether the run was cut
 off. Recording a run again replaces its record, so a running run's record can be refreshed;
-a record of a run planned otherwise (population, iterations, particles, horizon, iCEM's
-settings) is kept unless ``--replace`` says otherwise, and ``--name`` records the new run beside it.
+a record of a run of other settings (any setting of ``config.json`` but the device: trials,
+episode length, training, planner, model) is kept unless ``--replace`` says otherwise, and
+``--name`` records the new run beside it.
 """
 from __future__ import annotations
 
@@ -48,6 +49,13 @@ NAME_TAGS = {"population": "pop", "iterations": "iters", "particles": "p", "hori
              "beta": "beta", "decay": "decay", "kept elites": "keep", "dtype": "",
              "prior": "prior"}
 """The short tag of each :data:`PLANNER_SETTINGS` label in a suggested record name."""
+IGNORED_SETTINGS = ("device",)
+"""Keys of ``config.json`` that say where a run ran, not what it ran: a record is replaced by
+a run that differs only in them."""
+OTHER_TAGS = {"trials": "t", "episode_length": "len", "epochs": "ep", "eval_every": "eval",
+              "max_train_steps": "steps"}
+"""The short tag, in a suggested record name, of settings outside :data:`NAME_TAGS` (others:
+their name without underscores)."""
 
 
 def planner_settings(config: dict[str, Any]) -> dict[str, str]:
@@ -77,12 +85,78 @@ def setting_changes(old: dict[str, Any], new: dict[str, Any]) -> str:
                      if a.get(k) != b.get(k))
 
 
+# The dotted config.json keys that :data:`PLANNER_SETTINGS` and :data:`MODEL_SETTINGS` label.
+_LABELLED = {*(f"planner.{'cem.' if section else ''}{key}" for section, key, _ in PLANNER_SETTINGS),
+             *(f"model_config.{key}" for key, _, _ in MODEL_SETTINGS)}
+
+
+_ABSENT = object()
+"""The value of a setting one of two configs lacks."""
+
+
+def _flat(value: Any, key: str = "") -> dict[str, Any]:
+    """A ``config.json`` as ``{dotted key: value}``, lists kept whole."""
+    if not isinstance(value, dict):
+        return {key: value}
+    out: dict[str, Any] = {}
+    for k, v in value.items():
+        out.update(_flat(v, f"{key}.{k}" if key else k))
+    return out
+
+
+def _text(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, list):
+        return ",".join(_text(v) for v in value)
+    return "absent" if value is _ABSENT else str(value)
+
+
+
+def other_changes(old: dict[str, Any], new: dict[str, Any]) -> list[tuple[str, Any, Any]]:
+    """``(dotted key, old value, new value)`` of every setting where two configs differ beyond
+    :func:`setting_changes` (which labels the planner's and model's it knows) and
+    :data:`IGNORED_SETTINGS`; a key one of them lacks has the value ``absent``. CEM's elites,
+    a tenth of the population, are not counted apart from the population."""
+    a, b = (_flat({k: v for k, v in c.items() if k not in IGNORED_SETTINGS}) for c in (old, new))
+    found = []
+    for key in dict.fromkeys([*a, *b]):
+        x, y = a.get(key, _ABSENT), b.get(key, _ABSENT)
+        if key in _LABELLED or x == y:
+            continue
+        if key == "planner.cem.elites" and _derived_elites(a, x) and _derived_elites(b, y):
+            continue
+        found.append((key, x, y))
+    return found
+
+
+def _derived_elites(flat: dict[str, Any], elites: Any) -> bool:
+    """Whether ``elites`` is what ``--population`` sets beside the population of ``flat``."""
+    population = flat.get("planner.cem.population")
+    return isinstance(population, int) and elites == max(1, population // 10)
+
+
+def config_changes(old: dict[str, Any], new: dict[str, Any]) -> str:
+    """Every setting where two ``config.json`` differ, but where the run ran
+    (:data:`IGNORED_SETTINGS`): the planner's and model's labelled ones
+    (:func:`setting_changes`), then the others by name, as ``population 200 -> 400, trials 2
+    -> 1``; empty when the two runs are the same experiment."""
+    others = [f"{key.rpartition('.')[2]} {_text(x)} -> {_text(y)}"
+              for key, x, y in other_changes(old, new)]
+    return ", ".join([c for c in (setting_changes(old, new),) if c] + others)
+
+
 def distinct_name(name: str, config: dict[str, Any], other: dict[str, Any]) -> str:
-    """``name`` with ``config``'s planner settings that differ from ``other``'s put before its
-    seed: ``reacher3d-ensemble-tsinf-fast-s0`` at population 400 against 200 gives
-    ``reacher3d-ensemble-tsinf-fast-pop400-s0``."""
+    """``name`` with ``config``'s settings that differ from ``other``'s put before its seed:
+    ``reacher3d-ensemble-tsinf-fast-s0`` at population 400 against 200 gives
+    ``reacher3d-ensemble-tsinf-fast-pop400-s0``, at 30 trials against 100
+    ``reacher3d-ensemble-tsinf-fast-t30-s0``."""
     mine, theirs = planner_settings(config), planner_settings(other)
-    tags = "-".join(f"{NAME_TAGS[k]}{v}" for k, v in mine.items() if theirs.get(k) != v)
+    tags = "-".join([f"{NAME_TAGS[k]}{v}" for k, v in mine.items() if theirs.get(k) != v]
+                    + [f"{OTHER_TAGS.get(leaf, leaf.replace('_', ''))}{_text(value)}"
+                       for key, _, value in other_changes(other, config)
+                       if value is not _ABSENT
+                       for leaf in (key.rpartition(".")[2],)]).replace("/", "_")
     stem, dash, seed = name.rpartition("-")
     if not tags:
         return name
@@ -324,9 +398,10 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
     """Copy ``run_dir``'s results into its record under ``dest`` (named ``name``, else from its
     settings) and write ``run.json``.
 
-    A record already there is replaced, unless its run was planned otherwise
-    (:func:`setting_changes`) and ``replace`` is false (``RecordError``): a rerun at a new
-    preset must not erase the evidence of the old one. ``resumed``/``restarted`` stay true once
+    A record already there is replaced, unless its run had other settings
+    (:func:`config_changes`: any of ``config.json`` but the device) and ``replace`` is false
+    (``RecordError``): a rerun at a new preset, or a short try of the same one, must not erase
+    the evidence of the old one. ``resumed``/``restarted`` stay true once
     recorded, since refreshing a resumed run's record does not undo its pause."""
     config, rows = read_run_dir(run_dir)
     target = record_path(dest, run_dir, config, name)
@@ -335,10 +410,10 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
             recorded = read_json(target / "config.json")
         except RunFileError:  # a damaged record is replaced, as one of the same settings
             recorded = {}
-        changes = setting_changes(recorded, config) if recorded else ""
+        changes = config_changes(recorded, config) if recorded else ""
         if changes:
             raise RecordError(
-                f"{target} records a run planned otherwise ({changes}); keep both with "
+                f"{target} records a run of other settings ({changes}); keep both with "
                 f"--name {distinct_name(target.name, config, recorded)}, or pass --replace")
     previous: dict[str, Any] = {}
     if (target / RUN_JSON).is_file():
@@ -399,7 +474,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--name", help="the record's folder name (default: from the run's settings); "
                    "one RUN_DIR only")
     p.add_argument("--replace", action="store_true",
-                   help="replace a record of the same name even if its run was planned otherwise")
+                   help="replace a record of the same name even if its run had other settings")
     args = p.parse_args(argv)
     if args.name is not None and len(args.run_dirs) > 1:
         p.error(f"--name '{args.name}' names one record; got {len(args.run_dirs)} run directories")

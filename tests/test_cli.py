@@ -59,6 +59,7 @@ def test_run_writes_outputs_and_same_seed_gives_same_returns(tmp_path):
         assert proc.returncode == 0, proc.stderr
         run_dir = Path(proc.stdout.strip().splitlines()[-1].removeprefix("results: "))
         runs.append(run_dir)
+        assert proc.stdout.splitlines()[-2] == cli.outcome(run_dir)  # the returns, above it
     assert runs[0] != runs[1] and runs[0].parent == runs[1].parent == tmp_path  # no overwrite
     for run_dir in runs:
         assert (run_dir / "config.json").is_file()
@@ -90,3 +91,12 @@ def test_eval_every_leaves_the_training_trials_unchanged(tmp_path):
     assert all(r["eval_return"] != "" for r in runs["1"][1:])
     for col in ("return", "model_loss", "epistemic", "heldout_nll"):
         assert [r[col] for r in runs["0"]] == [r[col] for r in runs["1"]], col
+
+
+def test_the_outcome_line_gives_the_best_and_last_mpc_returns(tmp_path):
+    """Trial 0 (random actions) is not a return the run planned: 500 does not count."""
+    rows = ["trial,return", "0,500", "1,10.25", "2,30", "3,-20.04"]
+    (tmp_path / "trials.csv").write_text("\n".join(rows) + "\n")
+    assert cli.outcome(tmp_path) == "best return 30.0 (trial 2), last -20.0 (trial 3)"
+    (tmp_path / "trials.csv").write_text("trial,return\n0,500\n")
+    assert cli.outcome(tmp_path) == ""  # stopped before its first MPC trial

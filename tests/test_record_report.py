@@ -197,6 +197,42 @@ def test_a_rerun_planned_otherwise_keeps_the_old_record_unless_told(tmp_path, gi
                                json.loads((new / "config.json").read_text())) == "population 200 -> 400"
 
 
+def test_a_run_trained_otherwise_keeps_the_old_record_but_another_device_does_not(tmp_path,
+                                                                                  git_repo):
+    """Every setting of config.json counts, not only the planner's: a short try of the same
+    seed and planner (fewer trials, epochs and steps) must not replace a longer run's record;
+    the device it ran on says where, not what, it ran."""
+    dest = tmp_path / "records"
+    longer = fake_run(tmp_path, "longer", [0.0, 10.0, 20.0], planned=2, extra_argv=("--epochs", "3"))
+    short = fake_run(tmp_path, "short", [0.0, 5.0], planned=1,
+                     extra_argv=("--epochs", "1", "--episode-length", "10"))
+    kept = record.record_run(longer, dest, repo=git_repo)
+    with pytest.raises(record.RecordError) as refused:
+        record.record_run(short, dest, repo=git_repo)
+    assert str(refused.value) == (
+        f"{kept} records a run of other settings (episode_length 200 -> 10, trials 2 -> 1, "
+        "epochs 3 -> 1); keep both with --name cartpole-ensemble-tsinf-fast-len10-t1-ep1-s0, "
+        "or pass --replace")
+    assert json.loads((kept / "run.json").read_text())["source"] == str(longer.resolve())
+
+    elsewhere = fake_run(tmp_path, "elsewhere", [0.0, 11.0, 21.0], planned=2,
+                         extra_argv=("--epochs", "3"))
+    config = json.loads((elsewhere / "config.json").read_text())
+    (elsewhere / "config.json").write_text(json.dumps({**config, "device": "cuda"}))
+    assert record.config_changes(json.loads((longer / "config.json").read_text()),
+                                 json.loads((elsewhere / "config.json").read_text())) == ""
+    assert record.record_run(elsewhere, dest, repo=git_repo) == kept
+    assert json.loads((kept / "run.json").read_text())["source"] == str(elsewhere.resolve())
+
+
+def test_config_changes_name_a_setting_one_config_lacks():
+    old = {"task": "cartpole", "model_config": {"epochs": 5}, "planner": {"horizon": 25}}
+    new = {"task": "cartpole", "model_config": {"epochs": 5, "hidden": [200, 200]},
+           "planner": {"horizon": 30}}
+    assert record.config_changes(old, new) == "horizon 25 -> 30, hidden absent -> 200,200"
+    assert record.distinct_name("mine-s0", new, old) == "mine-h30-hidden200,200-s0"
+
+
 def test_json_optimizer_rule_agrees_with_the_config():
     for name in OPTIMIZERS:
         cem = with_optimizer(CEMConfig(), name)
@@ -570,12 +606,13 @@ def test_an_epinet_at_another_prior_scale_is_kept_apart_from_the_presets(tmp_pat
 
 
 def test_the_fast_presets_prior_scales():
-    """Pusher and halfcheetah fit their data only with a small prior (docs/hybrid.md)."""
+    """Halfcheetah fits its data only with a small prior; pusher's prior was chosen by held-out
+    NLL and spread (docs/hybrid.md)."""
     from runs.presets import get_preset
 
     fast = {t: get_preset(t, "fast").epinet.prior_scale
             for t in ("cartpole", "reacher3d", "pusher", "halfcheetah", "halfcheetah_gym")}
-    assert fast == {"cartpole": 1.0, "reacher3d": 1.0, "pusher": 0.1, "halfcheetah": 0.1,
+    assert fast == {"cartpole": 1.0, "reacher3d": 1.0, "pusher": 1.0, "halfcheetah": 0.1,
                     "halfcheetah_gym": 0.1}
     assert get_preset("halfcheetah", "paper").epinet.prior_scale == 1.0
 

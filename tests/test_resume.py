@@ -128,3 +128,60 @@ def test_resume_keeps_the_dtype_the_run_started_in(tmp_path, monkeypatch):
         settings = resolve(launcher, ["--resume", str(run_dir)])
         assert settings.model_config.inference_dtype == dtype and not settings.dtype_fallback
         assert settings.config() == saved
+
+
+@pytest.mark.slow
+def test_resuming_a_finished_run_says_so_and_changes_nothing(tmp_path):
+    """Nothing to continue: no resume is added to code.json (which runs.record would publish
+    as a cut-off run), and trials.csv and the checkpoint stay as the run left them."""
+    flags = [*TINY[:1], "2", *TINY[2:]]  # 2 trials
+    full = subprocess.run([*CMD, *flags, "--out", str(tmp_path)], capture_output=True, text=True,
+                          timeout=600)
+    assert full.returncode == 0, full.stderr
+    run_dir = _run_dir(full.stdout)
+    kept = {name: ((run_dir / name).read_bytes(), (run_dir / name).stat().st_mtime_ns)
+            for name in ("code.json", "trials.csv", "checkpoint.pt", "learning_curve.png")}
+    again = subprocess.run([*CMD, "--resume", str(run_dir)], capture_output=True, text=True,
+                           timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert again.stderr.splitlines() == [
+        f"python -m runs.cartpole: --resume {run_dir}: already finished (2 of 2 trials); "
+        "nothing to run"]
+    assert again.stdout.splitlines() == full.stdout.splitlines()[-2:]  # the returns, the directory
+    assert {name: ((run_dir / name).read_bytes(), (run_dir / name).stat().st_mtime_ns)
+            for name in kept} == kept
+    assert json.loads(kept["code.json"][0])["resumed"] == []
+
+
+def test_a_run_of_another_launchers_task_names_the_launcher_that_resumes_it(tmp_path):
+    run_dir = _fake_run_dir(tmp_path, {})  # a cartpole run
+    proc = subprocess.run([sys.executable, "-m", "runs.pusher", "--resume", str(run_dir)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.splitlines() == [
+        f"python -m runs.pusher: error: --resume {run_dir}: a run of cartpole, which "
+        f"python -m runs.pusher does not run; continue it with python -m runs.cartpole "
+        f"--resume {run_dir}"]
+
+
+def test_ctrl_c_names_the_command_that_continues_the_run(tmp_path, monkeypatch, capsys):
+    """The interrupted run's message says how to go on; the dtype note says how to insist."""
+    from pets_torch import precision
+    from runs.settings import resolve
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "run_pets", interrupted)
+    monkeypatch.setattr(precision, "native_bfloat16", lambda device: False)
+    settings = resolve(LAUNCHERS["cartpole"], [*TINY, "--no-tensorboard", "--out", str(tmp_path)])
+    assert settings.dtype_fallback  # the fast preset plans in bfloat16
+    with pytest.raises(SystemExit) as stopped:
+        cli.run(settings)
+    assert stopped.value.code == 130
+    [run_dir] = tmp_path.iterdir()
+    assert capsys.readouterr().err.splitlines() == [
+        "note: planning in float32, not the preset's bfloat16: cpu has no bfloat16 matmuls in "
+        "hardware; pass --dtype bfloat16 to plan in bfloat16 anyway (emulated, many times slower)",
+        f"interrupted; finished trials are in {run_dir / 'trials.csv'}; continue with: "
+        f"python -m runs.cartpole --resume {run_dir}"]
