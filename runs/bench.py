@@ -413,27 +413,39 @@ def bench_preset(task: str, preset_name: str, o: Overrides, device: str) -> Pres
 
 def build_parser() -> CleanParser:
     p = CleanParser(prog="python -m runs.bench", description=__doc__.split("\n\n")[0])
-    p.add_argument("--task", default="cartpole", choices=tuple(TASKS))
+    p.add_argument("--task", default="cartpole", choices=tuple(TASKS),
+                   help="task whose shapes and preset are timed (default: %(default)s)")
     p.add_argument("--device", default=None, choices=DEVICES,
                    help="torch device of model, planner and bound; the epinet's JAX side runs "
                         "on its twin (default: cuda when torch sees one, else cpu)")
-    p.add_argument("--preset", default="fast", choices=PRESET_NAMES)
+    p.add_argument("--preset", default="fast", choices=PRESET_NAMES,
+                   help="the task's preset, before the size flags below (default: %(default)s)")
     p.add_argument("--models", default="ensemble,epinet", help="comma-separated (default: %(default)s)")
-    p.add_argument("--members", type=positive_int, default=None, help="ensemble members B")
-    p.add_argument("--hidden", type=widths, default=None, help="hidden widths, e.g. 200,200,200,200")
-    p.add_argument("--population", type=positive_int, default=None)
-    p.add_argument("--particles", type=positive_int, default=None)
-    p.add_argument("--horizon", type=positive_int, default=None)
-    p.add_argument("--iterations", type=positive_int, default=None)
-    p.add_argument("--propagation", choices=PROPAGATIONS, default=None)
+    p.add_argument("--members", type=positive_int, default=None,
+                   help="ensemble members B (default: the preset's)")
+    p.add_argument("--hidden", type=widths, default=None,
+                   help="hidden widths, e.g. 200,200,200,200 (default: the preset's)")
+    p.add_argument("--population", type=positive_int, default=None,
+                   help="CEM candidates per iteration (default: the preset's)")
+    p.add_argument("--particles", type=positive_int, default=None,
+                   help="particles per candidate (default: the preset's)")
+    p.add_argument("--horizon", type=positive_int, default=None,
+                   help="planning horizon in steps (default: the preset's)")
+    p.add_argument("--iterations", type=positive_int, default=None,
+                   help="CEM iterations per plan (default: the preset's)")
+    p.add_argument("--propagation", choices=PROPAGATIONS, default=None,
+                   help="trajectory sampling (default: the preset's)")
     p.add_argument("--dtype", choices=("float32", "bfloat16"), default=None,
                    help="planning dtype of the matmuls (the epinet's base network; its heads "
                         "stay float32) (default: the launchers' --dtype auto on this device)")
-    p.add_argument("--optimizer", choices=OPTIMIZERS, default="cem")
+    p.add_argument("--optimizer", choices=OPTIMIZERS, default="cem",
+                   help="cem, or icem with the preset's iCEM settings (default: %(default)s)")
     p.add_argument("--threads", type=positive_int, default=None,
                    help="torch threads (default: the launchers' choice per model)")
-    p.add_argument("--repeats", type=positive_int, default=5, help="timed actions per setting")
-    p.add_argument("--warmup", type=nonnegative_int, default=2, help="untimed actions first (compilation)")
+    p.add_argument("--repeats", type=positive_int, default=5,
+                   help="timed actions per setting (default: %(default)s)")
+    p.add_argument("--warmup", type=nonnegative_int, default=2,
+                   help="untimed actions first, for compilation and caches (default: %(default)s)")
     p.add_argument("--bonus", type=finite_float, default=0.0,
                    help="also time planning with this epistemic bonus beta and print the cost ratio")
     p.add_argument("--train-rows", type=nonnegative_int, default=0,

@@ -1,26 +1,33 @@
 """``python -m runs.compare``: run models over seeds and tabulate and plot their learning.
 
-Writes ``summary.csv``, ``summary.md`` and ``learning_curves.png`` (mean and min-max band over
-seeds per model) under ``--out``; each (model, seed) run lives in ``--out/runs`` and a finished
-run with the same settings is reused, not rerun.
+Writes ``summary.csv`` (mean, std, min, max and n over seeds per column), ``summary.md`` (mean
+and min-max) and ``learning_curves.png`` (mean and min-max band over seeds per model) under
+``--out``, by default ``results/compare-<env>-<hash of the resolved settings>``. Each (model,
+bonus, seed) run lives in ``--out/runs``: a finished run with the same settings is reused, an
+interrupted one resumed from its checkpoint. The launchers' flags (``--population``,
+``--horizon``, ...) go to every run.
 """
 from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import itertools
 import json
+import shutil
 import statistics
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
+from pets_torch.loop import TrialResult
 from pets_torch.tasks import TASKS
-from runs import cli
+from runs import cli, flags
 from runs.flags import CleanParser, add_flag, csv_of, finite_float, model_name, nonnegative_int
 from runs.launchers import launcher_for
 from runs.models import MODELS
+from runs.record import IGNORED_SETTINGS
 from runs.results import read_trials
 from runs.run_files import RunFileError, read_argv, read_json
 from runs.settings import RunSettings, fail, resolve
@@ -31,6 +38,12 @@ TARGETS: dict[str, float] = {name: entry.target_return for name, entry in TASKS.
 (:attr:`pets_torch.tasks.TaskEntry.target_return`)."""
 TAG = "compare_argv.json"
 """A run's command line as compare built it, in its directory; what reuse matches on."""
+COMPARE_RECORD = "compare.json"
+"""``--out/compare.json``: the comparison's own command line, rewritten at every start."""
+OWNED_FLAGS = ("--env", "--model", "--seed", "--epistemic-bonus", "--eval-every", "--preset",
+               "--trials", "--out", "--threads", "--resume", "--no-progress")
+"""Launcher flags the comparison sets itself, from flags of its own; the others it takes as
+the launchers define them and passes to every run (:func:`add_launcher_flags`)."""
 
 
 @dataclass(frozen=True)
@@ -45,6 +58,8 @@ class PlannedRun:
     """MPC trials; a finished run has ``trials + 1`` rows."""
     settings: RunSettings
     """The resolved settings, ``--out`` and ``--no-progress`` included."""
+    env: str
+    """The task name, for the launcher that resumes the run."""
 
     @property
     def config(self) -> dict[str, Any]:
@@ -87,15 +102,80 @@ def find_finished_run(runs_dir: Path, argv: Sequence[str], trials: int, settings
     return None
 
 
-def _mean_std(values: list[float]) -> str:
-    if not values:
-        return "n/a"
-    if len(values) == 1:
-        return f"{values[0]:.1f}"
-    return f"{statistics.mean(values):.1f} ± {statistics.stdev(values):.1f}"
+def tagged_runs(runs_dir: Path) -> dict[tuple, list[Path]]:
+    """Run directories in ``runs_dir`` by the command line in their tag
+    (:func:`canonical_argv`: flag order does not matter)."""
+    found: dict[tuple, list[Path]] = {}
+    if not runs_dir.is_dir():
+        return found
+    for run in sorted(runs_dir.iterdir()):
+        try:
+            argv = canonical_argv(read_argv(run / TAG))
+        except ValueError:  # not a tagged run, or its tag is being written
+            continue
+        found.setdefault(argv, []).append(run)
+    return found
+
+
+def _trial_rows(run: Path) -> list[dict[str, str]]:
+    try:
+        return read_trials(run / "trials.csv")
+    except (OSError, ValueError):
+        return []
+
+
+def find_resumable_run(runs_dir: Path, argv: Sequence[str], settings: dict) -> Path | None:
+    """An unfinished run made with ``argv`` and ``settings`` that has a checkpoint to continue
+    from; the one furthest along if there are several."""
+    best, best_rows = None, -1
+    for run in tagged_runs(runs_dir).get(canonical_argv(argv), []):
+        if not ((run / cli.CHECKPOINT).is_file() and (run / "argv.json").is_file()):
+            continue  # killed before its first checkpoint: nothing to continue
+        try:
+            if read_json(run / "config.json") != settings:
+                continue
+        except RunFileError:
+            continue
+        rows = len(_trial_rows(run))
+        if rows > best_rows:
+            best, best_rows = run, rows
+    return best
+
+
+def remove_stale_starts(runs_dir: Path, argv: Sequence[str]) -> list[Path]:
+    """Delete the directories of starts of ``argv`` killed before their first checkpoint (they
+    hold nothing a restart could continue, and would leave the fresh start a suffixed name);
+    returns what was deleted. Only tagged directories without ``checkpoint.pt`` qualify."""
+    stale = [run for run in tagged_runs(runs_dir).get(canonical_argv(argv), [])
+             if not (run / cli.CHECKPOINT).exists()]
+    for run in stale:
+        shutil.rmtree(run, ignore_errors=True)
+    return stale
+
+
+@dataclass(frozen=True)
+class Summary:
+    """One table row: a model's (and bonus's) runs, each metric's values over their seeds."""
+
+    model: str
+    seeds: int
+    target: float
+    """The return counted as reached."""
+    metrics: dict[str, list[float]]
+    """Values by metric, one per run that has one (``trials_to_*``: the runs that reached)."""
+
+    def cells(self) -> dict[str, str]:
+        """The row of ``summary.md``: model, seeds, then each metric's mean (min–max)."""
+        return {"model": self.model, "seeds": str(self.seeds),
+                **{m: _cell(self, m) for m in self.metrics}}
 
 
 def summarise(model: str, runs: list[Path], target: float) -> dict[str, str]:
+    """One row of ``summary.md``'s table (:meth:`Summary.cells`); ``runs.report`` shows it too."""
+    return summary_values(model, runs, target).cells()
+
+
+def summary_values(model: str, runs: list[Path], target: float) -> Summary:
     """One table row: best/final return, trials and wall time to target, costs."""
     best, final, reach, reach_s, wall, train, plan = [], [], [], [], [], [], []
     best_eval, eval_reach = [], []
@@ -118,29 +198,67 @@ def summarise(model: str, runs: list[Path], target: float) -> dict[str, str]:
         wall.append(float(rows[-1]["wall_s"]))
         train.append(sum(float(r["train_s"]) for r in mpc))
         plan.append(statistics.mean(float(r["plan_ms_per_step"]) for r in mpc))
-    return {
-        "model": model, "seeds": str(len(runs)),
-        "best_return": _mean_std(best), "final_return": _mean_std(final),
-        f"trials_to_{target:g}": _mean_std(reach) + f" ({len(reach)}/{len(runs)} reached)",
-        f"wall_s_to_{target:g}": _mean_std(reach_s),
-        "wall_s": _mean_std(wall), "train_s": _mean_std(train),
-        "plan_ms_per_step": _mean_std(plan),
+    return Summary(model, len(runs), target, {
+        "best_return": best, "final_return": final,
+        f"trials_to_{target:g}": reach, f"wall_s_to_{target:g}": reach_s,
+        "wall_s": wall, "train_s": train, "plan_ms_per_step": plan,
         # evaluation episodes (``--eval-every``): planned without the epistemic bonus
-        "best_eval_return": _mean_std(best_eval),
-        f"eval_trials_to_{target:g}": _mean_std(eval_reach)
-        + (f" ({len(eval_reach)}/{len(runs)} reached)" if best_eval else ""),
-    }
+        "best_eval_return": best_eval, f"eval_trials_to_{target:g}": eval_reach,
+    })
 
 
-def write_tables(out: Path, rows: list[dict[str, str]]) -> None:
-    """``summary.csv`` and ``summary.md``."""
-    cols = list(rows[0])
+STATS = ("mean", "std", "min", "max", "n")
+"""The columns of ``summary.csv`` per metric; ``std`` is the sample standard deviation."""
+DASH = "–"
+
+
+def _number(value: float) -> str:
+    return f"{value:.4f}".rstrip("0").rstrip(".")
+
+
+def stats(values: list[float]) -> dict[str, str]:
+    """``summary.csv``'s cells of one metric: empty where there is no value (``std``: fewer
+    than two)."""
+    if not values:
+        return {"mean": "", "std": "", "min": "", "max": "", "n": "0"}
+    return {"mean": _number(statistics.mean(values)),
+            "std": _number(statistics.stdev(values)) if len(values) > 1 else "",
+            "min": _number(min(values)), "max": _number(max(values)), "n": str(len(values))}
+
+
+def spread(values: list[float]) -> str:
+    """``summary.md``'s cell, as ``runs.report`` writes one: ``mean (min–max)``, the value
+    alone for one run, ``–`` for none."""
+    if not values:
+        return DASH
+    if len(values) == 1:
+        return f"{values[0]:.1f}"
+    return f"{statistics.mean(values):.1f} ({min(values):.1f}{DASH}{max(values):.1f})"
+
+
+def _cell(row: Summary, metric: str) -> str:
+    values = row.metrics[metric]
+    if metric.startswith("trials_to_") or (metric.startswith("eval_trials_to_")
+                                           and row.metrics["best_eval_return"]):
+        return f"{spread(values)}, {len(values)}/{row.seeds} reached"
+    return spread(values)
+
+
+def write_tables(out: Path, rows: list[Summary]) -> None:
+    """``summary.csv`` (numbers: :data:`STATS` per metric) and ``summary.md`` (mean and
+    min-max, the spread ``runs.report`` shows)."""
+    metrics = list(rows[0].metrics)
     with (out / "summary.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, cols)
-        w.writeheader()
-        w.writerows(rows)
-    lines = ["| " + " | ".join(cols) + " |", "|" + " --- |" * len(cols)]
-    lines += ["| " + " | ".join(r[c] for c in cols) + " |" for r in rows]
+        w = csv.writer(f)
+        w.writerow(["model", "seeds", *(f"{m}_{s}" for m in metrics for s in STATS)])
+        for r in rows:
+            cells = [stats(r.metrics[m]) for m in metrics]
+            w.writerow([r.model, r.seeds, *(c[s] for c in cells for s in STATS)])
+    cols = ["model", "seeds", *metrics]
+    lines = [f"Mean over seeds (min{DASH}max); summary.csv has each column's mean, std, min, "
+             f"max and n. Target return: {rows[0].target:g}.", "",
+             "| " + " | ".join(cols) + " |", "|" + " --- |" * len(cols)]
+    lines += ["| " + " | ".join(r.cells().values()) + " |" for r in rows]
     (out / "summary.md").write_text("\n".join(lines) + "\n")
 
 
@@ -178,6 +296,45 @@ def plot_curves(out: Path, runs: dict[str, list[Path]], title: str) -> Path:
     return path
 
 
+def _verbatim(check: Callable[[str], Any]) -> Callable[[str], str]:
+    """An argparse type: ``text`` checked by ``check`` and kept as typed, because it goes into
+    the runs' command lines verbatim (what reuse matches on)."""
+    def parse(text: str) -> str:
+        check(text)
+        return text
+
+    parse.__name__ = getattr(check, "__name__", "value")  # argparse names it in its errors
+    return parse
+
+
+def add_launcher_flags(parser: argparse.ArgumentParser, owned: Sequence[str]) -> tuple[str, ...]:
+    """Add every launcher flag but ``owned`` to ``parser`` as the launchers define it
+    (:mod:`runs.flags`: the same type, choices and help), its value kept as typed; returns
+    their names, for :func:`launcher_argv`."""
+    group = parser.add_argument_group("launcher flags", "passed to every run (defaults: the "
+                                      "launchers')")
+    # flags' own table, so a flag added to the launchers reaches compare and sweep unchanged
+    names = tuple(name for name in flags._FLAGS if name not in owned)
+    for name in names:
+        check = flags._FLAGS[name].get("type")
+        add_flag(group, name, **({} if check is None else {"type": _verbatim(check)}))
+    return names
+
+
+def launcher_argv(args: argparse.Namespace, names: Sequence[str]) -> list[str]:
+    """The launcher flags ``names`` given in ``args``, as command-line tokens; one at its
+    default is left out, so it launches the same run as a command line without it."""
+    argv: list[str] = []
+    for name in names:
+        value = getattr(args, name[2:].replace("-", "_"))
+        default = flags._FLAGS[name].get("default")
+        if value is True:
+            argv.append(name)
+        elif value not in (None, False) and str(value) != str(default):
+            argv += [name, value]
+    return argv
+
+
 def build_parser() -> CleanParser:
     """The comparison's flags; those it passes to the runs are typed as the launchers type them."""
     p = CleanParser(prog="python -m runs.compare", description=__doc__.split("\n\n")[0])
@@ -194,16 +351,20 @@ def build_parser() -> CleanParser:
     add_flag(p, "--trials", default=15, help="MPC trials per run (default: %(default)s)")
     p.add_argument("--target", type=finite_float, default=None,
                    help="return counted as reached (default: per task, cartpole 170)")
-    p.add_argument("--out", type=Path, default=None, help="default: results/compare-<env>")
+    p.add_argument("--out", type=Path, default=None,
+                   help="where the tables, the plot and runs/ go (default: results/compare-ENV-"
+                   "HASH, HASH from every run's resolved settings: another comparison gets "
+                   "another directory, the same one finds its runs again)")
     add_flag(p, "--threads", help="torch CPU threads per run (default: each model's)")
     p.add_argument("extra", nargs="*", help="further launcher flags after --, passed to every run")
+    p.set_defaults(launcher_flags=add_launcher_flags(p, OWNED_FLAGS))
     return p
 
 
 def run_argv(args: argparse.Namespace, model: str, bonus: str, seed: str) -> list[str]:
     """One run's launcher flags (the sweep builds the same, so each reuses the other's runs)."""
     argv = ["--env", args.env, "--model", model, "--seed", seed, "--preset", args.preset,
-            "--trials", str(args.trials), *args.extra]
+            "--trials", str(args.trials), *launcher_argv(args, args.launcher_flags), *args.extra]
     if float(bonus):
         argv += ["--epistemic-bonus", bonus]
     if args.eval_every:
@@ -223,36 +384,71 @@ def plan_runs(args: argparse.Namespace, runs_dir: Path) -> list[PlannedRun]:
         argv = run_argv(args, model, bonus, seed)
         settings = resolve(launcher, [*argv, "--out", str(runs_dir), "--no-progress"])
         label = model if plain else f"{model} β={bonus}"
-        planned.append(PlannedRun(label, tuple(argv), args.trials, settings))
+        planned.append(PlannedRun(label, tuple(argv), args.trials, settings, args.env))
     return planned
 
 
+def default_out(env: str, planned: Sequence[PlannedRun]) -> Path:
+    """``results/compare-<env>-<hash>``: the hash of every planned run's label and resolved
+    settings but where it runs (:data:`runs.record.IGNORED_SETTINGS`), so a comparison of other
+    settings gets a directory of its own and the same comparison finds its runs again."""
+    settings = [[run.label, {k: v for k, v in run.config.items() if k not in IGNORED_SETTINGS}]
+                for run in planned]
+    digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:8]
+    return Path("results") / f"compare-{env}-{digest}"
+
+
+def trial_line(run: PlannedRun) -> Callable[[TrialResult], None]:
+    """A line on stderr per finished trial of ``run``: the runs themselves show no progress bar."""
+    def show(r: TrialResult) -> None:
+        print(f"{run.label} seed {run.settings.seed}: trial {r.trial}/{run.trials} return "
+              f"{r.ret:.1f}", file=sys.stderr, flush=True)
+
+    return show
+
+
 def run_or_reuse(run: PlannedRun, runs_dir: Path) -> Path:
-    """The directory of a finished run made with the same flags and settings, else a new run's."""
+    """The directory of a finished run made with the same flags and settings; else the run,
+    resumed from the checkpoint of an interrupted one, or started."""
     done = find_finished_run(runs_dir, list(run.argv), run.trials, run.config)
     if done is not None:
         print(f"reusing {done}", file=sys.stderr)
         return done
-    print(f"running {run.label} seed {run.settings.seed}", file=sys.stderr)
+    settings = run.settings
+    partial = find_resumable_run(runs_dir, run.argv, run.config)
+    if partial is not None:
+        print(f"resuming {run.label} seed {run.settings.seed} in {partial}", file=sys.stderr)
+        settings = resolve(launcher_for(run.env), ["--resume", str(partial), "--no-progress"])
+    else:
+        for stale in remove_stale_starts(runs_dir, run.argv):
+            print(f"removed {stale}: started and stopped before its first checkpoint",
+                  file=sys.stderr)
+        print(f"running {run.label} seed {run.settings.seed}", file=sys.stderr)
     tag = lambda d: (d / TAG).write_text(json.dumps(list(run.argv)))  # noqa: E731
-    return cli.run(run.settings, on_start=tag)
+    return cli.run(settings, on_start=tag, on_trial=trial_line(run))
 
 
 def main(argv: Sequence[str] | None = None) -> None:
+    given = list(sys.argv[1:] if argv is None else argv)
     p = build_parser()
-    args = p.parse_args(argv)
-    out = args.out or Path("results") / f"compare-{args.env}"
+    args = p.parse_args(given)
+    out = args.out
+    planned = plan_runs(args, Path("results") if out is None else out / "runs")
+    if out is None:  # named from the settings just resolved; resolved again to run under it
+        out = default_out(args.env, planned)
+        planned = plan_runs(args, out / "runs")
     runs_dir = out / "runs"
-    planned = plan_runs(args, runs_dir)
     try:
         runs_dir.mkdir(parents=True, exist_ok=True)
+        (out / COMPARE_RECORD).write_text(json.dumps({"argv": given}) + "\n")
     except OSError as err:
         fail(p.prog, f"--out {out}: cannot write there ({err.strerror or err})")
+    print(f"comparison in {out}", file=sys.stderr)
     runs: dict[str, list[Path]] = {}
     for run in planned:
         runs.setdefault(run.label, []).append(run_or_reuse(run, runs_dir))
     target = args.target if args.target is not None else TARGETS.get(args.env, float("inf"))
-    write_tables(out, [summarise(m, dirs, target) for m, dirs in runs.items()])
+    write_tables(out, [summary_values(m, dirs, target) for m, dirs in runs.items()])
     plot_curves(out, runs, f"{args.env} ({args.preset} preset)")
     print((out / "summary.md").read_text())
     print(f"results: {out}")

@@ -197,6 +197,16 @@ def format_table(results: Sequence[Evaluation]) -> str:
     return "\n".join(lines)
 
 
+def model_caption(run_dir: Path, trial: int | None = None, data_dir: Path | None = None) -> str:
+    """The line above the table: which model planned, the checkpoint's or a refit one."""
+    if data_dir is not None:
+        upto = f"up to trial {trial}" if trial is not None else "through all its trials"
+        return f"model: {run_dir}'s, refit on {data_dir}'s transitions {upto}"
+    if trial is not None:
+        return f"model: {run_dir}'s, its fits replayed up to trial {trial}"
+    return f"model: {run_dir}'s checkpoint"
+
+
 def build_parser() -> CleanParser:
     p = CleanParser(prog="python -m runs.evaluate", description=__doc__.split("\n\n")[0])
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR",
@@ -245,6 +255,7 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
                            trial=args.trial, data_dir=args.data, dtype=args.dtype)
     except ValueError as err:
         p.error(str(err))
+    print(model_caption(args.run_dir, args.trial, args.data))
     print(format_table(results))
     if args.out is not None:
         try:

@@ -3,10 +3,11 @@ a cluster.
 
 Each run writes the run directory its launcher writes, under ``--out/runs``, tagged with
 ``compare_argv.json`` as ``runs.compare`` tags its runs, so compare and the results tools read
-the sweep's runs unchanged. Restarting a killed sweep with the same command skips the finished
-runs and resumes the others from their ``checkpoint.pt``; a run that fails is reported and the
-others go on. At the end, each task gets compare's table and learning curves of its finished
-runs in ``--out/<task>/``.
+the sweep's runs unchanged. The launchers' flags (``--population``, ``--horizon``, ...) go to
+every run, as its own or after ``--``. Restarting a killed sweep with the same command skips the
+finished runs and resumes the others from their ``checkpoint.pt``; a run that fails is reported
+and the others go on. At the end, each task gets compare's table and learning curves of its
+finished runs in ``--out/<task>/``.
 """
 from __future__ import annotations
 
@@ -17,7 +18,6 @@ import itertools
 import json
 import math
 import os
-import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -28,11 +28,11 @@ import torch
 
 from runs import cli
 from runs import compare
-from runs.compare import TAG, canonical_argv, find_finished_run
-from runs.flags import positive_int
+from runs.compare import (TAG, _trial_rows, add_launcher_flags, canonical_argv,
+                          find_finished_run, find_resumable_run, launcher_argv,
+                          remove_stale_starts, tagged_runs)
+from runs.flags import add_flag, positive_int
 from runs.launchers import LAUNCHERS
-from runs.results import read_trials
-from runs.run_files import RunFileError, read_argv, read_json
 
 SWEEP_RECORD = "sweep.json"
 """``--out/sweep.json``: the sweep's own command line, rewritten at every start; its mtime is
@@ -72,7 +72,8 @@ class SweepSettings:
     out: Path
     """Sweep directory: runs go in ``out/runs``."""
     extra: tuple[str, ...]
-    """Further launcher flags, passed to every run."""
+    """Launcher flags passed to every run: those given as the sweep's own, then those after
+    ``--``."""
     refresh_s: float = 5.0
     """Seconds between progress tables."""
 
@@ -152,14 +153,14 @@ def build_parser() -> cli.CleanParser:
     p.add_argument("--epistemic-bonus", type=_csv, default=["0"], metavar="BETAS",
                    help="comma-separated BETA values; every model runs with each (default: 0)")
     p.add_argument("--seeds", type=_csv, default=["0", "1", "2"], help="default: 0,1,2")
-    p.add_argument("--preset", default="fast", choices=("fast", "paper"))
+    add_flag(p, "--preset")
     p.add_argument("--trials", type=positive_int, default=None,
                    help="MPC trials per run (default: each task's preset)")
     p.add_argument("--cpus-per-run", type=positive_int, default=1, metavar="C",
                    help="CPUs Ray reserves per run; also its torch/OpenMP/XLA threads (default: 1)")
     p.add_argument("--gpus-per-run", type=_gpus, default=0.0, metavar="G",
                    help="GPUs Ray reserves per run, e.g. 0.25 puts four runs on a GPU (GPU memory "
-                   "is not divided); needs '-- --device cuda' (default: 0)")
+                   "is not divided); needs --device cuda (default: 0)")
     p.add_argument("--address", default=None,
                    help="join a running Ray cluster: auto or HOST:PORT (default: start Ray here "
                    "with all of this machine's cores)")
@@ -168,6 +169,7 @@ def build_parser() -> cli.CleanParser:
     p.add_argument("--refresh", type=_positive_float, default=5.0, metavar="S",
                    help="seconds between progress tables (default: %(default)s)")
     p.add_argument("extra", nargs="*", help="further launcher flags after --, passed to every run")
+    p.set_defaults(launcher_flags=add_launcher_flags(p, OWNED_FLAGS))
     return p
 
 
@@ -202,15 +204,16 @@ def parse_settings(argv: Sequence[str] | None) -> SweepSettings:
     for tok in a.extra:
         if tok.split("=")[0] in OWNED_FLAGS:
             p.error(f"'{tok.split('=')[0]}' after -- is set by the sweep; use the sweep's own flags")
-    cuda = _extra_value(a.extra, "--device") == "cuda"
+    extra = [*launcher_argv(a, a.launcher_flags), *a.extra]
+    cuda = _extra_value(extra, "--device") == "cuda"
     if a.gpus_per_run > 0 and not cuda:
-        p.error("--gpus-per-run > 0 needs '-- --device cuda' (the runs would not use the GPU)")
+        p.error("--gpus-per-run > 0 needs --device cuda (the runs would not use the GPU)")
     if cuda and a.gpus_per_run == 0:
         p.error("'--device cuda' needs --gpus-per-run > 0 (Ray hides GPUs from tasks that reserve none)")
     return SweepSettings(envs=tuple(a.envs), models=tuple(a.models), bonuses=tuple(a.epistemic_bonus),
                          seeds=tuple(a.seeds), preset=a.preset, trials=a.trials,
                          cpus_per_run=a.cpus_per_run, gpus_per_run=a.gpus_per_run,
-                         address=a.address, out=a.out, extra=tuple(a.extra), refresh_s=a.refresh)
+                         address=a.address, out=a.out, extra=tuple(extra), refresh_s=a.refresh)
 
 
 def _extra_value(extra: Sequence[str], flag: str) -> str | None:
@@ -250,57 +253,6 @@ def plan_runs(s: SweepSettings) -> list[RunSpec]:
             settings = cli.resolved_settings(l.prog, l.envs, l.default_env, argv)
             specs.append(RunSpec(env, model, bonus, seed, name, tuple(argv), trials, settings))
     return specs
-
-
-def tagged_runs(runs_dir: Path) -> dict[tuple, list[Path]]:
-    """Run directories in ``runs_dir`` by the command line in their tag
-    (:func:`runs.compare.canonical_argv`: flag order does not matter)."""
-    found: dict[tuple[str, ...], list[Path]] = {}
-    if not runs_dir.is_dir():
-        return found
-    for run in sorted(runs_dir.iterdir()):
-        try:
-            argv = canonical_argv(read_argv(run / TAG))
-        except ValueError:  # not a tagged run, or its tag is being written
-            continue
-        found.setdefault(argv, []).append(run)
-    return found
-
-
-def _trial_rows(run: Path) -> list[dict[str, str]]:
-    try:
-        return read_trials(run / "trials.csv")
-    except (OSError, ValueError):
-        return []
-
-
-def find_resumable_run(runs_dir: Path, argv: Sequence[str], settings: dict) -> Path | None:
-    """An unfinished run made with ``argv`` and ``settings`` that has a checkpoint to continue
-    from; the one furthest along if there are several."""
-    best, best_rows = None, -1
-    for run in tagged_runs(runs_dir).get(canonical_argv(argv), []):
-        if not ((run / cli.CHECKPOINT).is_file() and (run / "argv.json").is_file()):
-            continue  # killed before its first checkpoint: nothing to continue
-        try:
-            if read_json(run / "config.json") != settings:
-                continue
-        except RunFileError:
-            continue
-        rows = len(_trial_rows(run))
-        if rows > best_rows:
-            best, best_rows = run, rows
-    return best
-
-
-def remove_stale_starts(runs_dir: Path, argv: Sequence[str]) -> list[Path]:
-    """Delete the directories of starts of ``argv`` killed before their first checkpoint (they
-    hold nothing a restart could continue, and would leave the fresh start a suffixed name);
-    returns what was deleted. Only tagged directories without ``checkpoint.pt`` qualify."""
-    stale = [run for run in tagged_runs(runs_dir).get(canonical_argv(argv), [])
-             if not (run / cli.CHECKPOINT).exists()]
-    for run in stale:
-        shutil.rmtree(run, ignore_errors=True)
-    return stale
 
 
 class _Tail(io.TextIOBase):
@@ -381,6 +333,10 @@ def start_ray(s: SweepSettings) -> None:
         # address="local": never attach to some other cluster found on this machine
         ray.init(address="local", num_cpus=local_cpus(), include_dashboard=False,
                  log_to_driver=False)
+    # Ray keeps its logs and session files outside the sweep's directory: say where
+    ctx = ray.get_runtime_context()
+    print(f"note: Ray writes its logs and session files to {ctx.get_temp_dir()} "
+          f"({ctx.get_session_name()}; RAY_TMPDIR moves them)", file=sys.stderr)
 
 
 def check_fits(s: SweepSettings) -> str | None:
@@ -464,7 +420,8 @@ def write_summaries(s: SweepSettings, states: list[RunState], out: Path) -> dict
         where = out / env
         where.mkdir(parents=True, exist_ok=True)
         target = compare.TARGETS.get(env, float("inf"))
-        compare.write_tables(where, [compare.summarise(m, dirs, target) for m, dirs in runs.items()])
+        compare.write_tables(where, [compare.summary_values(m, dirs, target)
+                                      for m, dirs in runs.items()])
         compare.plot_curves(where, runs, f"{env} ({s.preset} preset)")
         written[env] = where / "summary.md"
     return written

@@ -2,6 +2,8 @@
 settings still match."""
 import csv
 import json
+import re
+from pathlib import Path
 
 import pytest
 
@@ -12,9 +14,9 @@ TINY = ["--episode-length", "10", "--population", "20", "--particles", "5", "--h
         "--epochs", "1"]
 
 
-def _compare(out, capsys) -> str:
+def _compare(out, capsys, *more: str) -> str:
     compare.main(["--env", "cartpole", "--models", "ensemble", "--seeds", "0", "--trials", "1",
-                  "--threads", "1", "--eval-every", "1", "--out", str(out), "--", *TINY])
+                  "--threads", "1", "--eval-every", "1", "--out", str(out), *more, "--", *TINY])
     return capsys.readouterr().err
 
 
@@ -25,10 +27,12 @@ def test_compare_writes_table_and_reuses_only_matching_runs(tmp_path, capsys):
     with (tmp_path / "summary.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert [r["model"] for r in rows] == ["ensemble"] and rows[0]["seeds"] == "1"
-    assert "(0/1 reached)" in rows[0]["trials_to_170"]  # 10-step episodes cannot reach 170
-    assert "(0/1 reached)" in rows[0]["eval_trials_to_170"]
+    assert rows[0]["trials_to_170_n"] == "0"  # 10-step episodes cannot reach 170
+    assert rows[0]["eval_trials_to_170_n"] == "0" and rows[0]["best_eval_return_n"] == "1"
     run_rows = compare.read_trials(next((tmp_path / "runs").iterdir()) / "trials.csv")
-    assert float(rows[0]["best_eval_return"]) == pytest.approx(float(run_rows[1]["eval_return"]), abs=0.05)
+    assert float(rows[0]["best_eval_return_mean"]) == pytest.approx(
+        float(run_rows[1]["eval_return"]), abs=1e-4)
+    assert f"ensemble seed 0: trial 1/1 return {float(run_rows[1]['return']):.1f}" in err
     assert (tmp_path / "learning_curves.png").stat().st_size > 1000
     assert "reusing" in _compare(tmp_path, capsys)
     assert len(list((tmp_path / "runs").iterdir())) == 1
@@ -40,6 +44,109 @@ def test_compare_writes_table_and_reuses_only_matching_runs(tmp_path, capsys):
     (run / "config.json").write_text(json.dumps(config))
     assert "running ensemble seed 0" in _compare(tmp_path, capsys)
     assert len(list((tmp_path / "runs").iterdir())) == 2
+
+
+@pytest.mark.slow
+def test_an_interrupted_run_is_resumed_in_place(tmp_path, capsys, monkeypatch):
+    """Stopped in its second MPC trial, after the first one's checkpoint, the run goes on from
+    there at the next comparison, in its own directory (not a fresh ``-2`` one), and ends as a
+    whole run does."""
+    shown = compare.trial_line
+
+    def stop_at_trial_2(run):
+        show = shown(run)
+
+        def trial(r):
+            show(r)
+            if r.trial == 2:
+                raise KeyboardInterrupt
+
+        return trial
+
+    monkeypatch.setattr(compare, "trial_line", stop_at_trial_2)
+    with pytest.raises(SystemExit):
+        _compare(tmp_path / "cut", capsys, "--trials", "3")
+    [run] = (tmp_path / "cut" / "runs").iterdir()
+    assert "continue with: python -m runs.cartpole --resume" in capsys.readouterr().err
+    monkeypatch.setattr(compare, "trial_line", shown)
+    err = _compare(tmp_path / "cut", capsys, "--trials", "3")
+    assert f"resuming ensemble seed 0 in {run}" in err and "running" not in err
+    assert list((tmp_path / "cut" / "runs").iterdir()) == [run]
+    assert [r["trial"] for r in compare.read_trials(run / "trials.csv")] == ["0", "1", "2", "3"]
+    [resume] = json.loads((run / "code.json").read_text())["resumed"]
+    assert resume["after_trial"] == 1  # the checkpoint of trial 1; trial 2 ran again
+
+    _compare(tmp_path / "whole", capsys, "--trials", "3")
+    [whole] = (tmp_path / "whole" / "runs").iterdir()
+    returns = [[r["return"] for r in compare.read_trials(d / "trials.csv")] for d in (run, whole)]
+    assert returns[0] == returns[1]  # resumed to the same results
+
+
+def _args(*argv: str):
+    return compare.build_parser().parse_args(["--env", "cartpole", "--seeds", "0", *argv])
+
+
+def test_the_default_out_is_named_from_the_resolved_settings():
+    """Another comparison gets another directory; the same one (other threads, flags in
+    another order, a flag at its default) finds its runs again."""
+    def out(*argv: str):
+        args = _args(*argv)
+        return compare.default_out("cartpole", compare.plan_runs(args, Path("r")))
+
+    base = out("--horizon", "5", "--trials", "3")
+    assert re.fullmatch(r"results/compare-cartpole-[0-9a-f]{8}", base.as_posix())
+    assert out("--trials", "3", "--horizon", "5", "--threads", "2", "--device", "cpu") == base
+    assert out("--trials", "3", "--", "--horizon", "5") == base
+    assert out("--horizon", "6", "--trials", "3") != base
+    assert out("--horizon", "5", "--trials", "4") != base
+    assert out("--horizon", "5", "--trials", "3", "--epochs", "2") != base
+    assert out("--horizon", "5", "--trials", "3", "--seeds", "0,1") != base
+
+
+def test_launcher_flags_are_the_launchers_own_and_reach_every_run():
+    from runs import flags
+
+    args = _args("--population", "30", "--epinet-hidden", "15,15", "--no-tensorboard",
+                 "--dtype", "auto", "--models", "ensemble,epinet")
+    assert compare.run_argv(args, "epinet", "0", "0") == [
+        "--env", "cartpole", "--model", "epinet", "--seed", "0", "--preset", "fast",
+        "--trials", "15", "--population", "30", "--epinet-hidden", "15,15", "--no-tensorboard"]
+    [ens, epi] = compare.plan_runs(args, Path("r"))
+    assert ens.settings.preset.planner.cem.population == 30
+    assert epi.settings.model_config.epinet_hidden == (15, 15) and not epi.settings.tensorboard
+    helps = {a.option_strings[0]: a.help for a in compare.build_parser()._actions
+             if a.option_strings}
+    passed = [f for f in flags._FLAGS if f not in compare.OWNED_FLAGS]
+    assert "--population" in passed and "--episode-length" in passed
+    assert all(helps[f] == flags._FLAGS[f]["help"] for f in passed)
+
+
+def test_summary_csv_is_numbers_and_summary_md_says_its_spread(tmp_path):
+    runs = []
+    for seed, returns in enumerate(([-5, 100, 180, 150], [-5, 60, 120, 175])):
+        run = tmp_path / f"s{seed}"
+        run.mkdir()
+        rows = ["trial,return,wall_s,train_s,plan_ms_per_step,eval_return"]
+        rows += [f"{t},{ret},{10 * t + seed},1,{5 + seed},"
+                 for t, ret in enumerate(returns)]
+        (run / "trials.csv").write_text("\n".join(rows) + "\n")
+        runs.append(run)
+    compare.write_tables(tmp_path, [compare.summary_values("ensemble", runs, 170.0)])
+    with (tmp_path / "summary.csv").open() as f:
+        [row] = list(csv.DictReader(f))
+    assert {k: v for k, v in row.items() if k.startswith(("best_return", "trials_to"))} == {
+        "best_return_mean": "177.5", "best_return_std": "3.5355", "best_return_min": "175",
+        "best_return_max": "180", "best_return_n": "2",
+        "trials_to_170_mean": "2.5", "trials_to_170_std": "0.7071", "trials_to_170_min": "2",
+        "trials_to_170_max": "3", "trials_to_170_n": "2"}
+    assert row["best_eval_return_n"] == "0" and row["best_eval_return_mean"] == ""
+    md = (tmp_path / "summary.md").read_text().splitlines()
+    assert md[0] == ("Mean over seeds (min–max); summary.csv has each column's mean, std, min, "
+                     "max and n. Target return: 170.")
+    assert md[2].startswith("| model | seeds | best_return | final_return | trials_to_170 |")
+    assert md[4] == ("| ensemble | 2 | 177.5 (175.0–180.0) | 162.5 (150.0–175.0) "
+                     "| 2.5 (2.0–3.0), 2/2 reached | 25.5 (20.0–31.0) | 30.5 (30.0–31.0) "
+                     "| 3.0 (3.0–3.0) | 5.5 (5.0–6.0) | – | – |")
 
 
 def test_a_setting_that_cannot_run_fails_before_any_run_starts(tmp_path, capsys):

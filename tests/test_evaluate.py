@@ -116,6 +116,7 @@ def test_table_and_json(run_dir, tmp_path, capsys):
     results = evaluate.main([str(run_dir), "--planner", "iterations=2", "--episodes", "1",
                              "--out", str(out)])
     table = capsys.readouterr().out
+    assert table.splitlines()[0] == f"model: {run_dir}'s checkpoint"
     assert "| iterations=2 | cem | tsinf | 20 | 5 | 5 | 2 | 5 |" in table
     assert f"{results[1].returns[0]:.1f} |" in table
     assert out.read_text().count('"planner"') == 2 and '"members": 5' in out.read_text()
@@ -177,9 +178,20 @@ def test_replanning_dtype_is_the_runs_unless_the_cpu_lacks_bfloat16(tmp_path, mo
     monkeypatch.setattr(precision, "native_bfloat16", lambda device: False)
     settings, model32 = evaluate.load_run_model(run, 2)
     assert settings.model_config.inference_dtype == "float32"
-    assert "note: planning in float32, not the run's bfloat16" in capsys.readouterr().err
+    assert capsys.readouterr().err.splitlines() == [
+        "note: planning in float32, not the run's bfloat16: cpu has no bfloat16 matmuls in "
+        "hardware; pass --dtype bfloat16 to plan in bfloat16 anyway (emulated, many times slower)"]
     assert same_state(model16, model32)
     settings, _ = evaluate.load_run_model(run, dtype="bfloat16")  # insisting is allowed
     assert settings.model_config.inference_dtype == "bfloat16"
     [own] = evaluate.evaluate(run, [], 1, seed=2, dtype="float32")
     assert own.dtype == "float32" and "| float32 |" in evaluate.format_table([own])
+
+
+def test_the_caption_says_which_model_planned(tmp_path):
+    run, other = tmp_path / "run", tmp_path / "other"
+    assert evaluate.model_caption(run, 100, other) == (
+        f"model: {run}'s, refit on {other}'s transitions up to trial 100")
+    assert evaluate.model_caption(run, None, other) == (
+        f"model: {run}'s, refit on {other}'s transitions through all its trials")
+    assert evaluate.model_caption(run, 3) == f"model: {run}'s, its fits replayed up to trial 3"

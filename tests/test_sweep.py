@@ -155,7 +155,8 @@ def test_failing_run_is_reported_and_the_others_finish(tmp_path):
     (["--models", "ensemble,ensemble"], "--models lists 'ensemble' twice"),
     (["--epistemic-bonus", "nan"], "--epistemic-bonus: 'nan' is not a finite number"),
     (["--gpus-per-run", "1.5"], "1.5 must be 0, a fraction in (0, 1] or a whole number"),
-    (["--gpus-per-run", "0.25"], "needs '-- --device cuda'"),
+    (["--gpus-per-run", "0.25"], "needs --device cuda"),
+    (["--horizon", "0"], "python -m runs.sweep: error: argument --horizon: 0 must be >= 1"),
     (["--", "--seed", "3"], "'--seed' after -- is set by the sweep"),
     (["--", "--horizon", "0"], "python -m runs.cartpole: error: argument --horizon"),
     # the launcher's own pre-check: 7 particles do not split over the ensemble's 5 members
@@ -213,3 +214,18 @@ def test_a_restart_removes_only_starts_killed_before_their_first_checkpoint(tmp_
     reordered = ["--trials", "3", "--seed", "0", "--env", "cartpole"]
     assert sweep.remove_stale_starts(tmp_path, reordered) == [stale]
     assert not stale.exists() and partial.is_dir() and other.is_dir()
+
+
+def test_launcher_flags_are_the_sweeps_own_and_reach_every_run():
+    from runs import flags
+
+    s = sweep.parse_settings(["--envs", "cartpole", "--seeds", "0", "--trials", "2",
+                              "--population", "30", "--eval-every", "2", "--", "--horizon", "4"])
+    assert s.extra == ("--population", "30", "--eval-every", "2", "--horizon", "4")
+    [spec] = sweep.plan_runs(s)
+    assert spec.settings["planner"]["cem"]["population"] == 30 and spec.settings["eval_every"] == 2
+    assert spec.settings["planner"]["horizon"] == 4
+    helps = {a.option_strings[0]: a.help for a in sweep.build_parser()._actions if a.option_strings}
+    assert helps["--preset"] == flags._FLAGS["--preset"]["help"]
+    assert helps["--population"] == flags._FLAGS["--population"]["help"]
+    assert "--threads" not in helps and "--resume" not in helps  # the sweep's to set
