@@ -213,18 +213,26 @@ class ProbabilisticEnsemble(nn.Module):
     def _infer(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """Planning-time forward in ``inference_dtype``, raw ``x [B, n, in]``.
 
-        The weights are cast once per fit, with the input standardisation folded into the first
-        layer (``W / std``, ``b - (mean / std) W``) so the hot path skips two elementwise passes.
+        The weights are cast once per fit. In float32 the input standardisation is folded into
+        the first layer (``W / std``, ``b - (mean / std) W``) so the hot path skips two
+        elementwise passes. In bfloat16 the inputs are standardised in float32 first and the
+        weights cast as trained: a folded first layer rounds ``x`` at its raw scale, so the
+        error grows with each input's ``|mean| / std`` (pusher's object coordinates: 141 and
+        48; docs/benchmarks.md, "bfloat16 and the input normaliser").
         """
+        fold = self._infer_dtype == torch.float32
         if self._infer_cache is None:
-            w0 = self.weights[0] / self.normalizer.std[:, None]
-            b0 = self.biases[0] - ((self.normalizer.mean / self.normalizer.std) @ self.weights[0]).unsqueeze(1)
-            ws = [w0, *self.weights[1:]]
-            bs = [b0, *self.biases[1:]]
+            ws, bs = list(self.weights), list(self.biases)
+            if fold:
+                ws[0] = self.weights[0] / self.normalizer.std[:, None]
+                bs[0] = self.biases[0] - ((self.normalizer.mean / self.normalizer.std)
+                                          @ self.weights[0]).unsqueeze(1)
             self._infer_cache = (
                 [w.detach().to(self._infer_dtype) for w in ws],
                 [b.detach().to(self._infer_dtype) for b in bs],
             )
+        if not fold:
+            x = self.normalizer(x)
         h = self._mlp(x.to(self._infer_dtype), *self._infer_cache, self._scratch_for(*x.shape[:2]))
         return self._head(h.float())
 

@@ -159,6 +159,8 @@ def test_reused_activations_give_the_fresh_passes_values_and_never_alias(dtype):
     ws, bs = m._infer_cache
     assert fresh is None and len(m._scratch) == 2  # one set of buffers per shape
     for x, (mean, logvar) in zip(inputs, outs):
+        # bfloat16 standardises the inputs first; float32 has the normaliser folded in
+        x = x if dtype == "float32" else m.normalizer(x)
         h = m._mlp(x.to(ws[0].dtype), ws, bs)  # no scratch: fresh tensors, out-of-place swish
         want_mean, want_logvar = m._head(h.float())
         assert torch.equal(mean, want_mean) and torch.equal(logvar, want_logvar)
@@ -206,3 +208,22 @@ def test_bad_config_is_rejected():
         EnsembleConfig(inference_dtype="float16")
     with pytest.raises(ValueError, match="multiple"):
         _model().sample_index(2, 7, torch.Generator())
+
+
+def test_bfloat16_planning_keeps_its_accuracy_for_inputs_far_from_zero():
+    # Inputs whose mean is 100x their spread (pusher's object coordinates reach 141x): a first
+    # layer with the normaliser folded in would round x at its raw scale in bfloat16.
+    gen = torch.Generator().manual_seed(0)
+    x = 100.0 + torch.randn(2000, 4, generator=gen)
+    y = torch.sin(x - 100.0)
+    configs = {dtype: EnsembleConfig(num_members=2, hidden=(64, 64), weight_decays=(0, 0, 0),
+                                     max_train_steps=300, inference_dtype=dtype)
+               for dtype in ("float32", "bfloat16")}
+    models = {d: ProbabilisticEnsemble(4, 4, c, torch.Generator().manual_seed(1))
+              for d, c in configs.items()}
+    for m in models.values():
+        m.fit(x, y, torch.Generator().manual_seed(2))
+    ref, _ = models["float32"].predict_all(x[:500])
+    got, _ = models["bfloat16"].predict_all(x[:500])
+    error = float(((got - ref).abs() / y.std(0)).mean())
+    assert error < 0.02
