@@ -40,14 +40,17 @@ PLANNER_SETTINGS = (("cem", "population", "population"), ("cem", "iterations", "
 """Planner settings (section of ``config.json``'s ``planner``, field, label) that make two runs
 of one name different experiments: the sizes, and iCEM's settings (a run's name says only
 whether it ran iCEM)."""
-MODEL_SETTINGS = (("inference_dtype", "dtype", "float32"), ("prior_scale", "prior", None))
+MODEL_SETTINGS = (("inference_dtype", "dtype", "float32"), ("prior_scale", "prior", None),
+                  ("epinet_hidden", "heads", None),
+                  ("logvar_bound_penalty", "bound penalty", None))
 """Model settings (field of ``config.json``'s ``model_config``, label, the value when the field
 is absent: runs recorded before it existed ran so; ``None``: a model without the setting) that
 also make two runs of one name different experiments: the planning dtype, the epinet's prior
-scale."""
+scale and head widths, and the log-variance bound penalty (0.01 in every record made with
+free bounds, before they became ``min + softplus(gap)``; 0.002 per network since)."""
 NAME_TAGS = {"population": "pop", "iterations": "iters", "particles": "p", "horizon": "h",
              "beta": "beta", "decay": "decay", "kept elites": "keep", "dtype": "",
-             "prior": "prior"}
+             "prior": "prior", "heads": "heads", "bound penalty": "bp"}
 """The short tag of each :data:`PLANNER_SETTINGS` label in a suggested record name."""
 IGNORED_SETTINGS = ("device",)
 """Keys of ``config.json`` that say where a run ran, not what it ran: a record is replaced by
@@ -72,7 +75,9 @@ def planner_settings(config: dict[str, Any]) -> dict[str, str]:
     if isinstance(model, dict):
         for key, label, absent in MODEL_SETTINGS:
             value = model.get(key, absent)
-            if value is not None:
+            if isinstance(value, (list, tuple)):
+                found[label] = ",".join(str(v) for v in value)
+            elif value is not None:
                 found[label] = f"{value:g}" if isinstance(value, float) else str(value)
     return found
 
