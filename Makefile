@@ -19,7 +19,7 @@ run: $(STAMP)
 	$(PY) -m runs.cartpole --model epinet $(ARGS)
 
 test: $(STAMP)
-	$(PY) -m pytest $(ARGS)
+	$(PY) -m pytest -n 2 --durations=15 $(ARGS)
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -m "not slow and not long" $(ARGS)
