@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Callable
+from typing import Any, Callable
 
 import torch
 from torch import Tensor
@@ -81,8 +81,8 @@ class CEMConfig:
         return math.ceil(self.keep_elites * self.elites)
 
 
-ICEM_SETTINGS = {"noise_beta": 2.0, "population_decay": 1.3, "keep_elites": 0.3,
-                 "execute_best": False}
+ICEM_SETTINGS: dict[str, Any] = {"noise_beta": 2.0, "population_decay": 1.3, "keep_elites": 0.3,
+                                 "execute_best": False}
 """What ``--optimizer icem`` changes in a preset's CEM: a peer library's cartpole settings
 (mbrl-lib ``pets_icem_cartpole``) for the noise, the decay and the kept elites."""
 
@@ -189,6 +189,11 @@ class PlanResult:
     kept: Tensor
     """The final iteration's best elites ``[k, H, a]`` (k = ``kept_count``; 0 rows for CEM), for
     the next plan after :func:`shift_kept`."""
+    elites: Tensor | None = None
+    """Every elite of the last iteration run ``[K, H, a]`` (None where no iteration ran): the
+    sequences the final distribution was fitted to, where the planner expects to go."""
+    elite_costs: Tensor | None = None
+    """Their costs ``[K]``, in the same order."""
 
     def action_sequence(self, config: CEMConfig) -> Tensor:
         """The sequence to execute: the best one seen with ``execute_best``, else the mean."""
@@ -243,6 +248,7 @@ def plan_actions(
     num_kept = config.kept_count()
     kept = carried if carried is not None and num_kept else init_mean.new_empty((0, *mean.shape))
     best, best_cost = mean, math.inf
+    elites, elite_cost = None, None
     for i in range(config.iterations):
         if float(var.max()) < config.min_variance:
             break
@@ -265,7 +271,7 @@ def plan_actions(
         kept = elites[:num_kept]
         mean = config.alpha * mean + (1 - config.alpha) * elites.mean(0)
         var = config.alpha * var + (1 - config.alpha) * elites.var(0, unbiased=False)
-    return PlanResult(mean, best, kept)
+    return PlanResult(mean, best, kept, elites, elite_cost)
 
 
 def cem_optimize(

@@ -7,7 +7,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from pets_torch.cem import CEMConfig, plan_actions, shift_kept, worst_if_not_finite
+from pets_torch.cem import CEMConfig, PlanResult, plan_actions, shift_kept, worst_if_not_finite
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.tasks.task import Task, never_terminates
 from pets_torch.uncertainty import epistemic_jsd
@@ -106,6 +106,7 @@ def rollout_returns(
         if epistemic_bonus:
             reward = reward + epistemic_bonus * epistemic_jsd(k_mean, k_logvar)
         if terminates:
+            assert alive is not None  # set above whenever the task terminates
             total += torch.where(alive, reward, torch.zeros_like(reward))
             alive = alive & ~task.termination_fn(state, act, next_state)
         else:
@@ -143,6 +144,8 @@ class MPCPlanner:
         self.plan = mid.expand(self.config.horizon, -1).clone()
         self._kept: Tensor | None = None  # iCEM's elites of the last plan, shifted
         self._queued: list[np.ndarray] = []  # actions of the last plan still to execute
+        self.last_plan: PlanResult | None = None
+        """What the last CEM run returned (its final elites included); None before the first."""
 
     def cost(self, obs: Tensor, actions: Tensor) -> Tensor:
         """Mean negative predicted return over particles: ``actions [C, H, a]`` -> ``[C]``.
@@ -169,6 +172,7 @@ class MPCPlanner:
         cem = self.config.cem
         result = plan_actions(lambda a: self.cost(o, a), self.plan, self.low, self.high, cem,
                               self.generator, self._kept, self.init_std_scale)
+        self.last_plan = result
         plan = result.action_sequence(cem)
         # Warm start: shift the plan by the steps it will execute, pad with the range's middle.
         k = self.config.replan_every
