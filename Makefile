@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-fast bench venv clean
+.PHONY: run test test-fast lint bench venv clean
 
 $(STAMP): setup.cfg pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -18,7 +18,12 @@ venv: $(STAMP)
 run: $(STAMP)
 	$(PY) -m runs.cartpole --model epinet $(ARGS)
 
-test: $(STAMP)
+# Static checks first (configured in pyproject.toml): a finding fails `make test`.
+lint: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m mypy
+
+test: $(STAMP) lint
 	$(PY) -m pytest -n 2 --durations=15 $(ARGS)
 
 test-fast: $(STAMP)

@@ -176,8 +176,9 @@ class EpinetDynamics:
         """Restore a :meth:`get_state` checkpoint taken from a model of the same shape and config."""
         if (checkpoint["in_dim"], checkpoint["out_dim"]) != (self.in_dim, self.out_dim):
             raise ValueError("checkpoint dims differ from this model's")
-        saved_config = EpinetConfig(**{
-            k: tuple(v) if isinstance(v, list) else v for k, v in checkpoint["config"].items()})
+        saved_fields: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in checkpoint["config"].items()}
+        saved_config = EpinetConfig(**saved_fields)
         if saved_config != self.config:
             diff = ", ".join(
                 f"{f.name}={getattr(saved_config, f.name)!r} (this model: {getattr(self.config, f.name)!r})"

@@ -25,8 +25,17 @@ _JAX_NAMES: dict[str, tuple[str, ...]] = {
 if TYPE_CHECKING:  # for type checkers and editors; at run time __getattr__ loads them
     from epinet_jax.network import Epinet, EpinetState, Params, upgrade_params, with_base_dtype
     from epinet_jax.predict import predict, predict_base, predict_many, predict_with_many
-    from epinet_jax.train import (FitResult, fit, fit_normaliser, init_opt_state, loss_fn,
-                                  make_optimizer, target_scale, train_step, weight_decay)
+    from epinet_jax.train import (
+        FitResult,
+        fit,
+        fit_normaliser,
+        init_opt_state,
+        loss_fn,
+        make_optimizer,
+        target_scale,
+        train_step,
+        weight_decay,
+    )
 
 
 def __getattr__(name: str) -> Any:

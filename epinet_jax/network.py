@@ -4,8 +4,8 @@ Design after Osband et al., "Epistemic Neural Networks" (NeurIPS 2023) and DeepM
 library: the base exposes stop-gradient features ``[x, h_last]``; a small learnable MLP maps
 ``[features, z]`` and a prior MLP of the same hidden sizes with fixed random weights maps
 ``features`` (by default; ``[features, z]`` with ``EpinetConfig.prior_sees_index``) to
-``out_dim x index_dim`` numbers, each dotted with ``z``. For a Gaussian dynamics model the index term goes on the mean; the
-log-variance comes from the base alone (docs/design.md section 6.2).
+``out_dim x index_dim`` numbers, each dotted with ``z``. For a Gaussian dynamics model the index
+term goes on the mean; the log-variance comes from the base alone (docs/design.md section 6.2).
 
 Parameters are split by who may change them: ``params`` (base + learnable epinet) is exactly what the
 optimiser updates; :class:`EpinetState` (prior weights + input normaliser) it never sees.

@@ -7,7 +7,6 @@ from __future__ import annotations
 import functools
 
 import jax
-import jax.numpy as jnp
 
 from epinet_jax.network import Epinet, EpinetState, Params
 

@@ -1,6 +1,8 @@
 """Replay buffer of real transitions, and their conversion to model data."""
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 import torch
 from torch import Tensor
@@ -33,7 +35,8 @@ class ReplayBuffer:
     def tensors(self, start: int = 0, device: torch.device | str = "cpu") -> tuple[Tensor, Tensor, Tensor]:
         """``(obs [M, o], act [M, a], next_obs [M, o])`` from transition ``start`` on."""
         sl = slice(start, self.size)
-        return tuple(torch.as_tensor(a[sl], device=device) for a in (self.obs, self.act, self.next_obs))
+        return cast("tuple[Tensor, Tensor, Tensor]",
+                    tuple(torch.as_tensor(a[sl], device=device) for a in (self.obs, self.act, self.next_obs)))
 
     def state(self) -> dict[str, Tensor]:
         """The stored transitions as CPU tensors, for checkpoints (which hold tensors, not

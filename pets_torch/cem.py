@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Callable
+from typing import Any, Callable
 
 import torch
 from torch import Tensor
@@ -81,8 +81,8 @@ class CEMConfig:
         return math.ceil(self.keep_elites * self.elites)
 
 
-ICEM_SETTINGS = {"noise_beta": 2.0, "population_decay": 1.3, "keep_elites": 0.3,
-                 "execute_best": False}
+ICEM_SETTINGS: dict[str, Any] = {"noise_beta": 2.0, "population_decay": 1.3, "keep_elites": 0.3,
+                                 "execute_best": False}
 """What ``--optimizer icem`` changes in a preset's CEM: a peer library's cartpole settings
 (mbrl-lib ``pets_icem_cartpole``) for the noise, the decay and the kept elites."""
 

@@ -106,6 +106,7 @@ def rollout_returns(
         if epistemic_bonus:
             reward = reward + epistemic_bonus * epistemic_jsd(k_mean, k_logvar)
         if terminates:
+            assert alive is not None  # set above whenever the task terminates
             total += torch.where(alive, reward, torch.zeros_like(reward))
             alive = alive & ~task.termination_fn(state, act, next_state)
         else:

@@ -24,7 +24,14 @@ import gymnasium as gym
 
 from pets_torch.loop import Hooks, Streams, TrialResult, run_pets
 from pets_torch.tasks.task import RewardFn, TerminationFn
-from runs.custom import LAUNCHER, UNNAMED, CustomRunSettings, EnvSource, custom_parser, custom_settings
+from runs.custom import (
+    LAUNCHER,
+    UNNAMED,
+    CustomRunSettings,
+    EnvSource,
+    custom_parser,
+    custom_settings,
+)
 from runs.flags import CleanParser
 from runs.models import keep_xla_to_one_thread, make_model
 

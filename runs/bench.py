@@ -131,8 +131,8 @@ class NetworkShape:
 def network_shape(model_name: str, preset: Preset, in_dim: int, out_dim: int) -> NetworkShape:
     """The planner's matmul shapes for ``model_name`` under ``preset``."""
     if model_name == "ensemble":
-        cfg = preset.ensemble
-        return NetworkShape(cfg.num_members, tuple(mlp_layers([in_dim, *cfg.hidden, 2 * out_dim])))
+        ens = preset.ensemble
+        return NetworkShape(ens.num_members, tuple(mlp_layers([in_dim, *ens.hidden, 2 * out_dim])))
     cfg = preset.epinet
     head_in = in_dim + cfg.hidden[-1] + cfg.index_dim
     head = mlp_layers([head_in, *cfg.epinet_hidden, out_dim * cfg.index_dim])
@@ -232,7 +232,7 @@ def check_bridge(act: Callable[[], object], device: str) -> BridgeCheck:
         try:
             with jax.transfer_guard("disallow"):
                 act()
-        except Exception as err:  # noqa: BLE001 - JAX raises its runtime error type
+        except Exception as err:  # JAX raises its runtime error type (re-raised unless a transfer)
             if "transfer" not in str(err).lower():
                 raise
             error = str(err).splitlines()[0][:160]

@@ -19,7 +19,6 @@ from runs.results import read_trials
 from runs.run_files import RunFileError, load_checkpoint, read_argv, read_config
 from runs.settings import ARGV, CHECKPOINT, CONFIG, RunSettings, resolve
 
-
 DTYPE_HELP = ("planning dtype of the model's matmuls: auto = the run's own, float32 where it "
               "was bfloat16 and this device has no bfloat16 hardware (default: %(default)s)")
 """``--dtype``'s help in the tools that replan a run (:func:`load_run_model`'s ``dtype``)."""
@@ -46,7 +45,8 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
                    data_dir: Path | None = None,
                    dtype: str = "auto") -> tuple[RunSettings, DynamicsModel]:
     """``(settings, model)`` of a run directory: its command line resolved as ``--resume``
-    would (but for the planning dtype, below), and the model as :func:`replay` uses it, on ``device`` (default: the run's).
+    would (but for the planning dtype, below), and the model as :func:`replay` uses it, on
+    ``device`` (default: the run's).
 
     The model plans in ``dtype``; ``auto`` is the run's own planning dtype, float32 where it
     was bfloat16 and ``device`` has no bfloat16 matmuls in hardware

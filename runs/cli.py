@@ -17,8 +17,15 @@ from runs.models import MODELS, default_threads, keep_xla_to_one_thread, make_mo
 from runs.record import CODE_JSON, note_code
 from runs.results import TrialLog, new_run_dir, plot_learning_curve, read_trials, write_config
 from runs.run_files import RunFileError, load_checkpoint, read_config, save_checkpoint
-from runs.settings import (ARGV, CHECKPOINT, CONFIG, RunSettings, fail, resolve,
-                           resolve_task_and_preset)
+from runs.settings import (
+    ARGV,
+    CHECKPOINT,
+    CONFIG,
+    RunSettings,
+    fail,
+    resolve,
+    resolve_task_and_preset,
+)
 from runs.tensorboard_log import TensorBoardLog
 from runs.video import VideoRecorder, make_video_recorder
 
@@ -87,6 +94,7 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
         print(f"{settings.launcher.prog}: --resume {settings.resume}: already finished "
               f"({settings.preset.trials} of {settings.preset.trials} trials); nothing to run",
               file=sys.stderr)
+        assert settings.resume is not None  # a checkpoint is only loaded to resume
         _print_outcome(settings.resume)
         return settings.resume
     run_dir = settings.resume if settings.resume is not None else _new_run(settings)
@@ -111,7 +119,13 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
     hooks = _hooks(settings, run_dir, TrialLog(run_dir, after), bar, tb, video)
     if on_trial is not None:
         logged = hooks.on_trial
-        hooks = replace(hooks, on_trial=lambda r: (logged(r), on_trial(r)))
+        assert logged is not None  # _hooks always logs each trial
+
+        def log_then_report(r: TrialResult) -> None:
+            logged(r)
+            on_trial(r)
+
+        hooks = replace(hooks, on_trial=log_then_report)
     try:
         run_pets(settings.task, model, settings.preset.planner, settings.preset.trials, streams,
                  settings.device,
@@ -169,6 +183,7 @@ def _new_run(settings: RunSettings) -> Path:
 def _load_checkpoint(settings: RunSettings) -> dict[str, Any]:
     """The checkpoint of the run ``settings`` resume, loaded without running anything in it;
     exit 2 when it holds anything else, is damaged, or this version cannot continue it."""
+    assert settings.resume is not None  # only called for a run that resumes
     path = settings.resume / CHECKPOINT
     try:
         checkpoint = load_checkpoint(path)

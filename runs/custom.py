@@ -18,7 +18,7 @@ import json
 import sys
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, cast
 
 import gymnasium as gym
 import torch
@@ -212,7 +212,7 @@ custom task's name, so the tools that re-resolve a run directory rebuild its env
 def main(argv: Sequence[str] | None = None) -> Path:
     """Parse the flags, check the env and functions, run PETS, write the run directory; returns
     its path. Bad input: one line on stderr and exit code 2, before any trial."""
-    settings = resolve(LAUNCHER, argv)
+    settings = cast(CustomRunSettings, resolve(LAUNCHER, argv))  # LAUNCHER's settings= builds one
     if settings.resume is None:
         for line in settings.probe_warnings:
             print(f"{PROG}: warning: {line}", file=sys.stderr)

@@ -23,7 +23,7 @@ import sys
 import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import torch
 
@@ -157,7 +157,7 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
     planners = [("run", settings.preset.planner, model)]
     for text in variants:
         planner = planner_variant(settings.preset.planner, text, settings.preset)
-        variant_model = model_variant(model, text)
+        variant_model: Any = model_variant(model, text)  # the model itself or an ensemble's subset
         if variant_model is model:
             model_entry(settings.model).check(settings.model_config, planner)
         elif planner.propagation != "expectation" and planner.num_particles % variant_model.num_members:
@@ -171,9 +171,9 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
         for i in range(episodes):
             # each episode's planning noise as its own, so a variant's episode i and the run's
             # start alike: the same reset, the same planning seed
-            planner = MPCPlanner(task, model, config, torch.Generator(device).manual_seed(seed + i), device)
+            mpc = MPCPlanner(task, model, config, torch.Generator(device).manual_seed(seed + i), device)
             env.reset(seed=seed + i)  # seeds the env's generator; run_episode's reset draws from it
-            ret, step_s = run_episode(env, planner.act, ReplayBuffer(task.obs_dim, task.act_dim),
+            ret, step_s = run_episode(env, mpc.act, ReplayBuffer(task.obs_dim, task.act_dim),
                                       task.episode_length)
             returns.append(ret)
             times += step_s
@@ -186,11 +186,13 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
 
 def format_table(results: Sequence[Evaluation]) -> str:
     """Markdown: one row per planner, its sizes, the mean and each episode's return."""
-    lines = ["| planner | optimizer | propagation | population | particles | horizon | iterations | members | dtype | ms / step | mean return | returns |",
+    lines = ["| planner | optimizer | propagation | population | particles | horizon | iterations "
+             "| members | dtype | ms / step | mean return | returns |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in results:
         c = r.planner
-        lines.append(f"| {r.label} | {c.cem.optimizer} | {c.propagation} | {c.cem.population} | {c.num_particles} | {c.horizon} | "
+        lines.append(f"| {r.label} | {c.cem.optimizer} | {c.propagation} | {c.cem.population} | "
+                     f"{c.num_particles} | {c.horizon} | "
                      f"{c.cem.iterations} | {'–' if r.members is None else r.members} | {r.dtype} | "
                      f"{r.ms_per_step:.0f} | {r.mean:.1f} | "
                      + ", ".join(f"{x:.1f}" for x in r.returns) + " |")

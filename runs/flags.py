@@ -199,7 +199,8 @@ _FLAGS: dict[str, dict[str, Any]] = {
 ``add_argument`` keywords, in ``--help`` order."""
 
 
-def add_flag(parser: argparse.ArgumentParser, name: str, **changes: Any) -> None:
+def add_flag(parser: argparse.ArgumentParser | argparse._ArgumentGroup, name: str,
+             **changes: Any) -> None:
     """Add launcher flag ``name`` to ``parser``; ``changes`` replace its keywords (another
     default, with the help that says so)."""
     parser.add_argument(name, **{**_FLAGS[name], **changes})

@@ -10,14 +10,20 @@ import json
 import math
 import os
 import statistics
-import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Sequence, cast
 
 from runs.names import optimizer_of
-from runs.record import (DEFAULT_DEST, REPO, RUN_JSON, Machine, RecordError,
-                         RunMeta, planner_settings)
+from runs.record import (
+    DEFAULT_DEST,
+    REPO,
+    RUN_JSON,
+    Machine,
+    RecordError,
+    RunMeta,
+    planner_settings,
+)
 from runs.run_files import RunFileError, read_json
 
 PUBLISHED = REPO / "tests" / "data" / "published_pets.json"
@@ -221,7 +227,8 @@ def best_within(record: Record, trials: int) -> float | None:
 
 def best_so_far(record: Record) -> tuple[list[int], list[float]]:
     """Trials 1.. and the best MPC return up to each."""
-    xs, ys = [], []
+    xs: list[int] = []
+    ys: list[float] = []
     for t, r in zip(record.trial, record.returns):
         if t >= 1:
             xs.append(t)
@@ -459,8 +466,11 @@ def render_report(records: Sequence[Record], published: dict[str, Published],
                          *(f"return at trial {n}" for n in AT_TRIALS), "trials run",
                          "published trials", "wall time"), rows)
         short = [r for r in runs if fig is not None and _short_of(run_summary(r).best, fig.target)]
-        heading = [(r, p) for r in short if (p := projection(r, fig.trials)) is not None]
+        # no run is short of a missing figure: fig is set wherever this reads it
+        heading = [(r, p) for r in short
+                   if (p := projection(r, fig.trials)) is not None]  # type: ignore[union-attr]
         if heading:
+            assert fig is not None
             lines += ["", f"Where the runs short of both {fig.trials} trials and the target "
                       f"({fig.target:g}) point: a straight line through the last half of each "
                       "one's best-so-far curve against ln(trial), carried to trial "
@@ -569,8 +579,9 @@ def hybrid_section(records: Sequence[Record], published: dict[str, Published]) -
                  for r in by_model[m] if r.meta.trials < common]
         reached = (", which every run here reached," if not short else
                    f" (runs short of them left out: {', '.join(short)} trials)")
-        ens = statistics.mean(best_within(r, common) for r in counted["ensemble"])
-        epi = statistics.mean(best_within(r, common) for r in counted["epinet"])
+        # every counted run reached trial `common`, so each has a best return
+        ens = statistics.mean(cast(float, best_within(r, common)) for r in counted["ensemble"])
+        epi = statistics.mean(cast(float, best_within(r, common)) for r in counted["epinet"])
         cost = {m: (_mean_column(by_model[m], "plan_ms_per_step"),
                     _mean_column(by_model[m], "train_s")) for m in ("ensemble", "epinet")}
         lines += ["", f"Over the first {common} trials{reached} the epinet "

@@ -6,7 +6,7 @@ import json
 import time
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from pets_torch.loop import TrialResult
 
@@ -30,7 +30,7 @@ def new_run_dir(root: Path, name: str) -> Path:
 
 def jsonable(obj: Any) -> Any:
     if is_dataclass(obj):
-        return {k: jsonable(v) for k, v in asdict(obj).items()}
+        return {k: jsonable(v) for k, v in asdict(cast(Any, obj)).items()}  # an instance, not a class
     if isinstance(obj, dict):
         return {k: jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):

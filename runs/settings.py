@@ -188,9 +188,10 @@ def first_difference(saved: Any, today: Any, key: str = "") -> str | None:
 
 
 def _lookup(config: dict[str, Any], key: str) -> Any:
+    value: Any = config
     for part in key.split("."):
-        config = config.get(part) if isinstance(config, dict) else None
-    return config
+        value = value.get(part) if isinstance(value, dict) else None
+    return value
 
 
 def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,

@@ -26,11 +26,18 @@ from typing import Sequence
 
 import torch
 
-from runs import cli
-from runs import compare
-from runs.compare import (TAG, _trial_rows, add_launcher_flags, canonical_argv,
-                          find_finished_run, find_resumable_run, launcher_argv,
-                          remove_stale_starts, tagged_runs)
+from runs import cli, compare
+from runs.compare import (
+    TAG,
+    _trial_rows,
+    add_launcher_flags,
+    canonical_argv,
+    find_finished_run,
+    find_resumable_run,
+    launcher_argv,
+    remove_stale_starts,
+    tagged_runs,
+)
 from runs.flags import add_flag, positive_int
 from runs.launchers import LAUNCHERS
 

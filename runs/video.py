@@ -156,7 +156,7 @@ class VideoRecorder:
         self.enabled = every > 0
         self.written: list[Path] = []
         self._trial: int | None = None
-        self._writer = None
+        self._writer: Any = None  # an imageio writer once the first frame is in
 
     def wants(self, trial: int) -> bool:
         """Whether trial ``trial``'s episode is recorded (the random rollout, trial 0, is not)."""
@@ -212,6 +212,7 @@ class VideoRecorder:
                 writer.close()
             except Exception:  # noqa: BLE001 (a broken ffmpeg pipe: the part file goes anyway)
                 pass
+            assert trial is not None  # a writer is only opened for a trial
             self._part_path(trial).unlink(missing_ok=True)
 
     def close(self) -> None:

@@ -1,5 +1,4 @@
 """ProbabilisticEnsemble: shapes, batched == looped, fitting a known noisy function, bounds."""
-import math
 from dataclasses import replace
 
 import pytest

@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from pets_torch.cem import (CEMConfig, colored_noise, plan_actions, shift_kept,
-                            truncated_colored_noise, with_optimizer)
+from pets_torch.cem import (
+    CEMConfig,
+    colored_noise,
+    plan_actions,
+    shift_kept,
+    truncated_colored_noise,
+    with_optimizer,
+)
 
 
 def _quadratic(target: torch.Tensor):

@@ -2,9 +2,9 @@
 import pytest
 import torch
 
+from pets_torch.cem import CEMConfig
 from pets_torch.ensemble import EnsembleConfig, ProbabilisticEnsemble
 from pets_torch.mpc import MPCPlanner, PlannerConfig, rollout_returns
-from pets_torch.cem import CEMConfig
 from pets_torch.tasks import make_task
 
 B, P, C, H = 5, 10, 6, 7

@@ -4,8 +4,14 @@ import math
 import pytest
 import torch
 
-from pets_torch.quality import (calibration, consecutive_sets, dyadic_sets, joint_nll,
-                                random_sets, score)
+from pets_torch.quality import (
+    calibration,
+    consecutive_sets,
+    dyadic_sets,
+    joint_nll,
+    random_sets,
+    score,
+)
 from pets_torch.uncertainty import predictive_nll
 
 SIGMA = 0.1

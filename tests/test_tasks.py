@@ -5,17 +5,16 @@ obs, act and next_obs to float32 (what the model pipeline uses, to atol 1e-5).
 """
 from __future__ import annotations
 
-
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 
-from rollouts import Rollout, collect
 from pets_torch.envs.params import CARTPOLE_SWINGUP
 from pets_torch.tasks import TASKS, Task, make_task
 from pets_torch.tasks.cartpole import cartpole_swingup_task
 from pets_torch.tasks.inverted_pendulum import inverted_pendulum_task
+from rollouts import Rollout, collect
 
 MIN_TRANSITIONS = 1000
 ORIGINAL_TASKS = ("cartpole", "inverted_pendulum")  # the others: tests/test_tasks_more.py

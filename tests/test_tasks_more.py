@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 import torch
 
-from rollouts import Rollout, collect
 from pets_torch.envs.params import PUSHER, REACHER3D
 from pets_torch.tasks import TASKS, Task, make_task
 from pets_torch.tasks.halfcheetah import GYM_DT
 from pets_torch.tasks.reacher import reacher3d_ee_pos
+from rollouts import Rollout, collect
 
 REGISTERED = tuple(TASKS)
 NEW_TASKS = (

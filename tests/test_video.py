@@ -260,11 +260,12 @@ def test_bad_numbers_are_one_line_naming_the_value(tmp_path: Path, capsys, flags
 
 @pytest.mark.slow
 def test_launcher_records_video_and_tensorboard_beside_trials_csv(tmp_path: Path, gl: str) -> None:
+    from tensorboard.backend.event_processing import event_accumulator
+
     from runs import cli
     from runs.launchers import launcher_for
     from runs.results import read_trials
     from runs.tensorboard_log import TENSORBOARD_DIR
-    from tensorboard.backend.event_processing import event_accumulator
 
     launcher = launcher_for("cartpole")
     run_dir = cli.main(launcher.prog, launcher.envs, launcher.default_env, [

@@ -17,8 +17,6 @@ path on a CPU at toy sizes; the numbers then mean nothing but the table's shape.
 from __future__ import annotations
 
 import argparse
-import os
-import re
 import statistics
 import subprocess
 import sys
@@ -26,7 +24,10 @@ import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
+
+if TYPE_CHECKING:
+    from runs.bench import BenchResult
 
 TASKS = ("cartpole", "pusher")
 PRESETS = ("fast", "paper")
@@ -135,7 +136,7 @@ def run_bridge_tests(report: Report) -> None:
         print("\n".join(lines[-30:]), file=sys.stderr)
 
 
-def run_benches(report: Report, args: argparse.Namespace) -> dict[tuple[str, ...], object]:
+def run_benches(report: Report, args: argparse.Namespace) -> dict[tuple[str, ...], BenchResult]:
     """Both models on every task x preset x dtype; returns the results by
     ``(task, preset, dtype, model)``."""
     import torch
@@ -145,7 +146,7 @@ def run_benches(report: Report, args: argparse.Namespace) -> dict[tuple[str, ...
 
     o = bench.Overrides(args.members, args.hidden, args.population, args.particles,
                         args.horizon, args.iterations)
-    results: dict[tuple[str, ...], object] = {}
+    results: dict[tuple[str, ...], BenchResult] = {}
     for task in args.tasks:
         for preset_name in args.presets:
             for dtype in args.dtypes:
@@ -215,7 +216,7 @@ def run_launchers(report: Report, args: argparse.Namespace) -> None:
                         f"{wall:.0f} s wall in all (process start and the random one included)")
 
 
-def check_targets(report: Report, results: dict[tuple[str, ...], object]) -> None:
+def check_targets(report: Report, results: dict[tuple[str, ...], BenchResult]) -> None:
     """The GPU targets against the cartpole paper rows (a note each)."""
     def get(dtype: str, model: str):
         return results.get(("cartpole", "paper", dtype, model))
@@ -299,7 +300,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{sys.version.split()[0]}, commit {args.commit or _commit()}")
     report = Report(args.out, header)
     print(header, flush=True)
-    results: dict[tuple[str, ...], object] = {}
+    results: dict[tuple[str, ...], BenchResult] = {}
     if "tests" in args.parts:
         run_bridge_tests(report)
     if "bench" in args.parts:

@@ -15,6 +15,7 @@ first two thirds fit, the rest held out), where the planner moves what random ac
 """
 import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -24,11 +25,9 @@ from pets_torch.ensemble import ProbabilisticEnsemble
 from pets_torch.loop import run_episode
 from pets_torch.tasks import make_task
 from runs.presets import get_preset
+from runs.run_files import load_checkpoint
 
 torch.set_num_threads(1)
-from pathlib import Path
-
-from runs.run_files import load_checkpoint
 
 task_name = sys.argv[1]
 run_dir = Path(sys.argv[2]) if len(sys.argv) > 2 and not sys.argv[2].isdigit() else None

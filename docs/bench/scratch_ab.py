@@ -1,7 +1,11 @@
 """Planner A/B in one process: the ensemble's reused hidden-layer outputs on and off,
 interleaved actions, min over rounds. python docs/bench/scratch_ab.py THREADS ROUNDS"""
-import sys, time
-import numpy as np, torch
+import sys
+import time
+
+import numpy as np
+import torch
+
 from pets_torch.ensemble import ProbabilisticEnsemble
 from pets_torch.loop import Streams
 from pets_torch.mpc import MPCPlanner

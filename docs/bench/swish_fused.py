@@ -12,7 +12,8 @@ torch.set_num_threads(int(sys.argv[1]) if len(sys.argv) > 1 else 1)
 
 
 def per_call_ms(f, n):
-    f(); f()
+    f()
+    f()
     start = time.perf_counter()
     for _ in range(n):
         f()

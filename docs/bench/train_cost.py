@@ -1,6 +1,5 @@
 """Seconds of one model fit at the data sizes of trials 10, 50 and 100 (150-step episodes),
 with the fast preset's step cap and, at trial 100, without it."""
-import sys
 from dataclasses import replace
 
 import torch

@@ -28,7 +28,8 @@ from pets_torch.envs.params import CARTPOLE_SWINGUP
 
 def _xml_path() -> str:
     # Resolved from the installed package so it works from a wheel or a source checkout.
-    return str(resources.files("pets_torch").joinpath("assets", "cartpole_swingup.xml"))
+    # a regular package's files() is a pathlib.Path, whose joinpath takes several parts
+    return str(resources.files("pets_torch").joinpath("assets", "cartpole_swingup.xml"))  # type: ignore[call-arg]
 
 
 def cartpole_swingup_reward(obs: NDArray[np.float64], act: NDArray[np.floating]) -> float:
@@ -71,7 +72,7 @@ class CartpoleSwingUpEnv(MujocoEnv, utils.EzPickle):
         )
         self.metadata = {**self.metadata, "render_fps": int(np.round(1.0 / self.dt))}
 
-    def step(
+    def step(  # type: ignore[override]  # gymnasium's MujocoEnv.step says float64 rewards
         self, action: NDArray[np.floating]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
         """Apply the clipped action for ``frame_skip`` steps; reward on the result."""

@@ -88,7 +88,7 @@ class PETSHalfCheetahEnv(MujocoEnv, utils.EzPickle):
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
         return model, mujoco.MjData(model)
 
-    def step(
+    def step(  # type: ignore[override]  # gymnasium's MujocoEnv.step says float64 rewards
         self, action: NDArray[np.floating]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
         """Apply the clipped action for ``frame_skip`` steps; reward on the result."""

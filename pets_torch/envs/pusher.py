@@ -36,7 +36,7 @@ Reset: arm at rest with velocities ``U(-0.005, 0.005)``; the cylinder's slide jo
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import mujoco
 import numpy as np
@@ -114,7 +114,7 @@ def init_arm_env(env: MujocoEnv, frame_skip: int, obs_dim: int, camera: dict[str
     """The ``__init__`` shared by the envs built on gymnasium's 7-DOF arm (pusher, reacher3d):
     ``MujocoEnv`` over ``pusher.xml``, which their ``_initialize_simulation`` edits into their
     own model, with an unbounded ``[obs_dim]`` observation box."""
-    utils.EzPickle.__init__(env, frame_skip, render_mode, **kwargs)
+    utils.EzPickle.__init__(cast(Any, env), frame_skip, render_mode, **kwargs)  # an EzPickle too
     MujocoEnv.__init__(
         env,
         gymnasium_asset("pusher.xml"),  # MujocoEnv checks it exists; the spec edits it
@@ -141,7 +141,7 @@ class PETSPusherEnv(MujocoEnv, utils.EzPickle):
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
         return _initialize_from_spec(self, pusher_spec())
 
-    def step(
+    def step(  # type: ignore[override]  # gymnasium's MujocoEnv.step says float64 rewards
         self, action: NDArray[np.floating]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
         """Reward on the current state and clipped action, then simulate ``frame_skip`` steps."""

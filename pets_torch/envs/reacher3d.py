@@ -134,7 +134,7 @@ class Reacher3DEnv(MujocoEnv, utils.EzPickle):
         mujoco.mj_kinematics(self.model, self.data)
         return self.data.site("ee").xpos.copy()
 
-    def step(
+    def step(  # type: ignore[override]  # gymnasium's MujocoEnv.step says float64 rewards
         self, action: NDArray[np.floating]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
         """Apply the clipped action for ``frame_skip`` steps; reward on the result."""

@@ -79,6 +79,8 @@ def box_spaces(env: gym.Env, label: str) -> tuple[int, int, tuple[float, ...], t
         if len(space.shape) != 1:
             raise ValueError(f"{label}: its {kind} space has shape {space.shape}, not a flat "
                              "vector (flatten it with gymnasium.wrappers.FlattenObservation)")
+    # both are Boxes: checked above
+    assert isinstance(obs_space, gym.spaces.Box) and isinstance(act_space, gym.spaces.Box)
     low, high = act_space.low.astype(np.float64), act_space.high.astype(np.float64)
     if not (np.isfinite(low).all() and np.isfinite(high).all()):
         raise ValueError(f"{label}: its action box {act_space} is unbounded; the planner samples "

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import gymnasium as gym
 import torch
@@ -68,7 +68,7 @@ class Task:
     """``(obs, next_obs) -> [N, model_out]``: the training target (a delta by default)."""
     obs_postproc: Callable[[Tensor, Tensor], Tensor] = _add
     """``(obs, pred) -> next_obs``: inverse of ``targ_proc``."""
-    env_kwargs: tuple[tuple[str, object], ...] = ()
+    env_kwargs: tuple[tuple[str, Any], ...] = ()
     """Extra keyword arguments for ``gymnasium.make``."""
 
     @classmethod
