@@ -56,6 +56,17 @@ def finite_float(text: str) -> float:
     return value
 
 
+def positive_ints(text: str) -> tuple[int, ...]:
+    """An argparse type: comma-separated integers, each >= 1 (trials, steps)."""
+    try:
+        values = tuple(int(t) for t in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a comma-separated list of integers") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"'{text}': every entry must be >= 1")
+    return values
+
+
 def widths(text: str) -> tuple[int, ...]:
     """An argparse type: comma-separated layer widths, each >= 1."""
     try:

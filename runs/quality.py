@@ -22,7 +22,7 @@ import torch
 from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.quality import Scores, score
 from runs.checkpoint import load_run_model
-from runs.flags import CleanParser, positive_int
+from runs.flags import CleanParser, positive_int, positive_ints
 from runs.models import keep_xla_to_one_thread
 from runs.results import read_trials
 from runs.run_files import RunFileError, load_checkpoint, read_config
@@ -44,16 +44,6 @@ class ModelScore:
     transitions: int
     """Held-out transitions scored."""
     scores: Scores
-
-
-def _int_list(text: str) -> list[int]:
-    try:
-        values = [int(v) for v in text.split(",")]
-    except ValueError:
-        raise ValueError(f"--trials '{text}' is not a comma-separated list of integers") from None
-    if not values or min(values) < 1:
-        raise ValueError(f"--trials '{text}': every trial must be >= 1")
-    return values
 
 
 def heldout_transitions(data_dir: Path, first: int, count: int, device: str
@@ -148,7 +138,7 @@ def plot_calibration(results: Sequence[ModelScore], path: Path) -> Path:
 def build_parser() -> CleanParser:
     p = CleanParser(prog="python -m runs.quality", description=__doc__.split("\n\n")[0])
     p.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR", help="run directories")
-    p.add_argument("--trials", required=True, metavar="T,T,...",
+    p.add_argument("--trials", type=positive_ints, required=True, metavar="T,T,...",
                    help="score the model that planned each of these trials")
     p.add_argument("--heldout", type=positive_int, default=5, metavar="K",
                    help="held-out trials from trial T on (default: %(default)s)")
@@ -175,7 +165,7 @@ def main(argv: Sequence[str] | None = None) -> list[ModelScore]:
     if args.threads == 1:
         keep_xla_to_one_thread()
     try:
-        trials = _int_list(args.trials)
+        trials = list(args.trials)
         for run_dir in [*args.run_dirs, *([args.data] if args.data else [])]:
             if not (run_dir / CHECKPOINT).is_file():
                 raise ValueError(f"{run_dir}: no {CHECKPOINT} (not a run directory?)")

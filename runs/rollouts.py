@@ -43,7 +43,7 @@ from pets_torch.rollout_check import (
 )
 from pets_torch.simulator_model import SIMULATED_TASKS, SimulatorModel
 from runs.checkpoint import DTYPE_HELP, load_run_model
-from runs.flags import CleanParser, positive_int
+from runs.flags import CleanParser, positive_int, positive_ints
 from runs.models import keep_xla_to_one_thread
 from runs.results import read_trials
 from runs.run_files import RunFileError, load_checkpoint, read_config
@@ -72,16 +72,6 @@ class StateCheck:
     elites: int
     """Elite sequences compared."""
     check: RolloutCheck
-
-
-def _steps(text: str) -> list[int]:
-    try:
-        values = [int(v) for v in text.split(",")]
-    except ValueError:
-        raise ValueError(f"--steps '{text}' is not a comma-separated list of integers") from None
-    if not values or min(values) < 1:
-        raise ValueError(f"--steps '{text}': every step must be >= 1")
-    return sorted(set(values))
 
 
 def episode_rows(run_dir: Path, trial: int) -> tuple[int, int]:
@@ -228,8 +218,8 @@ def build_parser() -> CleanParser:
                    help="check trial T's model at states of trial T's episode")
     p.add_argument("--states", type=positive_int, default=3, metavar="N",
                    help="evenly spaced states of the episode (default: %(default)s)")
-    p.add_argument("--steps", default="1,5,10,25", metavar="T,T,...",
-                   help="rollout steps the tables show (default: %(default)s; the plot and "
+    p.add_argument("--steps", type=positive_ints, default=(1, 5, 10, 25), metavar="T,T,...",
+                   help="rollout steps the tables show (default: 1,5,10,25; the plot and "
                    "the JSON have every step)")
     p.add_argument("--particles", type=positive_int, default=None, metavar="K",
                    help="particles per elite (default: the run's planner's)")
@@ -255,7 +245,7 @@ def main(argv: Sequence[str] | None = None) -> list[StateCheck]:
     if args.threads == 1:
         keep_xla_to_one_thread()
     try:
-        steps = _steps(args.steps)
+        steps = sorted(set(args.steps))
         results = check_run(args.run_dir, args.trial, args.states, args.particles, args.noise,
                             args.seed, args.dtype)
     except (ValueError, RunFileError) as err:

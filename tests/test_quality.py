@@ -1,5 +1,9 @@
 """Model-quality scores on synthetic data whose answers are known."""
+import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -13,6 +17,8 @@ from pets_torch.quality import (
     score,
 )
 from pets_torch.uncertainty import predictive_nll
+from runs import quality
+from usage import usage_error
 
 SIGMA = 0.1
 SHIFT = 0.5
@@ -112,3 +118,52 @@ def test_calibration_ranks_inputs_as_their_errors():
     for p, o in zip(cal.predicted, cal.observed):
         assert o == pytest.approx(p, rel=0.35)
     assert calibration(var, torch.rand(2000, generator=gen), 5).rank_correlation < 0.1
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    """A tiny cartpole ensemble run of 2 trials."""
+    out = tmp_path_factory.mktemp("runs")
+    proc = subprocess.run(
+        [sys.executable, "-m", "runs.cartpole", "--trials", "2", "--episode-length", "30",
+         "--population", "20", "--particles", "5", "--horizon", "5", "--epochs", "2",
+         "--out", str(out), "--no-progress", "--no-tensorboard", "--threads", "1"],
+        capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    [run] = [p for p in out.iterdir() if p.is_dir()]
+    return run
+
+
+def test_the_command_line_scores_a_runs_models_on_its_later_trials(run_dir, tmp_path, capsys):
+    out = tmp_path / "scores"
+    results = quality.main([str(run_dir), "--trials", "1,2", "--heldout", "2", "--tau", "5",
+                            "--threads", "1", "--out", str(out)])
+    text = capsys.readouterr().out
+    # trial 1's model on trials 1-2 (60 transitions), trial 2's on trial 2 alone
+    assert [(r.trial, r.transitions, r.heldout) for r in results] == [
+        (1, 60, f"{run_dir.name} trials 1-2"), (2, 30, f"{run_dir.name} trials 2-2")]
+    for r in results:
+        s = r.scores
+        assert s.num_indices == 5 and s.tau == 5 and s.mse > 0 and s.epistemic_var > 0
+        assert all(math.isfinite(v) for v in (s.marginal_nll, s.joint_random, s.joint_dyadic,
+                                             s.joint_consecutive))
+    assert text.count(f"| {run_dir.name} | ensemble |") == 2
+    saved = json.loads((out / "quality.json").read_text())
+    assert [row["trial"] for row in saved] == [1, 2]
+    assert saved[0]["scores"]["mse"] == pytest.approx(results[0].scores.mse)
+    assert (out / "quality.md").read_text().strip() == text.strip()
+    assert (out / "calibration.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--trials", "3"], "nothing held out from trial 3 on"),
+    (["--trials", "x"], "not a comma-separated list"),
+    (["--trials", "0"], "every entry must be >= 1"),
+])
+def test_bad_input_is_one_line_and_exit_2(run_dir, args, needle, capsys):
+    assert needle in usage_error(quality.main, [str(run_dir), *args], capsys)
+
+
+def test_a_directory_that_is_not_a_run_is_one_line_and_exit_2(tmp_path, capsys):
+    assert "not a run directory" in usage_error(quality.main, [str(tmp_path), "--trials", "1"],
+                                                capsys)
