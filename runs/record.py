@@ -388,6 +388,16 @@ def _utc(timestamp: float | None = None) -> str:
     return datetime.fromtimestamp(timestamp, timezone.utc).isoformat(timespec="seconds")
 
 
+def source_of(run_dir: Path, repo: Path) -> str:
+    """Where a record's run lived: relative to ``repo`` when inside it (a record should not
+    name the machine's folders), else absolute."""
+    path = run_dir.resolve()
+    try:
+        return str(path.relative_to(repo.resolve()))
+    except ValueError:
+        return str(path)
+
+
 def record_path(dest: Path, run_dir: Path, config: dict[str, Any], name: str | None = None) -> Path:
     """Where the record of ``run_dir`` goes: ``dest/<task>/<name>``, the name made from its
     settings (:func:`runs.names.config_run_name`) unless given, not the run directory's, which
@@ -426,7 +436,7 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
             previous = read_json(target / RUN_JSON)
         except RunFileError:
             previous = {}
-        if previous.get("source") not in (None, str(run_dir.resolve())):
+        if previous.get("source") not in (None, source_of(run_dir, repo), str(run_dir.resolve())):
             print(f"note: {target} held a record of {previous['source']}; replacing it",
                   file=sys.stderr)
     # before writing, so the record itself does not count as a change
@@ -449,7 +459,7 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
 
         plot_learning_curve(staging, target.name)
     meta = RunMeta(
-        run=target.name, task=config["task"], source=str(run_dir.resolve()),
+        run=target.name, task=config["task"], source=source_of(run_dir, repo),
         commit=sha, dirty=dirty, date=_utc(), last_trial_at=_utc(trials_csv.stat().st_mtime),
         machine=this_machine(), torch_threads=threads, torch_threads_note=threads_note,
         wall_s=float(rows[-1]["wall_s"]), trials=int(rows[-1]["trial"]),

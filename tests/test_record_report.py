@@ -656,3 +656,12 @@ def test_runs_on_other_cpus_are_compared_apart(tmp_path, git_repo):
     assert f"### cartpole, fast preset, cem, on {here}\n" in text
     assert "Other CPU" not in text  # no ensemble ran there: nothing to pair it with
     assert "epinet seed 0 bfloat16." in text and "| epinet | 1 |" in text
+
+
+def test_a_record_names_a_run_inside_the_repository_relative_to_it(tmp_path):
+    repo = tmp_path / "repo"
+    (repo / "results").mkdir(parents=True)
+    inside, outside = repo / "results" / "run-s0", tmp_path / "elsewhere" / "run-s0"
+    assert record.source_of(inside, repo) == "results/run-s0"
+    assert record.source_of(outside, repo) == str(outside.resolve())
+
