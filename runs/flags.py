@@ -56,26 +56,25 @@ def finite_float(text: str) -> float:
     return value
 
 
-def positive_ints(text: str) -> tuple[int, ...]:
-    """An argparse type: comma-separated integers, each >= 1 (trials, steps)."""
+def _positive_int_tuple(text: str, too_small: str) -> tuple[int, ...]:
+    """Comma-separated integers, each >= 1; ``too_small`` is the error's text after the value."""
     try:
         values = tuple(int(t) for t in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"'{text}' is not a comma-separated list of integers") from None
     if not values or min(values) < 1:
-        raise argparse.ArgumentTypeError(f"'{text}': every entry must be >= 1")
+        raise argparse.ArgumentTypeError(f"'{text}'{too_small}")
     return values
+
+
+def positive_ints(text: str) -> tuple[int, ...]:
+    """An argparse type: comma-separated integers, each >= 1 (trials, steps)."""
+    return _positive_int_tuple(text, ": every entry must be >= 1")
 
 
 def widths(text: str) -> tuple[int, ...]:
     """An argparse type: comma-separated layer widths, each >= 1."""
-    try:
-        values = tuple(int(t) for t in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a comma-separated list of integers") from None
-    if not values or min(values) < 1:
-        raise argparse.ArgumentTypeError(f"'{text}' must list widths >= 1")
-    return values
+    return _positive_int_tuple(text, " must list widths >= 1")
 
 
 def csv_of(check: Callable[[str], Any]) -> Callable[[str], list[str]]:
