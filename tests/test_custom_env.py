@@ -386,3 +386,17 @@ def test_pendulum_swings_up_and_holds(model):
     assert len(returns) == 11
     assert returns[0] < -600  # the random-action episode
     assert sum(returns[-3:]) / 3 >= -250, returns
+
+
+def test_the_readme_example_reward_is_the_shipped_one():
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    block = readme.split("```python\n", 1)[1].split("```", 1)[0]
+    source = block[block.index("def pendulum_reward"):].split("\n\n", 1)[0]
+    scope: dict = {"torch": torch}
+    exec(source, scope)  # the README's own text, so the example cannot drift from the module
+    gen = torch.Generator().manual_seed(0)
+    th = torch.rand(500, generator=gen) * 2 * math.pi - math.pi
+    obs = torch.stack([th.cos(), th.sin(), torch.randn(500, generator=gen) * 4], 1)
+    act = torch.randn(500, 1, generator=gen) * 3
+    assert torch.equal(scope["pendulum_reward"](obs, act, obs), pendulum_reward(obs, act, obs))
+    assert 'api.run("Pendulum-v1", pendulum_reward, model="epinet"' in block
