@@ -10,12 +10,13 @@ import argparse
 from pathlib import Path
 from typing import Any, Callable
 
+from epinet_jax.config import EpinetConfig
 from pets_torch.cem import OPTIMIZERS
-from pets_torch.mpc import PROPAGATIONS
+from pets_torch.mpc import PROPAGATIONS, PlannerConfig
 from pets_torch.precision import DTYPES
 from runs.launchers import Launcher
 from runs.models import MODELS
-from runs.presets import PRESET_NAMES
+from runs.presets import FAST_ICEM, FAST_MAX_TRAIN_STEPS, PRESET_NAMES
 
 
 class CleanParser(argparse.ArgumentParser):
@@ -108,7 +109,7 @@ _FLAGS: dict[str, dict[str, Any]] = {
         default=None, choices=PROPAGATIONS,
         help="trajectory sampling: ts1 redraws each particle's epistemic index every step, "
         "tsinf keeps it for the whole plan, expectation propagates the mean over indices "
-        "(default: the preset's, tsinf)"),
+        f"(default: the preset's, {PlannerConfig().propagation})"),
     "--trials": dict(
         type=positive_int, default=None,
         help="MPC trials after the random-action rollout (default: the preset's)"),
@@ -134,7 +135,8 @@ _FLAGS: dict[str, dict[str, Any]] = {
     "--noise-beta": dict(
         type=nonnegative_float, default=None, metavar="BETA",
         help="iCEM's noise exponent: candidates' power spectrum ~ 1/f^BETA along the horizon, "
-        "0 = white noise; needs --optimizer icem (default: the preset's iCEM, 2)"),
+        f"0 = white noise; needs --optimizer icem (default: the preset's iCEM, "
+        f"{FAST_ICEM.noise_beta:g})"),
     "--population": dict(
         type=positive_int, default=None,
         help="CEM candidates per iteration (elites stay a tenth) (default: the preset's)"),
@@ -153,8 +155,8 @@ _FLAGS: dict[str, dict[str, Any]] = {
     "--max-train-steps": dict(
         type=nonnegative_int, default=None, metavar="N",
         help="cap each trial's model training at N gradient steps per member, so "
-        "training stops growing with the data; 0 for no cap (default: the preset's; 2500 "
-        "for the fast presets, none for paper)"),
+        "training stops growing with the data; 0 for no cap (default: the preset's; "
+        f"{FAST_MAX_TRAIN_STEPS} for the fast presets, none for paper)"),
     "--epistemic-bonus": dict(
         type=finite_float, default=0.0, metavar="BETA",
         help="add BETA * epistemic uncertainty (JSD over the model's indices) to the "
@@ -166,7 +168,8 @@ _FLAGS: dict[str, dict[str, Any]] = {
         "logged as eval_return and not added to the data (default: 0, never)"),
     "--index-dim": dict(
         type=positive_int, default=None,
-        help="epinet: dimension d of the epistemic index z ~ N(0, I_d) (default: the preset's, 8)"),
+        help="epinet: dimension d of the epistemic index z ~ N(0, I_d) (default: the "
+        f"preset's, {EpinetConfig().index_dim})"),
     "--prior-scale": dict(
         type=nonnegative_float, default=None,
         help="epinet: scale of the fixed random prior network; sets the epistemic spread "
