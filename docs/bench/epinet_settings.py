@@ -10,7 +10,8 @@ ensemble's, the calibration's rank correlation, and the log-variance bounds' sma
 share of predictions at a bound.
 
 ``python docs/bench/epinet_settings.py TASK RUN_DIR [EPISODES [HELD]]``, e.g.
-``python docs/bench/epinet_settings.py pusher results/pusher-ensemble-tsinf-fast-s7``.
+``python docs/bench/epinet_settings.py pusher results/pusher-ensemble-tsinf-fast-s7`` (``-`` for
+RUN_DIR: the random held-out episodes only).
 One torch thread, XLA on one thread.
 """
 import os
@@ -54,11 +55,17 @@ per = task.episode_length
 train_rows = episodes * per
 x, y = model_data(task, obs[:train_rows], act[:train_rows], nxt[:train_rows])
 hx, hy = model_data(task, obs[train_rows:], act[train_rows:], nxt[train_rows:])
-num_trials = len(read_trials(run_dir / "trials.csv"))
-mobs, mact, mnxt, mlengths, mlabel = heldout_transitions(run_dir, 1, num_trials - 1, "cpu")
-mx, my = model_data(task, mobs, mact, mnxt)
-print(f"{task_name}: {episodes} random episodes for the fits; held out: {held} random "
-      f"episodes and {mlabel} ({mx.shape[0]} MPC transitions)")
+sets = [("random", hx, hy, [per] * held)]
+if str(run_dir) != "-":  # "-": no run, the random held-out episodes only
+    num_trials = len(read_trials(run_dir / "trials.csv"))
+    mobs, mact, mnxt, mlengths, mlabel = heldout_transitions(run_dir, 1, num_trials - 1, "cpu")
+    mx, my = model_data(task, mobs, mact, mnxt)
+    sets.append(("MPC", mx, my, mlengths))
+    print(f"{task_name}: {episodes} random episodes for the fits; held out: {held} random "
+          f"episodes and {mlabel} ({mx.shape[0]} MPC transitions)")
+else:
+    print(f"{task_name}: {episodes} random episodes for the fits; held out: {held} random "
+          "episodes")
 
 variants = [("ensemble", "ensemble", preset)]
 for scale in (0.1, 0.3, 1.0, 3.0):
@@ -83,8 +90,7 @@ for label, name, p in variants:
     for k in (episodes // 3, 2 * episodes // 3, episodes):
         model.fit(x[:k * per], y[:k * per], streams.train)
     fit_s = time.perf_counter() - t0
-    for set_name, sx, sy, lengths in (("random", hx, hy, [per] * held),
-                                      ("MPC", mx, my, mlengths)):
+    for set_name, sx, sy, lengths in sets:
         gen = torch.Generator().manual_seed(0)
         s = score(model, sx, sy, gen, num_indices=32, episode_lengths=lengths)
         m = measure(model, sx, sy, 8, gen)
