@@ -1,8 +1,6 @@
 """Model-quality scores on synthetic data whose answers are known."""
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -18,7 +16,7 @@ from pets_torch.quality import (
 )
 from pets_torch.uncertainty import predictive_nll
 from runs import quality
-from usage import usage_error
+from usage import tiny_cartpole_run, usage_error
 
 SIGMA = 0.1
 SHIFT = 0.5
@@ -123,15 +121,7 @@ def test_calibration_ranks_inputs_as_their_errors():
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
     """A tiny cartpole ensemble run of 2 trials."""
-    out = tmp_path_factory.mktemp("runs")
-    proc = subprocess.run(
-        [sys.executable, "-m", "runs.cartpole", "--trials", "2", "--episode-length", "30",
-         "--population", "20", "--particles", "5", "--horizon", "5", "--epochs", "2",
-         "--out", str(out), "--no-progress", "--no-tensorboard", "--threads", "1"],
-        capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    [run] = [p for p in out.iterdir() if p.is_dir()]
-    return run
+    return tiny_cartpole_run(tmp_path_factory.mktemp("runs"), 2, 30, "--epochs", "2")
 
 
 def test_the_command_line_scores_a_runs_models_on_its_later_trials(run_dir, tmp_path, capsys):

@@ -2,8 +2,6 @@
 growing errors for a model fitted on a few transitions, and ``runs.rollouts`` on a tiny run."""
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +22,7 @@ from pets_torch.rollout_check import (
 from pets_torch.simulator_model import SimulatorModel
 from pets_torch.tasks import make_task
 from runs import rollouts
-from usage import usage_error
+from usage import tiny_cartpole_run, usage_error
 
 
 @pytest.fixture(scope="module")
@@ -139,15 +137,7 @@ def test_real_rollouts_restart_every_sequence_from_the_same_state(cartpole):
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("runs")
-    proc = subprocess.run(
-        [sys.executable, "-m", "runs.cartpole", "--trials", "1", "--episode-length", "20",
-         "--population", "20", "--particles", "5", "--horizon", "5", "--out", str(out),
-         "--no-progress", "--no-tensorboard", "--threads", "1"],
-        capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    [run] = [p for p in out.iterdir() if p.is_dir()]
-    return run
+    return tiny_cartpole_run(tmp_path_factory.mktemp("runs"), 1, 20)
 
 
 def test_the_command_line_prints_tables_and_writes_its_files(run_dir, tmp_path, capsys):

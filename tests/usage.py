@@ -1,6 +1,9 @@
 """The command lines' contract for bad input, checked the same way everywhere."""
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
 from typing import Callable, Sequence
 
 import pytest
@@ -15,3 +18,15 @@ def usage_error(main: Callable[[Sequence[str]], object], argv: Sequence[str], ca
     assert exit_info.value.code == 2, exit_info.value.code
     assert len(err) == 1, err
     return err[0]
+
+
+def tiny_cartpole_run(out: Path, trials: int, episode_length: int, *extra: str) -> Path:
+    """The directory of a tiny cartpole ensemble run made by the launcher under ``out``."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "runs.cartpole", "--trials", str(trials), "--episode-length",
+         str(episode_length), "--population", "20", "--particles", "5", "--horizon", "5",
+         *extra, "--out", str(out), "--no-progress", "--no-tensorboard", "--threads", "1"],
+        capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    [run] = [p for p in out.iterdir() if p.is_dir()]
+    return run
