@@ -24,7 +24,8 @@ import gymnasium as gym
 
 from pets_torch.loop import Hooks, Streams, TrialResult, run_pets
 from pets_torch.tasks.task import RewardFn, TerminationFn
-from runs.custom import (
+from runs.argtypes import CleanParser
+from runs.launch.custom import (
     LAUNCHER,
     UNNAMED,
     CustomRunSettings,
@@ -32,8 +33,8 @@ from runs.custom import (
     custom_parser,
     custom_settings,
 )
-from runs.flags import CleanParser
-from runs.models import keep_xla_to_one_thread, make_model
+from runs.launch.models import keep_xla_to_one_thread
+from runs.launch.presets import make_model
 
 PLANNER_KEYS = ("propagation", "optimizer", "noise_beta", "population", "particles", "horizon",
                 "replan_every", "epistemic_bonus")
@@ -111,9 +112,9 @@ class PetsRun(Iterator[TrialResult]):
     def _work(self) -> None:
         try:
             if self._write:
-                from runs import cli
+                from runs.launch import runner
 
-                cli.run(self.settings, on_start=self._started, on_trial=self._on_trial)
+                runner.run(self.settings, on_start=self._started, on_trial=self._on_trial)
             else:
                 _run_in_memory(self.settings, self._on_trial)
         except _Stop:
@@ -128,7 +129,7 @@ class PetsRun(Iterator[TrialResult]):
 
 
 def _run_in_memory(settings: CustomRunSettings, on_trial: Callable[[TrialResult], None]) -> None:
-    """``runs.cli.run``'s PETS without its files: the same model, streams and loop."""
+    """``runs.launch.runner.run``'s PETS without its files: the same model, streams and loop."""
     import torch
 
     if settings.threads is not None:
@@ -142,7 +143,7 @@ def _run_in_memory(settings: CustomRunSettings, on_trial: Callable[[TrialResult]
 
 
 def function_name(fn: Callable[..., Any]) -> str:
-    """``module:qualname`` when importing that gives ``fn`` back, else :data:`runs.custom.UNNAMED`
+    """``module:qualname`` when importing that gives ``fn`` back, else :data:`runs.launch.custom.UNNAMED`
     text that says what it is (a lambda, a closure, a function of ``__main__``)."""
     module, qualname = getattr(fn, "__module__", None), getattr(fn, "__qualname__", None)
     if module and qualname and module != "__main__" and "<" not in qualname:
@@ -160,7 +161,7 @@ def function_name(fn: Callable[..., Any]) -> str:
 
 def _env_name(env: gym.Env) -> tuple[str, dict[str, Any]]:
     """``(id, kwargs)`` that ``gymnasium.make`` rebuilds ``env`` from (the same wrappers), or
-    :data:`runs.custom.UNNAMED` text and no kwargs."""
+    :data:`runs.launch.custom.UNNAMED` text and no kwargs."""
     spec = getattr(env, "spec", None)
     if spec is not None and spec.id:
         try:
@@ -210,7 +211,7 @@ def run(env: str | gym.Env, reward_fn: RewardFn, *, model: str = "ensemble",
     ``termination_fn(...) -> bool [N]`` (default: never; the TimeLimit ends episodes).
 
     ``model`` is ``ensemble`` or ``epinet``; ``preset`` ``fast`` or ``paper``, derived from the
-    env's sizes (:func:`runs.presets.derived_preset`); ``planner`` and ``training`` override it
+    env's sizes (:func:`runs.launch.presets.derived_preset`); ``planner`` and ``training`` override it
     (keys :data:`PLANNER_KEYS`, :data:`TRAINING_KEYS`, as the launchers' flags). ``trials``:
     MPC trials after the random one (default: the preset's). ``out``: the parent of a fresh
     run directory as the launchers write it; None writes nothing. The remaining arguments are

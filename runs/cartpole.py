@@ -2,8 +2,8 @@
 InvertedPendulum-v5 balance task with ``--env inverted_pendulum``)."""
 from __future__ import annotations
 
-from runs.cli import main
-from runs.launchers import LAUNCHERS
+from runs.launch.launchers import LAUNCHERS
+from runs.launch.runner import main
 
 if __name__ == "__main__":
     launcher = LAUNCHERS["cartpole"]

@@ -7,8 +7,8 @@ import sys
 import pytest
 import torch
 
-from runs import bench
-from runs.presets import get_preset
+from runs.inspect import bench
+from runs.launch.presets import get_preset
 
 
 def test_ensemble_shape_is_the_members_batched_layers():

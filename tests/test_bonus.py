@@ -10,7 +10,7 @@ from pets_torch.ensemble import EnsembleConfig, ProbabilisticEnsemble
 from pets_torch.mpc import rollout_returns
 from pets_torch.tasks import make_task
 from pets_torch.uncertainty import epistemic_jsd
-from runs.results import read_trials
+from runs.rundir import read_trials
 
 
 def test_bonus_adds_beta_times_summed_jsd():

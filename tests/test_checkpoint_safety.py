@@ -8,6 +8,7 @@ naming the conversion; ``runs.convert_checkpoint --trust`` turns it into today's
 bit, and the run resumes from it to the results of an uninterrupted run.
 """
 import csv
+import json
 import shutil
 from pathlib import Path
 
@@ -16,13 +17,14 @@ import pytest
 import torch
 
 from pets_torch.loop import Hooks, Streams, run_pets
-from runs import cli, convert_checkpoint, evaluate, sweep, video
-from runs.checkpoint import state_arrays
-from runs.launchers import LAUNCHERS
-from runs.models import make_model
-from runs.results import read_trials
-from runs.run_files import RunFileError, impurity, load_checkpoint, save_checkpoint
-from runs.settings import resolve
+from runs.drive import compare, sweep
+from runs.inspect import convert_checkpoint, evaluate, video
+from runs.inspect.run_model import state_arrays
+from runs.launch import runner
+from runs.launch.launchers import LAUNCHERS
+from runs.launch.presets import make_model
+from runs.launch.settings import resolve
+from runs.rundir import RunFileError, impurity, load_checkpoint, read_trials, save_checkpoint
 from usage import usage_error
 
 TINY = ["--episode-length", "10", "--population", "20", "--particles", "5", "--horizon", "5"]
@@ -41,7 +43,7 @@ class WritesMarker:
 
 
 def _launcher(argv):
-    return cli.main(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env, argv)
+    return runner.main(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env, argv)
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +62,7 @@ def finished_run(tmp_path_factory, sweep_spec) -> Path:
     runs_dir = tmp_path_factory.mktemp("runs")
     torch.set_num_threads(1)
     run = _launcher([*sweep_spec.argv, "--out", str(runs_dir), "--no-progress"])
-    (run / sweep.TAG).write_text(sweep.json.dumps(list(sweep_spec.argv)))
+    (run / compare.TAG).write_text(json.dumps(list(sweep_spec.argv)))
     return run
 
 
@@ -135,7 +137,7 @@ def test_the_sweep_refuses_to_resume_a_checkpoint_that_would_run_code(finished_r
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    assert sweep.find_resumable_run(runs_dir, sweep_spec.argv, sweep_spec.settings) == run
+    assert compare.find_resumable_run(runs_dir, sweep_spec.argv, sweep_spec.settings) == run
     with pytest.raises(sweep.RunFailed) as failed:
         sweep.execute_run(sweep_spec, str(runs_dir), 1)
     _refusal(str(failed.value), LAUNCHER.prog, run, "exec")

@@ -6,9 +6,11 @@ from pathlib import Path
 
 import pytest
 
-from runs import cli, record
-from runs.launchers import LAUNCHERS
-from runs.results import TRIAL_COLUMNS, read_trials
+from runs import rundir
+from runs.curate import record
+from runs.launch import runner
+from runs.launch.launchers import LAUNCHERS
+from runs.rundir import TRIAL_COLUMNS, read_trials
 
 TINY = ["--trials", "2", "--episode-length", "15", "--population", "20", "--particles", "5",
         "--horizon", "5", "--no-progress", "--threads", "1"]
@@ -52,14 +54,14 @@ def test_help_explains_flags():
 
 @pytest.mark.slow
 def test_run_writes_outputs_and_same_seed_gives_same_returns(tmp_path):
-    head, dirty = record.git_commit(record.REPO, exclude=record.REPO / record.DEFAULT_DEST)
+    head, dirty = rundir.git_commit(rundir.REPO, exclude=rundir.REPO / record.DEFAULT_DEST)
     runs = []
     for _ in range(2):
         proc = _run(*TINY, "--seed", "3", "--out", str(tmp_path))
         assert proc.returncode == 0, proc.stderr
         run_dir = Path(proc.stdout.strip().splitlines()[-1].removeprefix("results: "))
         runs.append(run_dir)
-        assert proc.stdout.splitlines()[-2] == cli.outcome(run_dir)  # the returns, above it
+        assert proc.stdout.splitlines()[-2] == runner.outcome(run_dir)  # the returns, above it
     assert runs[0] != runs[1] and runs[0].parent == runs[1].parent == tmp_path  # no overwrite
     for run_dir in runs:
         assert (run_dir / "config.json").is_file()
@@ -84,7 +86,7 @@ def test_eval_every_leaves_the_training_trials_unchanged(tmp_path):
     launcher = LAUNCHERS["cartpole"]
     runs = {}
     for eval_every in ("0", "1"):
-        run = cli.main(launcher.prog, launcher.envs, launcher.default_env,
+        run = runner.main(launcher.prog, launcher.envs, launcher.default_env,
                        [*TINY, "--seed", "5", "--eval-every", eval_every, "--out", str(tmp_path)])
         runs[eval_every] = read_trials(run / "trials.csv")
     assert all(r["eval_return"] == "" for r in runs["0"])
@@ -97,6 +99,6 @@ def test_the_outcome_line_gives_the_best_and_last_mpc_returns(tmp_path):
     """Trial 0 (random actions) is not a return the run planned: 500 does not count."""
     rows = ["trial,return", "0,500", "1,10.25", "2,30", "3,-20.04"]
     (tmp_path / "trials.csv").write_text("\n".join(rows) + "\n")
-    assert cli.outcome(tmp_path) == "best return 30.0 (trial 2), last -20.0 (trial 3)"
+    assert runner.outcome(tmp_path) == "best return 30.0 (trial 2), last -20.0 (trial 3)"
     (tmp_path / "trials.csv").write_text("trial,return\n0,500\n")
-    assert cli.outcome(tmp_path) == ""  # stopped before its first MPC trial
+    assert runner.outcome(tmp_path) == ""  # stopped before its first MPC trial

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from runs import compare
+from runs.drive import compare, summary
+from runs.rundir import read_trials
 from usage import usage_error
 
 TINY = ["--episode-length", "10", "--population", "20", "--particles", "5", "--horizon", "4",
@@ -29,7 +30,7 @@ def test_compare_writes_table_and_reuses_only_matching_runs(tmp_path, capsys):
     assert [r["model"] for r in rows] == ["ensemble"] and rows[0]["seeds"] == "1"
     assert rows[0]["trials_to_170_n"] == "0"  # 10-step episodes cannot reach 170
     assert rows[0]["eval_trials_to_170_n"] == "0" and rows[0]["best_eval_return_n"] == "1"
-    run_rows = compare.read_trials(next((tmp_path / "runs").iterdir()) / "trials.csv")
+    run_rows = read_trials(next((tmp_path / "runs").iterdir()) / "trials.csv")
     assert float(rows[0]["best_eval_return_mean"]) == pytest.approx(
         float(run_rows[1]["eval_return"]), abs=1e-4)
     assert f"ensemble seed 0: trial 1/1 return {float(run_rows[1]['return']):.1f}" in err
@@ -72,13 +73,13 @@ def test_an_interrupted_run_is_resumed_in_place(tmp_path, capsys, monkeypatch):
     err = _compare(tmp_path / "cut", capsys, "--trials", "3")
     assert f"resuming ensemble seed 0 in {run}" in err and "running" not in err
     assert list((tmp_path / "cut" / "runs").iterdir()) == [run]
-    assert [r["trial"] for r in compare.read_trials(run / "trials.csv")] == ["0", "1", "2", "3"]
+    assert [r["trial"] for r in read_trials(run / "trials.csv")] == ["0", "1", "2", "3"]
     [resume] = json.loads((run / "code.json").read_text())["resumed"]
     assert resume["after_trial"] == 1  # the checkpoint of trial 1; trial 2 ran again
 
     _compare(tmp_path / "whole", capsys, "--trials", "3")
     [whole] = (tmp_path / "whole" / "runs").iterdir()
-    returns = [[r["return"] for r in compare.read_trials(d / "trials.csv")] for d in (run, whole)]
+    returns = [[r["return"] for r in read_trials(d / "trials.csv")] for d in (run, whole)]
     assert returns[0] == returns[1]  # resumed to the same results
 
 
@@ -104,7 +105,7 @@ def test_the_default_out_is_named_from_the_resolved_settings():
 
 
 def test_launcher_flags_are_the_launchers_own_and_reach_every_run():
-    from runs import flags
+    from runs.launch import flags
 
     args = _args("--population", "30", "--epinet-hidden", "15,15", "--no-tensorboard",
                  "--dtype", "auto", "--models", "ensemble,epinet")
@@ -131,7 +132,7 @@ def test_summary_csv_is_numbers_and_summary_md_says_its_spread(tmp_path):
                  for t, ret in enumerate(returns)]
         (run / "trials.csv").write_text("\n".join(rows) + "\n")
         runs.append(run)
-    compare.write_tables(tmp_path, [compare.summary_values("ensemble", runs, 170.0)])
+    summary.write_tables(tmp_path, [summary.summary_values("ensemble", runs, 170.0)])
     with (tmp_path / "summary.csv").open() as f:
         [row] = list(csv.DictReader(f))
     assert {k: v for k, v in row.items() if k.startswith(("best_return", "trials_to"))} == {

@@ -19,11 +19,16 @@ import torch
 
 from pets_torch.loop import TrialResult
 from pets_torch.tasks.custom import task_name
-from runs import api, custom, evaluate
+from runs import api
+from runs import custom as custom_command
 from runs.examples.pendulum import pendulum_reward
-from runs.flags import launcher_parser
-from runs.launchers import LAUNCHERS, launcher_for
-from runs.presets import derived_preset, derived_width
+from runs.inspect import evaluate
+from runs.launch import custom
+from runs.launch.flags import launcher_parser
+from runs.launch.launchers import LAUNCHERS
+from runs.launch.owners import launcher_for
+from runs.launch.presets import derived_preset, derived_width
+from runs.launch.settings import resolve
 
 ROOT = Path(__file__).resolve().parents[1]
 REWARD = "runs.examples.pendulum:pendulum_reward"
@@ -95,7 +100,7 @@ def _one_line(text: str) -> str:
 def _cli_error(capsys, argv: list[str]) -> str:
     """The one stderr line of ``python -m runs.custom ARGV`` (run in this process), exit 2."""
     with pytest.raises(SystemExit) as exit_info:
-        custom.main(argv)
+        custom_command.main(argv)
     assert exit_info.value.code == 2
     line = _one_line(capsys.readouterr().err)
     assert line.startswith("python -m runs.custom: error: ")
@@ -235,7 +240,7 @@ def test_reward_that_differs_from_the_env_warns_with_how_much(capsys, tmp_path):
         api.run("Pendulum-v1", pendulum_reward, **TINY_API)
     assert not [w for w in caught if "random transitions" in str(w.message)]
     # on the command line: one line on stderr, and the run goes on
-    settings = custom.resolve(custom.LAUNCHER, ["--env-id", "Pendulum-v1", "--reward",
+    settings = resolve(custom.LAUNCHER, ["--env-id", "Pendulum-v1", "--reward",
                                                 "test_custom_env:reward_shifted", *TINY])
     (line,) = settings.probe_warnings
     assert "max abs difference 0.5" in line
@@ -284,7 +289,7 @@ def test_launcher_run_resume_and_evaluate(tmp_path, capsys):
     assert [r.trial for r in cut.results] == [0, 1]
     assert torch.load(cut.run_dir / "checkpoint.pt", weights_only=True)["trial"] == 1
     capsys.readouterr()
-    custom.main(["--resume", str(cut.run_dir)])
+    custom_command.main(["--resume", str(cut.run_dir)])
     resumed = _trials(cut.run_dir)
     assert [r["return"] for r in resumed] == [r["return"] for r in full]
     assert [r["model_loss"] for r in resumed] == [r["model_loss"] for r in full]

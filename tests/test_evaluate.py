@@ -5,9 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runs import cli, evaluate
-from runs.checkpoint import state_arrays
-from runs.launchers import LAUNCHERS
+from runs.inspect import evaluate, run_model
+from runs.inspect.run_model import state_arrays
+from runs.launch import runner
+from runs.launch.launchers import LAUNCHERS
 from usage import usage_error
 
 TINY = ["--trials", "1", "--episode-length", "10", "--population", "20", "--particles", "5",
@@ -18,7 +19,7 @@ TINY = ["--trials", "1", "--episode-length", "10", "--population", "20", "--part
 def run_dir(tmp_path_factory) -> Path:
     launcher = LAUNCHERS["cartpole"]
     out = tmp_path_factory.mktemp("runs")
-    return cli.main(launcher.prog, launcher.envs, launcher.default_env, [*TINY, "--out", str(out)])
+    return runner.main(launcher.prog, launcher.envs, launcher.default_env, [*TINY, "--out", str(out)])
 
 
 def test_variants_replan_the_same_episodes(run_dir):
@@ -37,7 +38,7 @@ def test_variants_replan_the_same_episodes(run_dir):
 
 
 def test_optimizer_variant_takes_the_presets_icem_then_the_other_keys(run_dir):
-    settings, _ = evaluate.load_run_model(run_dir)
+    settings, _ = run_model.load_run_model(run_dir)
     base, preset = settings.preset.planner, settings.preset
     icem = evaluate.planner_variant(base, "optimizer=icem", preset)
     assert icem.cem == preset.optimizer("icem") and icem.cem.optimizer == "icem"
@@ -49,7 +50,7 @@ def test_optimizer_variant_takes_the_presets_icem_then_the_other_keys(run_dir):
 
 
 def test_members_variant_plans_with_the_first_members(run_dir):
-    settings, model = evaluate.load_run_model(run_dir)
+    settings, model = run_model.load_run_model(run_dir)
     one = evaluate.model_variant(model, "members=1,population=40")
     assert one.num_members == 1 and evaluate.model_variant(model, "horizon=3") is model
     [own, single] = evaluate.evaluate(run_dir, ["members=1"], 1, seed=5)
@@ -64,7 +65,7 @@ def other_seed(tmp_path_factory) -> Path:
     """A second cartpole run (seed 1, 2 trials): other transitions, the same task."""
     launcher = LAUNCHERS["cartpole"]
     out = tmp_path_factory.mktemp("other")
-    return cli.main(launcher.prog, launcher.envs, launcher.default_env,
+    return runner.main(launcher.prog, launcher.envs, launcher.default_env,
                     [*TINY, "--trials", "2", "--seed", "1", "--out", str(out)])
 
 
@@ -77,12 +78,12 @@ def same_state(a, b) -> bool:
 @pytest.mark.parametrize("model", ["ensemble", "epinet"])
 def test_replayed_fits_give_the_checkpoints_model_bit_for_bit(tmp_path, model):
     launcher = LAUNCHERS["cartpole"]
-    run = cli.main(launcher.prog, launcher.envs, launcher.default_env,
+    run = runner.main(launcher.prog, launcher.envs, launcher.default_env,
                    [*TINY, "--trials", "3", "--model", model, "--out", str(tmp_path)])
-    _, saved = evaluate.load_run_model(run)
-    _, replayed = evaluate.load_run_model(run, 3)
-    _, earlier = evaluate.load_run_model(run, 2)
-    _, more = evaluate.load_run_model(run, data_dir=run)  # trials 1-3's fits and one on all
+    _, saved = run_model.load_run_model(run)
+    _, replayed = run_model.load_run_model(run, 3)
+    _, earlier = run_model.load_run_model(run, 2)
+    _, more = run_model.load_run_model(run, data_dir=run)  # trials 1-3's fits and one on all
     assert same_state(saved, replayed)
     assert not same_state(saved, earlier) and not same_state(saved, more)
 
@@ -96,8 +97,8 @@ def test_refits_plan_with_the_run_init_on_the_chosen_data(run_dir, other_seed):
     assert own.returns == same.returns == checkpoint.returns  # a 1-trial run: trial 1's model
     assert other.returns != own.returns  # the other run's random rollout, another model
     assert later.returns != other.returns  # and its trial 1 as well: a second fit
-    _, model = evaluate.load_run_model(run_dir, 2, data_dir=other_seed)
-    _, again = evaluate.load_run_model(run_dir, 2, data_dir=other_seed)
+    _, model = run_model.load_run_model(run_dir, 2, data_dir=other_seed)
+    _, again = run_model.load_run_model(run_dir, 2, data_dir=other_seed)
     assert same_state(model, again)  # the replay is deterministic
 
 
@@ -149,7 +150,7 @@ def test_an_unwritable_out_stops_before_the_episodes(run_dir, tmp_path, capsys, 
 
 def test_bad_refits_are_one_line_and_exit_2(run_dir, tmp_path, capsys):
     launcher = LAUNCHERS["mountain_car"]
-    car = cli.main(launcher.prog, launcher.envs, launcher.default_env, [*TINY, "--out", str(tmp_path)])
+    car = runner.main(launcher.prog, launcher.envs, launcher.default_env, [*TINY, "--out", str(tmp_path)])
     err = usage_error(evaluate.main, [str(run_dir), "--data", str(car)], capsys)
     assert f"--data {car}: a run of mountain_car" in err and "not of cartpole" in err
     err = usage_error(evaluate.main, [str(run_dir), "--data", str(tmp_path)], capsys)
@@ -169,20 +170,20 @@ def test_replanning_dtype_is_the_runs_unless_the_cpu_lacks_bfloat16(tmp_path, mo
     from pets_torch import precision
 
     launcher = LAUNCHERS["cartpole"]
-    run = cli.main(launcher.prog, launcher.envs, launcher.default_env,
+    run = runner.main(launcher.prog, launcher.envs, launcher.default_env,
                    [*TINY, "--trials", "2", "--dtype", "bfloat16", "--out", str(tmp_path)])
     capsys.readouterr()
     monkeypatch.setattr(precision, "native_bfloat16", lambda device: True)
-    settings, model16 = evaluate.load_run_model(run, 2)
+    settings, model16 = run_model.load_run_model(run, 2)
     assert settings.model_config.inference_dtype == "bfloat16" and capsys.readouterr().err == ""
     monkeypatch.setattr(precision, "native_bfloat16", lambda device: False)
-    settings, model32 = evaluate.load_run_model(run, 2)
+    settings, model32 = run_model.load_run_model(run, 2)
     assert settings.model_config.inference_dtype == "float32"
     assert capsys.readouterr().err.splitlines() == [
         "note: planning in float32, not the run's bfloat16: cpu has no bfloat16 matmuls in "
         "hardware; pass --dtype bfloat16 to plan in bfloat16 anyway (emulated, many times slower)"]
     assert same_state(model16, model32)
-    settings, _ = evaluate.load_run_model(run, dtype="bfloat16")  # insisting is allowed
+    settings, _ = run_model.load_run_model(run, dtype="bfloat16")  # insisting is allowed
     assert settings.model_config.inference_dtype == "bfloat16"
     [own] = evaluate.evaluate(run, [], 1, seed=2, dtype="float32")
     assert own.dtype == "float32" and "| float32 |" in evaluate.format_table([own])

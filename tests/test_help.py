@@ -1,7 +1,8 @@
 """Every flag of every command line says what it does in ``--help``."""
 import pytest
 
-from runs import bench, compare, evaluate, sweep
+from runs.drive import compare, sweep
+from runs.inspect import bench, evaluate
 
 
 @pytest.mark.parametrize("tool", [bench, compare, evaluate, sweep], ids=lambda m: m.__name__)

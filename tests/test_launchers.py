@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 from pets_torch.precision import planning_dtype
-from runs.launchers import LAUNCHERS
-from runs.presets import get_preset
-from runs.results import read_trials
+from runs.launch.launchers import LAUNCHERS
+from runs.launch.presets import get_preset
+from runs.rundir import read_trials
 
 TINY = ["--trials", "1", "--episode-length", "6", "--population", "10", "--particles", "5",
         "--horizon", "3", "--no-progress", "--threads", "1"]
@@ -61,16 +61,16 @@ def test_every_family_has_its_launcher_module():
 
 _XLA_PROBE = """
 import json, os, sys
-from runs import cli
-import runs.models as models
+from runs.launch import runner
+import runs.launch.presets as presets
 seen = {}
-real = models.make_model
+real = presets.make_model
 def spy(name, *args):  # the env as the model is built, then stop: the flags are the point
     seen["flags"], seen["jax"] = os.environ.get("XLA_FLAGS"), "jax" in sys.modules
     raise SystemExit(0)
-cli.make_model = spy
+runner.make_model = spy
 try:
-    cli.main("python -m runs.cartpole", {"cartpole": ""}, "cartpole", sys.argv[1:])
+    runner.main("python -m runs.cartpole", {"cartpole": ""}, "cartpole", sys.argv[1:])
 finally:
     print(json.dumps(seen))
 """

@@ -43,10 +43,10 @@ def test_blocking_really_blocks():
 
 _ENSEMBLE_RUN = """
 import sys
-from runs import cli
-from runs.launchers import LAUNCHERS
+from runs.launch import runner
+from runs.launch.launchers import LAUNCHERS
 launcher = LAUNCHERS["cartpole"]
-cli.main(launcher.prog, launcher.envs, launcher.default_env, {argv!r})
+runner.main(launcher.prog, launcher.envs, launcher.default_env, {argv!r})
 assert "jax" not in sys.modules, sorted(m for m in sys.modules if m.split(".")[0] == "jax")[:5]
 """
 
@@ -77,3 +77,71 @@ def test_epinet_jax_exports_load_on_first_use():
 
     assert callable(epinet_jax.predict) and epinet_jax.Epinet.__name__ == "Epinet"
     assert set(epinet_jax.__all__) >= {"EpinetConfig", "predict", "fit", "Epinet"}
+
+
+# --- runs/: rooms by job, imported downwards only ------------------------------------------------
+
+RUNS_LAYERS = {"rundir": 0, "argtypes": 0, "launch": 1, "inspect": 2, "drive": 2, "curate": 3}
+"""The rank of each part of ``runs``: a module imports only from lower ranks and its own
+subpackage; the commands (``runs/<command>.py``, ``runs.api``) sit above all of them."""
+
+
+def _runs_imports() -> dict[str, set[str]]:
+    """Every ``runs`` module's imports of other ``runs`` modules, wherever they are written
+    (module level, in functions, under ``TYPE_CHECKING``)."""
+    import ast
+
+    def name_of(path: Path) -> str:
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+    modules = {name_of(p): p for p in (ROOT / "runs").rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        found: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("runs"):
+                for alias in node.names:
+                    sub = f"{node.module}.{alias.name}"
+                    found.add(sub if sub in modules else node.module)
+            elif isinstance(node, ast.Import):
+                found |= {a.name for a in node.names if a.name.startswith("runs.")}
+        graph[name] = {m for m in found if m in modules and m != name}
+    return graph
+
+
+def _rank(module: str) -> int:
+    parts = module.split(".")
+    return RUNS_LAYERS.get(parts[1], 9) if len(parts) > 1 else 9
+
+
+def test_runs_has_no_import_cycle() -> None:
+    graph = _runs_imports()
+    assert {"runs.launch.runner", "runs.rundir", "runs.curate.report"} <= set(graph)
+    done: set[str] = set()
+
+    def visit(module: str, path: list[str]) -> None:
+        if module in path:
+            raise AssertionError("import cycle: " + " -> ".join(path[path.index(module):] + [module]))
+        if module not in done:
+            for dep in sorted(graph[module]):
+                visit(dep, [*path, module])
+            done.add(module)
+
+    for module in sorted(graph):
+        visit(module, [])
+
+
+def test_runs_imports_only_downwards() -> None:
+    upward = [f"{m} -> {d}" for m, deps in sorted(_runs_imports().items()) for d in sorted(deps)
+              if _rank(d) >= _rank(m) and d.split(".")[:2] != m.split(".")[:2]]
+    assert not upward, upward
+
+
+def test_the_rundir_module_is_torch_free() -> None:
+    """The record tools read run directories without torch (or matplotlib) installed."""
+    code = ("import sys; sys.modules['torch'] = sys.modules['matplotlib'] = None\n"
+            "import runs.rundir, runs.argtypes, runs.launch.names, runs.drive.summary")
+    result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr

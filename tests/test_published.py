@@ -21,9 +21,9 @@ import torch
 
 from pets_torch.loop import Streams, run_pets
 from pets_torch.tasks import make_task
-from runs.cli import default_threads, make_model
-from runs.presets import get_preset, on_device
-from runs.reproduce import published
+from runs.drive.reproduce import published
+from runs.launch.presets import get_preset, make_model, on_device
+from runs.launch.runner import default_threads
 
 DEVICE = "cuda" if torch.cuda.is_available() else "cpu"
 EPINET_SHARE = 0.10

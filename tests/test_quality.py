@@ -15,7 +15,7 @@ from pets_torch.quality import (
     score,
 )
 from pets_torch.uncertainty import predictive_nll
-from runs import quality
+from runs.inspect import quality
 from usage import tiny_cartpole_run, usage_error
 
 SIGMA = 0.1

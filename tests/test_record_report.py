@@ -15,12 +15,13 @@ import numpy as np
 import pytest
 
 from pets_torch.cem import OPTIMIZERS, CEMConfig, with_optimizer
-from runs import record, report
-from runs.cli import resolved_settings
-from runs.launchers import LAUNCHERS
-from runs.names import optimizer_of
-from runs.presets import get_preset
-from runs.results import TRIAL_COLUMNS, jsonable, write_config
+from runs import rundir
+from runs.curate import record, report
+from runs.launch.launchers import LAUNCHERS
+from runs.launch.names import optimizer_of
+from runs.launch.presets import get_preset
+from runs.launch.runner import resolved_settings
+from runs.rundir import TRIAL_COLUMNS, jsonable, write_config
 from usage import usage_error
 
 REPO = Path(__file__).resolve().parent.parent
@@ -123,13 +124,13 @@ def test_record_holds_exactly_the_results_and_run_json(tmp_path, git_repo):
 def test_dirty_ignores_the_records_but_not_the_code(tmp_path, git_repo):
     dest = git_repo / "docs" / "results"
     record.record_run(fake_run(tmp_path, "r", [0.0, 1.0]), dest, repo=git_repo)
-    assert record.git_commit(git_repo, exclude=dest) == (_head(git_repo), False)
-    assert record.git_commit(git_repo)[1] is True  # the untracked records, when not excluded
+    assert rundir.git_commit(git_repo, exclude=dest) == (_head(git_repo), False)
+    assert rundir.git_commit(git_repo)[1] is True  # the untracked records, when not excluded
     (git_repo / "code.py").write_text("x = 2\n")
-    assert record.git_commit(git_repo, exclude=dest) == (_head(git_repo), True)
+    assert rundir.git_commit(git_repo, exclude=dest) == (_head(git_repo), True)
     plain = tmp_path / "plain"
     plain.mkdir()
-    assert record.git_commit(plain) == (None, None)
+    assert rundir.git_commit(plain) == (None, None)
 
 
 def test_recording_again_replaces_the_record_and_keeps_cut_off_flags(tmp_path, git_repo):
@@ -283,10 +284,10 @@ def test_unusable_run_dirs_are_refused_before_anything_is_written(tmp_path, caps
 
 @pytest.mark.slow
 def test_records_a_real_run(tmp_path):
-    from runs import cli
+    from runs.launch import runner
 
     launcher = LAUNCHERS["cartpole"]
-    run = cli.main(launcher.prog, launcher.envs, launcher.default_env,
+    run = runner.main(launcher.prog, launcher.envs, launcher.default_env,
                    ["--trials", "1", "--episode-length", "10", "--population", "20",
                     "--particles", "5", "--horizon", "5", "--epochs", "1", "--threads", "1",
                     "--out", str(tmp_path / "results"), "--no-progress"])
@@ -517,13 +518,13 @@ def test_verdict_uses_a_tenth_of_the_ensembles_absolute_value(epinet, ensemble, 
 
 def test_the_commit_is_the_code_that_ran_the_run(tmp_path, git_repo):
     run = fake_run(tmp_path, "cartpole-ensemble-tsinf-fast-s0", [-5.0, 40.0, 50.0])
-    record.note_code(run, None, repo=git_repo)  # as the launcher does at the start
-    start = json.loads((run / record.CODE_JSON).read_text())
+    rundir.note_code(run, None, repo=git_repo)  # as the launcher does at the start
+    start = json.loads((run / rundir.CODE_JSON).read_text())
     assert start == {"commit": _head(git_repo), "dirty": False, "resumed": []}
     (git_repo / "code.py").write_text("x = 3\n")  # the code changes, then the run is resumed
     git = ["git", "-C", str(git_repo), "-c", "user.name=t", "-c", "user.email=t@example.com"]
     subprocess.run([*git, "commit", "-qam", "two"], check=True)
-    record.note_code(run, 1, repo=git_repo)
+    rundir.note_code(run, 1, repo=git_repo)
     first = start["commit"]
     (git_repo / "code.py").write_text("x = 4\n")  # recorded from a checkout that moved on, dirty
     meta = json.loads((record.record_run(run, tmp_path / "records", repo=git_repo) / "run.json").read_text())
@@ -608,7 +609,7 @@ def test_an_epinet_at_another_prior_scale_is_kept_apart_from_the_presets(tmp_pat
 def test_the_fast_presets_prior_scales():
     """Halfcheetah fits its data only with a small prior; pusher's prior was chosen by held-out
     NLL and spread (docs/hybrid.md)."""
-    from runs.presets import get_preset
+    from runs.launch.presets import get_preset
 
     fast = {t: get_preset(t, "fast").epinet.prior_scale
             for t in ("cartpole", "reacher3d", "pusher", "halfcheetah", "halfcheetah_gym")}

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from runs.reproduce import main, published, report
+from runs.drive.reproduce import main, published, report
 from usage import usage_error
 
 
@@ -17,7 +17,7 @@ def test_published_figures_are_recorded_with_sources():
 
 
 def _fake_run(tmp_path, returns):
-    from runs.results import TRIAL_COLUMNS
+    from runs.rundir import TRIAL_COLUMNS
 
     (tmp_path / "config.json").write_text('{"task": "cartpole", "model": "epinet", "preset": "fast"}')
     lines = [",".join(TRIAL_COLUMNS)]

@@ -9,9 +9,11 @@ from pathlib import Path
 import pytest
 import torch
 
-from runs import cli, record
-from runs.launchers import LAUNCHERS
-from runs.results import read_trials, write_config
+from runs import rundir
+from runs.curate import record
+from runs.launch import runner
+from runs.launch.launchers import LAUNCHERS
+from runs.rundir import read_trials, write_config
 
 TINY = ["--trials", "3", "--episode-length", "25", "--population", "20", "--particles", "5",
         "--horizon", "5", "--no-progress", "--threads", "1", "--seed", "7"]
@@ -26,7 +28,7 @@ def _run_dir(stdout: str) -> Path:
 @pytest.mark.parametrize("model", ["ensemble", "epinet"])
 def test_killed_run_resumes_to_identical_results(tmp_path, model):
     flags = [*TINY, "--model", model]
-    head, _ = record.git_commit(record.REPO, exclude=record.REPO / record.DEFAULT_DEST)
+    head, _ = rundir.git_commit(rundir.REPO, exclude=rundir.REPO / record.DEFAULT_DEST)
     full = subprocess.run([*CMD, *flags, "--out", str(tmp_path / "full")], capture_output=True,
                           text=True, timeout=600)
     assert full.returncode == 0, full.stderr
@@ -76,7 +78,7 @@ def _fake_run_dir(tmp_path, checkpoint: dict) -> Path:
     run_dir = tmp_path / "run"
     run_dir.mkdir()
     (run_dir / "argv.json").write_text(json.dumps(TINY))
-    write_config(run_dir, cli.resolved_settings(launcher.prog, launcher.envs,
+    write_config(run_dir, runner.resolved_settings(launcher.prog, launcher.envs,
                                                 launcher.default_env, TINY))
     torch.save(checkpoint, run_dir / "checkpoint.pt")
     return run_dir
@@ -115,7 +117,7 @@ def test_resume_keeps_the_dtype_the_run_started_in(tmp_path, monkeypatch):
     """``--dtype auto`` depends on the CPU: a bfloat16 run moved to a CPU without bfloat16
     matmuls goes on in bfloat16 (same results), and one started in float32 stays float32."""
     from pets_torch import precision
-    from runs.settings import resolve
+    from runs.launch.settings import resolve
 
     launcher = LAUNCHERS["cartpole"]
     for native, dtype in ((True, "bfloat16"), (False, "float32")):
@@ -167,17 +169,17 @@ def test_a_run_of_another_launchers_task_names_the_launcher_that_resumes_it(tmp_
 def test_ctrl_c_names_the_command_that_continues_the_run(tmp_path, monkeypatch, capsys):
     """The interrupted run's message says how to go on; the dtype note says how to insist."""
     from pets_torch import precision
-    from runs.settings import resolve
+    from runs.launch.settings import resolve
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "run_pets", interrupted)
+    monkeypatch.setattr(runner, "run_pets", interrupted)
     monkeypatch.setattr(precision, "native_bfloat16", lambda device: False)
     settings = resolve(LAUNCHERS["cartpole"], [*TINY, "--no-tensorboard", "--out", str(tmp_path)])
     assert settings.dtype_fallback  # the fast preset plans in bfloat16
     with pytest.raises(SystemExit) as stopped:
-        cli.run(settings)
+        runner.run(settings)
     assert stopped.value.code == 130
     [run_dir] = tmp_path.iterdir()
     assert capsys.readouterr().err.splitlines() == [

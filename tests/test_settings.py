@@ -8,10 +8,11 @@ from epinet_jax import EpinetConfig
 from pets_torch import precision
 from pets_torch.ensemble import EnsembleConfig
 from pets_torch.tasks import TASKS
-from runs.launchers import LAUNCHERS, launcher_for
-from runs.models import MODELS, default_threads, model_entry
-from runs.presets import FAST_MAX_TRAIN_STEPS, PRESET_NAMES, PRESETS, get_preset
-from runs.settings import first_difference, resolve
+from runs.launch.launchers import LAUNCHERS
+from runs.launch.models import MODELS, default_threads, model_entry
+from runs.launch.owners import launcher_for
+from runs.launch.presets import FAST_MAX_TRAIN_STEPS, PRESET_NAMES, PRESETS, get_preset
+from runs.launch.settings import first_difference, resolve
 from usage import usage_error
 
 CARTPOLE = LAUNCHERS["cartpole"]

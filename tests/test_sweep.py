@@ -10,9 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from runs import cli, compare, sweep
-from runs.launchers import LAUNCHERS
-from runs.results import read_trials
+from runs import rundir
+from runs.drive import compare, sweep
+from runs.launch import runner
+from runs.launch.launchers import LAUNCHERS
+from runs.rundir import read_trials
 from usage import usage_error
 
 TINY = ["--episode-length", "10", "--population", "20", "--particles", "5", "--horizon", "5"]
@@ -32,7 +34,7 @@ def _sweep(out: Path, seeds: str, trials: int, extra: list[str], *more: str,
 def _reference(out: Path, seed: int, trials: int, extra: list[str], model: str = "ensemble") -> list[dict]:
     """The same run made by the launcher in this process."""
     launcher = LAUNCHERS["cartpole"]
-    run = cli.main(launcher.prog, launcher.envs, launcher.default_env,
+    run = runner.main(launcher.prog, launcher.envs, launcher.default_env,
                    ["--model", model, "--seed", str(seed), "--trials", str(trials), *extra,
                     "--threads", "1", "--out", str(out), "--no-progress"])
     return read_trials(run / "trials.csv")
@@ -45,7 +47,7 @@ def _results(rows: list[dict]) -> list[dict]:
 def _sweep_run(runs_dir: Path, seed: int) -> Path:
     """The directory holding the sweep's finished cartpole run of ``seed``."""
     for run in sorted(runs_dir.iterdir()):
-        argv = json.loads((run / sweep.TAG).read_text())
+        argv = json.loads((run / compare.TAG).read_text())
         if argv[argv.index("--seed") + 1] == str(seed) and (run / "trials.csv").is_file():
             rows = read_trials(run / "trials.csv")
             if rows and int(rows[-1]["trial"]) == int(argv[argv.index("--trials") + 1]):
@@ -111,7 +113,7 @@ def test_killed_sweep_restarts_to_the_same_results(tmp_path):
     restarted = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert restarted.returncode == 0, restarted.stderr
     assert "2 runs, 2 done" in restarted.stdout
-    tag = json.loads((killed / sweep.TAG).read_text())
+    tag = json.loads((killed / compare.TAG).read_text())
     seed = int(tag[tag.index("--seed") + 1])
     assert _sweep_run(out / "runs", seed) == killed  # resumed in place, not started again
     for s in (0, 1):
@@ -129,7 +131,7 @@ def test_failing_run_is_reported_and_the_others_finish(tmp_path):
     spec = next(s for s in sweep.plan_runs(sweep.parse_settings(flags)) if s.seed == "0")
     run = tmp_path / "runs" / "cartpole-ensemble-tsinf-fast-s0"
     run.mkdir(parents=True)
-    (run / sweep.TAG).write_text(json.dumps(list(spec.argv)))
+    (run / compare.TAG).write_text(json.dumps(list(spec.argv)))
     (run / "argv.json").write_text(json.dumps([*spec.argv, "--out", str(run.parent), "--no-progress"]))
     (run / "config.json").write_text(json.dumps(spec.settings, indent=2))
     (run / "checkpoint.pt").write_bytes(b"cut short")
@@ -183,13 +185,13 @@ def _fake_run(runs_dir: Path, name: str, argv: list[str], rows: int, settings: d
     """A run directory as the launcher leaves it: tag, config, ``rows`` trials, checkpoint."""
     run = runs_dir / name
     run.mkdir(parents=True)
-    (run / sweep.TAG).write_text(json.dumps(argv))
+    (run / compare.TAG).write_text(json.dumps(argv))
     (run / "config.json").write_text(json.dumps(settings))
     (run / "argv.json").write_text(json.dumps(argv))
     lines = ["trial,return"] + [f"{t},{-t}" for t in range(rows)]
     (run / "trials.csv").write_text("\n".join(lines) + "\n")
     if checkpoint:
-        (run / cli.CHECKPOINT).write_bytes(b"")
+        (run / rundir.CHECKPOINT).write_bytes(b"")
     return run
 
 
@@ -203,7 +205,7 @@ def test_reuse_and_resume_match_the_flags_in_any_order(tmp_path):
     assert compare.find_finished_run(tmp_path, compare_order, 3, settings) == done
     assert compare.find_finished_run(tmp_path, compare_order, 3, {"seed": 2}) is None
     assert compare.find_finished_run(tmp_path, compare_order, 4, settings) is None  # unfinished
-    assert sweep.find_resumable_run(tmp_path, compare_order, settings) == done
+    assert compare.find_resumable_run(tmp_path, compare_order, settings) == done
 
 
 def test_a_restart_removes_only_starts_killed_before_their_first_checkpoint(tmp_path):
@@ -212,12 +214,12 @@ def test_a_restart_removes_only_starts_killed_before_their_first_checkpoint(tmp_
     partial = _fake_run(tmp_path, "partial", argv, 2, {})
     other = _fake_run(tmp_path, "other", [*argv[:3], "1", *argv[4:]], 1, {}, checkpoint=False)
     reordered = ["--trials", "3", "--seed", "0", "--env", "cartpole"]
-    assert sweep.remove_stale_starts(tmp_path, reordered) == [stale]
+    assert compare.remove_stale_starts(tmp_path, reordered) == [stale]
     assert not stale.exists() and partial.is_dir() and other.is_dir()
 
 
 def test_launcher_flags_are_the_sweeps_own_and_reach_every_run():
-    from runs import flags
+    from runs.launch import flags
 
     s = sweep.parse_settings(["--envs", "cartpole", "--seeds", "0", "--trials", "2",
                               "--population", "30", "--eval-every", "2", "--", "--horizon", "4"])

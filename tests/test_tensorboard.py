@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from pets_torch.loop import TrialResult
-from runs.tensorboard_log import SCALARS, TENSORBOARD_DIR, TensorBoardLog, trial_scalars
+from runs.launch.tensorboard_log import SCALARS, TENSORBOARD_DIR, TensorBoardLog, trial_scalars
 
 event_accumulator = pytest.importorskip(
     "tensorboard.backend.event_processing.event_accumulator",

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 import torch
 
-import runs.video as video
+import runs.inspect.video as video
+import runs.launch.video_log as video_log
 from pets_torch.buffer import ReplayBuffer
 from pets_torch.cem import CEMConfig
 from pets_torch.ensemble import EnsembleConfig, ProbabilisticEnsemble
@@ -23,7 +24,7 @@ from pets_torch.loop import Hooks, Streams, run_episode, run_pets
 from pets_torch.mpc import PlannerConfig
 from pets_torch.tasks import TASKS, make_task
 from pets_torch.tasks.cartpole import cartpole_swingup_task
-from runs.video import NO_GL_MESSAGE, VideoRecorder, make_video_recorder, video_path
+from runs.launch.video_log import NO_GL_MESSAGE, VideoRecorder, make_video_recorder, video_path
 from usage import usage_error
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -108,7 +109,7 @@ def test_render_failure_turns_video_off_in_one_line(tmp_path: Path, capsys) -> N
 
 
 def test_without_gl_the_run_says_what_to_install(tmp_path: Path, monkeypatch, capsys) -> None:
-    monkeypatch.setattr(video, "gl_backend", lambda: None)
+    monkeypatch.setattr(video_log, "gl_backend", lambda: None)
     assert make_video_recorder(tmp_path, 5, cartpole_swingup_task()) is None
     assert capsys.readouterr().err == NO_GL_MESSAGE + "\n"
     assert make_video_recorder(tmp_path, 0, cartpole_swingup_task()) is None  # off: silent
@@ -116,11 +117,11 @@ def test_without_gl_the_run_says_what_to_install(tmp_path: Path, monkeypatch, ca
 
 
 def test_unknown_backend_does_not_render() -> None:
-    assert not video._renders_with("no-such-backend")
+    assert not video_log._renders_with("no-such-backend")
 
 
 def test_mountain_car_needs_pygame() -> None:
-    reason = video.video_unavailable(make_task("mountain_car"))
+    reason = video_log.video_unavailable(make_task("mountain_car"))
     try:
         import pygame  # noqa: F401
     except ImportError:
@@ -134,10 +135,10 @@ def test_mountain_car_needs_pygame() -> None:
 @pytest.fixture(scope="module")
 def gl() -> str:
     """The working GL backend, selected for this process; skips the test without one."""
-    backend = video.gl_backend()
+    backend = video_log.gl_backend()
     if backend is None:
         pytest.skip(NO_GL_MESSAGE)
-    video.use_gl(backend)
+    video_log.use_gl(backend)
     return backend
 
 
@@ -252,7 +253,6 @@ def test_replay_of_a_non_run_is_a_clean_error(tmp_path: Path) -> None:
     (["--zoom", "inf"], "'inf' must be finite"),
 ])
 def test_bad_numbers_are_one_line_naming_the_value(tmp_path: Path, capsys, flags, message) -> None:
-    from runs import video
 
     err = usage_error(video.main, [str(tmp_path), "--out", str(tmp_path / "x.gif"), *flags], capsys)
     assert message in err
@@ -262,13 +262,13 @@ def test_bad_numbers_are_one_line_naming_the_value(tmp_path: Path, capsys, flags
 def test_launcher_records_video_and_tensorboard_beside_trials_csv(tmp_path: Path, gl: str) -> None:
     from tensorboard.backend.event_processing import event_accumulator
 
-    from runs import cli
-    from runs.launchers import launcher_for
-    from runs.results import read_trials
-    from runs.tensorboard_log import TENSORBOARD_DIR
+    from runs.launch import runner
+    from runs.launch.owners import launcher_for
+    from runs.launch.tensorboard_log import TENSORBOARD_DIR
+    from runs.rundir import read_trials
 
     launcher = launcher_for("cartpole")
-    run_dir = cli.main(launcher.prog, launcher.envs, launcher.default_env, [
+    run_dir = runner.main(launcher.prog, launcher.envs, launcher.default_env, [
         "--trials", "2", "--episode-length", "8", "--population", "20", "--particles", "5",
         "--horizon", "4", "--record-video", "2", "--out", str(tmp_path), "--no-progress"])
     assert sorted(p.name for p in run_dir.glob("video_*")) == ["video_trial002.mp4"]

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
 if TYPE_CHECKING:
-    from runs.bench import BenchResult
+    from runs.inspect.bench import BenchResult
 
 TASKS = ("cartpole", "pusher")
 PRESETS = ("fast", "paper")
@@ -141,8 +141,8 @@ def run_benches(report: Report, args: argparse.Namespace) -> dict[tuple[str, ...
     ``(task, preset, dtype, model)``."""
     import torch
 
-    from runs import bench
-    from runs.models import default_threads
+    from runs.inspect import bench
+    from runs.launch.models import default_threads
 
     o = bench.Overrides(args.members, args.hidden, args.population, args.particles,
                         args.horizon, args.iterations)
@@ -189,7 +189,7 @@ def launcher_command(model: str, out: Path, args: argparse.Namespace) -> list[st
 
 def run_launchers(report: Report, args: argparse.Namespace) -> None:
     """A paper-preset cartpole run of each model; one row each from its trials.csv."""
-    from runs.results import read_trials
+    from runs.rundir import read_trials
 
     with tempfile.TemporaryDirectory(prefix="gpu_check_") as tmp:
         for model in MODELS:
@@ -250,7 +250,7 @@ def _names(allowed: Sequence[str], what: str):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from runs.flags import CleanParser, positive_int, widths
+    from runs.argtypes import CleanParser, positive_int, widths
 
     p = CleanParser(prog="python -m tools.gpu_check", description=__doc__.split("\n\n")[0])
     p.add_argument("--device", default=None, choices=("cpu", "cuda"),
@@ -285,7 +285,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     import torch
 
-    from runs import bench
+    from runs.inspect import bench
 
     args.device = args.device or bench.default_device()
     try:

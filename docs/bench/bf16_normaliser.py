@@ -24,8 +24,8 @@ from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.ensemble import ProbabilisticEnsemble
 from pets_torch.loop import run_episode
 from pets_torch.tasks import make_task
-from runs.presets import get_preset
-from runs.run_files import load_checkpoint
+from runs.launch.presets import get_preset
+from runs.rundir import load_checkpoint
 
 torch.set_num_threads(1)
 

@@ -8,8 +8,7 @@ import torch
 
 from pets_torch.loop import Streams, run_pets
 from pets_torch.tasks import make_task
-from runs.cli import make_model
-from runs.presets import get_preset
+from runs.launch.presets import get_preset, make_model
 
 trials = int(sys.argv[1]) if len(sys.argv) > 1 else 5
 torch.set_num_threads(1)

@@ -30,10 +30,9 @@ from pets_torch.loop import Streams, run_episode
 from pets_torch.quality import score
 from pets_torch.tasks import make_task
 from pets_torch.uncertainty import measure
-from runs.models import make_model
-from runs.presets import get_preset, on_device
-from runs.quality import heldout_transitions
-from runs.results import read_trials
+from runs.inspect.quality import heldout_transitions
+from runs.launch.presets import get_preset, make_model, on_device
+from runs.rundir import read_trials
 
 torch.set_num_threads(1)
 task_name, run_dir = sys.argv[1], Path(sys.argv[2])

@@ -18,10 +18,8 @@ import torch
 
 from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.uncertainty import measure
-from runs.checkpoint import load_run_model
-from runs.results import read_trials
-from runs.run_files import load_checkpoint
-from runs.settings import CHECKPOINT
+from runs.inspect.run_model import load_run_model
+from runs.rundir import CHECKPOINT, load_checkpoint, read_trials
 
 INDICES = 8
 

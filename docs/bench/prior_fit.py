@@ -26,10 +26,8 @@ from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.loop import Streams
 from pets_torch.tasks import make_task
 from pets_torch.uncertainty import measure
-from runs.models import make_model
-from runs.presets import get_preset
-from runs.run_files import load_checkpoint
-from runs.settings import CHECKPOINT, CONFIG
+from runs.launch.presets import get_preset, make_model
+from runs.rundir import CHECKPOINT, CONFIG, load_checkpoint
 
 torch.set_num_threads(1)
 run_dir, train, held = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])

@@ -9,9 +9,8 @@ from torch.profiler import ProfilerActivity, profile
 from pets_torch.loop import Streams
 from pets_torch.mpc import MPCPlanner
 from pets_torch.tasks import make_task
-from runs.bench import Overrides, apply_overrides
-from runs.models import make_model
-from runs.presets import get_preset
+from runs.inspect.bench import Overrides, apply_overrides
+from runs.launch.presets import get_preset, make_model
 
 task_name = sys.argv[1] if len(sys.argv) > 1 else "pusher"
 torch.set_num_threads(1)

@@ -1,7 +1,7 @@
 """Whether replaying a run's fits gives its checkpoint's model bit for bit.
 
 ``python docs/bench/replay_check.py RUN_DIR [THREADS]``: the checkpoint's model (the one that
-planned the last trial) against :func:`runs.checkpoint.load_run_model` with ``trial`` = the
+planned the last trial) against :func:`runs.inspect.run_model.load_run_model` with ``trial`` = the
 last trial, on THREADS torch threads (default 1: the thread count of the runs of
 ``docs/reproduction.md``; another count may change the sums' order). Prints the number of
 arrays compared and how many differ, and the largest difference.
@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from runs.checkpoint import load_run_model, state_arrays
-from runs.models import keep_xla_to_one_thread
-from runs.results import read_trials
+from runs.inspect.run_model import load_run_model, state_arrays
+from runs.launch.models import keep_xla_to_one_thread
+from runs.rundir import read_trials
 
 
 def main(run_dir: Path, threads: int) -> None:

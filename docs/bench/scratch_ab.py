@@ -10,9 +10,8 @@ from pets_torch.ensemble import ProbabilisticEnsemble
 from pets_torch.loop import Streams
 from pets_torch.mpc import MPCPlanner
 from pets_torch.tasks import make_task
-from runs.bench import Overrides, apply_overrides
-from runs.models import make_model
-from runs.presets import get_preset
+from runs.inspect.bench import Overrides, apply_overrides
+from runs.launch.presets import get_preset, make_model
 
 threads, rounds = int(sys.argv[1]), int(sys.argv[2])
 torch.set_num_threads(threads)

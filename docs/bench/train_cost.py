@@ -4,8 +4,8 @@ from dataclasses import replace
 
 import torch
 
-from runs.bench import bench_training
-from runs.presets import get_preset
+from runs.inspect.bench import bench_training
+from runs.launch.presets import get_preset
 
 torch.set_num_threads(1)
 for task in ("pusher", "reacher3d"):

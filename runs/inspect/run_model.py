@@ -13,11 +13,20 @@ from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Streams, check_resumable
 from pets_torch.precision import planning_dtype
-from runs.launchers import launcher_for
-from runs.models import make_model
-from runs.results import read_trials
-from runs.run_files import RunFileError, load_checkpoint, read_argv, read_config
-from runs.settings import ARGV, CHECKPOINT, CONFIG, RunSettings, resolve
+from runs.launch.owners import launcher_for
+from runs.launch.presets import make_model
+from runs.launch.settings import RunSettings, resolve
+from runs.rundir import (
+    ARGV,
+    CHECKPOINT,
+    CONFIG,
+    TRIALS,
+    RunFileError,
+    load_checkpoint,
+    read_argv,
+    read_config,
+    read_trials,
+)
 
 DTYPE_HELP = ("planning dtype of the model's matmuls: auto = the run's own, float32 where it "
               "was bfloat16 and this device has no bfloat16 hardware (default: %(default)s)")
@@ -27,7 +36,7 @@ DTYPE_HELP = ("planning dtype of the model's matmuls: auto = the run's own, floa
 def _fit_sizes(run_dir: Path, trial: int) -> list[int]:
     """The data of the fits of trials 1..``trial``, in transitions (the ``env_steps`` of trials
     0..``trial - 1``); ValueError naming ``--trial`` when the run ends before it."""
-    steps = {int(row["trial"]): int(row["env_steps"]) for row in read_trials(run_dir / "trials.csv")}
+    steps = {int(row["trial"]): int(row["env_steps"]) for row in read_trials(run_dir / TRIALS)}
     if not all(t in steps for t in range(trial)):
         last = max(steps, default=-1)
         raise ValueError(f"--trial {trial}: the trials.csv of {run_dir} ends at trial {last}, so "
@@ -89,7 +98,7 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
         model.set_state(checkpoint["model"])
         return settings, model
     data_dir = data_dir or run_dir
-    rows = len(read_trials(data_dir / "trials.csv"))
+    rows = len(read_trials(data_dir / TRIALS))
     # trial t's fit is on the env_steps of trial t - 1; with no trial, every trial's fit and
     # then one on all the data's transitions (the fit its next trial would have planned with)
     sizes = _fit_sizes(data_dir, rows if trial is None else trial)
@@ -100,7 +109,7 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
 
 
 def _checkpoint(run_dir: Path, device: str) -> dict[str, Any]:
-    """``run_dir``'s checkpoint, loaded safely (:func:`runs.run_files.load_checkpoint`);
+    """``run_dir``'s checkpoint, loaded safely (:func:`runs.rundir.load_checkpoint`);
     RunFileError (one line) unless it is one this version can use."""
     path = run_dir / CHECKPOINT
     checkpoint = load_checkpoint(path, map_location=device)

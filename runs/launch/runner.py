@@ -1,5 +1,5 @@
 """The shared command line of the task launchers (``python -m runs.cartpole`` and siblings):
-resolve the flags (:mod:`runs.settings`), run PETS, write the run directory."""
+resolve the flags (:mod:`runs.launch.settings`), run PETS, write the run directory."""
 from __future__ import annotations
 
 import json
@@ -11,23 +11,32 @@ from typing import Any, Callable, Sequence
 import torch
 
 from pets_torch.loop import Hooks, Streams, TrialResult, check_resumable, run_pets
-from runs.flags import CleanParser, launcher_parser
-from runs.launchers import Launcher, launcher_for
-from runs.models import MODELS, default_threads, keep_xla_to_one_thread, make_model
-from runs.record import CODE_JSON, note_code
-from runs.results import TrialLog, new_run_dir, plot_learning_curve, read_trials, write_config
-from runs.run_files import RunFileError, load_checkpoint, read_config, save_checkpoint
-from runs.settings import (
+from runs.argtypes import CleanParser
+from runs.launch.flags import launcher_parser
+from runs.launch.launchers import Launcher
+from runs.launch.models import MODELS, default_threads, keep_xla_to_one_thread
+from runs.launch.owners import launcher_for
+from runs.launch.presets import make_model
+from runs.launch.settings import RunSettings, fail, resolve, resolve_task_and_preset
+from runs.launch.tensorboard_log import TensorBoardLog
+from runs.launch.video_log import VideoRecorder, make_video_recorder
+from runs.rundir import (
     ARGV,
     CHECKPOINT,
+    CODE_JSON,
     CONFIG,
-    RunSettings,
-    fail,
-    resolve,
-    resolve_task_and_preset,
+    TRIALS,
+    RunFileError,
+    TrialLog,
+    load_checkpoint,
+    new_run_dir,
+    note_code,
+    plot_learning_curve,
+    read_config,
+    read_trials,
+    save_checkpoint,
+    write_config,
 )
-from runs.tensorboard_log import TensorBoardLog
-from runs.video import VideoRecorder, make_video_recorder
 
 # The registry's and the resolver's names too: the sweep, video and bench tools import them here.
 __all__ = ["CHECKPOINT", "MODELS", "CleanParser", "build_parser", "default_threads", "main",
@@ -151,7 +160,7 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
 def outcome(run_dir: Path) -> str:
     """``best return 179.0 (trial 12), last 175.3 (trial 15)``: the MPC trials of a run's
     ``trials.csv`` (trial 0, random actions, left out); empty before its first MPC trial."""
-    rows = [r for r in read_trials(run_dir / "trials.csv") if int(r["trial"]) > 0]
+    rows = [r for r in read_trials(run_dir / TRIALS) if int(r["trial"]) > 0]
     if not rows:
         return ""
     best = max(rows, key=lambda r: float(r["return"]))

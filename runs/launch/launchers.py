@@ -6,7 +6,6 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from pets_torch.tasks import TASKS
-from pets_torch.tasks.custom import CUSTOM_PREFIX
 
 
 @dataclass(frozen=True)
@@ -20,10 +19,10 @@ class Launcher:
     default_env: str
     """The ``--env`` default."""
     parser: Callable[["Launcher"], Any] | None = None
-    """Builds its flags' parser; None: :func:`runs.flags.launcher_parser` (the task launchers)."""
+    """Builds its flags' parser; None: :func:`runs.launch.flags.launcher_parser` (the task launchers)."""
     settings: Callable[..., Any] | None = None
     """``settings(launcher, args, argv)``: a parsed fresh-run command line's
-    :class:`runs.settings.RunSettings`; None: :func:`runs.settings.from_args`."""
+    :class:`runs.launch.settings.RunSettings`; None: :func:`runs.launch.settings.from_args`."""
 
 
 def _launchers() -> dict[str, Launcher]:
@@ -46,15 +45,3 @@ def _launchers() -> dict[str, Launcher]:
 LAUNCHERS: dict[str, Launcher] = _launchers()
 """Launchers by family. Each defaults to the PETS-paper variant where there is one: it is the
 task the published figures (tests/data) were measured on."""
-
-
-def launcher_for(task: str) -> Launcher:
-    """The launcher whose ``--env`` accepts ``task``; ValueError listing the tasks otherwise."""
-    for launcher in LAUNCHERS.values():
-        if task in launcher.envs:
-            return launcher
-    if task.startswith(CUSTOM_PREFIX):  # a custom env's run (python -m runs.custom)
-        from runs.custom import LAUNCHER  # imports this module: only when asked
-
-        return LAUNCHER
-    raise ValueError(f"task '{task}' is not one of {', '.join(TASKS)}")

@@ -8,93 +8,27 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from epinet_jax.config import EpinetConfig
 from pets_torch.cem import OPTIMIZERS
 from pets_torch.mpc import PROPAGATIONS, PlannerConfig
 from pets_torch.precision import DTYPES
-from runs.launchers import Launcher
-from runs.models import MODELS
-from runs.presets import FAST_ICEM, FAST_MAX_TRAIN_STEPS, PRESET_NAMES
-
-
-class CleanParser(argparse.ArgumentParser):
-    """argparse whose errors are one line on stderr and exit code 2 (no usage dump)."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def _at_least(cast: Callable[[str], float], minimum: float, kind: str) -> Callable[[str], Any]:
-    """An argparse type: ``cast(text)``, at least ``minimum``; errors name the bad value."""
-
-    def parse(text: str):
-        try:
-            value = cast(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"'{text}' is not {kind}") from None
-        if not value >= minimum:  # also rejects NaN
-            raise argparse.ArgumentTypeError(f"{value} must be >= {minimum}")
-        return value
-
-    return parse
-
-
-positive_int = _at_least(int, 1, "an integer")
-nonnegative_int = _at_least(int, 0, "an integer")
-nonnegative_float = _at_least(float, 0, "a number")
-
-
-def finite_float(text: str) -> float:
-    """An argparse type: a finite number."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if value != value or value in (float("inf"), float("-inf")):
-        raise argparse.ArgumentTypeError(f"'{text}' must be finite")
-    return value
-
-
-def _positive_int_tuple(text: str, too_small: str) -> tuple[int, ...]:
-    """Comma-separated integers, each >= 1; ``too_small`` is the error's text after the value."""
-    try:
-        values = tuple(int(t) for t in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a comma-separated list of integers") from None
-    if not values or min(values) < 1:
-        raise argparse.ArgumentTypeError(f"'{text}'{too_small}")
-    return values
-
-
-def positive_ints(text: str) -> tuple[int, ...]:
-    """An argparse type: comma-separated integers, each >= 1 (trials, steps)."""
-    return _positive_int_tuple(text, ": every entry must be >= 1")
-
-
-def widths(text: str) -> tuple[int, ...]:
-    """An argparse type: comma-separated layer widths, each >= 1."""
-    return _positive_int_tuple(text, " must list widths >= 1")
-
-
-def csv_of(check: Callable[[str], Any]) -> Callable[[str], list[str]]:
-    """An argparse type: a comma-separated list, each item checked by ``check``. The items stay
-    as typed, because they go into the runs' command lines verbatim (what reuse matches on)."""
-
-    def parse(text: str) -> list[str]:
-        items = [t for t in text.split(",") if t]
-        if not items:
-            raise argparse.ArgumentTypeError(f"'{text}' lists nothing")
-        for item in items:
-            check(item)
-        return items
-
-    return parse
+from runs.argtypes import (
+    CleanParser,
+    finite_float,
+    nonnegative_float,
+    nonnegative_int,
+    positive_int,
+    widths,
+)
+from runs.launch.launchers import Launcher
+from runs.launch.models import MODELS
+from runs.launch.presets import FAST_ICEM, FAST_MAX_TRAIN_STEPS, PRESET_NAMES
 
 
 def model_name(text: str) -> str:
-    """An argparse type: a registered model (:data:`runs.models.MODELS`)."""
+    """An argparse type: a registered model (:data:`runs.launch.models.MODELS`)."""
     if text not in MODELS:
         raise argparse.ArgumentTypeError(f"model '{text}' is not one of {', '.join(MODELS)}")
     return text

@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import sys
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable
+from typing import Any, Callable
 
 import torch
 
@@ -18,9 +18,6 @@ from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Streams
 from pets_torch.mpc import PlannerConfig
 from pets_torch.tasks.task import Task
-
-if TYPE_CHECKING:
-    from runs.presets import Preset
 
 
 def _no_check(config: Any, planner: PlannerConfig) -> None:
@@ -34,7 +31,7 @@ class ModelEntry:
     summary: str
     """One line for ``--help``: what the model is."""
     preset_field: str
-    """The :class:`runs.presets.Preset` field holding this model's config."""
+    """The :class:`runs.launch.presets.Preset` field holding this model's config."""
     factory: Callable[[Task, Any, Streams, str], DynamicsModel]
     """``factory(task, config, streams, device)``: the model sized for the task, initialised
     from ``streams.init``. Imports the model's framework only when called."""
@@ -111,8 +108,3 @@ def keep_xla_to_one_thread() -> bool:
 def default_threads(name: str) -> int | None:
     """torch threads for model ``name`` when ``--threads`` is not given (None: all cores)."""
     return model_entry(name).default_threads
-
-
-def make_model(name: str, task: Task, preset: Preset, streams: Streams, device: str) -> DynamicsModel:
-    """The dynamics model ``name`` sized for ``task``, with its config from ``preset``."""
-    return model_entry(name).factory(task, preset.model_config(name), streams, device)

@@ -8,11 +8,14 @@ from typing import Any, Callable
 
 from epinet_jax import EpinetConfig  # jax-free: the package loads jax on first use of the rest
 from pets_torch.cem import CEMConfig, with_optimizer
+from pets_torch.dynamics import DynamicsModel
 from pets_torch.ensemble import EnsembleConfig
+from pets_torch.loop import Streams
 from pets_torch.mpc import PlannerConfig
 from pets_torch.precision import planning_dtype
 from pets_torch.tasks import TASKS
-from runs.models import MODELS, model_entry
+from pets_torch.tasks.task import Task
+from runs.launch.models import MODELS, model_entry
 
 PRESET_NAMES = ("fast", "paper")
 
@@ -40,7 +43,7 @@ class Preset:
         return with_optimizer(self.planner.cem, name)
 
     def model_config(self, model: str) -> Any:
-        """The config of registered model ``model`` (:data:`runs.models.MODELS`)."""
+        """The config of registered model ``model`` (:data:`runs.launch.models.MODELS`)."""
         return getattr(self, model_entry(model).preset_field)
 
     def map_models(self, change: Callable[[Any], Any]) -> "Preset":
@@ -208,3 +211,8 @@ def derived_preset(obs_dim: int, act_dim: int, name: str) -> tuple[Preset, str]:
     preset = _CARTPOLE_FAST.map_models(lambda config: replace(config, hidden=hidden))
     return preset, (f"derived from sizes (obs {obs_dim}, act {act_dim}): the cartpole fast "
                     f"preset with 3 x {width} hidden (16 per input, 64 to 200)")
+
+
+def make_model(name: str, task: Task, preset: Preset, streams: Streams, device: str) -> DynamicsModel:
+    """The dynamics model ``name`` sized for ``task``, with its config from ``preset``."""
+    return model_entry(name).factory(task, preset.model_config(name), streams, device)

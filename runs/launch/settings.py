@@ -14,20 +14,12 @@ from typing import Any, NoReturn, Sequence
 
 from pets_torch.tasks import make_task
 from pets_torch.tasks.task import Task
-from runs.flags import launcher_parser
-from runs.launchers import Launcher
-from runs.models import model_entry
-from runs.names import run_name
-from runs.presets import Preset, get_preset, on_device
-from runs.results import jsonable
-from runs.run_files import read_argv, read_config
-
-CHECKPOINT = "checkpoint.pt"
-"""Saved after every trial in the run directory; what ``--resume`` continues from."""
-ARGV = "argv.json"
-"""The run's command line as given, in the run directory; what ``--resume`` re-resolves."""
-CONFIG = "config.json"
-"""Every resolved setting of the run (:meth:`RunSettings.config`), in the run directory."""
+from runs.launch.flags import launcher_parser
+from runs.launch.launchers import Launcher
+from runs.launch.models import model_entry
+from runs.launch.names import run_name
+from runs.launch.presets import Preset, get_preset, on_device
+from runs.rundir import ARGV, CHECKPOINT, CONFIG, jsonable, read_argv, read_config
 
 
 @dataclass(frozen=True)
@@ -39,7 +31,7 @@ class RunSettings:
     task: Task
     """The task, with ``--episode-length`` applied."""
     model: str
-    """The dynamics model's name in :data:`runs.models.MODELS`."""
+    """The dynamics model's name in :data:`runs.launch.models.MODELS`."""
     preset_name: str
     """``fast`` or ``paper``."""
     preset: Preset
@@ -69,7 +61,7 @@ class RunSettings:
     device has no bfloat16 matmuls in hardware (:func:`pets_torch.precision.planning_dtype`)."""
     one_core: bool = False
     """``--threads 1`` given for a model that computes with JAX: its XLA work stays on one
-    thread too (:func:`runs.models.keep_xla_to_one_thread`); the model's default thread count
+    thread too (:func:`runs.launch.models.keep_xla_to_one_thread`); the model's default thread count
     leaves XLA's pool as it is."""
 
     @property
@@ -79,7 +71,7 @@ class RunSettings:
 
     @property
     def run_name(self) -> str:
-        """The run directory's name (:func:`runs.names.run_name`)."""
+        """The run directory's name (:func:`runs.launch.names.run_name`)."""
         planner = self.preset.planner
         return run_name(self.task.name, self.model, planner.propagation, planner.cem.optimizer,
                         planner.epistemic_bonus, self.preset_name, self.seed)

@@ -1,0 +1,1 @@
+"""The results archive: recording runs into docs/results, and the report built from those records."""

@@ -1,0 +1,466 @@
+"""``python -m runs.record RUN_DIR [RUN_DIR ...]``: keep a run's results in the repository.
+
+Copies ``config.json``, ``trials.csv`` and ``learning_curve.png`` (never the checkpoint) into
+``docs/results/<task>/<run-dir-name>/`` and writes ``run.json`` beside them: the commit, the
+date, the machine, the torch threads, the wall time, the trials run and whether the run was cut
+off. Recording a run again replaces its record, so a running run's record can be refreshed;
+a record of a run of other settings (any setting of ``config.json`` but the device: trials,
+episode length, training, planner, model) is kept unless ``--replace`` says otherwise, and
+``--name`` records the new run beside it.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+import shutil
+import sys
+from dataclasses import asdict, dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Sequence
+
+from runs.argtypes import CleanParser
+from runs.launch.names import config_run_name
+from runs.rundir import (
+    ARGV,
+    CODE_JSON,
+    CONFIG,
+    IGNORED_SETTINGS,
+    LEARNING_CURVE,
+    RECORDS,
+    REPO,
+    TRIALS,
+    RunFileError,
+    git_commit,
+    plot_learning_curve,
+    read_argv,
+    read_json,
+)
+
+DEFAULT_DEST = RECORDS
+COPIED = (CONFIG, TRIALS, LEARNING_CURVE)
+"""The files a record copies from its run directory."""
+RUN_JSON = "run.json"
+NEEDED_COLUMNS = ("trial", "return", "wall_s")
+
+
+PLANNER_SETTINGS = (("cem", "population", "population"), ("cem", "iterations", "iterations"),
+                    (None, "num_particles", "particles"), (None, "horizon", "horizon"),
+                    ("cem", "noise_beta", "beta"), ("cem", "population_decay", "decay"),
+                    ("cem", "keep_elites", "kept elites"))
+"""Planner settings (section of ``config.json``'s ``planner``, field, label) that make two runs
+of one name different experiments: the sizes, and iCEM's settings (a run's name says only
+whether it ran iCEM)."""
+MODEL_SETTINGS = (("inference_dtype", "dtype", "float32"), ("prior_scale", "prior", None),
+                  ("epinet_hidden", "heads", None),
+                  ("logvar_bound_penalty", "bound penalty", None))
+"""Model settings (field of ``config.json``'s ``model_config``, label, the value when the field
+is absent: runs recorded before it existed ran so; ``None``: a model without the setting) that
+also make two runs of one name different experiments: the planning dtype, the epinet's prior
+scale and head widths, and the log-variance bound penalty (0.01 in every record made with
+free bounds, before they became ``min + softplus(gap)``; 0.002 per network since)."""
+NAME_TAGS = {"population": "pop", "iterations": "iters", "particles": "p", "horizon": "h",
+             "beta": "beta", "decay": "decay", "kept elites": "keep", "dtype": "",
+             "prior": "prior", "heads": "heads", "bound penalty": "bp"}
+"""The short tag of each :data:`PLANNER_SETTINGS` label in a suggested record name."""
+OTHER_TAGS = {"trials": "t", "episode_length": "len", "epochs": "ep", "eval_every": "eval",
+              "max_train_steps": "steps"}
+"""The short tag, in a suggested record name, of settings outside :data:`NAME_TAGS` (others:
+their name without underscores)."""
+
+
+def planner_settings(config: dict[str, Any]) -> dict[str, str]:
+    """``{label: value}`` of :data:`PLANNER_SETTINGS` in a ``config.json`` (those it holds)
+    and, where it has a ``model_config``, of :data:`MODEL_SETTINGS`, the values as text
+    (``200``, ``1.3``, ``bfloat16``)."""
+    planner = config.get("planner") or {}
+    found = {}
+    for section, key, label in PLANNER_SETTINGS:
+        saved = (planner.get("cem") or {}) if section == "cem" else planner
+        if key in saved:
+            found[label] = f"{saved[key]:g}" if isinstance(saved[key], float) else str(saved[key])
+    model = config.get("model_config")
+    if isinstance(model, dict):
+        for key, label, absent in MODEL_SETTINGS:
+            value = model.get(key, absent)
+            if isinstance(value, (list, tuple)):
+                found[label] = ",".join(str(v) for v in value)
+            elif value is not None:
+                found[label] = f"{value:g}" if isinstance(value, float) else str(value)
+    return found
+
+
+def setting_changes(old: dict[str, Any], new: dict[str, Any]) -> str:
+    """Where two configs' :func:`planner_settings` differ, as ``population 200 -> 400``; empty
+    when they agree."""
+    a, b = planner_settings(old), planner_settings(new)
+    return ", ".join(f"{k} {a.get(k)} -> {b.get(k)}" for k in dict.fromkeys([*a, *b])
+                     if a.get(k) != b.get(k))
+
+
+# The dotted config.json keys that :data:`PLANNER_SETTINGS` and :data:`MODEL_SETTINGS` label.
+_LABELLED = {*(f"planner.{'cem.' if section else ''}{key}" for section, key, _ in PLANNER_SETTINGS),
+             *(f"model_config.{key}" for key, _, _ in MODEL_SETTINGS)}
+
+
+_ABSENT = object()
+"""The value of a setting one of two configs lacks."""
+
+
+def _flat(value: Any, key: str = "") -> dict[str, Any]:
+    """A ``config.json`` as ``{dotted key: value}``, lists kept whole."""
+    if not isinstance(value, dict):
+        return {key: value}
+    out: dict[str, Any] = {}
+    for k, v in value.items():
+        out.update(_flat(v, f"{key}.{k}" if key else k))
+    return out
+
+
+def _text(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, list):
+        return ",".join(_text(v) for v in value)
+    return "absent" if value is _ABSENT else str(value)
+
+
+
+def other_changes(old: dict[str, Any], new: dict[str, Any]) -> list[tuple[str, Any, Any]]:
+    """``(dotted key, old value, new value)`` of every setting where two configs differ beyond
+    :func:`setting_changes` (which labels the planner's and model's it knows) and
+    :data:`IGNORED_SETTINGS`; a key one of them lacks has the value ``absent``. CEM's elites,
+    a tenth of the population, are not counted apart from the population."""
+    a, b = (_flat({k: v for k, v in c.items() if k not in IGNORED_SETTINGS}) for c in (old, new))
+    found = []
+    for key in dict.fromkeys([*a, *b]):
+        x, y = a.get(key, _ABSENT), b.get(key, _ABSENT)
+        if key in _LABELLED or x == y:
+            continue
+        if key == "planner.cem.elites" and _derived_elites(a, x) and _derived_elites(b, y):
+            continue
+        found.append((key, x, y))
+    return found
+
+
+def _derived_elites(flat: dict[str, Any], elites: Any) -> bool:
+    """Whether ``elites`` is what ``--population`` sets beside the population of ``flat``."""
+    population = flat.get("planner.cem.population")
+    return isinstance(population, int) and elites == max(1, population // 10)
+
+
+def config_changes(old: dict[str, Any], new: dict[str, Any]) -> str:
+    """Every setting where two ``config.json`` differ, but where the run ran
+    (:data:`IGNORED_SETTINGS`): the planner's and model's labelled ones
+    (:func:`setting_changes`), then the others by name, as ``population 200 -> 400, trials 2
+    -> 1``; empty when the two runs are the same experiment."""
+    others = [f"{key.rpartition('.')[2]} {_text(x)} -> {_text(y)}"
+              for key, x, y in other_changes(old, new)]
+    return ", ".join([c for c in (setting_changes(old, new),) if c] + others)
+
+
+def distinct_name(name: str, config: dict[str, Any], other: dict[str, Any]) -> str:
+    """``name`` with ``config``'s settings that differ from ``other``'s put before its seed:
+    ``reacher3d-ensemble-tsinf-fast-s0`` at population 400 against 200 gives
+    ``reacher3d-ensemble-tsinf-fast-pop400-s0``, at 30 trials against 100
+    ``reacher3d-ensemble-tsinf-fast-t30-s0``."""
+    mine, theirs = planner_settings(config), planner_settings(other)
+    tags = "-".join([f"{NAME_TAGS[k]}{v}" for k, v in mine.items() if theirs.get(k) != v]
+                    + [f"{OTHER_TAGS.get(leaf, leaf.replace('_', ''))}{_text(value)}"
+                       for key, _, value in other_changes(other, config)
+                       if value is not _ABSENT
+                       for leaf in (key.rpartition(".")[2],)]).replace("/", "_")
+    stem, dash, seed = name.rpartition("-")
+    if not tags:
+        return name
+    return f"{stem}-{tags}-{seed}" if dash and seed.startswith("s") else f"{name}-{tags}"
+
+
+class RecordError(ValueError):
+    """A run directory (or record) that cannot be read; the message is one line."""
+
+
+@dataclass(frozen=True)
+class Machine:
+    """Where the record was made (run ``runs.record`` on the machine that made the run)."""
+
+    cpu: str | None
+    cores: int
+    """Cores this process may use (its CPU affinity), not the machine's total."""
+    gpu: str | None
+
+
+@dataclass(frozen=True)
+class RunMeta:
+    """What ``run.json`` holds."""
+
+    run: str
+    task: str
+    source: str
+    """The run directory recorded, as an absolute path."""
+    commit: str | None
+    """The code that ran the run, from its ``code.json`` (written by the launcher at the start);
+    for a run without one, the recording checkout's HEAD."""
+    dirty: bool | None
+    """Uncommitted changes in that code (outside the records)."""
+    date: str
+    """When recorded, UTC ISO 8601."""
+    last_trial_at: str
+    """When ``trials.csv`` was last written (the last finished trial), UTC ISO 8601."""
+    machine: Machine
+    torch_threads: int | None
+    torch_threads_note: str
+    wall_s: float
+    """``wall_s`` of the last finished trial (a resumed run's excludes the pause)."""
+    trials: int
+    """MPC trials finished (trial 0, the random rollout, not counted)."""
+    resumed: bool
+    restarted: bool
+    learning_curve: str
+    """``copied``, or ``redrawn`` from trials.csv when the run's plot was missing or older."""
+    resumed_with: tuple[str, ...] = ()
+    """Commits other than ``commit`` that continued the run after a ``--resume``."""
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> "RunMeta":
+        return cls(**{**data, "machine": Machine(**data["machine"]),
+                      "resumed_with": tuple(data.get("resumed_with", ()))})
+
+
+def run_code(run_dir: Path, repo: Path, exclude: Path | None = None,
+             ) -> tuple[str | None, bool | None, tuple[str, ...], bool]:
+    """``(commit, dirty, other commits of resumes, resumed)`` of the code that ran ``run_dir``:
+    from its ``code.json``, else (a run from before it existed) ``repo``'s HEAD and state
+    outside ``exclude``, and ``resumed`` False (unknown)."""
+    path = run_dir / CODE_JSON
+    if not path.is_file():
+        sha, dirty = git_commit(repo, exclude=exclude)
+        return sha, dirty, (), False
+    code = _read_json(path)
+    try:
+        resumes = code.get("resumed") or []
+        dirty = code.get("dirty") or any(r.get("dirty") for r in resumes)
+        others = tuple(dict.fromkeys(r["commit"] for r in resumes
+                                     if r.get("commit") and r["commit"] != code.get("commit")))
+        return code.get("commit"), dirty, others, bool(resumes)
+    except (AttributeError, KeyError, TypeError) as err:
+        raise RecordError(f"{path}: not a readable code record ({type(err).__name__})") from None
+
+
+def _read_json(path: Path, kind: type = dict) -> Any:
+    """:func:`runs.rundir.read_json`, its error a ``RecordError`` (the same one line)."""
+    try:
+        return read_json(path, kind)
+    except RunFileError as err:
+        raise RecordError(str(err)) from None
+
+
+def read_run_dir(run_dir: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
+    """``config.json`` and the rows of ``trials.csv`` of a run; ``RecordError`` if unusable."""
+    if not run_dir.is_dir():
+        raise RecordError(f"{run_dir}: not a directory")
+    config_path, trials_path = run_dir / CONFIG, run_dir / TRIALS
+    for path in (config_path, trials_path):
+        if not path.is_file():
+            raise RecordError(f"{run_dir}: not a run directory (no {path.name})")
+    config = _read_json(config_path)
+    if not isinstance(config.get("task"), str):
+        raise RecordError(f"{config_path}: no \"task\"")
+    with trials_path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in NEEDED_COLUMNS if c not in (reader.fieldnames or ())]
+        if missing:
+            raise RecordError(f"{trials_path}: no column {', '.join(missing)}")
+        rows = list(reader)
+    if not rows:
+        raise RecordError(f"{trials_path}: no finished trial yet")
+    for i, row in enumerate(rows, start=2):  # line numbers as an editor shows them
+        try:
+            int(row["trial"]), float(row["return"]), float(row["wall_s"])
+        except (TypeError, ValueError):
+            raise RecordError(f"{trials_path}: line {i}: trial, return or wall_s is not a "
+                              "number") from None
+    return config, rows
+
+
+def cpu_model() -> str | None:
+    """The CPU's model name from ``/proc/cpuinfo`` (else what ``platform`` knows)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or None
+
+
+def usable_cores() -> int:
+    """Cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def gpu_name() -> str | None:
+    """The first CUDA device's name, or None (no torch, no CUDA)."""
+    try:
+        import torch
+    except ImportError:
+        return None
+    return torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+
+
+def this_machine() -> Machine:
+    return Machine(cpu=cpu_model(), cores=usable_cores(), gpu=gpu_name())
+
+
+def torch_threads(run_dir: Path, config: dict[str, Any]) -> tuple[int | None, str]:
+    """The ``--threads`` the run was launched with and a note; None when it was not given.
+
+    config.json does not hold it, argv.json (the launch flags, kept for ``--resume``) does."""
+    if isinstance(config.get("threads"), int):
+        return config["threads"], CONFIG
+    default = ("default: 1 for the epinet" if config.get("model") == "epinet"
+               else "default: torch's, all usable cores")
+    argv_path = run_dir / ARGV
+    try:
+        argv = read_argv(argv_path)
+    except RunFileError:
+        return None, "not known (no argv.json)"
+    for i, arg in enumerate(argv):
+        value = None
+        if arg == "--threads" and i + 1 < len(argv):
+            value = argv[i + 1]
+        elif isinstance(arg, str) and arg.startswith("--threads="):
+            value = arg.split("=", 1)[1]
+        if value is not None:
+            try:
+                return int(value), "--threads"
+            except ValueError:
+                break
+    return None, default
+
+
+def _utc(timestamp: float | None = None) -> str:
+    if timestamp is None:
+        return datetime.now(timezone.utc).isoformat(timespec="seconds")
+    return datetime.fromtimestamp(timestamp, timezone.utc).isoformat(timespec="seconds")
+
+
+def source_of(run_dir: Path, repo: Path) -> str:
+    """Where a record's run lived: relative to ``repo`` when inside it (a record should not
+    name the machine's folders), else absolute."""
+    path = run_dir.resolve()
+    try:
+        return str(path.relative_to(repo.resolve()))
+    except ValueError:
+        return str(path)
+
+
+def record_path(dest: Path, run_dir: Path, config: dict[str, Any], name: str | None = None) -> Path:
+    """Where the record of ``run_dir`` goes: ``dest/<task>/<name>``, the name made from its
+    settings (:func:`runs.launch.names.config_run_name`) unless given, not the run directory's, which
+    carries a ``-2`` when another run took the name first."""
+    if name is not None and (not name or "/" in name or name.startswith(".")):
+        raise RecordError(f"record name '{name}' must be a plain folder name")
+    return dest / config["task"] / (name or config_run_name(config))
+
+
+def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = False,
+               restarted: bool = False, repo: Path = REPO, name: str | None = None,
+               replace: bool = False) -> Path:
+    """Copy ``run_dir``'s results into its record under ``dest`` (named ``name``, else from its
+    settings) and write ``run.json``.
+
+    A record already there is replaced, unless its run had other settings
+    (:func:`config_changes`: any of ``config.json`` but the device) and ``replace`` is false
+    (``RecordError``): a rerun at a new preset, or a short try of the same one, must not erase
+    the evidence of the old one. ``resumed``/``restarted`` stay true once
+    recorded, since refreshing a resumed run's record does not undo its pause."""
+    config, rows = read_run_dir(run_dir)
+    target = record_path(dest, run_dir, config, name)
+    if not replace and (target / CONFIG).is_file():
+        try:
+            recorded = read_json(target / CONFIG)
+        except RunFileError:  # a damaged record is replaced, as one of the same settings
+            recorded = {}
+        changes = config_changes(recorded, config) if recorded else ""
+        if changes:
+            raise RecordError(
+                f"{target} records a run of other settings ({changes}); keep both with "
+                f"--name {distinct_name(target.name, config, recorded)}, or pass --replace")
+    previous: dict[str, Any] = {}
+    if (target / RUN_JSON).is_file():
+        try:
+            previous = read_json(target / RUN_JSON)
+        except RunFileError:
+            previous = {}
+        if previous.get("source") not in (None, source_of(run_dir, repo), str(run_dir.resolve())):
+            print(f"note: {target} held a record of {previous['source']}; replacing it",
+                  file=sys.stderr)
+    # before writing, so the record itself does not count as a change
+    sha, dirty, others, was_resumed = run_code(run_dir, repo, exclude=dest)
+    threads, threads_note = torch_threads(run_dir, config)
+
+    # Build the new record beside the old one and swap, so a failed copy leaves the old intact.
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = target.parent / f".{target.name}.tmp"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir()
+    for name in COPIED:
+        if (run_dir / name).is_file():
+            shutil.copy2(run_dir / name, staging / name)
+    trials_csv, plot = run_dir / TRIALS, run_dir / LEARNING_CURVE
+    # The launcher draws the plot only when a run ends: a running run's is missing or stale.
+    redraw = not plot.is_file() or plot.stat().st_mtime < trials_csv.stat().st_mtime
+    if redraw:
+        plot_learning_curve(staging, target.name)
+    meta = RunMeta(
+        run=target.name, task=config["task"], source=source_of(run_dir, repo),
+        commit=sha, dirty=dirty, date=_utc(), last_trial_at=_utc(trials_csv.stat().st_mtime),
+        machine=this_machine(), torch_threads=threads, torch_threads_note=threads_note,
+        wall_s=float(rows[-1]["wall_s"]), trials=int(rows[-1]["trial"]),
+        resumed=resumed or was_resumed or bool(previous.get("resumed")),
+        restarted=restarted or bool(previous.get("restarted")),
+        learning_curve="redrawn" if redraw else "copied", resumed_with=others,
+    )
+    (staging / RUN_JSON).write_text(json.dumps(meta.to_json(), indent=2) + "\n")
+    if target.exists():
+        shutil.rmtree(target)
+    staging.rename(target)
+    return target
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    p = CleanParser(prog="python -m runs.record", description=__doc__.split("\n\n")[0])
+    p.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
+    p.add_argument("--dest", type=Path, default=DEFAULT_DEST,
+                   help="where records go, one folder per task (default: %(default)s)")
+    p.add_argument("--resumed", action="store_true",
+                   help="the run was cut off and continued with --resume (its code.json says so "
+                   "where it has one; its wall_s excludes the pause)")
+    p.add_argument("--restarted", action="store_true",
+                   help="the run was cut off and started again from trial 0")
+    p.add_argument("--name", help="the record's folder name (default: from the run's settings); "
+                   "one RUN_DIR only")
+    p.add_argument("--replace", action="store_true",
+                   help="replace a record of the same name even if its run had other settings")
+    args = p.parse_args(argv)
+    if args.name is not None and len(args.run_dirs) > 1:
+        p.error(f"--name '{args.name}' names one record; got {len(args.run_dirs)} run directories")
+    try:  # check every run before writing any record
+        for run_dir in args.run_dirs:
+            read_run_dir(run_dir)
+        for run_dir in args.run_dirs:
+            target = record_run(run_dir, args.dest, resumed=args.resumed, restarted=args.restarted,
+                                name=args.name, replace=args.replace)
+            print(f"recorded {run_dir} -> {target}")
+    except (RecordError, OSError) as err:
+        p.error(str(err))
+

@@ -1,0 +1,70 @@
+"""``python -m runs.reproduce --task cartpole --model ensemble``: run a task (paper preset by
+default) and print its best return beside the published PETS figure (tests/data)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Sequence
+
+from runs.argtypes import CleanParser
+from runs.launch import runner
+from runs.launch.flags import add_flag
+from runs.launch.owners import launcher_for
+from runs.launch.settings import resolve
+from runs.rundir import CONFIG, PUBLISHED, TRIALS, read_trials
+
+
+def published() -> dict[str, dict]:
+    """The published figures by task (figure readings; see the file's ``_note``)."""
+    data = json.loads(PUBLISHED.read_text())
+    return {k: v for k, v in data.items() if not k.startswith("_")}
+
+
+def best_return(run_dir: Path, trials: int | None = None) -> float:
+    """Best MPC return of a run (trials 1..``trials``)."""
+    rows = [r for r in read_trials(run_dir / TRIALS)[1:]
+            if trials is None or int(r["trial"]) <= trials]
+    return max(float(r["return"]) for r in rows)
+
+
+def build_parser(figures: dict[str, dict]) -> CleanParser:
+    """The reproduction's flags, typed as the launchers type them."""
+    p = CleanParser(prog="python -m runs.reproduce", description=__doc__.split("\n\n")[0])
+    p.add_argument("--task", required=True, choices=tuple(figures))
+    add_flag(p, "--model")
+    add_flag(p, "--preset", default="paper")
+    add_flag(p, "--trials", help="MPC trials (default: the published figure's)")
+    add_flag(p, "--seed")
+    add_flag(p, "--device")
+    add_flag(p, "--out", default=Path("results") / "reproduce")
+    add_flag(p, "--threads")
+    add_flag(p, "--resume", help="continue a killed reproduction from its last finished trial")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    figures = published()
+    args = build_parser(figures).parse_args(argv)
+    fig = figures[args.task]
+    if args.resume is not None:
+        run_argv = ["--resume", str(args.resume)]
+    else:
+        run_argv = ["--env", args.task, "--model", args.model, "--preset", args.preset,
+                    "--trials", str(args.trials or fig["trials"]), "--seed", str(args.seed),
+                    "--device", args.device, "--out", str(args.out)]
+        if args.threads is not None:
+            run_argv += ["--threads", str(args.threads)]
+    run_dir = runner.run(resolve(launcher_for(args.task), run_argv))
+    print(report(run_dir, fig))
+
+
+def report(run_dir: Path, fig: dict) -> str:
+    """One line: the run's best return and trials beside the published figure."""
+    config = json.loads((run_dir / CONFIG).read_text())
+    rows = read_trials(run_dir / TRIALS)
+    best = best_return(run_dir)
+    ok = best >= fig["return"] - fig["tolerance"]
+    return (f"{config['task']} {config['model']} {config['preset']}: best return {best:.1f} in "
+            f"{len(rows) - 1} trials; published about {fig['return']:g} within {fig['trials']} "
+            f"trials (tolerance {fig['tolerance']:g}): {'reached' if ok else 'not reached'}")
+

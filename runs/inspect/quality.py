@@ -1,0 +1,190 @@
+"""Score a run's fitted model as a predictive distribution on transitions it never saw.
+
+For each run and each ``--trials`` entry T, the model that planned trial T (the run's fits
+replayed up to T, as ``runs.evaluate --trial`` does) is scored on the transitions of trials
+T .. T + ``--heldout`` - 1 of the run itself, or of ``--data OTHER_RUN`` (a run of the same task):
+MSE, marginal NLL, joint NLL at tau over random, dyadic and consecutive-step sets, the
+epistemic and aleatoric variance, and the calibration of the epistemic variance against the
+mean's squared error (pets_torch/quality.py). Both models go through one code path.
+
+``python -m runs.quality RUN_DIR [RUN_DIR ...] --trials 10,20 [--data OTHER_RUN] [--out DIR]``
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Sequence
+
+import torch
+
+from pets_torch.buffer import ReplayBuffer, model_data
+from pets_torch.quality import Scores, score
+from runs.argtypes import CleanParser, positive_int, positive_ints
+from runs.inspect.run_model import load_run_model
+from runs.launch.models import keep_xla_to_one_thread
+from runs.rundir import (
+    CHECKPOINT,
+    CONFIG,
+    TRIALS,
+    RunFileError,
+    load_checkpoint,
+    read_config,
+    read_trials,
+)
+
+
+@dataclass(frozen=True)
+class ModelScore:
+    """One (run, trial) model's scores on one set of held-out transitions."""
+
+    run: str
+    """The run directory's name."""
+    model: str
+    """``ensemble`` or ``epinet`` (with its prior scale)."""
+    trial: int
+    """The trial whose planning model is scored."""
+    heldout: str
+    """Where the held-out transitions come from: ``RUN trials A-B``."""
+    transitions: int
+    """Held-out transitions scored."""
+    scores: Scores
+
+
+def heldout_transitions(data_dir: Path, first: int, count: int, device: str
+                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, list[int], str]:
+    """``(obs, act, next_obs, episode_lengths, label)`` of trials ``first`` .. ``first + count
+    - 1`` of ``data_dir`` (fewer where the run ends sooner); ValueError past its end."""
+    steps = [int(r["env_steps"]) for r in read_trials(data_dir / TRIALS)]
+    last = min(first + count, len(steps)) - 1
+    if first >= len(steps):
+        raise ValueError(f"{data_dir} has trials 0-{len(steps) - 1}: nothing held out from "
+                         f"trial {first} on")
+    checkpoint = load_checkpoint(data_dir / CHECKPOINT, map_location=device)
+    obs, act, nxt = ReplayBuffer.from_state(checkpoint["buffer"]).tensors(device=device)
+    lo, hi = steps[first - 1], steps[last]
+    lengths = [steps[t] - steps[t - 1] for t in range(first, last + 1)]
+    return obs[lo:hi], act[lo:hi], nxt[lo:hi], lengths, f"{data_dir.name} trials {first}-{last}"
+
+
+def score_runs(run_dirs: Sequence[Path], trials: Sequence[int], heldout: int,
+               data_dir: Path | None = None, tau: int = 10, num_indices: int = 32,
+               seed: int = 0) -> list[ModelScore]:
+    """Every (run, trial) model of ``run_dirs`` scored on held-out transitions (see the module
+    docstring); ``seed`` drives the index samples and the random and dyadic sets."""
+    results = []
+    for run_dir in run_dirs:
+        config = read_config(run_dir / CONFIG)
+        for trial in trials:
+            settings, model = load_run_model(run_dir, trial=trial)
+            source = data_dir or run_dir
+            if data_dir is not None:
+                theirs = read_config(data_dir / CONFIG)
+                if theirs["task"] != config["task"]:
+                    raise ValueError(f"--data {data_dir}: a run of {theirs['task']}, not of "
+                                     f"{config['task']} as {run_dir} is")
+            device = str(config.get("device", "cpu"))
+            obs, act, nxt, lengths, label = heldout_transitions(source, trial, heldout, device)
+            inputs, targets = model_data(settings.task, obs, act, nxt)
+            gen = torch.Generator(device=device).manual_seed(seed)
+            scores = score(model, inputs, targets, gen, tau=tau, num_indices=num_indices,
+                           episode_lengths=lengths)
+            name = settings.model
+            if name == "epinet":
+                name += f" (prior {settings.preset.epinet.prior_scale:g})"
+            results.append(ModelScore(run_dir.name, name, trial, label, inputs.shape[0], scores))
+    return results
+
+
+def format_table(results: Sequence[ModelScore]) -> str:
+    """A markdown table, one row per scored model (NLLs in nats per transition)."""
+    lines = ["| run | model | trial | held out | MSE | NLL | joint random | joint dyadic | "
+             "joint consecutive | epistemic var | aleatoric var | rank corr |",
+             "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for r in results:
+        s = r.scores
+        consecutive = "" if s.joint_consecutive is None else f"{s.joint_consecutive:.2f}"
+        lines.append(f"| {r.run} | {r.model} | {r.trial} | {r.heldout} | {s.mse:.3g} | "
+                     f"{s.marginal_nll:.2f} | {s.joint_random:.2f} | {s.joint_dyadic:.2f} | "
+                     f"{consecutive} | {s.epistemic_var:.3g} | {s.aleatoric_var:.3g} | "
+                     f"{s.calibration.rank_correlation:.2f} |")
+    return "\n".join(lines)
+
+
+def plot_calibration(results: Sequence[ModelScore], path: Path) -> Path:
+    """``path``: per scored model, the mean squared error of the index-mean against the mean
+    predicted epistemic variance, by bins of the latter (log-log; the diagonal is calibrated)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 5))
+    lows, highs = [], []
+    for r in results:
+        cal = r.scores.calibration
+        ax.plot(cal.predicted, cal.observed, "o-", label=f"{r.model}, {r.run}, trial {r.trial}")
+        lows.append(min(*cal.predicted, *cal.observed))
+        highs.append(max(*cal.predicted, *cal.observed))
+    lo, hi = max(min(lows), 1e-12), max(highs)
+    ax.plot([lo, hi], [lo, hi], "k:", label="calibrated")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("predicted epistemic variance (bin mean)")
+    ax.set_ylabel("squared error of the index-mean (bin mean)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def build_parser() -> CleanParser:
+    p = CleanParser(prog="python -m runs.quality", description=__doc__.split("\n\n")[0])
+    p.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR", help="run directories")
+    p.add_argument("--trials", type=positive_ints, required=True, metavar="T,T,...",
+                   help="score the model that planned each of these trials")
+    p.add_argument("--heldout", type=positive_int, default=5, metavar="K",
+                   help="held-out trials from trial T on (default: %(default)s)")
+    p.add_argument("--data", type=Path, default=None, metavar="OTHER_RUN",
+                   help="take the held-out transitions from this run of the same task")
+    p.add_argument("--tau", type=positive_int, default=10, help="transitions per joint set "
+                   "(default: %(default)s)")
+    p.add_argument("--indices", type=positive_int, default=32,
+                   help="index samples of an epinet (an ensemble uses its members; default: "
+                   "%(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="index samples and random sets")
+    p.add_argument("--threads", type=positive_int, default=None, help="CPU threads for torch; 1 "
+                   "keeps an epinet's XLA work on one thread too")
+    p.add_argument("--out", type=Path, default=None,
+                   help="write quality.md, quality.json and calibration.png into this directory")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> list[ModelScore]:
+    p = build_parser()
+    args = p.parse_args(argv)
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    if args.threads == 1:
+        keep_xla_to_one_thread()
+    try:
+        trials = list(args.trials)
+        for run_dir in [*args.run_dirs, *([args.data] if args.data else [])]:
+            if not (run_dir / CHECKPOINT).is_file():
+                raise ValueError(f"{run_dir}: no {CHECKPOINT} (not a run directory?)")
+        results = score_runs(args.run_dirs, trials, args.heldout, args.data, args.tau,
+                             args.indices, args.seed)
+    except (ValueError, RunFileError) as err:
+        p.error(str(err))
+    table = format_table(results)
+    print(table)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "quality.md").write_text(table + "\n")
+        (args.out / "quality.json").write_text(json.dumps(
+            [asdict(r) for r in results], indent=1) + "\n")
+        plot_calibration(results, args.out / "calibration.png")
+    return results
+
