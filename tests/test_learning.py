@@ -4,8 +4,8 @@ import torch
 
 from pets_torch.loop import Streams, run_pets
 from pets_torch.tasks import make_task
+from runs.launch.models import default_threads
 from runs.launch.presets import get_preset, make_model, on_device
-from runs.launch.runner import default_threads
 
 CARTPOLE_TRIALS = 5
 CARTPOLE_THRESHOLD = 150.0

@@ -22,8 +22,8 @@ import torch
 from pets_torch.loop import Streams, run_pets
 from pets_torch.tasks import make_task
 from runs.drive.reproduce import published
+from runs.launch.models import default_threads
 from runs.launch.presets import get_preset, make_model, on_device
-from runs.launch.runner import default_threads
 
 DEVICE = "cuda" if torch.cuda.is_available() else "cpu"
 EPINET_SHARE = 0.10
