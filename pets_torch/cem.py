@@ -15,7 +15,8 @@ from typing import Any, Callable
 import torch
 from torch import Tensor
 
-OPTIMIZERS = ("cem", "icem")
+from pets_torch.optimizers import OPTIMIZERS as OPTIMIZERS  # re-exported: --optimizer's choices
+from pets_torch.optimizers import PLAIN_CEM, optimizer_name
 
 
 @dataclass(frozen=True)
@@ -58,10 +59,9 @@ class CEMConfig:
 
     @property
     def optimizer(self) -> str:
-        """``cem`` when every iCEM field has its plain-CEM value, else ``icem``."""
-        plain = (self.noise_beta == 0 and self.population_decay == 1 and self.keep_elites == 0
-                 and not self.execute_best)
-        return "cem" if plain else "icem"
+        """``cem`` or ``icem``, by :func:`pets_torch.optimizers.optimizer_name`."""
+        return optimizer_name(self.noise_beta, self.population_decay, self.keep_elites,
+                              self.execute_best)
 
     def population_at(self, iteration: int) -> int:
         """Fresh samples of iteration ``i`` (0-based): ``max(N0 * gamma^-i, 2K)``, at most N0."""
@@ -90,8 +90,7 @@ ICEM_SETTINGS: dict[str, Any] = {"noise_beta": 2.0, "population_decay": 1.3, "ke
 def with_optimizer(config: CEMConfig, name: str) -> CEMConfig:
     """``config`` as plain CEM (``cem``) or with :data:`ICEM_SETTINGS` (``icem``)."""
     if name == "cem":
-        return replace(config, noise_beta=0.0, population_decay=1.0, keep_elites=0.0,
-                       execute_best=False)
+        return replace(config, **PLAIN_CEM)
     if name == "icem":
         return replace(config, **ICEM_SETTINGS)
     raise ValueError(f"optimizer '{name}' is not one of {', '.join(OPTIMIZERS)}")

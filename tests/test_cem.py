@@ -1,7 +1,10 @@
-"""CEM finds known optima and respects bounds; NaN costs rank worst."""
+"""CEM finds known optima and respects bounds; NaN costs rank worst; a config and its saved
+JSON name one optimiser."""
+import pytest
 import torch
 
 from pets_torch.cem import CEMConfig, cem_optimize, truncated_normal
+from runs.launch.names import optimizer_of
 
 
 def test_finds_quadratic_optimum():
@@ -77,3 +80,21 @@ def test_planner_cost_ranks_every_non_finite_particle_worst(monkeypatch):
     assert torch.equal(costs[[1, 2, 3]], torch.full((3,), float("inf")))
     torch.testing.assert_close(costs[[0, 4, 5]], torch.tensor([-1.5, -3e38, -3.0]))
     assert torch.argsort(costs, stable=True).tolist() == [4, 5, 0, 1, 2, 3]
+
+
+OPTIMIZER_CASES = [
+    ({}, "cem"),
+    ({"noise_beta": 0.0, "population_decay": 1.0, "keep_elites": 0.0, "execute_best": False}, "cem"),
+    ({"noise_beta": 0, "population_decay": 1, "keep_elites": 0}, "cem"),  # JSON's integers
+    ({"noise_beta": 2.0}, "icem"),
+    ({"population_decay": 1.3}, "icem"),
+    ({"keep_elites": 0.3}, "icem"),
+    ({"execute_best": True}, "icem"),
+    ({"noise_beta": 2.0, "population_decay": 1.3, "keep_elites": 0.3}, "icem"),
+]
+
+
+@pytest.mark.parametrize("fields, name", OPTIMIZER_CASES)
+def test_a_config_and_its_saved_json_name_the_same_optimizer(fields, name):
+    assert CEMConfig(**fields).optimizer == name
+    assert optimizer_of({"population": 200, "elites": 20, **fields}) == name

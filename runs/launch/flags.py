@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
-from epinet_jax.config import EpinetConfig
-from pets_torch.cem import OPTIMIZERS
-from pets_torch.mpc import PROPAGATIONS, PlannerConfig
+from pets_torch.mpc import PROPAGATIONS
+from pets_torch.optimizers import OPTIMIZERS
 from pets_torch.precision import DTYPES
+from pets_torch.tasks import TASKS
 from runs.argtypes import (
     CleanParser,
     finite_float,
@@ -24,7 +24,7 @@ from runs.argtypes import (
 )
 from runs.launch.launchers import Launcher
 from runs.launch.models import MODELS
-from runs.launch.presets import FAST_ICEM, FAST_MAX_TRAIN_STEPS, PRESET_NAMES
+from runs.launch.presets import POPULATION_PER_ELITE, PRESET_NAMES, Preset, get_preset
 
 
 def model_name(text: str) -> str:
@@ -32,6 +32,48 @@ def model_name(text: str) -> str:
     if text not in MODELS:
         raise argparse.ArgumentTypeError(f"model '{text}' is not one of {', '.join(MODELS)}")
     return text
+
+
+def _shown(value: Any) -> str:
+    """A preset value as the command line writes it: ``none``, ``0.1``, ``50,50``."""
+    if value is None:
+        return "none"
+    if isinstance(value, tuple):
+        return ",".join(_shown(v) for v in value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _listed(names: list[str]) -> str:
+    """``a``, ``a and b``, ``a, b and c``."""
+    return " and ".join(filter(None, [", ".join(names[:-1]), names[-1]]))
+
+
+def preset_values(value: Callable[[Preset], Any]) -> str:
+    """What the presets of every task set ``value(preset)`` to, for a ``--help`` default read
+    from the presets themselves: ``2`` where all agree, else per preset name its most common
+    value with the tasks that differ, ``fast 1 (mountain_car 5); paper 1``."""
+    parts: list[str] = []
+    everywhere: set[str] = set()
+    for name in PRESET_NAMES:
+        tasks: dict[str, list[str]] = {}
+        for task in TASKS:
+            tasks.setdefault(_shown(value(get_preset(task, name))), []).append(task)
+        common = max(tasks, key=lambda v: len(tasks[v]))  # the first of equals: TASKS' order
+        others = ", ".join(f"{_listed(t)} {v}" for v, t in tasks.items() if v != common)
+        parts.append(f"{name} {common}" + (f" ({others})" if others else ""))
+        everywhere |= tasks.keys()
+    return next(iter(everywhere)) if len(everywhere) == 1 else "; ".join(parts)
+
+
+def _model_field(field: str) -> Callable[[Preset], Any]:
+    """``preset``'s ``field`` of every model config that has it, one value where they agree."""
+    def value(preset: Preset) -> Any:
+        configs = {m: preset.model_config(m) for m in MODELS}
+        given = {m: getattr(c, field) for m, c in configs.items() if hasattr(c, field)}
+        if len({_shown(v) for v in given.values()}) == 1:
+            return next(iter(given.values()))
+        return " ".join(f"{m}:{_shown(v)}" for m, v in given.items())
+    return value
 
 
 _FLAGS: dict[str, dict[str, Any]] = {
@@ -43,7 +85,7 @@ _FLAGS: dict[str, dict[str, Any]] = {
         default=None, choices=PROPAGATIONS,
         help="trajectory sampling: ts1 redraws each particle's epistemic index every step, "
         "tsinf keeps it for the whole plan, expectation propagates the mean over indices "
-        f"(default: the preset's, {PlannerConfig().propagation})"),
+        f"(default: the preset's, {preset_values(lambda p: p.planner.propagation)})"),
     "--trials": dict(
         type=positive_int, default=None,
         help="MPC trials after the random-action rollout (default: the preset's)"),
@@ -69,11 +111,12 @@ _FLAGS: dict[str, dict[str, Any]] = {
     "--noise-beta": dict(
         type=nonnegative_float, default=None, metavar="BETA",
         help="iCEM's noise exponent: candidates' power spectrum ~ 1/f^BETA along the horizon, "
-        f"0 = white noise; needs --optimizer icem (default: the preset's iCEM, "
-        f"{FAST_ICEM.noise_beta:g})"),
+        "0 = white noise; needs --optimizer icem (default: the preset's iCEM, "
+        f"{preset_values(lambda p: p.optimizer('icem').noise_beta)})"),
     "--population": dict(
         type=positive_int, default=None,
-        help="CEM candidates per iteration (elites stay a tenth) (default: the preset's)"),
+        help=f"CEM candidates per iteration, one elite per {POPULATION_PER_ELITE} of them "
+        "(default: the preset's)"),
     "--particles": dict(
         type=positive_int, default=None,
         help="particles per candidate, a multiple of the ensemble size (default: the preset's)"),
@@ -82,15 +125,15 @@ _FLAGS: dict[str, dict[str, Any]] = {
     "--replan-every": dict(
         type=positive_int, default=None, metavar="K",
         help="run CEM every K steps and execute K actions of each plan (default: the "
-        "preset's; 1, as in PETS, except mountain car's fast preset)"),
+        f"preset's: {preset_values(lambda p: p.planner.replan_every)})"),
     "--epochs": dict(
         type=positive_int, default=None,
         help="model training epochs per trial (default: the preset's)"),
     "--max-train-steps": dict(
         type=nonnegative_int, default=None, metavar="N",
         help="cap each trial's model training at N gradient steps per member, so "
-        "training stops growing with the data; 0 for no cap (default: the preset's; "
-        f"{FAST_MAX_TRAIN_STEPS} for the fast presets, none for paper)"),
+        "training stops growing with the data; 0 for no cap (default: the preset's: "
+        f"{preset_values(_model_field('max_train_steps'))})"),
     "--epistemic-bonus": dict(
         type=finite_float, default=0.0, metavar="BETA",
         help="add BETA * epistemic uncertainty (JSD over the model's indices) to the "
@@ -99,33 +142,36 @@ _FLAGS: dict[str, dict[str, Any]] = {
     "--eval-every": dict(
         type=nonnegative_int, default=0, metavar="N",
         help="every N trials also run an evaluation episode planned without the bonus, "
-        "logged as eval_return and not added to the data (default: 0, never)"),
+        "logged as eval_return and not added to the data (default: %(default)s, never)"),
     "--index-dim": dict(
         type=positive_int, default=None,
         help="epinet: dimension d of the epistemic index z ~ N(0, I_d) (default: the "
-        f"preset's, {EpinetConfig().index_dim})"),
+        f"preset's, {preset_values(_model_field('index_dim'))})"),
     "--prior-scale": dict(
         type=nonnegative_float, default=None,
         help="epinet: scale of the fixed random prior network; sets the epistemic spread "
-        "away from the data (default: the preset's; its config.json records it)"),
+        "away from the data (default: the preset's, recorded in config.json: "
+        f"{preset_values(_model_field('prior_scale'))})"),
     "--epinet-hidden": dict(
         type=widths, default=None,
-        help="epinet: hidden widths of the epinet and its prior, e.g. 15,15 (default: the preset's)"),
+        help="epinet: comma-separated hidden widths of the epinet and its prior (default: the "
+        f"preset's: {preset_values(_model_field('epinet_hidden'))})"),
     "--episode-length": dict(
         type=positive_int, default=None,
         help="override the task's episode length (for quick tries)"),
     "--dtype": dict(
         default="auto", choices=("auto", *DTYPES),
         help="dtype of the models' matmuls when planning (training stays float32): auto = the "
-        "preset's (bfloat16 in the fast presets), float32 on a device that does not multiply "
-        "bfloat16 in hardware (AMX, AVX512-BF16 or a CUDA GPU), where torch emulates it many "
-        "times slower (default: %(default)s)"),
+        f"preset's ({preset_values(_model_field('inference_dtype'))}), but float32 for "
+        "bfloat16 on a device that does not multiply bfloat16 in hardware (AMX, AVX512-BF16 or "
+        "a CUDA GPU), where torch emulates it many times slower (default: %(default)s)"),
     "--threads": dict(
         type=positive_int, default=None,
-        help="CPU threads for torch (default: each model's: all cores for the ensemble; 1 for "
-        "the epinet, whose torch side is only small elementwise work and whose spinning "
-        "OpenMP threads would otherwise steal the cores from XLA's pool); 1 also keeps an "
-        "epinet run's XLA work on one thread, unless XLA_FLAGS says otherwise"),
+        help="CPU threads for torch (default: each model's: "
+        + ", ".join(f"{e.default_threads or 'all cores'} for the {k}" for k, e in MODELS.items())
+        + "; the epinet's torch side is only small elementwise work, whose spinning OpenMP "
+        "threads would otherwise steal the cores from XLA's pool); 1 also keeps an epinet "
+        "run's XLA work on one thread, unless XLA_FLAGS says otherwise"),
     "--resume": dict(
         type=Path, default=None, metavar="RUN_DIR",
         help="continue a killed run from its last finished trial, with its own saved "
@@ -135,7 +181,7 @@ _FLAGS: dict[str, dict[str, Any]] = {
         type=nonnegative_int, default=0, metavar="N",
         help="render the episode of every N-th trial (N, 2N, ...) with MuJoCo's offscreen "
         "renderer to RUN_DIR/video_trialTTT.mp4; needs EGL or OSMesa, else one line says "
-        "what to install and the run goes on without (default: 0, off)"),
+        "what to install and the run goes on without (default: %(default)s, off)"),
     "--no-tensorboard": dict(
         action="store_true",
         help="do not write TensorBoard scalars to RUN_DIR/tensorboard (shown by "
@@ -144,6 +190,12 @@ _FLAGS: dict[str, dict[str, Any]] = {
 }
 """Every launcher flag but ``--env`` (whose choices are the launcher's) with its
 ``add_argument`` keywords, in ``--help`` order."""
+
+
+def flag_keywords() -> dict[str, dict[str, Any]]:
+    """Every launcher flag but ``--env`` with a copy of its ``add_argument`` keywords, in
+    ``--help`` order: for the tools that pass the launchers' flags on (compare, sweep)."""
+    return {name: dict(keywords) for name, keywords in _FLAGS.items()}
 
 
 def add_flag(parser: argparse.ArgumentParser | argparse._ArgumentGroup, name: str,

@@ -3,13 +3,13 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
+from pets_torch.optimizers import PLAIN_CEM, optimizer_name
+
 
 def optimizer_of(cem: Mapping[str, Any]) -> str:
-    """``icem`` when a CEM config (``config.json``'s ``planner.cem``) has any iCEM field away
-    from plain CEM's value, else ``cem``; :attr:`pets_torch.cem.CEMConfig.optimizer` on JSON."""
-    plain = (float(cem.get("noise_beta", 0.0)) == 0 and float(cem.get("population_decay", 1.0)) == 1
-             and float(cem.get("keep_elites", 0.0)) == 0 and not cem.get("execute_best", False))
-    return "cem" if plain else "icem"
+    """The optimiser of a saved CEM config (``config.json``'s ``planner.cem``), by the rule of
+    :attr:`pets_torch.cem.CEMConfig.optimizer`; a field it lacks has its plain-CEM value."""
+    return optimizer_name(**{k: cem.get(k, plain) for k, plain in PLAIN_CEM.items()})
 
 
 def run_name(task: str, model: str, propagation: str, optimizer: str, bonus: float, preset: str,

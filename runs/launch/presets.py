@@ -83,6 +83,16 @@ _CARTPOLE_FAST = Preset(
 )
 
 
+POPULATION_PER_ELITE = 10
+"""CEM candidates per elite in every preset (the paper's 400 and 40); ``--population`` keeps
+the share (:func:`elites_for`)."""
+
+
+def elites_for(population: int) -> int:
+    """The elites of a CEM population of ``population`` candidates, at least one."""
+    return max(1, population // POPULATION_PER_ELITE)
+
+
 def _paper(hidden: tuple[int, ...], decays: tuple[float, ...], lr: float, horizon: int,
            population: int, trials: int) -> Preset:
     """A task's paper preset from the columns of docs/design.md section 3.2's table."""
@@ -90,7 +100,7 @@ def _paper(hidden: tuple[int, ...], decays: tuple[float, ...], lr: float, horizo
         ensemble=EnsembleConfig(hidden=hidden, weight_decays=decays, learning_rate=lr),
         epinet=EpinetConfig(hidden=hidden, weight_decays=decays, learning_rate=lr),
         planner=PlannerConfig(horizon=horizon, num_particles=20,
-                              cem=CEMConfig(population=population, elites=population // 10)),
+                              cem=CEMConfig(population=population, elites=elites_for(population))),
         trials=trials,
     )
 

@@ -18,7 +18,7 @@ from runs.launch.flags import launcher_parser
 from runs.launch.launchers import Launcher
 from runs.launch.models import model_entry
 from runs.launch.names import run_name
-from runs.launch.presets import Preset, get_preset, on_device
+from runs.launch.presets import Preset, elites_for, get_preset, on_device
 from runs.rundir import ARGV, CHECKPOINT, CONFIG, jsonable, read_argv, read_config
 
 
@@ -98,7 +98,7 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
                              f"(got --optimizer {args.optimizer}, which samples white noise)")
         cem = replace(cem, noise_beta=args.noise_beta)
     if args.population is not None:
-        cem = replace(cem, population=args.population, elites=max(1, args.population // 10))
+        cem = replace(cem, population=args.population, elites=elites_for(args.population))
     horizon = args.horizon or planner.horizon
     planner = replace(
         planner,
