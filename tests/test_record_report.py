@@ -11,11 +11,11 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from runs import rundir
-from runs.curate import record, report
+from runs.curate import figures, record, render, report, verdict
+from runs.curate.records import load_published, load_record, load_records, preset_drift
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.presets import get_preset
 from runs.launch.runner import resolved_settings
@@ -290,7 +290,7 @@ def test_records_a_real_run(tmp_path):
     rows = list(csv.DictReader((run / "trials.csv").open()))
     assert meta["trials"] == 1 and meta["wall_s"] == float(rows[-1]["wall_s"])
     assert meta["torch_threads"] == 1 and meta["learning_curve"] == "copied"
-    assert report.load_record(target).returns == tuple(float(r["return"]) for r in rows)
+    assert load_record(target).returns == tuple(float(r["return"]) for r in rows)
 
 
 # runs.report -------------------------------------------------------------------------------
@@ -324,18 +324,18 @@ def records(tmp_path, git_repo) -> Path:
 
 
 def test_summaries_match_the_hand_worked_figures(records):
-    recs = report.load_records(records)
+    recs = load_records(records)
     assert [(r.task, r.label, r.seed) for r in recs] == [
         ("cartpole", "ensemble", 0), ("cartpole", "ensemble", 1), ("cartpole", "epinet", 0),
         ("inverted_pendulum", "ensemble", 0)]
-    s0, s1 = report.run_summary(recs[0]), report.run_summary(recs[1])
-    assert (s0.best, s0.best_trial, s0.trials, s0.wall_s) == (190.0, 20, 20, _wall(20))
+    s0, s1 = figures.run_summary(recs[0]), figures.run_summary(recs[1])
+    assert (s0.best, s0.best_trial, s0.trials, s0.wall_s) == (190.0, 20, 20, 200.5)
     assert s0.at == {10: 80.0, 25: None, 50: None, 100: None}
     assert (s1.best, s1.best_trial, s1.at[10], s1.trials) == (168.0, 12, 140.0, 12)
-    assert report.best_so_far(recs[1])[1][-1] == 168.0
+    assert figures.best_so_far(recs[1])[1][-1] == 168.0
 
-    published = report.load_published()
-    groups = {(g.task, g.model): g for g in report.summary_rows(recs, published)}
+    published = load_published()
+    groups = {(g.task, g.model): g for g in figures.summary_rows(recs, published)}
     ens = groups["cartpole", "ensemble"]
     assert ens.seeds == (0, 1) and ens.trials == (20, 12) and ens.best == (190.0, 168.0)
     assert ens.best_mean == 179.0
@@ -379,32 +379,32 @@ def test_a_run_short_of_the_published_trials_is_projected_along_its_best_so_far_
         records, tmp_path, git_repo):
     log_line = [0.0] + [10 + 5 * math.log(t) for t in range(1, 9)]  # best so far = 10 + 5 ln t
     dest = tmp_path / "more"
-    rec = report.load_record(record.record_run(
+    rec = load_record(record.record_run(
         fake_run(tmp_path / "r2", "cartpole-ensemble-tsinf-fast-s3", log_line, seed=3), dest,
         repo=git_repo))
-    p = report.projection(rec, 15)
+    p = figures.projection(rec, 15)
     assert p.from_trial == 5  # the last half of trials 1..8
     assert p.per_doubling == pytest.approx(5 * math.log(2))
     assert p.projected == pytest.approx(10 + 5 * math.log(15))
 
-    recs = report.load_records(records)
+    recs = load_records(records)
     s1 = recs[1]  # 14 t up to trial 12, published at 15: the line through trials 7..12
-    xs, ys = np.log(np.arange(7, 13)), 14.0 * np.arange(7, 13)
-    slope, intercept = np.polyfit(xs, ys, 1)
-    got = report.projection(s1, 15)
-    assert got.projected == pytest.approx(intercept + slope * math.log(15))
-    assert report.projection(recs[0], 15) is None  # ran 20 trials: already there
-    assert report.projection(recs[2], 15) is None  # 3 trials: too few to fit
+    got = figures.projection(s1, 15)
+    # least squares of 14 t on ln t over t = 7..12 (numpy.polyfit), carried to ln 15
+    assert (got.from_trial, got.at) == (7, 15)
+    assert got.per_doubling == pytest.approx(89.8765256)
+    assert got.projected == pytest.approx(194.3817938)
+    assert figures.projection(recs[0], 15) is None  # ran 20 trials: already there
+    assert figures.projection(recs[2], 15) is None  # 3 trials: too few to fit
 
     out = tmp_path / "docs" / "results.md"
     report.write_report(records, out, readme=None)
     row = next(l for l in out.read_text().splitlines()
                if l.startswith("| cartpole-ensemble-tsinf-fast-s1 | 12 |"))
-    assert row == (f"| cartpole-ensemble-tsinf-fast-s1 | 12 | 168.0 | 7 | {got.per_doubling:+.1f} "
-                   f"| {got.projected:.1f} | 180 |")
+    assert row == "| cartpole-ensemble-tsinf-fast-s1 | 12 | 168.0 | 7 | +89.9 | 194.4 | 180 |"
 
 
-START, END = report.MARKERS
+START, END = "<!-- results-summary:start -->", "<!-- results-summary:end -->"
 
 
 def test_readme_summary_replaces_only_what_lies_between_the_markers(records, tmp_path, capsys):
@@ -435,7 +435,7 @@ def test_readme_without_markers_is_left_untouched(records, tmp_path, capsys):
     assert readme.read_bytes() == before
     lines = capsys.readouterr().out.splitlines()
     assert sum("markers; left untouched" in l for l in lines) == 1
-    assert report.replace_between_markers(f"{END}\n{START}\n", "x") is None  # out of order
+    assert render.replace_between_markers(f"{END}\n{START}\n", "x") is None  # out of order
 
 
 def test_a_distinct_name_tags_the_settings_that_differ():
@@ -485,8 +485,8 @@ def test_a_malformed_config_json_is_refused_by_record_naming_it(tmp_path, capsys
 
 
 def test_hybrid_section_compares_over_the_trials_every_run_reached(records):
-    recs = report.load_records(records)
-    lines = report.hybrid_section(recs, report.load_published())
+    recs = load_records(records)
+    lines = verdict.hybrid_section(recs, load_published())
     text = "\n".join(lines)
     assert "### cartpole, fast preset, cem" in text
     assert "inverted_pendulum" not in text  # no epinet record there
@@ -500,11 +500,15 @@ def test_hybrid_section_compares_over_the_trials_every_run_reached(records):
     assert ens_row.split(" | ")[2:6] == ["0.1", "0.02", "0.01", "–"]  # 0.1 / t; 25 not reached
 
 
+def test_the_ensemble_is_compared_with_every_other_registered_model():
+    assert verdict.BASELINE == "ensemble" and verdict.compared_models() == ("epinet",)
+
+
 @pytest.mark.parametrize("epinet, ensemble, word", [(-100.0, -100.0, "level"), (-109.0, -100.0, "level"),
                                                      (-111.0, -100.0, "behind"), (-89.0, -100.0, "ahead"),
                                                      (171.0, 150.0, "ahead"), (140.0, 150.0, "level")])
 def test_verdict_uses_a_tenth_of_the_ensembles_absolute_value(epinet, ensemble, word):
-    assert report.verdict(epinet, ensemble) == word
+    assert verdict.verdict(epinet, ensemble) == word
 
 
 def test_the_commit_is_the_code_that_ran_the_run(tmp_path, git_repo):
@@ -533,16 +537,16 @@ def test_records_planned_unlike_todays_preset_are_labelled_and_kept_apart(tmp_pa
     older = fake_run(tmp_path, "b", [-500.0, -50.0], env="reacher3d", seed=1,
                      extra_argv=("--population", "200", "--particles", "10"))
     config = json.loads((older / "config.json").read_text())
-    assert report.preset_drift(json.loads((today / "config.json").read_text())) == ""
-    assert report.preset_drift(config) == "population 200, particles 10"
-    assert report.preset_drift({**config, "task": "pong"}) == ""  # no preset today: nothing to say
+    assert preset_drift(json.loads((today / "config.json").read_text())) == ""
+    assert preset_drift(config) == "population 200, particles 10"
+    assert preset_drift({**config, "task": "pong"}) == ""  # no preset today: nothing to say
     white = fake_run(tmp_path, "c", [-500.0, -45.0], env="reacher3d",
                      extra_argv=("--optimizer", "icem", "--noise-beta", "0"))
-    assert report.preset_drift(json.loads((white / "config.json").read_text())) == "beta 0"
+    assert preset_drift(json.loads((white / "config.json").read_text())) == "beta 0"
     dest = tmp_path / "records"
     for run in (today, older):
         record.record_run(run, dest)
-    records = [report.load_record(p) for p in sorted((dest / "reacher3d").iterdir())]
+    records = [load_record(p) for p in sorted((dest / "reacher3d").iterdir())]
     assert sorted(r.label for r in records) == ["ensemble", "ensemble, population 200, particles 10"]
 
 
@@ -555,13 +559,13 @@ def test_an_epinet_recorded_before_bf16_planning_is_labelled_but_still_compared(
     config = json.loads((old / "config.json").read_text())
     assert config["model_config"].pop("inference_dtype") == "bfloat16"  # today's preset
     (old / "config.json").write_text(json.dumps(config))
-    assert report.preset_drift(config) == "dtype float32"
+    assert preset_drift(config) == "dtype float32"
     for run in (ens, old):
         record.record_run(run, dest, repo=git_repo)
-    recs = report.load_records(dest)
+    recs = load_records(dest)
     assert [(r.label, r.dtype, r.planner_drift) for r in recs] == [
         ("ensemble", "bfloat16", ""), ("epinet, dtype float32", "float32", "")]
-    text = "\n".join(report.hybrid_section(recs, report.load_published()))
+    text = "\n".join(verdict.hybrid_section(recs, load_published()))
     assert "### cartpole, fast preset, cem\n" in text
     assert "Planning dtype: ensemble seed 0 bfloat16; epinet seed 0 float32." in text
     refused = fake_run(runs, "cartpole-epinet-tsinf-fast-s0-2", EPINET, model="epinet")
@@ -581,7 +585,7 @@ def test_an_epinet_at_another_prior_scale_is_kept_apart_from_the_presets(tmp_pat
     configs = [json.loads((r / "config.json").read_text()) for r in (ens, today, other)]
     assert "prior" not in record.planner_settings(configs[0])
     assert record.planner_settings(configs[1])["prior"] == "1"
-    assert [report.preset_drift(c) for c in configs] == ["", "", "prior 0.3"]
+    assert [preset_drift(c) for c in configs] == ["", "", "prior 0.3"]
     assert record.distinct_name("cartpole-epinet-tsinf-fast-s0", configs[2], configs[1]) == (
         "cartpole-epinet-tsinf-fast-prior0.3-s0")
     for run in (ens, today):
@@ -590,10 +594,10 @@ def test_an_epinet_at_another_prior_scale_is_kept_apart_from_the_presets(tmp_pat
                                                  r"cartpole-epinet-tsinf-fast-prior0.3-s0,"):
         record.record_run(other, dest, repo=git_repo)
     record.record_run(other, dest, name="cartpole-epinet-tsinf-fast-prior0.3-s0", repo=git_repo)
-    recs = report.load_records(dest)
+    recs = load_records(dest)
     assert [(r.label, r.planner_drift) for r in recs] == [
         ("ensemble", ""), ("epinet", ""), ("epinet, prior 0.3", "prior 0.3")]
-    text = "\n".join(report.hybrid_section(recs, report.load_published()))
+    text = "\n".join(verdict.hybrid_section(recs, load_published()))
     assert text.count("### cartpole, fast preset, cem") == 1  # only today's epinet is paired
 
 
@@ -618,7 +622,7 @@ def test_hybrid_verdict_spans_the_trials_both_models_reached(tmp_path, git_repo)
                            ("cartpole-ensemble-tsinf-fast-s1", S1, {"seed": 1}),
                            ("cartpole-epinet-tsinf-fast-s0", epinet, {"model": "epinet"})]:
         record.record_run(fake_run(runs, name, rets, **kw), dest, repo=git_repo)
-    text = "\n".join(report.hybrid_section(report.load_records(dest), report.load_published()))
+    text = "\n".join(verdict.hybrid_section(load_records(dest), load_published()))
     # ensemble seed 0 within 15 trials: 165 (trial 12); seed 1 (12 trials) is left out
     assert ("Over the first 15 trials (runs short of them left out: ensemble seed 1 at 12 "
             "trials) the epinet is **level** with the ensemble (mean best return 150.0 against "
@@ -634,18 +638,17 @@ def test_runs_on_other_cpus_are_compared_apart(tmp_path, git_repo):
             fake_run(runs, "cartpole-epinet-tsinf-fast-s1", EPINET, model="epinet", seed=1)]
     for run in made:
         record.record_run(run, dest, repo=git_repo)
-    recs = report.load_records(dest)
-    text = "\n".join(report.hybrid_section(recs, report.load_published()))
+    recs = load_records(dest)
+    text = "\n".join(verdict.hybrid_section(recs, load_published()))
     assert "### cartpole, fast preset, cem\n" in text  # one CPU: not named
     assert "epinet seed 0 bfloat16, seed 1 bfloat16." in text
     moved = dest / "cartpole" / "cartpole-epinet-tsinf-fast-s1" / "run.json"
     meta = json.loads(moved.read_text())
     meta["machine"]["cpu"] = "Other CPU"
     moved.write_text(json.dumps(meta))
-    recs = report.load_records(dest)
-    text = "\n".join(report.hybrid_section(recs, report.load_published()))
-    here = recs[0].meta.machine.cpu
-    assert f"### cartpole, fast preset, cem, on {here}\n" in text
+    recs = load_records(dest)
+    text = "\n".join(verdict.hybrid_section(recs, load_published()))
+    assert f"### cartpole, fast preset, cem, on {_cpu_model()}\n" in text
     assert "Other CPU" not in text  # no ensemble ran there: nothing to pair it with
     assert "epinet seed 0 bfloat16." in text and "| epinet | 1 |" in text
 

@@ -385,30 +385,69 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
     recorded, since refreshing a resumed run's record does not undo its pause."""
     config, rows = read_run_dir(run_dir)
     target = record_path(dest, run_dir, config, name)
-    if not replace and (target / CONFIG).is_file():
-        try:
-            recorded = read_json(target / CONFIG)
-        except RunFileError:  # a damaged record is replaced, as one of the same settings
-            recorded = {}
-        changes = config_changes(recorded, config) if recorded else ""
-        if changes:
-            raise RecordError(
-                f"{target} records a run of other settings ({changes}); keep both with "
-                f"--name {distinct_name(target.name, config, recorded)}, or pass --replace")
-    previous: dict[str, Any] = {}
-    if (target / RUN_JSON).is_file():
-        try:
-            previous = read_json(target / RUN_JSON)
-        except RunFileError:
-            previous = {}
-        if previous.get("source") not in (None, source_of(run_dir, repo), str(run_dir.resolve())):
-            print(f"note: {target} held a record of {previous['source']}; replacing it",
-                  file=sys.stderr)
+    if not replace:
+        _refuse_other_settings(target, config)
+    previous = _previous_meta(target, run_dir, repo)
     # before writing, so the record itself does not count as a change
     sha, dirty, others, was_resumed = run_code(run_dir, repo, exclude=dest)
     threads, threads_note = torch_threads(run_dir, config)
+    redraw = _plot_is_stale(run_dir)
+    meta = RunMeta(
+        run=target.name, task=config["task"], source=source_of(run_dir, repo),
+        commit=sha, dirty=dirty, date=_utc(),
+        last_trial_at=_utc((run_dir / TRIALS).stat().st_mtime),
+        machine=this_machine(), torch_threads=threads, torch_threads_note=threads_note,
+        wall_s=float(rows[-1]["wall_s"]), trials=int(rows[-1]["trial"]),
+        resumed=resumed or was_resumed or bool(previous.get("resumed")),
+        restarted=restarted or bool(previous.get("restarted")),
+        learning_curve="redrawn" if redraw else "copied", resumed_with=others,
+    )
+    _write_record(run_dir, target, meta, redraw)
+    return target
 
-    # Build the new record beside the old one and swap, so a failed copy leaves the old intact.
+
+def _refuse_other_settings(target: Path, config: dict[str, Any]) -> None:
+    """``RecordError`` naming the differences (and a name to keep both under) when the record
+    at ``target`` is of a run of other settings than ``config``."""
+    if not (target / CONFIG).is_file():
+        return
+    try:
+        recorded = read_json(target / CONFIG)
+    except RunFileError:  # a damaged record is replaced, as one of the same settings
+        return
+    changes = config_changes(recorded, config) if recorded else ""
+    if changes:
+        raise RecordError(
+            f"{target} records a run of other settings ({changes}); keep both with "
+            f"--name {distinct_name(target.name, config, recorded)}, or pass --replace")
+
+
+def _previous_meta(target: Path, run_dir: Path, repo: Path) -> dict[str, Any]:
+    """The ``run.json`` of the record at ``target`` (empty when none or unreadable), noting on
+    stderr when it recorded another run."""
+    if not (target / RUN_JSON).is_file():
+        return {}
+    try:
+        previous = read_json(target / RUN_JSON)
+    except RunFileError:
+        return {}
+    if previous.get("source") not in (None, source_of(run_dir, repo), str(run_dir.resolve())):
+        print(f"note: {target} held a record of {previous['source']}; replacing it",
+              file=sys.stderr)
+    return previous
+
+
+def _plot_is_stale(run_dir: Path) -> bool:
+    """Whether the run's learning curve is missing or older than its ``trials.csv``: the
+    launcher draws it only when a run ends, so a running run's is."""
+    plot = run_dir / LEARNING_CURVE
+    return not plot.is_file() or plot.stat().st_mtime < (run_dir / TRIALS).stat().st_mtime
+
+
+def _write_record(run_dir: Path, target: Path, meta: RunMeta, redraw: bool) -> None:
+    """The files of :data:`COPIED`, the plot redrawn where ``redraw``, and ``run.json``, put in
+    ``target``. The new record is built beside the old one and swapped in, so a failed copy
+    leaves the old intact."""
     target.parent.mkdir(parents=True, exist_ok=True)
     staging = target.parent / f".{target.name}.tmp"
     shutil.rmtree(staging, ignore_errors=True)
@@ -416,25 +455,12 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
     for name in COPIED:
         if (run_dir / name).is_file():
             shutil.copy2(run_dir / name, staging / name)
-    trials_csv, plot = run_dir / TRIALS, run_dir / LEARNING_CURVE
-    # The launcher draws the plot only when a run ends: a running run's is missing or stale.
-    redraw = not plot.is_file() or plot.stat().st_mtime < trials_csv.stat().st_mtime
     if redraw:
         plot_learning_curve(staging, target.name)
-    meta = RunMeta(
-        run=target.name, task=config["task"], source=source_of(run_dir, repo),
-        commit=sha, dirty=dirty, date=_utc(), last_trial_at=_utc(trials_csv.stat().st_mtime),
-        machine=this_machine(), torch_threads=threads, torch_threads_note=threads_note,
-        wall_s=float(rows[-1]["wall_s"]), trials=int(rows[-1]["trial"]),
-        resumed=resumed or was_resumed or bool(previous.get("resumed")),
-        restarted=restarted or bool(previous.get("restarted")),
-        learning_curve="redrawn" if redraw else "copied", resumed_with=others,
-    )
     (staging / RUN_JSON).write_text(json.dumps(meta.to_json(), indent=2) + "\n")
     if target.exists():
         shutil.rmtree(target)
     staging.rename(target)
-    return target
 
 
 def main(argv: Sequence[str] | None = None) -> None:

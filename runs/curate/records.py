@@ -1,0 +1,169 @@
+"""The records ``python -m runs.record`` keeps under ``docs/results``, read back as
+:class:`Record` objects, and the published figures they are checked against."""
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from runs.curate.record import DEFAULT_DEST, RUN_JSON, RecordError, RunMeta, planner_settings
+from runs.launch.names import optimizer_of
+from runs.rundir import CONFIG, PUBLISHED, TRIALS, RunFileError, jsonable, read_json
+
+
+@dataclass(frozen=True)
+class Published:
+    """A published PETS figure: best-so-far return within ``trials`` (read off a plot)."""
+
+    ret: float
+    trials: int
+    tolerance: float
+    """How far below ``ret`` a reproduction may land and still count."""
+    source: str
+
+    @property
+    def target(self) -> float:
+        return self.ret - self.tolerance
+
+
+@dataclass(frozen=True)
+class Record:
+    """One recorded run: its settings, its per-trial returns and ``run.json``."""
+
+    path: Path
+    task: str
+    model: str
+    preset: str
+    seed: int
+    propagation: str | None
+    bonus: float
+    optimizer: str
+    """``cem`` or ``icem`` (from the planner's CEM settings)."""
+    trials_planned: int | None
+    trial: tuple[int, ...]
+    """Trial numbers, 0 = the random-action rollout."""
+    returns: tuple[float, ...]
+    meta: RunMeta
+    drift: str = ""
+    """How the record's planner differs from today's preset of the same name (e.g.
+    ``population 200``); empty when it plans as today's preset does."""
+    dtype: str = "float32"
+    """The model's planning dtype (``float32`` for records from before it was a setting)."""
+
+    @property
+    def planner_drift(self) -> str:
+        """:attr:`drift` without the planning dtype: what makes two models' runs different
+        experiments, rather than the same experiment at another precision."""
+        return ", ".join(d for d in self.drift.split(", ") if d and not d.startswith("dtype "))
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    @property
+    def label(self) -> str:
+        """The model as the tables name it: model, and what sets it apart from plain PETS."""
+        parts = [self.model]
+        if self.optimizer != "cem":
+            parts.append(self.optimizer)
+        if self.propagation not in (None, "tsinf"):
+            parts.append(self.propagation)
+        if self.bonus:
+            parts.append(f"β={self.bonus:g}")
+        if self.drift:
+            parts.append(self.drift)
+        return ", ".join(parts)
+
+    @property
+    def cpu(self) -> str:
+        """The CPU the run ran on, as its ``run.json`` names it."""
+        return self.meta.machine.cpu or "unknown CPU"
+
+
+def load_published(path: Path = PUBLISHED) -> dict[str, Published]:
+    """The published figures by task."""
+    data = json.loads(path.read_text())
+    return {task: Published(float(v["return"]), int(v["trials"]), float(v["tolerance"]),
+                            str(v.get("source", "")))
+            for task, v in data.items() if not task.startswith("_")}
+
+
+def preset_drift(config: dict) -> str:
+    """The planner settings (:data:`runs.curate.record.PLANNER_SETTINGS`, and the model's planning
+    dtype) in which a record's ``config.json`` differs from today's preset of the same name
+    and optimiser, as ``population 200, particles 10``; empty when they agree (or the
+    task has no preset today). Command-line overrides count as differences too: the tables
+    keep such runs apart from the preset's."""
+    # Both import torch: only when records are read, so the report's modules import without it.
+    from runs.launch.models import MODELS
+    from runs.launch.presets import get_preset
+    planner = config.get("planner") or {}
+    try:
+        preset = get_preset(config["task"], config["preset"])
+    except (KeyError, ValueError):
+        return ""
+    today = {"planner": {**jsonable(preset.planner),
+                         "cem": jsonable(preset.optimizer(optimizer_of(planner.get("cem") or {})))}}
+    if config.get("model") in MODELS:
+        today["model_config"] = jsonable(preset.model_config(config["model"]))
+    now = planner_settings(today)
+    diffs = [f"{label} {value}" for label, value in planner_settings(config).items()
+             if value != now.get(label)]
+    return ", ".join(diffs)
+
+
+def load_record(path: Path) -> Record:
+    """The record in ``path``; ``RecordError`` (one line naming the file where one is at fault)
+    if a file is missing or unreadable."""
+    try:  # read as data: records are committed by anyone
+        config, data = read_json(path / CONFIG), read_json(path / RUN_JSON)
+    except RunFileError as err:
+        raise RecordError(str(err)) from None
+    try:
+        meta = RunMeta.from_json(data)
+    except (KeyError, TypeError, ValueError) as err:
+        raise RecordError(f"{path / RUN_JSON}: not a run record ({type(err).__name__}: "
+                          f"{err})") from None
+    try:
+        with (path / TRIALS).open(newline="") as f:
+            rows = list(csv.DictReader(f))
+        planner = config.get("planner") or {}
+        return Record(
+            path=path, task=config["task"], model=config["model"], preset=config["preset"],
+            seed=int(config["seed"]), propagation=planner.get("propagation"),
+            bonus=float(planner.get("epistemic_bonus") or 0.0),
+            optimizer=optimizer_of(planner.get("cem") or {}),
+            trials_planned=config.get("trials"),
+            trial=tuple(int(r["trial"]) for r in rows),
+            returns=tuple(float(r["return"]) for r in rows), meta=meta,
+            drift=preset_drift(config),
+            dtype=str((config.get("model_config") or {}).get("inference_dtype", "float32")),
+        )
+    except (OSError, KeyError, TypeError, ValueError) as err:
+        raise RecordError(f"{path}: not a readable record ({type(err).__name__}: {err})") from None
+
+
+def load_records(root: Path = DEFAULT_DEST) -> list[Record]:
+    """Every record under ``root/<task>/<run>/``, by task, model, preset, seed and name."""
+    if not root.is_dir():
+        raise RecordError(f"{root}: no such directory of records")
+    records = [load_record(run) for task in sorted(root.iterdir()) if task.is_dir()
+               for run in sorted(task.iterdir())
+               if run.is_dir() and not run.name.startswith(".")]  # ".x.tmp": a record being made
+    return sorted(records, key=lambda r: (r.task, r.label, r.preset, r.seed, r.name))
+
+
+def trials_column(record: Record, column: str) -> list[str]:
+    """``column`` of the record's ``trials.csv``, one cell per trial, ``nan`` where empty."""
+    with (record.path / TRIALS).open(newline="") as f:
+        return [row.get(column) or "nan" for row in csv.DictReader(f)]
+
+
+def column_at(record: Record, column: str, trial: int) -> float | None:
+    """``column`` of the record's ``trials.csv`` at ``trial``; None where empty or not run."""
+    with (record.path / TRIALS).open(newline="") as f:
+        for row in csv.DictReader(f):
+            if int(row["trial"]) == trial and row.get(column):
+                return float(row[column])
+    return None

@@ -1,0 +1,203 @@
+"""The markdown of ``docs/results.md`` and of the README's results summary."""
+from __future__ import annotations
+
+import statistics
+from pathlib import Path
+from typing import Sequence
+
+from runs.curate.figures import (
+    AT_TRIALS,
+    GroupSummary,
+    projection,
+    run_summary,
+    short_of,
+    summary_rows,
+)
+from runs.curate.markdown import DASH, num, rel, span, table
+from runs.curate.record import Machine, RunMeta
+from runs.curate.records import Published, Record
+from runs.curate.verdict import hybrid_section
+
+MARKERS = ("<!-- results-summary:start -->", "<!-- results-summary:end -->")
+"""The README lines between which the results summary goes."""
+
+_INTRO = (
+    "Written by `python -m runs.report` from the records made by `python -m runs.record "
+    "RUN_DIR` (config.json, trials.csv, learning_curve.png and run.json per run); do not "
+    "edit by hand. Returns are of MPC trials (trial 0, random actions, is left out). "
+    "Published figures are read off the PETS paper's plots "
+    "(`tests/data/published_pets.json`); the check compares the mean over seeds of the "
+    "best return within the published trials with the published return minus its "
+    "tolerance. Wall times are as the runs saw them, including whatever else shared "
+    "the machine, which run.json does not record (docs/benchmarks.md has idle-machine "
+    "costs). A run whose planner differs from today's preset of its name says how in "
+    "its model column (e.g. `population 200`) and is kept apart from the preset's "
+    "runs. What was found out about the runs: docs/reproduction.md.")
+
+
+def render_report(records: Sequence[Record], published: dict[str, Published],
+                  plots: dict[str, Path], out: Path) -> str:
+    """The markdown of ``docs/results.md``; ``plots`` maps tasks to their plot files."""
+    lines = ["# Results", "", _INTRO, "", "## Summary", ""]
+    lines += _summary_table(summary_rows(records, published))
+    by_task: dict[str, list[Record]] = {}
+    for r in records:
+        by_task.setdefault(r.task, []).append(r)
+    for task, runs in by_task.items():
+        lines += _task_section(task, runs, published.get(task), plots.get(task), out)
+    hybrid = hybrid_section(records, published)
+    if hybrid:
+        lines += ["", "## The hybrid (JAX epinet through DLPack) against the ensemble"] + hybrid
+    return "\n".join(lines) + "\n"
+
+
+def readme_summary(groups: Sequence[GroupSummary], link: str) -> str:
+    """The compact table that goes between the README's markers."""
+    lines = table(("task", "model", "seeds", "trials", "best return mean (min–max)", "published"),
+                  [(g.task, f"{g.model} ({g.preset} preset)", str(len(g.seeds)),
+                    span(g.trials, "d"), _best_cell(g), _published_cell(g.published))
+                   for g in groups])
+    return "\n".join(lines + ["", f"Per run, with commits, machines and the plots: [{link}]({link})."])
+
+
+def replace_between_markers(text: str, block: str) -> str | None:
+    """``text`` with what lies between the results-summary markers replaced by ``block``;
+    None when the markers are missing or out of order."""
+    start, end = text.find(MARKERS[0]), text.find(MARKERS[1])
+    if start < 0 or end < start:
+        return None
+    head = text[: start + len(MARKERS[0])]
+    return f"{head}\n{block}\n{text[end:]}"
+
+
+# The report's parts ---------------------------------------------------------------------------
+
+def _summary_table(groups: Sequence[GroupSummary]) -> list[str]:
+    return table(
+        ("task", "model", "preset", "seeds", "trials", "best return mean (min–max)",
+         "published", "check (mean vs published − tolerance)"),
+        [(g.task, g.model, g.preset, f"{len(g.seeds)} ({', '.join(map(str, g.seeds))})",
+          span(g.trials, "d"), _best_cell(g), _published_cell(g.published), _check_cell(g))
+         for g in groups])
+
+
+def _task_section(task: str, runs: Sequence[Record], fig: Published | None, plot: Path | None,
+                  out: Path) -> list[str]:
+    """One task's heading, published figure, plot, runs, projections and provenance."""
+    lines = ["", f"## {task}", ""]
+    if fig is not None:
+        lines += [f"Published: {fig.ret:g} within {fig.trials} trials, tolerance "
+                  f"{fig.tolerance:g} ({fig.source}).", ""]
+    if plot is not None:
+        lines += [f"![{task}: best return so far per trial]({rel(plot, out.parent)})", ""]
+    lines += _runs_table(runs, fig, out)
+    if fig is not None:
+        lines += _projection_table(runs, fig)
+    lines += ["", "Provenance:", ""]
+    lines += _provenance_table(runs)
+    return lines
+
+
+def _runs_table(runs: Sequence[Record], fig: Published | None, out: Path) -> list[str]:
+    pub_ret = DASH if fig is None else f"{fig.ret:g}"
+    pub_trials = DASH if fig is None else str(fig.trials)
+    rows = []
+    for r in runs:
+        s = run_summary(r)
+        best = DASH if s.best is None else f"{s.best:.1f} (trial {s.best_trial})"
+        rows.append((f"[{r.name}]({rel(r.path, out.parent)}/)", r.label, r.preset,
+                     str(r.seed), best, pub_ret, *(num(s.at[n]) for n in AT_TRIALS),
+                     str(s.trials), pub_trials, _duration(s.wall_s)))
+    return table(("run", "model", "preset", "seed", "best return (trial)", "published",
+                  *(f"return at trial {n}" for n in AT_TRIALS), "trials run",
+                  "published trials", "wall time"), rows)
+
+
+def _projection_table(runs: Sequence[Record], fig: Published) -> list[str]:
+    """Where the runs short of both the published trials and the target point; nothing when
+    none is."""
+    heading = [(r, p) for r in runs if short_of(run_summary(r).best, fig.target)
+               if (p := projection(r, fig.trials)) is not None]
+    if not heading:
+        return []
+    lines = ["", f"Where the runs short of both {fig.trials} trials and the target "
+             f"({fig.target:g}) point: a straight line through the last half of each "
+             "one's best-so-far curve against ln(trial), carried to trial "
+             f"{fig.trials}. Learning curves bend and level off, so read it as a "
+             "direction, not a forecast.", ""]
+    rows = [(r.name, str(r.meta.trials), num(run_summary(r).best), str(p.from_trial),
+             f"{p.per_doubling:+.1f}", f"{p.projected:.1f}", f"{fig.ret:g}")
+            for r, p in heading]
+    return lines + table(("run", "trials run", "best so far", "line fitted from trial",
+                          "gain per doubling of trials", f"line at trial {fig.trials}",
+                          "published"), rows)
+
+
+def _provenance_table(runs: Sequence[Record]) -> list[str]:
+    return table(("run", "commit", "recorded (UTC)", "last trial (UTC)", "machine",
+                  "torch threads", "notes"),
+                 [(r.name, _commit_cell(r.meta), r.meta.date, r.meta.last_trial_at,
+                   _machine_cell(r.meta.machine), _threads_cell(r.meta), _notes_cell(r))
+                  for r in runs])
+
+
+# Cells ----------------------------------------------------------------------------------------
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds:.0f} s ({seconds / 60:.1f} min)"
+    return f"{seconds:.0f} s ({seconds / 3600:.1f} h)"
+
+
+def _best_cell(g: GroupSummary) -> str:
+    if not g.best:
+        return DASH
+    if len(g.best) == 1:
+        return num(g.best[0])
+    return f"{g.best_mean:.1f} ({min(g.best):.1f}{DASH}{max(g.best):.1f})"
+
+
+def _published_cell(fig: Published | None) -> str:
+    return DASH if fig is None else f"{fig.ret:g} in {fig.trials} trials"
+
+
+def _check_cell(g: GroupSummary) -> str:
+    fig = g.published
+    if fig is None or g.reached is None:
+        return DASH
+    mean = statistics.mean(g.best_within_published)
+    verdict = "reached" if g.reached else "not reached"
+    if not g.reached and max(g.trials) < fig.trials:
+        verdict += f" yet ({max(g.trials)} of {fig.trials} trials)"
+    return f"{mean:.1f} vs {fig.target:g}: {verdict}"
+
+
+def _machine_cell(m: Machine) -> str:
+    return f"{m.cpu or 'unknown CPU'}, {m.cores} cores, {m.gpu or 'no GPU'}"
+
+
+def _commit_cell(meta: RunMeta) -> str:
+    if meta.commit is None:
+        return "not a git checkout"
+    return f"`{meta.commit[:10]}`" + (" (dirty)" if meta.dirty else "")
+
+
+def _threads_cell(meta: RunMeta) -> str:
+    if meta.torch_threads is not None:
+        return str(meta.torch_threads)
+    return meta.torch_threads_note
+
+
+def _notes_cell(r: Record) -> str:
+    notes = []
+    if r.meta.resumed:
+        notes.append("cut off and resumed (wall time excludes the pause)")
+    if r.meta.resumed_with:
+        notes.append("continued by code at " + ", ".join(f"`{c[:10]}`" for c in r.meta.resumed_with))
+    if r.meta.restarted:
+        notes.append("cut off and restarted from trial 0")
+    if r.trials_planned is not None and r.meta.trials < r.trials_planned:
+        notes.append(f"{r.meta.trials} of {r.trials_planned} planned trials when recorded")
+    return "; ".join(notes) or DASH
