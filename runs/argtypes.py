@@ -3,7 +3,7 @@ and exit code 2, and checked types whose errors name the bad value."""
 from __future__ import annotations
 
 import argparse
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 
 class CleanParser(argparse.ArgumentParser):
@@ -42,6 +42,26 @@ def finite_float(text: str) -> float:
     if value != value or value in (float("inf"), float("-inf")):
         raise argparse.ArgumentTypeError(f"'{text}' must be finite")
     return value
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    value = finite_float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text} must be > 0")
+    return value
+
+
+def one_of(names: Sequence[str]) -> Callable[[str], str]:
+    """An argparse type: one of ``names``, for an item of :func:`csv_of` (argparse's
+    ``choices`` would check the whole list); the error lists them."""
+
+    def parse(text: str) -> str:
+        if text not in names:
+            raise argparse.ArgumentTypeError(f"'{text}' is not one of {', '.join(names)}")
+        return text
+
+    return parse
 
 
 def _positive_int_tuple(text: str, too_small: str) -> tuple[int, ...]:

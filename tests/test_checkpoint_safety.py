@@ -17,7 +17,7 @@ import pytest
 import torch
 
 from pets_torch.loop import Hooks, Streams, run_pets
-from runs.drive import compare, sweep
+from runs.drive import compare, ray_runs, sweep
 from runs.inspect import convert_checkpoint, evaluate, video
 from runs.inspect.run_model import state_arrays
 from runs.launch import runner
@@ -138,8 +138,8 @@ def test_the_sweep_refuses_to_resume_a_checkpoint_that_would_run_code(finished_r
         w.writeheader()
         w.writerows(rows)
     assert compare.find_resumable_run(runs_dir, sweep_spec.argv, sweep_spec.settings) == run
-    with pytest.raises(sweep.RunFailed) as failed:
-        sweep.execute_run(sweep_spec, str(runs_dir), 1)
+    with pytest.raises(ray_runs.RunFailed) as failed:
+        ray_runs.execute_run(sweep_spec, str(runs_dir), 1)
     _refusal(str(failed.value), LAUNCHER.prog, run, "exec")
     assert not marker.exists()
 

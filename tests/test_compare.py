@@ -105,21 +105,42 @@ def test_the_default_out_is_named_from_the_resolved_settings():
 
 
 def test_launcher_flags_are_the_launchers_own_and_reach_every_run():
-    from runs.launch import flags
+    from runs.launch.flags import flag_keywords
 
     args = _args("--population", "30", "--epinet-hidden", "15,15", "--no-tensorboard",
                  "--dtype", "auto", "--models", "ensemble,epinet")
-    assert compare.run_argv(args, "epinet", "0", "0") == [
+    [ens, epi] = compare.plan_runs(args, Path("r"))
+    assert list(epi.argv) == [
         "--env", "cartpole", "--model", "epinet", "--seed", "0", "--preset", "fast",
         "--trials", "15", "--population", "30", "--epinet-hidden", "15,15", "--no-tensorboard"]
-    [ens, epi] = compare.plan_runs(args, Path("r"))
     assert ens.settings.preset.planner.cem.population == 30
     assert epi.settings.model_config.epinet_hidden == (15, 15) and not epi.settings.tensorboard
     helps = {a.option_strings[0]: a.help for a in compare.build_parser()._actions
              if a.option_strings}
-    passed = [f for f in flags._FLAGS if f not in compare.OWNED_FLAGS]
+    keywords = flag_keywords()
+    passed = [f for f in keywords if f not in compare.OWNED_FLAGS]
     assert "--population" in passed and "--episode-length" in passed
-    assert all(helps[f] == flags._FLAGS[f]["help"] for f in passed)
+    assert all(helps[f] == keywords[f]["help"] for f in passed)
+
+
+def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
+    """The tags (compare_argv.json) that existing runs were written with: a plan must build the
+    very same command lines, in the same order, so every such run is still found."""
+    args = _args("--models", "ensemble,epinet", "--epistemic-bonus", "0,0.5", "--seeds", "3",
+                 "--trials", "4", "--eval-every", "2", "--threads", "1", "--population", "30",
+                 "--no-tensorboard", "--dtype", "auto", "--", "--horizon", "4")
+    planned = compare.plan_runs(args, Path("r"))
+    head = ["--env", "cartpole", "--model"]
+    tail = ["--seed", "3", "--preset", "fast", "--trials", "4", "--population", "30",
+            "--no-tensorboard", "--horizon", "4"]
+    assert [list(run.argv) for run in planned] == [
+        [*head, "ensemble", *tail, "--eval-every", "2", "--threads", "1"],
+        [*head, "ensemble", *tail, "--epistemic-bonus", "0.5", "--eval-every", "2", "--threads", "1"],
+        [*head, "epinet", *tail, "--eval-every", "2", "--threads", "1"],
+        [*head, "epinet", *tail, "--epistemic-bonus", "0.5", "--eval-every", "2", "--threads", "1"],
+    ]
+    assert [run.label for run in planned] == ["ensemble β=0", "ensemble β=0.5", "epinet β=0",
+                                              "epinet β=0.5"]
 
 
 def test_summary_csv_is_numbers_and_summary_md_says_its_spread(tmp_path):

@@ -4,6 +4,7 @@ import math
 
 import pytest
 
+from runs.drive import reproduce
 from runs.drive.reproduce import main, published, report
 from usage import usage_error
 
@@ -47,3 +48,28 @@ def test_report_puts_best_mpc_return_beside_published_figure(tmp_path):
 def test_bad_flags_are_typed_as_the_launchers_type_them(capsys, args, needle):
     err = usage_error(main, ["--task", "cartpole", *args], capsys)
     assert err.startswith("python -m runs.reproduce: error:") and needle in err
+
+
+class _Launched(Exception):
+    """Stands for the run: the test stops at the command line it would be launched with."""
+
+
+@pytest.mark.parametrize("args, prog, argv", [
+    (["--task", "cartpole"], "python -m runs.cartpole",
+     ["--env", "cartpole", "--model", "ensemble", "--seed", "0", "--preset", "paper", "--trials",
+      "15", "--device", "cpu", "--out", "results/reproduce"]),
+    (["--task", "pusher", "--model", "epinet", "--trials", "3", "--seed", "2", "--threads", "1",
+      "--device", "cuda", "--out", "x"], "python -m runs.pusher",
+     ["--env", "pusher", "--model", "epinet", "--seed", "2", "--preset", "paper", "--trials",
+      "3", "--device", "cuda", "--out", "x", "--threads", "1"]),
+    (["--task", "cartpole", "--resume", "results/reproduce/run"], "python -m runs.cartpole",
+     ["--resume", "results/reproduce/run"]),
+])
+def test_the_launcher_gets_the_published_trials_and_the_given_flags(monkeypatch, args, prog, argv):
+    def launched(launcher, given):
+        raise _Launched(launcher.prog, given)
+
+    monkeypatch.setattr(reproduce, "resolve", launched)
+    with pytest.raises(_Launched) as run:
+        main(args)
+    assert run.value.args == (prog, argv)

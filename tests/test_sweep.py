@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from runs import rundir
-from runs.drive import compare, sweep
+from runs.drive import compare, ray_runs, sweep
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 from runs.rundir import read_trials
@@ -152,11 +152,16 @@ def test_failing_run_is_reported_and_the_others_finish(tmp_path):
 
 
 @pytest.mark.parametrize("flags, message", [
-    (["--seeds", "0,x"], "--seeds: 'x' is not a non-negative integer"),
-    (["--envs", "pong"], "--envs: 'pong' is not one of"),
+    (["--seeds", "0,x"], "--seeds: 'x' is not an integer"),
+    (["--seeds", ","], "--seeds: ',' lists nothing"),
+    (["--envs", "pong"], "--envs: 'pong' is not one of cartpole, halfcheetah,"),
+    (["--models", "mlp"], "--models: model 'mlp' is not one of ensemble,"),
     (["--models", "ensemble,ensemble"], "--models lists 'ensemble' twice"),
-    (["--epistemic-bonus", "nan"], "--epistemic-bonus: 'nan' is not a finite number"),
+    (["--epistemic-bonus", "nan"], "--epistemic-bonus: 'nan' must be finite"),
+    (["--refresh", "0"], "--refresh: 0 must be > 0"),
+    (["--preset", "slow"], "--preset: invalid choice: 'slow' (choose from"),
     (["--gpus-per-run", "1.5"], "1.5 must be 0, a fraction in (0, 1] or a whole number"),
+    (["--gpus-per-run", "-1"], "--gpus-per-run: -1.0 must be >= 0"),
     (["--gpus-per-run", "0.25"], "needs --device cuda"),
     (["--horizon", "0"], "python -m runs.sweep: error: argument --horizon: 0 must be >= 1"),
     (["--", "--seed", "3"], "'--seed' after -- is set by the sweep"),
@@ -219,7 +224,7 @@ def test_a_restart_removes_only_starts_killed_before_their_first_checkpoint(tmp_
 
 
 def test_launcher_flags_are_the_sweeps_own_and_reach_every_run():
-    from runs.launch import flags
+    from runs.launch.flags import flag_keywords
 
     s = sweep.parse_settings(["--envs", "cartpole", "--seeds", "0", "--trials", "2",
                               "--population", "30", "--eval-every", "2", "--", "--horizon", "4"])
@@ -228,6 +233,32 @@ def test_launcher_flags_are_the_sweeps_own_and_reach_every_run():
     assert spec.settings["planner"]["cem"]["population"] == 30 and spec.settings["eval_every"] == 2
     assert spec.settings["planner"]["horizon"] == 4
     helps = {a.option_strings[0]: a.help for a in sweep.build_parser()._actions if a.option_strings}
-    assert helps["--preset"] == flags._FLAGS["--preset"]["help"]
-    assert helps["--population"] == flags._FLAGS["--population"]["help"]
+    assert helps["--preset"] == flag_keywords()["--preset"]["help"]
+    assert helps["--population"] == flag_keywords()["--population"]["help"]
     assert "--threads" not in helps and "--resume" not in helps  # the sweep's to set
+
+
+def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
+    """The tags (compare_argv.json) that existing sweeps wrote: a plan must build the very same
+    command lines, in the same order, so a restarted sweep finds every run again. Without
+    --trials each task's preset count is written out (paper: cartpole 50, mountain car 30)."""
+    s = sweep.parse_settings(["--envs", "cartpole,mountain_car", "--epistemic-bonus", "0,0.25",
+                              "--seeds", "1", "--cpus-per-run", "2", "--preset", "paper",
+                              "--population", "30", "--eval-every", "2", "--", "--horizon", "4"])
+    flags = ["--population", "30", "--eval-every", "2", "--horizon", "4"]
+    head = ["--model", "ensemble", "--seed", "1", "--preset", "paper", "--trials"]
+    assert [list(spec.argv) for spec in sweep.plan_runs(s)] == [
+        ["--env", "cartpole", *head, "50", *flags, "--threads", "2"],
+        ["--env", "cartpole", *head, "50", *flags, "--epistemic-bonus", "0.25", "--threads", "2"],
+        ["--env", "mountain_car", *head, "30", *flags, "--threads", "2"],
+        ["--env", "mountain_car", *head, "30", *flags, "--epistemic-bonus", "0.25",
+         "--threads", "2"],
+    ]
+    assert [spec.trials for spec in sweep.plan_runs(s)] == [50, 50, 30, 30]
+
+
+def test_the_workers_keep_xla_to_the_runs_cpus():
+    assert ray_runs.worker_env(2, 0.0) == {
+        "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=2",
+        "OMP_NUM_THREADS": "2"}
+    assert ray_runs.worker_env(1, 0.5)["XLA_PYTHON_CLIENT_PREALLOCATE"] == "false"

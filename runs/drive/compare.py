@@ -22,8 +22,9 @@ from typing import Any, Callable, Sequence
 from pets_torch.loop import TrialResult
 from pets_torch.tasks import TASKS
 from runs.argtypes import CleanParser, csv_of, finite_float, nonnegative_int
+from runs.drive.plan import add_launcher_flags, given_flags, run_argv
 from runs.drive.summary import plot_curves, summary_values, write_tables
-from runs.launch import flags, runner
+from runs.launch import runner
 from runs.launch.flags import add_flag, model_name
 from runs.launch.models import MODELS
 from runs.launch.owners import launcher_for
@@ -51,7 +52,8 @@ COMPARE_RECORD = "compare.json"
 OWNED_FLAGS = ("--env", "--model", "--seed", "--epistemic-bonus", "--eval-every", "--preset",
                "--trials", "--out", "--threads", "--resume", "--no-progress")
 """Launcher flags the comparison sets itself, from flags of its own; the others it takes as
-the launchers define them and passes to every run (:func:`add_launcher_flags`)."""
+the launchers define them and passes to every run
+(:func:`runs.drive.plan.add_launcher_flags`)."""
 
 
 @dataclass(frozen=True)
@@ -125,7 +127,8 @@ def tagged_runs(runs_dir: Path) -> dict[tuple, list[Path]]:
     return found
 
 
-def _trial_rows(run: Path) -> list[dict[str, str]]:
+def trial_rows(run: Path) -> list[dict[str, str]]:
+    """The rows of ``run``'s ``trials.csv``; none while it is missing or being written."""
     try:
         return read_trials(run / TRIALS)
     except (OSError, ValueError):
@@ -144,7 +147,7 @@ def find_resumable_run(runs_dir: Path, argv: Sequence[str], settings: dict) -> P
                 continue
         except RunFileError:
             continue
-        rows = len(_trial_rows(run))
+        rows = len(trial_rows(run))
         if rows > best_rows:
             best, best_rows = run, rows
     return best
@@ -159,45 +162,6 @@ def remove_stale_starts(runs_dir: Path, argv: Sequence[str]) -> list[Path]:
     for run in stale:
         shutil.rmtree(run, ignore_errors=True)
     return stale
-
-
-def _verbatim(check: Callable[[str], Any]) -> Callable[[str], str]:
-    """An argparse type: ``text`` checked by ``check`` and kept as typed, because it goes into
-    the runs' command lines verbatim (what reuse matches on)."""
-    def parse(text: str) -> str:
-        check(text)
-        return text
-
-    parse.__name__ = getattr(check, "__name__", "value")  # argparse names it in its errors
-    return parse
-
-
-def add_launcher_flags(parser: argparse.ArgumentParser, owned: Sequence[str]) -> tuple[str, ...]:
-    """Add every launcher flag but ``owned`` to ``parser`` as the launchers define it
-    (:mod:`runs.launch.flags`: the same type, choices and help), its value kept as typed; returns
-    their names, for :func:`launcher_argv`."""
-    group = parser.add_argument_group("launcher flags", "passed to every run (defaults: the "
-                                      "launchers')")
-    # flags' own table, so a flag added to the launchers reaches compare and sweep unchanged
-    names = tuple(name for name in flags._FLAGS if name not in owned)
-    for name in names:
-        check = flags._FLAGS[name].get("type")
-        add_flag(group, name, **({} if check is None else {"type": _verbatim(check)}))
-    return names
-
-
-def launcher_argv(args: argparse.Namespace, names: Sequence[str]) -> list[str]:
-    """The launcher flags ``names`` given in ``args``, as command-line tokens; one at its
-    default is left out, so it launches the same run as a command line without it."""
-    argv: list[str] = []
-    for name in names:
-        value = getattr(args, name[2:].replace("-", "_"))
-        default = flags._FLAGS[name].get("default")
-        if value is True:
-            argv.append(name)
-        elif value not in (None, False) and str(value) != str(default):
-            argv += [name, value]
-    return argv
 
 
 def build_parser() -> CleanParser:
@@ -226,27 +190,16 @@ def build_parser() -> CleanParser:
     return p
 
 
-def run_argv(args: argparse.Namespace, model: str, bonus: str, seed: str) -> list[str]:
-    """One run's launcher flags (the sweep builds the same, so each reuses the other's runs)."""
-    argv = ["--env", args.env, "--model", model, "--seed", seed, "--preset", args.preset,
-            "--trials", str(args.trials), *launcher_argv(args, args.launcher_flags), *args.extra]
-    if float(bonus):
-        argv += ["--epistemic-bonus", bonus]
-    if args.eval_every:
-        argv += ["--eval-every", str(args.eval_every)]
-    if args.threads:
-        argv += ["--threads", str(args.threads)]
-    return argv
-
-
 def plan_runs(args: argparse.Namespace, runs_dir: Path) -> list[PlannedRun]:
     """Every (model, bonus, seed) run, each resolved and checked: a setting that cannot run
     exits 2 here with the launcher's one-line error, before any run starts."""
     launcher = launcher_for(args.env)
     plain = args.epistemic_bonus == ["0"]
     planned = []
+    flags = [*given_flags(args, args.launcher_flags), *args.extra]
     for model, bonus, seed in itertools.product(args.models, args.epistemic_bonus, args.seeds):
-        argv = run_argv(args, model, bonus, seed)
+        argv = run_argv(args.env, model, bonus, seed, args.trials, args.preset, flags,
+                        args.eval_every, args.threads)
         settings = resolve(launcher, [*argv, "--out", str(runs_dir), "--no-progress"])
         label = model if plain else f"{model} β={bonus}"
         planned.append(PlannedRun(label, tuple(argv), args.trials, settings, args.env))

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Sequence
 
 from runs.argtypes import CleanParser
+from runs.drive.plan import run_argv
 from runs.launch import runner
 from runs.launch.flags import add_flag
 from runs.launch.owners import launcher_for
@@ -47,14 +48,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = build_parser(figures).parse_args(argv)
     fig = figures[args.task]
     if args.resume is not None:
-        run_argv = ["--resume", str(args.resume)]
+        launch = ["--resume", str(args.resume)]
     else:
-        run_argv = ["--env", args.task, "--model", args.model, "--preset", args.preset,
-                    "--trials", str(args.trials or fig["trials"]), "--seed", str(args.seed),
-                    "--device", args.device, "--out", str(args.out)]
-        if args.threads is not None:
-            run_argv += ["--threads", str(args.threads)]
-    run_dir = runner.run(resolve(launcher_for(args.task), run_argv))
+        launch = run_argv(args.task, args.model, "0", str(args.seed), args.trials or fig["trials"],
+                          args.preset, ["--device", args.device, "--out", str(args.out)],
+                          threads=args.threads)
+    run_dir = runner.run(resolve(launcher_for(args.task), launch))
     print(report(run_dir, fig))
 
 
