@@ -25,6 +25,7 @@ import gymnasium as gym
 from pets_torch.loop import Hooks, Streams, TrialResult, run_pets
 from pets_torch.tasks.task import RewardFn, TerminationFn
 from runs.argtypes import CleanParser
+from runs.launch import runner
 from runs.launch.custom import (
     LAUNCHER,
     UNNAMED,
@@ -33,7 +34,6 @@ from runs.launch.custom import (
     custom_parser,
     custom_settings,
 )
-from runs.launch.models import keep_xla_to_one_thread
 from runs.launch.presets import make_model
 
 PLANNER_KEYS = ("propagation", "optimizer", "noise_beta", "population", "particles", "horizon",
@@ -112,8 +112,6 @@ class PetsRun(Iterator[TrialResult]):
     def _work(self) -> None:
         try:
             if self._write:
-                from runs.launch import runner
-
                 runner.run(self.settings, on_start=self._started, on_trial=self._on_trial)
             else:
                 _run_in_memory(self.settings, self._on_trial)
@@ -129,13 +127,9 @@ class PetsRun(Iterator[TrialResult]):
 
 
 def _run_in_memory(settings: CustomRunSettings, on_trial: Callable[[TrialResult], None]) -> None:
-    """``runs.launch.runner.run``'s PETS without its files: the same model, streams and loop."""
-    import torch
-
-    if settings.threads is not None:
-        torch.set_num_threads(settings.threads)
-    if settings.one_core:
-        keep_xla_to_one_thread()
+    """``runs.launch.runner.run``'s PETS without its files: the same threads, model, streams
+    and loop."""
+    runner.use_threads(settings)
     streams = Streams.from_seed(settings.seed, settings.device)
     model = make_model(settings.model, settings.task, settings.preset, streams, settings.device)
     run_pets(settings.task, model, settings.preset.planner, settings.preset.trials, streams,
@@ -199,6 +193,52 @@ def _flag_values(values: Mapping[str, Any] | None, keys: tuple[str, ...], what: 
     return argv
 
 
+def _env_source(env: str | gym.Env, reward_fn: RewardFn, termination_fn: TerminationFn | None,
+                env_kwargs: Mapping[str, Any] | None) -> EnvSource:
+    """The env and functions of :func:`run`, named as ``argv.json`` will name them; ValueError
+    for an env that is neither an id nor an instance, or a function that is not callable."""
+    if isinstance(env, str):
+        env_id, instance, kwargs = env, None, dict(env_kwargs or {})
+    elif isinstance(env, gym.Env):
+        if env_kwargs:
+            raise ValueError("env_kwargs goes with an env id, not an env instance")
+        instance = env
+        env_id, kwargs = _env_name(env)
+    else:
+        raise ValueError(f"env must be a gymnasium id or a gymnasium.Env, not a "
+                         f"{type(env).__name__}")
+    for what, fn in (("reward_fn", reward_fn), ("termination_fn", termination_fn)):
+        if fn is not None and not callable(fn):
+            raise ValueError(f"{what} is a {type(fn).__name__}, not a function")
+    return EnvSource(
+        env_id=env_id, reward_fn=reward_fn, reward=function_name(reward_fn),
+        termination_fn=termination_fn,
+        termination=None if termination_fn is None else function_name(termination_fn),
+        env_kwargs=tuple(sorted(kwargs.items())), env=instance)
+
+
+def _source_flags(source: EnvSource) -> list[str]:
+    """The ``runs.custom`` flags that name ``source``'s env and functions."""
+    argv = ["--env-id", source.env_id, "--reward", source.reward]
+    if source.termination is not None:
+        argv += ["--termination", source.termination]
+    if source.env_kwargs:
+        argv += ["--env-kwargs", json.dumps(dict(source.env_kwargs), sort_keys=True)]
+    return argv
+
+
+def _out_flags(out: str | Path | None) -> list[str]:
+    """``--out OUT``, the directory made first (ValueError where it cannot be); none without."""
+    if out is None:
+        return []
+    try:
+        Path(out).mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"out={out}: cannot make a run directory there "
+                         f"({err.strerror or err})") from None
+    return ["--out", str(out)]
+
+
 def run(env: str | gym.Env, reward_fn: RewardFn, *, model: str = "ensemble",
         termination_fn: TerminationFn | None = None, preset: str = "fast",
         trials: int | None = None, seed: int = 0, out: str | Path | None = None,
@@ -221,31 +261,9 @@ def run(env: str | gym.Env, reward_fn: RewardFn, *, model: str = "ensemble",
     bad settings, or functions that raise or return the wrong shape, dtype or device on a probe
     batch; warns (one line each) where they disagree with the env's own reward or
     ``terminated`` on random transitions. Returns the not yet started :class:`PetsRun`."""
-    if isinstance(env, str):
-        env_id, instance, kwargs = env, None, dict(env_kwargs or {})
-    elif isinstance(env, gym.Env):
-        if env_kwargs:
-            raise ValueError("env_kwargs goes with an env id, not an env instance")
-        instance = env
-        env_id, kwargs = _env_name(env)
-    else:
-        raise ValueError(f"env must be a gymnasium id or a gymnasium.Env, not a "
-                         f"{type(env).__name__}")
-    for what, fn in (("reward_fn", reward_fn), ("termination_fn", termination_fn)):
-        if fn is not None and not callable(fn):
-            raise ValueError(f"{what} is a {type(fn).__name__}, not a function")
-    source = EnvSource(
-        env_id=env_id, reward_fn=reward_fn, reward=function_name(reward_fn),
-        termination_fn=termination_fn,
-        termination=None if termination_fn is None else function_name(termination_fn),
-        env_kwargs=tuple(sorted(kwargs.items())), env=instance)
-    argv = ["--env-id", source.env_id, "--reward", source.reward]
-    if source.termination is not None:
-        argv += ["--termination", source.termination]
-    if kwargs:
-        argv += ["--env-kwargs", json.dumps(kwargs, sort_keys=True)]
-    argv += ["--model", model, "--preset", preset, "--seed", str(seed), "--device", device,
-             "--dtype", dtype, "--eval-every", str(eval_every)]
+    source = _env_source(env, reward_fn, termination_fn, env_kwargs)
+    argv = [*_source_flags(source), "--model", model, "--preset", preset, "--seed", str(seed),
+            "--device", device, "--dtype", dtype, "--eval-every", str(eval_every)]
     if not progress:
         argv.append("--no-progress")
     for flag, value in (("--trials", trials), ("--episode-length", episode_length),
@@ -256,13 +274,7 @@ def run(env: str | gym.Env, reward_fn: RewardFn, *, model: str = "ensemble",
         argv.append("--no-tensorboard")
     argv += _flag_values(planner, PLANNER_KEYS, "planner")
     argv += _flag_values(training, TRAINING_KEYS, "training")
-    if out is not None:
-        try:
-            Path(out).mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise ValueError(f"out={out}: cannot make a run directory there "
-                             f"({err.strerror or err})") from None
-        argv += ["--out", str(out)]
+    argv += _out_flags(out)
     args = _raising_parser().parse_args(argv)
     settings = custom_settings(LAUNCHER, args, argv, source)
     for line in settings.probe_warnings:

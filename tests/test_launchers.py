@@ -8,9 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from pets_torch.precision import planning_dtype
 from runs.launch.launchers import LAUNCHERS
-from runs.launch.presets import get_preset
 from runs.rundir import read_trials
 
 TINY = ["--trials", "1", "--episode-length", "6", "--population", "10", "--particles", "5",
@@ -18,22 +16,31 @@ TINY = ["--trials", "1", "--episode-length", "6", "--population", "10", "--parti
 CASES = [(name, env) for name, launcher in LAUNCHERS.items() for env in launcher.envs
          if name != "cartpole"]  # cartpole: tests/test_cli.py
 
+# a launcher module run as -m runs it, on a machine without bfloat16 matmuls
+_WITHOUT_BFLOAT16 = """
+import runpy, sys
+from pets_torch import precision
+precision.native_bfloat16 = lambda device: False  # as on a CPU without bfloat16 matmuls
+runpy.run_module(sys.argv.pop(1), run_name="__main__", alter_sys=True)
+"""
+
 
 @pytest.mark.slow
 @pytest.mark.parametrize("launcher, env", CASES)
 def test_launcher_runs_each_variant(tmp_path, launcher, env):
-    proc = subprocess.run([sys.executable, "-m", f"runs.{launcher}", "--env", env, *TINY,
-                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([sys.executable, "-c", _WITHOUT_BFLOAT16, f"runs.{launcher}", "--env",
+                           env, *TINY, "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     run_dir = Path(proc.stdout.strip().splitlines()[-1].removeprefix("results: "))
     rows = read_trials(run_dir / "trials.csv")
     assert [r["trial"] for r in rows] == ["0", "1"]
     assert all(r["return"] not in ("", "nan") for r in rows)
-    # --dtype auto: the preset's planning dtype, float32 where this CPU lacks bfloat16 hardware
-    asked = get_preset(env, "fast").ensemble.inference_dtype
+    # --dtype auto without bfloat16 hardware: float32, with a note where the preset asked for
+    # bfloat16 (every fast preset but mountain car's, which plans in float32 anyway)
     planned = json.loads((run_dir / "config.json").read_text())["model_config"]["inference_dtype"]
-    assert planned == planning_dtype(asked, "cpu")
-    assert ("note: planning in float32" in proc.stderr) == (planned != asked)
+    assert planned == "float32"
+    assert ("note: planning in float32" in proc.stderr) == (env != "mountain_car")
 
 
 @pytest.mark.parametrize("launcher", sorted(LAUNCHERS))

@@ -11,7 +11,7 @@ from pets_torch.tasks import TASKS
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.models import MODELS, default_threads, model_entry
 from runs.launch.owners import launcher_for
-from runs.launch.presets import FAST_MAX_TRAIN_STEPS, PRESET_NAMES, PRESETS, get_preset
+from runs.launch.presets import PRESET_NAMES, PRESETS, get_preset
 from runs.launch.settings import first_difference, resolve
 from usage import usage_error
 
@@ -47,16 +47,31 @@ def test_presets_are_keyed_by_family_with_task_overrides():
         get_preset("pong", "fast")
 
 
+LAUNCHED = {  # family: (prog, default env, each variant's --env help)
+    "cartpole": ("python -m runs.cartpole", "cartpole", {
+        "cartpole": "the PETS paper's swing-up, MuJoCo model in this repo, 200 steps",
+        "inverted_pendulum": "gymnasium InvertedPendulum-v5, balance, terminates, 1000 steps"}),
+    "reacher": ("python -m runs.reacher", "reacher3d", {
+        "reacher3d": "the PETS paper's 7-DOF arm reaching a 3-D goal, zero gravity, 150 steps",
+        "reacher_gym": "gymnasium Reacher-v5, 2-DOF planar arm, 50 steps"}),
+    "pusher": ("python -m runs.pusher", "pusher", {
+        "pusher": "the PETS paper's pusher: 20-D obs, L1 reward on the pre-step state, 150 steps",
+        "pusher_gym": "gymnasium Pusher-v5: 23-D obs, L2 reward after the step, 100 steps"}),
+    "halfcheetah": ("python -m runs.halfcheetah", "halfcheetah", {
+        "halfcheetah": "the PETS paper's cheetah: velocity-first 18-D obs, 1000 steps",
+        "halfcheetah_gym": "gymnasium HalfCheetah-v5 (made with the x position kept in obs so "
+                           "the reward is exact), 1000 steps"}),
+    "mountain_car": ("python -m runs.mountain_car", "mountain_car", {
+        "mountain_car": "gymnasium MountainCarContinuous-v0: sparse +100 at the goal, 999 steps"}),
+}
+
+
 def test_launchers_are_the_task_registry_grouped_by_family():
-    assert set(LAUNCHERS) == {entry.family for entry in TASKS.values()}
-    for family, launcher in LAUNCHERS.items():
-        assert launcher.prog == f"python -m runs.{family}"
-        variants = {name for name, e in TASKS.items() if e.family == family}
-        assert set(launcher.envs) == variants
-        assert TASKS[launcher.default_env].family_default
-        for name, text in launcher.envs.items():
-            steps = TASKS[name].factory().episode_length
-            assert text == f"{TASKS[name].summary}, {steps} steps"
+    assert set(LAUNCHERS) == {entry.family for entry in TASKS.values()} == set(LAUNCHED)
+    for family, (prog, default_env, envs) in LAUNCHED.items():
+        launcher = LAUNCHERS[family]
+        assert (launcher.prog, launcher.default_env) == (prog, default_env)
+        assert launcher.envs == envs
     assert launcher_for("inverted_pendulum") is CARTPOLE
     with pytest.raises(ValueError, match="task 'pong' is not one of"):
         launcher_for("pong")
@@ -65,7 +80,7 @@ def test_launchers_are_the_task_registry_grouped_by_family():
 def test_resolve_gives_the_chosen_models_config_and_threads():
     for model in MODELS:
         s = resolve(CARTPOLE, ["--model", model, "--epochs", "3", "--index-dim", "4"])
-        assert s.model == model and s.threads == default_threads(model)
+        assert s.model == model and s.threads == {"ensemble": None, "epinet": 1}[model]
         config = s.config()
         assert config["model"] == model
         assert config["model_config"]["epochs"] == 3
@@ -79,7 +94,7 @@ def test_resolve_gives_the_chosen_models_config_and_threads():
 def test_max_train_steps_zero_lifts_the_presets_cap():
     for model in MODELS:
         fast = resolve(CARTPOLE, ["--model", model]).model_config
-        assert fast.max_train_steps == FAST_MAX_TRAIN_STEPS
+        assert fast.max_train_steps == 2500
         assert resolve(CARTPOLE, ["--model", model, "--max-train-steps", "7"]).model_config.max_train_steps == 7
         assert resolve(CARTPOLE, ["--model", model, "--max-train-steps", "0"]).model_config.max_train_steps is None
 
@@ -132,14 +147,19 @@ def test_auto_dtype_plans_in_float32_where_bfloat16_is_not_in_hardware(monkeypat
     assert (mountain.model_config.inference_dtype, mountain.dtype_fallback) == ("float32", False)
 
 
-def test_planning_dtype_follows_the_hardware_probe():
+@pytest.mark.parametrize("amx, avx512_bf16, native", [
+    (False, False, False), (True, False, True), (False, True, True), (True, True, True)])
+def test_planning_dtype_follows_the_hardware_probe(monkeypatch, amx, avx512_bf16, native):
     import torch
 
-    probes = [getattr(torch.cpu, n, lambda: False)() for n in
-              ("_is_amx_tile_supported", "_is_avx512_bf16_supported")]
-    assert precision.native_bfloat16("cpu") == any(probes)
-    assert precision.planning_dtype("bfloat16", "cpu") == ("bfloat16" if any(probes) else "float32")
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx, raising=False)
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: avx512_bf16, raising=False)
+    assert precision.native_bfloat16("cpu") is native
+    assert precision.planning_dtype("bfloat16", "cpu") == ("bfloat16" if native else "float32")
     assert precision.planning_dtype("float32", "cpu") == "float32"
+
+
+def test_planning_dtype_names_the_allowed_dtypes():
     with pytest.raises(ValueError, match="planning dtype 'float16' is not one of float32, bfloat16"):
         precision.planning_dtype("float16", "cpu")
 

@@ -1,6 +1,8 @@
 """Hyperparameter presets per task family: ``paper`` (Chua et al. 2018, docs/design.md
-section 3.2) and ``fast`` (tuned for a 2-core CPU). A new variant of a family runs with the family's presets; a
-variant that needs other values overrides them in :data:`TASK_OVERRIDES`."""
+section 3.2) and ``fast`` (tuned for a 2-core CPU; each difference and its reason in the same
+section's table). A new variant of a family runs with the family's presets; a variant that
+needs other values overrides them in :data:`TASK_OVERRIDES`. How each value was measured:
+docs/hybrid.md, docs/reproduction.md and docs/benchmarks.md; when it changed: CHANGELOG.md."""
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -53,13 +55,15 @@ class Preset:
 
 
 FAST_MAX_TRAIN_STEPS = 2500
-"""The fast presets' cap on gradient steps per fit: 25 epochs of 3,200 transitions (cartpole's
-trial 15, pusher's and reacher3d's trial 20), so a fit stops growing there; batch 32 x 2,500
-steps is still at least the paper's 5 epochs until 16,000 transitions."""
+"""The fast presets' cap on gradient steps per fit, so a fit's cost stops growing with the
+data: it binds from 25 epochs of 3,200 transitions on, and batch 32 x 2,500 steps still gives
+the paper's 5 epochs up to 16,000 transitions (docs/benchmarks.md, "Training cost with the
+step cap")."""
 
 FAST_ICEM = with_optimizer(CEMConfig(population=100, elites=10), "icem")
-"""The fast presets' iCEM: the peer library's noise, decay and kept elites on half the CEM
-population, so a plan scores a third of the fast CEM's candidates (330 against 1,000)."""
+"""The fast presets' iCEM: the peer library's noise, decay and kept elites
+(:data:`pets_torch.cem.ICEM_SETTINGS`) on half the fast CEM's population, so that a plan costs
+a third of a CEM plan (docs/design.md section 5)."""
 
 
 _CARTPOLE_PAPER = Preset(
@@ -69,9 +73,10 @@ _CARTPOLE_PAPER = Preset(
     trials=50,
 )
 
-# fast: narrower members; 25 epochs per trial, because 5 leave the model far from converged on
-# the little data of early trials (seed 0 reached 73 by trial 4 with 5 epochs, 177 with 25);
-# an eighth of the paper's candidate x particle rollouts; bfloat16 matmuls when planning (AMX).
+# fast, the model for every other family's (_fast): 3 x 200 members for a sixth of the FLOPs
+# per pass; 25 epochs, because 5 leave early trials' models unconverged on their little data;
+# 200 candidates x 5 particles, an eighth of the paper's rollouts; bfloat16 planning matmuls,
+# float32 where the hardware lacks them (on_device). Reasons: docs/design.md section 3.2.
 _CARTPOLE_FAST = Preset(
     ensemble=replace(_CARTPOLE_PAPER.ensemble, hidden=(200, 200, 200), epochs=25,
                      inference_dtype="bfloat16", max_train_steps=FAST_MAX_TRAIN_STEPS),
@@ -126,25 +131,27 @@ def _with_prior(preset: Preset, scale: float) -> Preset:
 
 _REACHER_PAPER = _paper((200,) * 4, (2.5e-4, 5e-4, 5e-4, 5e-4, 7.5e-4), 7.5e-4, 25, 400, 100)
 _PUSHER_PAPER = _paper((200,) * 3, (2.5e-4, 5e-4, 5e-4, 7.5e-4), 1e-3, 25, 500, 100)
-# The pusher's epinet: prior 1 and heads of (50, 50), chosen by held-out joint NLL and the
-# epistemic spread, not by the mean's error (docs/hybrid.md, "The epinet's settings by model
-# quality"). At the 0.1 chosen by the mean's error its spread was 1/30 of the ensemble's and
-# its NLL the worst; at 1 with (50, 50) heads its NLL on MPC transitions beats the ensemble's.
+# The pusher's epinet: prior 1 and (50, 50) heads, the settings whose epistemic spread and
+# held-out joint NLL come closest to the ensemble's; the mean's error hardly depends on them,
+# and a smaller prior leaves the indices nearly agreeing off the data (docs/hybrid.md, "The
+# epinet's settings by model quality"; the earlier 0.1 in CHANGELOG.md).
 _PUSHER_FAST = _fast(_PUSHER_PAPER, 30)
 _PUSHER_FAST = replace(_PUSHER_FAST, epinet=replace(_PUSHER_FAST.epinet, prior_scale=1.0,
                                                     epinet_hidden=(50, 50)))
 _CHEETAH_PAPER = _paper((200,) * 4, (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4), 1e-3, 30, 500, 300)
-# The epinet's prior at 0.1 on halfcheetah too: fitted on a run's first 6,000 transitions
-# (2,500 steps) and scored on the next 2,000, its mean's squared error is 0.60 at 0.1 and 6.07
-# at 1 (the ensemble's 0.47); at 1 its first 5 trials stayed below -250 (docs/hybrid.md, "The
-# epinet's prior on halfcheetah"). Reacher3d fits as well at 1 as at 0.1, and keeps 1.
+# Halfcheetah's epinet keeps prior 0.1: there it already spreads as much as the ensemble,
+# while a prior of 1 is more than a 15 x 15 epinet can cancel within the step cap, so its mean
+# is far off and its first trials do not learn to run (docs/hybrid.md, "The epinet's prior on
+# halfcheetah" and "Halfcheetah: the same scores"). Reacher3d fits as well at 1 and keeps it.
 _CHEETAH_FAST = _with_prior(_fast(_CHEETAH_PAPER, 20), 0.1)
 # Mountain car has no paper column; its model is the cartpole's small one and its horizon the
-# paper's default. Plain PETS rarely reaches the goal: the epistemic reward's test bed.
+# paper's default. Plain PETS rarely reaches the goal, which makes it the test bed of the
+# epistemic reward.
 _MOUNTAIN_PAPER = replace(_CARTPOLE_PAPER, trials=30)
 # fast: the dynamics are 2-D and smooth, so 3 x 64 members fit them; the 999-step episodes make
 # the planner's cost per step the budget, hence half the cartpole's population and a replan
-# every 5 steps (the car moves little in 5 steps; the epistemic bonus costs 3-5x per plan).
+# every 5 steps, in which the car moves little (the epistemic bonus makes a plan 3-5x dearer);
+# it plans in float32, the configs' default, as bfloat16 was not measured on it.
 _MOUNTAIN_FAST = Preset(
     ensemble=replace(_CARTPOLE_PAPER.ensemble, hidden=(64, 64, 64), epochs=25,
                      max_train_steps=FAST_MAX_TRAIN_STEPS),
@@ -165,9 +172,9 @@ PRESETS: dict[str, dict[str, Preset]] = {
 """Presets by task family (:attr:`pets_torch.tasks.TaskEntry.family`) and name."""
 
 _REACHER_FAST = PRESETS["reacher"]["fast"]
-# reacher3d plans with the paper's 400 candidates: the fast preset's 200 left its learnt model
-# at -61 where 400 reach -38 on the same goals (docs/reproduction.md), a planner limit, not a
-# model one; more particles added nothing (-39 with 20).
+# reacher3d plans with the paper's 400 candidates: at 200 the planner, not the model, held the
+# returns back, and more particles did not help (docs/reproduction.md, "Reacher3d: the fast
+# preset's population, not the model").
 _REACHER3D_FAST_PLANNER = replace(
     _REACHER_FAST.planner, cem=replace(_REACHER_FAST.planner.cem, population=400, elites=40))
 

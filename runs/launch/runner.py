@@ -40,7 +40,7 @@ from runs.rundir import (
 
 # The registry's and the resolver's names too: the sweep, video and bench tools import them here.
 __all__ = ["CHECKPOINT", "MODELS", "CleanParser", "build_parser", "default_threads", "main",
-           "make_model", "resolve_task_and_preset", "resolved_settings", "run"]
+           "make_model", "resolve_task_and_preset", "resolved_settings", "run", "use_threads"]
 
 
 def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanParser:
@@ -93,21 +93,43 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
         on_trial: Callable[[TrialResult], None] | None = None) -> Path:
     """Run PETS as ``settings`` say, into a fresh run directory or the one it resumes;
     ``on_trial(result)`` sees each trial once it is logged (the Python API yields them)."""
+    use_threads(settings)
+    checkpoint = _load_checkpoint(settings) if settings.resume is not None else None
+    if checkpoint is not None and int(checkpoint["trial"]) >= settings.preset.trials:
+        return _already_finished(settings)
+    run_dir = _open_run_dir(settings, checkpoint)
+    if on_start is not None:
+        on_start(run_dir)
+    _run_trials(settings, run_dir, checkpoint, on_trial)
+    plot_learning_curve(run_dir, settings.run_name)
+    _print_outcome(run_dir)
+    return run_dir
+
+
+def use_threads(settings: RunSettings) -> None:
+    """Give torch, and a JAX model's XLA where asked, the run's CPU threads."""
     if settings.threads is not None:
         torch.set_num_threads(settings.threads)
     if settings.one_core:
         keep_xla_to_one_thread()
-    checkpoint = _load_checkpoint(settings) if settings.resume is not None else None
-    if checkpoint is not None and int(checkpoint["trial"]) >= settings.preset.trials:
-        # nothing to continue: code.json, trials.csv and the checkpoint stay as they are
-        print(f"{settings.launcher.prog}: --resume {settings.resume}: already finished "
-              f"({settings.preset.trials} of {settings.preset.trials} trials); nothing to run",
-              file=sys.stderr)
-        assert settings.resume is not None  # a checkpoint is only loaded to resume
-        _print_outcome(settings.resume)
-        return settings.resume
+
+
+def _already_finished(settings: RunSettings) -> Path:
+    """Say that the run ``settings`` resume has all its trials; its code.json, trials.csv and
+    checkpoint stay as they are."""
+    assert settings.resume is not None  # a checkpoint is only loaded to resume
+    print(f"{settings.launcher.prog}: --resume {settings.resume}: already finished "
+          f"({settings.preset.trials} of {settings.preset.trials} trials); nothing to run",
+          file=sys.stderr)
+    _print_outcome(settings.resume)
+    return settings.resume
+
+
+def _open_run_dir(settings: RunSettings, checkpoint: dict[str, Any] | None) -> Path:
+    """The run directory, made for a fresh run, with this start noted in its ``code.json``;
+    the planning dtype's fallback is told here, after the checks that end a run in one line."""
     run_dir = settings.resume if settings.resume is not None else _new_run(settings)
-    if settings.dtype_fallback:  # after the checks above: their errors stay one line
+    if settings.dtype_fallback:
         print(f"note: planning in float32, not the preset's bfloat16: {settings.device} has no "
               "bfloat16 matmuls in hardware; pass --dtype bfloat16 to plan in bfloat16 anyway "
               "(emulated, many times slower)", file=sys.stderr)
@@ -117,8 +139,13 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
         print(f"note: could not write {run_dir / CODE_JSON} ({err.strerror or err})", file=sys.stderr)
     except RunFileError as err:  # a damaged code.json: left as it is, the run goes on
         print(f"note: did not add this resume to {CODE_JSON}: {err}", file=sys.stderr)
-    if on_start is not None:
-        on_start(run_dir)
+    return run_dir
+
+
+def _run_trials(settings: RunSettings, run_dir: Path, checkpoint: dict[str, Any] | None,
+                on_trial: Callable[[TrialResult], None] | None) -> None:
+    """The PETS loop with its logs, from the start or after ``checkpoint``'s trial; Ctrl-C
+    ends the command with code 130 and the line that resumes it."""
     streams = Streams.from_seed(settings.seed, settings.device)
     model = make_model(settings.model, settings.task, settings.preset, streams, settings.device)
     after = None if checkpoint is None else checkpoint["trial"]
@@ -127,14 +154,7 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
     video = make_video_recorder(run_dir, settings.record_video, settings.task)
     hooks = _hooks(settings, run_dir, TrialLog(run_dir, after), bar, tb, video)
     if on_trial is not None:
-        logged = hooks.on_trial
-        assert logged is not None  # _hooks always logs each trial
-
-        def log_then_report(r: TrialResult) -> None:
-            logged(r)
-            on_trial(r)
-
-        hooks = replace(hooks, on_trial=log_then_report)
+        hooks = _also_reporting(hooks, on_trial)
     try:
         run_pets(settings.task, model, settings.preset.planner, settings.preset.trials, streams,
                  settings.device,
@@ -152,9 +172,18 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
         if tb is not None:
             tb.close()
     bar.close()
-    plot_learning_curve(run_dir, settings.run_name)
-    _print_outcome(run_dir)
-    return run_dir
+
+
+def _also_reporting(hooks: Hooks, on_trial: Callable[[TrialResult], None]) -> Hooks:
+    """``hooks`` that hand each trial to ``on_trial`` once they have logged it."""
+    logged = hooks.on_trial
+    assert logged is not None  # _hooks always logs each trial
+
+    def log_then_report(r: TrialResult) -> None:
+        logged(r)
+        on_trial(r)
+
+    return replace(hooks, on_trial=log_then_report)
 
 
 def outcome(run_dir: Path) -> str:
