@@ -88,6 +88,18 @@ class EpinetDynamics:
         max_lv, min_lv = self._net.logvar_bounds(self._params)
         return torch.from_numpy(np.array(max_lv)), torch.from_numpy(np.array(min_lv))
 
+    def planning_mlps(self) -> list[tuple[int, tuple[int, ...], str]]:
+        """The MLPs one planning pass runs, in order, as ``(groups, sizes, dtype)``: the base
+        ``(in, *hidden, 2 out)`` in ``config.inference_dtype``, then the learnable epinet and the
+        prior, ``(inputs, *epinet_hidden, out * index_dim)`` in float32 (what a benchmark sizes
+        its matmul bound by)."""
+        cfg, features = self.config, self._net.feature_dim
+        head = (*cfg.epinet_hidden, self.out_dim * cfg.index_dim)
+        prior_in = features + (cfg.index_dim if cfg.prior_sees_index else 0)
+        return [(1, (self.in_dim, *cfg.hidden, 2 * self.out_dim), cfg.inference_dtype),
+                (1, (features + cfg.index_dim, *head), "float32"),
+                (1, (prior_in, *head), "float32")]
+
     def _set_params(self, params: epinet_jax.Params) -> None:
         self._params = params
         self._plan_params = epinet_jax.with_base_dtype(params, self.config.inference_dtype)
@@ -111,8 +123,13 @@ class EpinetDynamics:
     def sample_index(self, num_candidates: int, num_particles: int,
                      generator: torch.Generator) -> Tensor:
         """``[C * P, index_dim]`` float32 N(0, 1) indices on ``device`` (particle ``c * P + p``)."""
-        z = torch.randn(num_candidates * num_particles, self.index_dim, generator=generator,
-                        device=generator.device)
+        return self._draw_index(num_candidates * num_particles, generator)
+
+    def _draw_index(self, num: int, generator: torch.Generator) -> Tensor:
+        """``num`` indices ``z ~ N(0, I)``, ``[num, index_dim]`` float32 on ``device``, drawn on
+        ``generator``'s device: the one place the torch side draws them (planning particles,
+        the uncertainty measures and the bonus alike), so one ``--seed`` gives one stream."""
+        z = torch.randn(num, self.index_dim, generator=generator, device=generator.device)
         return z.to(self.device)
 
     def group(self, index: Tensor) -> tuple[None, Tensor]:
@@ -141,10 +158,9 @@ class EpinetDynamics:
         read-only use), which :func:`pets_torch.uncertainty.epistemic_jsd` turns into its
         shared-variance closed form."""
         self._check_rows(inputs, "inputs", self.in_dim)
-        z = torch.randn(num_indices, self.index_dim, generator=generator, device=generator.device)
+        z = self._draw_index(num_indices, generator)
         mean, logvar = epinet_jax.predict_many(
-            self._net, self._plan_params, self._state, torch_to_jax(inputs),
-            torch_to_jax(z.to(self.device)))
+            self._net, self._plan_params, self._state, torch_to_jax(inputs), torch_to_jax(z))
         return jax_to_torch(mean), jax_to_torch(logvar).expand(num_indices, -1, -1)
 
     def predict_with_all(self, inputs: Tensor, index: Tensor, num_indices: int,
@@ -153,10 +169,10 @@ class EpinetDynamics:
         once: ``(mean, logvar)`` ``[N, out]``, then ``(all_mean, all_logvar)`` ``[K, N, out]``
         (``all_logvar`` the broadcast view of ``logvar``)."""
         self._check_index(inputs, index)
-        z = torch.randn(num_indices, self.index_dim, generator=generator, device=generator.device)
+        z = self._draw_index(num_indices, generator)
         mean, logvar, many = epinet_jax.predict_with_many(
             self._net, self._plan_params, self._state, torch_to_jax(inputs), torch_to_jax(index),
-            torch_to_jax(z.to(self.device)))
+            torch_to_jax(z))
         logvar = jax_to_torch(logvar)
         return jax_to_torch(mean), logvar, jax_to_torch(many), logvar.expand(num_indices, -1, -1)
 

@@ -214,6 +214,12 @@ class Epinet:
         own = params["base"]["base"]
         return own["min_logvar"] + jax.nn.softplus(own["raw_logvar_gap"]), own["min_logvar"]
 
+    def sample_index(self, key: jax.Array, num: int, dtype: jnp.dtype = jnp.float32) -> jax.Array:
+        """``num`` epistemic indices ``z ~ N(0, I_index_dim)`` drawn from ``key``,
+        ``[num, index_dim]`` in ``dtype``: the one place the JAX side draws them (the indexer
+        beside the network, as in ``enn``)."""
+        return jax.random.normal(key, (num, self.config.index_dim), dtype)
+
     def init(self, key: jax.Array) -> tuple[Params, EpinetState]:
         """Fresh ``(params, state)``; the prior weights drawn here never change afterwards."""
         base_t, epinet_t, prior_t = _transforms(self.in_dim, self.out_dim, self.config)

@@ -111,7 +111,7 @@ def train_step(net: Epinet, params: Params, state: EpinetState, opt_state: OptSt
     Returns ``(params, opt_state, next_key, loss)``; the key is threaded so no caller stores one.
     """
     key, z_key = jax.random.split(key)
-    z = jax.random.normal(z_key, (net.config.num_index_samples, net.config.index_dim), x.dtype)
+    z = net.sample_index(z_key, net.config.num_index_samples, x.dtype)
     (loss, _), grads = jax.value_and_grad(loss_fn, argnums=1, has_aux=True)(
         net, params, state, x, y, z)
     updates, opt_state = make_optimizer(net.config).update(grads, opt_state, params)

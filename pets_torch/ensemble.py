@@ -166,6 +166,13 @@ class ProbabilisticEnsemble(nn.Module):
     def num_members(self) -> int:
         return self.config.num_members
 
+    def planning_mlps(self) -> list[tuple[int, tuple[int, ...], str]]:
+        """The MLPs one planning pass runs, as ``(groups, sizes, dtype)``: one, its
+        ``num_members`` members batched, sizes ``(in, *hidden, 2 out)``, in
+        ``config.inference_dtype`` (what a benchmark sizes its matmul bound by)."""
+        sizes = (self.in_dim, *(w.shape[-1] for w in self.weights))
+        return [(self.num_members, sizes, self.config.inference_dtype)]
+
     # -- forward ---------------------------------------------------------------------------------
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """``x [B, n, in]`` (member-major, normalised inside) -> ``(mean, logvar)`` ``[B, n, out]``."""

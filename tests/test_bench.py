@@ -3,41 +3,71 @@ bound is timed on exactly those shapes, and bad input is one line (timings are n
 the machine is shared; the figures come from running it)."""
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import pytest
 import torch
 
+from pets_torch.loop import Streams
 from runs.inspect import bench
-from runs.launch.presets import get_preset
+from runs.launch.presets import get_preset, make_model
+
+
+def _model(name: str, preset, in_dim: int = 6, out_dim: int = 4):
+    task = SimpleNamespace(model_in_dim=in_dim, model_out_dim=out_dim)
+    return make_model(name, task, preset, Streams.from_seed(0), "cpu")
 
 
 def test_ensemble_shape_is_the_members_batched_layers():
     preset = bench.apply_overrides(get_preset("cartpole", "fast"),
-                                   bench.Overrides(members=7, hidden=(200,) * 4))
-    shape = bench.network_shape("ensemble", preset, 6, 4)
+                                   bench.Overrides(members=7, hidden=(200,) * 4, dtype="bfloat16"))
+    model = _model("ensemble", preset)
+    assert model.planning_mlps() == [(7, (6, 200, 200, 200, 200, 8), "bfloat16")]
+    shape = bench.network_shape(model)
     assert shape.groups == 7
     assert shape.layers == ((6, 200), (200, 200), (200, 200), (200, 200), (200, 8))
+    assert shape.layers == tuple(tuple(w.shape[1:]) for w in model.weights)  # the real weights
     assert shape.flops(10) == 2 * 10 * (6 * 200 + 3 * 200 * 200 + 200 * 8)
     assert shape.swished() == [(0, 6, 200), (1, 200, 200), (2, 200, 200), (3, 200, 200)]
-    assert shape.layer_dtype(4, torch.bfloat16) == torch.bfloat16  # no float32 tail
+    assert [shape.layer_dtype(k) for k in range(5)] == [torch.bfloat16] * 5
     assert len(preset.ensemble.weight_decays) == 5 and len(preset.epinet.weight_decays) == 5
 
 
 def test_epinet_shape_adds_learnable_and_prior_heads_to_one_base():
-    preset = get_preset("cartpole", "fast")
+    preset = bench.apply_overrides(get_preset("cartpole", "fast"),
+                                   bench.Overrides(hidden=(16, 16), dtype="bfloat16"))
+    model = _model("epinet", preset)
     cfg = preset.epinet
-    shape = bench.network_shape("epinet", preset, 6, 4)
-    head_in = 6 + cfg.hidden[-1] + cfg.index_dim
-    head = bench.mlp_layers([head_in, *cfg.epinet_hidden, 4 * cfg.index_dim])
+    assert (cfg.index_dim, cfg.epinet_hidden, cfg.prior_sees_index) == (8, (15, 15), False)
+    shape = bench.network_shape(model)
     assert shape.groups == 1
-    base = bench.mlp_layers([6, *cfg.hidden, 8])
-    assert shape.layers == tuple(base + head + head)
-    swished = [(k, *shape.layers[k]) for k in range(len(shape.layers))
-               if k not in (len(base) - 1, len(base) + len(head) - 1, len(shape.layers) - 1)]
-    assert shape.swished() == swished  # no swish on any output layer
+    # base [6, 16, 16, 8]; epinet on [x (6), h (16), z (8)]; the prior on [x, h] only
+    assert shape.layers == ((6, 16), (16, 16), (16, 8),
+                            (30, 15), (15, 15), (15, 32),
+                            (22, 15), (15, 15), (15, 32))
+    params, state = model.params
+    weights = [leaves.get("w", leaves.get("w_in")) for tree in (params["base"], params["epinet"],
+                                                              state.prior)
+               for leaves in tree.values() if "w" in leaves or "w_in" in leaves]
+    assert shape.layers == tuple(w.shape for w in weights)  # the real weights, in order
+    assert shape.swished() == [(k, *shape.layers[k]) for k in (0, 1, 3, 4, 6, 7)]
     # the heads multiply in float32 when the base plans in bfloat16
-    assert [shape.layer_dtype(k, torch.bfloat16) for k in range(len(shape.layers))] == (
-        [torch.bfloat16] * len(base) + [torch.float32] * 2 * len(head))
+    assert [shape.layer_dtype(k) for k in range(9)] == [torch.bfloat16] * 3 + [torch.float32] * 6
+
+
+def test_network_seconds_times_the_public_predict_on_grouped_rows(monkeypatch):
+    model = _model("ensemble", bench.apply_overrides(get_preset("cartpole", "fast"),
+                                                     bench.Overrides(members=3, hidden=(8,))))
+    seen = []
+    real = model.predict
+
+    def spy(x, index):
+        seen.append((tuple(x.shape), index.order is None, torch.is_inference_mode_enabled()))
+        return real(x, index)
+
+    monkeypatch.setattr(model, "predict", spy)
+    assert bench.network_seconds(model, 12) > 0
+    assert set(seen) == {((12, 6), True, True)} and len(seen) == 5 + 30  # warmup + repeats
 
 
 def test_overrides_reach_the_planner_and_every_iteration_runs():
@@ -58,8 +88,8 @@ def test_bound_is_timed_on_the_given_shapes(monkeypatch):
         return real(a, w, out=out)
 
     monkeypatch.setattr(torch, "bmm", spy)
-    shape = bench.NetworkShape(3, ((5, 16), (16, 4)))
-    assert bench.matmul_bound_seconds(shape, 30, torch.bfloat16, repeats=1) > 0
+    shape = bench.NetworkShape(3, ((5, 16), (16, 4)), dtypes=("bfloat16", "bfloat16"))
+    assert bench.matmul_bound_seconds(shape, 30, repeats=1) > 0
     assert set(seen) == {((3, 10, 5), (3, 5, 16), torch.bfloat16),
                          ((3, 10, 16), (3, 16, 4), torch.bfloat16)}
 
@@ -73,8 +103,9 @@ def test_floor_times_swish_on_each_hidden_output(monkeypatch):
         return real(h, inplace=inplace)
 
     monkeypatch.setattr(bench.F, "silu", spy)
-    shape = bench.NetworkShape(3, ((5, 16), (16, 12), (12, 4)), float32_tail=2)
-    assert bench.swish_seconds(shape, 30, torch.bfloat16, repeats=1) > 0
+    shape = bench.NetworkShape(3, ((5, 16), (16, 12), (12, 4)),
+                               dtypes=("bfloat16", "float32", "float32"))
+    assert bench.swish_seconds(shape, 30, repeats=1) > 0
     assert set(seen) == {((3, 10, 16), torch.bfloat16, True), ((3, 10, 12), torch.float32, True)}
     r = bench.BenchResult(ms_per_action=30.0, network_ms=20.0, bound_ms=10.0, swish_ms=5.0,
                           gflop_per_action=1.0, dtype="float32")

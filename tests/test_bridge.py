@@ -264,6 +264,42 @@ def test_same_index_same_prediction(fitted):
     assert not torch.equal(m1, m3)
 
 
+DRAWN = torch.tensor([[1.5409960746765137, -0.293428897857666, -2.1787893772125244],
+                      [0.5684312582015991, -1.0845223665237427, -1.3985954523086548],
+                      [0.40334683656692505, 0.8380263447761536, -0.7192575931549072]])
+"""The first nine N(0, 1) draws of ``torch.Generator().manual_seed(0)`` as ``[3, 3]``."""
+
+
+def test_planning_uncertainty_and_bonus_indices_are_one_stream():
+    model = EpinetDynamics(2, 1, EpinetConfig(hidden=(8,), weight_decays=(1e-4, 1e-4),
+                                              index_dim=3))
+    g = torch.Generator().manual_seed(0)
+    assert torch.equal(model.sample_index(2, 1, g), DRAWN[:2])
+    assert torch.equal(model.sample_index(1, 1, g), DRAWN[2:])  # the stream goes on
+    x = torch.tensor([[0.5, -1.0], [2.0, 0.25]])
+    per_index = torch.stack([model.predict(x, z.expand(2, 3))[0] for z in DRAWN])
+    means, _ = model.predict_all(x, 3, torch.Generator().manual_seed(0))
+    torch.testing.assert_close(means, per_index, rtol=1e-5, atol=1e-6)
+    own = model.sample_index(2, 1, torch.Generator().manual_seed(1))
+    *_, many, _ = model.predict_with_all(x, own, 3, torch.Generator().manual_seed(0))
+    torch.testing.assert_close(many, per_index, rtol=1e-5, atol=1e-6)
+
+
+def test_planning_mlps_are_the_parameter_shapes():
+    model = EpinetDynamics(6, 4, EpinetConfig(hidden=(16, 16), weight_decays=(0.0,) * 3,
+                                              inference_dtype="bfloat16"))
+    assert model.planning_mlps() == [(1, (6, 16, 16, 8), "bfloat16"),
+                                     (1, (30, 15, 15, 32), "float32"),
+                                     (1, (22, 15, 15, 32), "float32")]
+    params, state = model.planning_params
+    trees = (params["base"], params["epinet"], state.prior)
+    for (_, sizes, dtype), tree in zip(model.planning_mlps(), trees):
+        weights = [leaves.get("w", leaves.get("w_in")) for leaves in tree.values()
+                   if "w" in leaves or "w_in" in leaves]
+        assert [w.shape for w in weights] == list(zip(sizes[:-1], sizes[1:]))
+        assert {str(w.dtype) for w in weights} == {dtype}
+
+
 def test_predict_all_equals_predict_per_index(fitted):
     model, x, *_ = fitted
     xs = x[:30]

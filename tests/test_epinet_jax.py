@@ -52,6 +52,26 @@ def test_shapes(tiny):
     assert not any("prior" in module for module in params["epinet"])
 
 
+def test_indices_are_drawn_by_the_network_and_training_uses_them(tiny):
+    net, params, state = tiny
+    z = net.sample_index(jax.random.PRNGKey(0), 2)
+    assert z.shape == (2, 4) and z.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(z), [
+        [1.622642159461975, 2.0252647399902344, -0.4335944354534149, -0.07861734926700592],
+        [0.17609089612960815, -0.9720892310142517, -0.49529874324798584, 0.49437859654426575],
+    ], rtol=1e-6)
+    # one training step: its S indices are the indexer's, from the second half of the split key
+    x, y = _toy_data(16, 3, 2)
+    key = jax.random.PRNGKey(1)
+    _, _, next_key, loss = epinet_jax.train_step(
+        net, params, state, epinet_jax.init_opt_state(net, params), x, y, key)
+    carried, z_key = jax.random.split(key)
+    expected, _ = epinet_jax.loss_fn(net, params, state, x, y,
+                                     net.sample_index(z_key, TINY.num_index_samples))
+    assert np.array_equal(np.asarray(next_key), np.asarray(carried))
+    np.testing.assert_allclose(float(loss), float(expected), rtol=1e-5)
+
+
 def test_index_term_vanishes_at_zero_and_logvar_is_index_free(tiny):
     net, params, state = tiny
     x = jax.random.normal(jax.random.PRNGKey(1), (6, 3))

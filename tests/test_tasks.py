@@ -17,7 +17,7 @@ from pets_torch.tasks.inverted_pendulum import inverted_pendulum_task
 from rollouts import Rollout, collect
 
 MIN_TRANSITIONS = 1000
-ORIGINAL_TASKS = ("cartpole", "inverted_pendulum")  # the others: tests/test_tasks_more.py
+ORIGINAL_TASKS = ("cartpole", "inverted_pendulum")  # the others: tests/test_task_registry.py
 
 
 @pytest.fixture(scope="module", params=ORIGINAL_TASKS)

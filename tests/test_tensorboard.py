@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from pets_torch.loop import TrialResult
-from runs.launch.tensorboard_log import SCALARS, TENSORBOARD_DIR, TensorBoardLog, trial_scalars
+from runs.launch.tensorboard_log import SCALARS, TENSORBOARD_DIR, TensorBoardLog
 
 event_accumulator = pytest.importorskip(
     "tensorboard.backend.event_processing.event_accumulator",
@@ -36,12 +36,22 @@ def _read(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
     return {tag: [(e.step, e.value) for e in acc.Scalars(tag)] for tag in acc.Tags()["scalars"]}
 
 
-def _expected(trials: list[TrialResult]) -> dict[str, list[tuple[int, float]]]:
-    out: dict[str, list[tuple[int, float]]] = {}
-    for r in trials:
-        for tag, value in trial_scalars(r).items():
-            out.setdefault(tag, []).append((r.trial, value))
-    return out
+FOUR_TRIALS = {
+    "return/episode": [(0, -5.25), (1, 10.0), (2, 20.0), (3, 30.0)],
+    "return/eval": [(2, 40.0)],  # only where an evaluation episode ran
+    "model/train_loss": [(1, 0.5), (2, 1.0), (3, 1.5)],  # none for trial 0
+    "model/holdout_mse": [(1, 0.25), (2, 0.5), (3, 0.75)],
+    "model/heldout_nll": [(1, -1.0), (2, -2.0), (3, -3.0)],
+    "uncertainty/epistemic": [(1, 0.0625), (2, 0.125), (3, 0.1875)],
+    "uncertainty/aleatoric": [(1, 0.125), (2, 0.25), (3, 0.375)],
+    "model/logvar_bound_gap": [(1, 5.0), (2, 6.0), (3, 7.0)],
+    "model/share_at_logvar_bound": [(1, 0.125), (2, 0.25), (3, 0.375)],
+    "time/plan_ms_per_step": [(1, 101.0), (2, 102.0), (3, 103.0)],
+    "time/train_s": [(0, 0.0), (1, 2.0), (2, 4.0), (3, 6.0)],
+    "time/episode_s": [(0, 1.5), (1, 31.0), (2, 32.0), (3, 33.0)],
+    "data/env_steps": [(0, 200.0), (1, 400.0), (2, 600.0), (3, 800.0)],
+}
+"""What ``_trial(0)`` to ``_trial(3)`` log, tag by tag."""
 
 
 def test_scalars_and_steps_read_back_exactly(tmp_path: Path) -> None:
@@ -51,14 +61,8 @@ def test_scalars_and_steps_read_back_exactly(tmp_path: Path) -> None:
         log(r)
     log.close()
     got = _read(tmp_path)
-    assert got == _expected(trials)
+    assert got == FOUR_TRIALS
     assert set(got) == set(SCALARS)
-    assert got["return/episode"] == [(0, -5.25), (1, 10.0), (2, 20.0), (3, 30.0)]
-    assert got["model/train_loss"] == [(1, 0.5), (2, 1.0), (3, 1.5)]  # none for trial 0
-    assert got["return/eval"] == [(2, 40.0)]  # only where an evaluation episode ran
-    assert got["time/plan_ms_per_step"] == [(1, 101.0), (2, 102.0), (3, 103.0)]
-    assert got["model/logvar_bound_gap"] == [(1, 5.0), (2, 6.0), (3, 7.0)]
-    assert got["model/share_at_logvar_bound"] == [(1, 0.125), (2, 0.25), (3, 0.375)]
 
 
 def test_each_trial_is_visible_before_close(tmp_path: Path) -> None:
@@ -96,6 +100,18 @@ def test_resume_drops_trials_after_the_checkpoint(tmp_path: Path,
     for r in redone:
         resumed(r)
     resumed.close()
-    got = _read(tmp_path)
-    assert got == _expected([_trial(0), _trial(1), _trial(2), *redone])
-    assert got["return/episode"] == [(0, -5.25), (1, 10.0), (2, 20.0), (3, 35.0), (4, 45.0)]
+    assert _read(tmp_path) == {  # trials 0-2 as first logged, 3 and 4 from the resumed process
+        "return/episode": [(0, -5.25), (1, 10.0), (2, 20.0), (3, 35.0), (4, 45.0)],
+        "return/eval": [(2, 40.0), (4, 90.0)],
+        "model/train_loss": [(1, 0.5), (2, 1.0), (3, 1.75), (4, 2.25)],
+        "model/holdout_mse": [(1, 0.25), (2, 0.5), (3, 0.875), (4, 1.125)],
+        "model/heldout_nll": [(1, -1.0), (2, -2.0), (3, -3.5), (4, -4.5)],
+        "uncertainty/epistemic": [(1, 0.0625), (2, 0.125), (3, 0.21875), (4, 0.28125)],
+        "uncertainty/aleatoric": [(1, 0.125), (2, 0.25), (3, 0.4375), (4, 0.5625)],
+        "model/logvar_bound_gap": [(1, 5.0), (2, 6.0), (3, 7.5), (4, 8.5)],
+        "model/share_at_logvar_bound": [(1, 0.125), (2, 0.25), (3, 0.375), (4, 0.5)],
+        "time/plan_ms_per_step": [(1, 101.0), (2, 102.0), (3, 103.5), (4, 104.5)],
+        "time/train_s": [(0, 0.0), (1, 2.0), (2, 4.0), (3, 7.0), (4, 9.0)],
+        "time/episode_s": [(0, 1.5), (1, 31.0), (2, 32.0), (3, 33.5), (4, 34.5)],
+        "data/env_steps": [(0, 200.0), (1, 400.0), (2, 600.0), (3, 800.0), (4, 1000.0)],
+    }

@@ -1,15 +1,18 @@
 """``python -m runs.bench``: one MPC action of any planner configuration against its own bound.
 
 The bound is the measured time, in this run, of the planner's own batched matmuls: for every
-layer, ``[B, N/B, in] x [B, in, out]`` (the ensemble's shapes; the epinet's are ``B = 1`` plus
-its epinet and prior heads) at every CEM iteration's row count, in the planner's dtype and
+layer of the MLPs the model says one planning pass runs (``planning_mlps()``), ``[B, N/B, in]
+x [B, in, out]`` (the ensemble's shapes; the epinet's are ``B = 1``, its base then its epinet
+and prior heads) at every CEM iteration's row count, in each layer's dtype and the planner's
 thread count, times the horizon. So ``planner / bound`` says how close planning runs to the
 matmuls it cannot avoid, and "outside the network" how much of an action is spent neither in
-the matmuls nor in the rest of the bare network pass (activations, the log-variance head):
-gathers, noise, rewards, CEM, and for the epinet the bridge and JAX dispatch.
+the matmuls nor in the rest of a bare ``predict`` on member-grouped rows (activations, the
+log-variance head, for the epinet its DLPack crossings and JAX dispatch): gathers, noise,
+rewards, CEM.
 
 The floor adds to the bound the swish of every hidden layer, timed the same way (torch's
-in-place ``silu`` on each ``[B, N/B, out]`` output): the least an exact swish network costs
+in-place ``silu`` on each ``[B, N/B, out]`` output; the epinet's heads use relu, which at their
+width costs the same): the least an exact swish network costs
 with this machine's kernels, however the planner around it is written. ``planner / floor``
 is how much is left to win without changing the arithmetic.
 
@@ -29,18 +32,19 @@ import os
 import statistics
 import time
 from dataclasses import dataclass, replace
-from typing import Callable, Iterator, Sequence
+from typing import Callable, Iterator, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
 from pets_torch.cem import OPTIMIZERS
+from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Streams
 from pets_torch.mpc import PROPAGATIONS, MPCPlanner
 from pets_torch.tasks import TASKS, make_task
 from runs.argtypes import CleanParser, finite_float, nonnegative_int, positive_int, widths
-from runs.launch.models import MODELS, default_threads
+from runs.launch.models import MODELS, default_threads, model_entry
 from runs.launch.presets import PRESET_NAMES, Preset, get_preset, make_model, on_device
 
 
@@ -109,14 +113,14 @@ class NetworkShape:
     layers: tuple[tuple[int, int], ...]
     """``(in, out)`` per layer, in order (the epinet's heads follow its base)."""
     swish: tuple[bool, ...] = ()
-    """Per layer, whether a swish follows it (empty: every layer but the last). The epinet's
-    heads use relu; at 15 units wide they are timed as swish."""
-    float32_tail: int = 0
-    """The last layers that run in float32 whatever the planning dtype (the epinet's heads)."""
+    """Per layer, whether an activation follows it, timed as swish (empty: every layer but
+    the last)."""
+    dtypes: tuple[str, ...] = ()
+    """Per layer, the torch dtype name it multiplies in (empty: every layer float32)."""
 
-    def layer_dtype(self, index: int, dtype: torch.dtype) -> torch.dtype:
-        """The dtype layer ``index`` multiplies in when the network plans in ``dtype``."""
-        return torch.float32 if index >= len(self.layers) - self.float32_tail else dtype
+    def layer_dtype(self, index: int) -> torch.dtype:
+        """The dtype layer ``index`` multiplies in."""
+        return getattr(torch, self.dtypes[index]) if self.dtypes else torch.float32
 
     def swished(self) -> list[tuple[int, int, int]]:
         """``(index, in, out)`` of the layers a swish follows."""
@@ -128,30 +132,44 @@ class NetworkShape:
         return 2 * rows * sum(i * o for i, o in self.layers)
 
 
-def network_shape(model_name: str, preset: Preset, in_dim: int, out_dim: int) -> NetworkShape:
-    """The planner's matmul shapes for ``model_name`` under ``preset``."""
-    if model_name == "ensemble":
-        ens = preset.ensemble
-        return NetworkShape(ens.num_members, tuple(mlp_layers([in_dim, *ens.hidden, 2 * out_dim])))
-    cfg = preset.epinet
-    head_in = in_dim + cfg.hidden[-1] + cfg.index_dim
-    head = mlp_layers([head_in, *cfg.epinet_hidden, out_dim * cfg.index_dim])
-    base = mlp_layers([in_dim, *cfg.hidden, 2 * out_dim])
-    swish = tuple(i < len(mlp) - 1 for mlp in (base, head, head) for i in range(len(mlp)))
-    return NetworkShape(1, tuple(base + head * 2), swish, float32_tail=2 * len(head))
+@runtime_checkable
+class Described(Protocol):
+    """A model that says which MLPs one planning pass runs (both registered models do)."""
+
+    def planning_mlps(self) -> list[tuple[int, tuple[int, ...], str]]:
+        """``(groups, sizes [in, h1, ..., out], dtype name)`` of each MLP, in order."""
+        ...
 
 
-def matmul_bound_seconds(shape: NetworkShape, rows: int, dtype: torch.dtype,
-                         repeats: int = 20, device: str = "cpu") -> float:
+def network_shape(model: Described) -> NetworkShape:
+    """The planner's matmul shapes for ``model``, from its :meth:`Described.planning_mlps`:
+    an activation after every layer of an MLP but its last."""
+    mlps = model.planning_mlps()
+    groups = {g for g, _, _ in mlps}
+    if len(groups) != 1:
+        raise ValueError(f"the bench times one member count per pass, got {sorted(groups)}")
+    layers: list[tuple[int, int]] = []
+    swish: list[bool] = []
+    dtypes: list[str] = []
+    for _, sizes, dtype in mlps:
+        mlp = mlp_layers(sizes)
+        layers += mlp
+        swish += [k < len(mlp) - 1 for k in range(len(mlp))]
+        dtypes += [dtype] * len(mlp)
+    return NetworkShape(groups.pop(), tuple(layers), tuple(swish), tuple(dtypes))
+
+
+def matmul_bound_seconds(shape: NetworkShape, rows: int, repeats: int = 20,
+                         device: str = "cpu") -> float:
     """Measured seconds of the pass's batched matmuls alone, ``[B, rows/B, in] x [B, in, out]``
-    per layer, in ``dtype`` (float32 for :attr:`NetworkShape.float32_tail`) on ``device``
-    with this process's torch threads."""
+    per layer, each in its :attr:`NetworkShape.dtypes` entry, on ``device`` with this
+    process's torch threads."""
     per = rows // shape.groups
     g = torch.Generator().manual_seed(0)
     sync, inner = synchronizer(device), _inner(device)
     total = 0.0
     for k, (i, o) in enumerate(shape.layers):
-        dt = shape.layer_dtype(k, dtype)
+        dt = shape.layer_dtype(k)
         a = torch.randn(shape.groups, per, i, generator=g).to(device=device, dtype=dt)
         w = torch.randn(shape.groups, i, o, generator=g).to(device=device, dtype=dt)
         out = torch.empty(shape.groups, per, o, dtype=dt, device=device)
@@ -159,36 +177,29 @@ def matmul_bound_seconds(shape: NetworkShape, rows: int, dtype: torch.dtype,
     return total
 
 
-def swish_seconds(shape: NetworkShape, rows: int, dtype: torch.dtype, repeats: int = 20,
-                  device: str = "cpu") -> float:
+def swish_seconds(shape: NetworkShape, rows: int, repeats: int = 20, device: str = "cpu") -> float:
     """Measured seconds of the pass's swish alone: in-place ``silu`` on every swished layer's
-    output ``[B, rows/B, out]``, in ``dtype`` on ``device`` with this process's torch threads."""
+    output ``[B, rows/B, out]``, in that layer's dtype, on ``device`` with this process's torch
+    threads."""
     per = rows // shape.groups
     g = torch.Generator().manual_seed(0)
     sync, inner = synchronizer(device), _inner(device)
     total = 0.0
     for k, _, o in shape.swished():
         h = torch.randn(shape.groups, per, o, generator=g).to(
-            device=device, dtype=shape.layer_dtype(k, dtype))
+            device=device, dtype=shape.layer_dtype(k))
         total += median_seconds(lambda: F.silu(h, inplace=True), 3, repeats, sync, inner)
     return total
 
 
-def network_seconds(model_name: str, model, rows: int, in_dim: int, device: str = "cpu") -> float:
-    """Median seconds of one bare network pass on ``rows`` particles (no planner around it)."""
-    x = torch.randn(rows, in_dim).to(device)
-    if model_name == "ensemble":
-        grouped = x.view(model.num_members, rows // model.num_members, in_dim)
-        return median_seconds(lambda: model._infer(grouped), 5, 30, synchronizer(device))
-    import epinet_jax
-    from bridge import torch_to_jax
-
-    index = model.sample_index(1, rows, torch.Generator().manual_seed(0)).to(device)
-    net, (params, state) = model.network, model.planning_params
-    xj, zj = torch_to_jax(x), torch_to_jax(index)
-    return median_seconds(
-        lambda: epinet_jax.predict(net, params, state, xj, zj)[0].block_until_ready(), 5, 30,
-        synchronizer(device))
+def network_seconds(model: DynamicsModel, rows: int, device: str = "cpu") -> float:
+    """Median seconds of one bare ``model.predict`` on ``rows`` particles of one candidate, in
+    the row order :meth:`~pets_torch.dynamics.DynamicsModel.group` gives (no planner around it)."""
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(rows, model.in_dim, generator=g).to(device)
+    _, index = model.group(model.sample_index(1, rows, g))
+    with torch.inference_mode():  # as the planner calls it
+        return median_seconds(lambda: model.predict(x, index), 5, 30, synchronizer(device))
 
 
 @dataclass(frozen=True)
@@ -301,6 +312,7 @@ class BenchResult:
     """The hidden layers' swish of one action, timed alone (bound + swish = the floor)."""
     gflop_per_action: float
     dtype: str
+    """The planning dtype: that of the pass's first matmul."""
     device: str = "cpu"
     bridge: BridgeCheck | None = None
     """The epinet's watched action (None for a model that does not cross the bridge)."""
@@ -331,6 +343,7 @@ def bench(model_name: str, task_name: str, preset: Preset, repeats: int, warmup:
     """Time one plan of ``model_name`` on ``task_name`` under ``preset`` (every iteration run)
     on torch device ``device``."""
     task = make_task(task_name)
+    entry = model_entry(model_name)
     cfg = replace(preset.planner, epistemic_bonus=bonus)
     model = make_model(model_name, task, preset, Streams.from_seed(0, device), device)
     g = torch.Generator(device=device).manual_seed(0)
@@ -341,24 +354,24 @@ def bench(model_name: str, task_name: str, preset: Preset, repeats: int, warmup:
     obs = np.zeros(task.obs_dim, dtype=np.float32)
     sync = synchronizer(device)
     seconds = median_seconds(lambda: planner.act(obs), warmup, repeats, sync)
-    bridge = check_bridge(lambda: planner.act(obs), device) if MODELS[model_name].uses_xla else None
+    bridge = check_bridge(lambda: planner.act(obs), device) if entry.uses_xla else None
+    if not isinstance(model, Described):
+        raise ValueError(f"model '{model_name}' does not say what it computes (planning_mlps)")
+    shape = network_shape(model)
     particles = 1 if cfg.propagation == "expectation" else cfg.num_particles
-    shape = network_shape(model_name, preset, task.model_in_dim, task.model_out_dim)
     if cfg.propagation == "expectation":
         particles *= shape.groups  # the ensemble evaluates every member at every candidate
-    dtype_name = (preset.ensemble if model_name == "ensemble" else preset.epinet).inference_dtype
     rows_per_iter = [cfg.cem.population_at(i) * particles for i in range(cfg.cem.iterations)]
     net_s = bound_s = swish_s = flops = 0.0
     for rows in sorted(set(rows_per_iter)):
         count = rows_per_iter.count(rows) * cfg.horizon
         rows -= rows % shape.groups
-        net_s += count * network_seconds(model_name, model, rows, task.model_in_dim, device)
-        bound_s += count * matmul_bound_seconds(shape, rows, getattr(torch, dtype_name),
-                                                device=device)
-        swish_s += count * swish_seconds(shape, rows, getattr(torch, dtype_name), device=device)
+        net_s += count * network_seconds(model, rows, device)
+        bound_s += count * matmul_bound_seconds(shape, rows, device=device)
+        swish_s += count * swish_seconds(shape, rows, device=device)
         flops += count * shape.flops(rows)
     return BenchResult(1000 * seconds, 1000 * net_s, 1000 * bound_s, 1000 * swish_s, flops / 1e9,
-                       dtype_name, str(device), bridge)
+                       shape.dtypes[0], str(device), bridge)
 
 
 def bench_training(model_name: str, task_name: str, preset: Preset, rows: int,
@@ -502,7 +515,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             if args.train_rows:
                 s = bench_training(name, args.task, preset, args.train_rows, device)
                 print(f"  {name:8s} training: {s:.2f} s per fit on {args.train_rows} transitions")
-    if len(results) == 2:
+    if {"epinet", "ensemble"} <= results.keys():
         ratio = results["epinet"].ms_per_action / results["ensemble"].ms_per_action
         print(f"  epinet / ensemble planning time: {ratio:.2f}x")
 

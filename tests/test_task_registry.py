@@ -27,10 +27,8 @@ from pets_torch.tasks.reacher import reacher3d_ee_pos
 from rollouts import Rollout, collect
 
 REGISTERED = tuple(TASKS)
-NEW_TASKS = (
-    "reacher3d", "reacher_gym", "pusher", "pusher_gym", "halfcheetah", "halfcheetah_gym",
-    "mountain_car",
-)
+CARTPOLE_FAMILY = ("cartpole", "inverted_pendulum")
+"""The tasks whose metadata and specifics tests/test_tasks.py checks."""
 MIN_TRANSITIONS = 1000
 
 # name -> (env id, obs dim, act dim, action bound, episode length, model in, model out)
@@ -95,7 +93,7 @@ def test_rollouts_cover_episode_ends(task_and_rollout: tuple[Task, Rollout]) -> 
     assert ends[-1] == len(ro.reward) - 1
     np.testing.assert_array_equal(ro.truncated[ends], lengths == task.episode_length)
     assert np.all(lengths <= task.episode_length)
-    if task.name in NEW_TASKS:
+    if task.name not in CARTPOLE_FAMILY:
         # Random actions never end these early (mountain car's goal is out of random reach).
         assert not ro.terminated.any()
 
@@ -108,7 +106,7 @@ def test_gym_envs_with_float32_actions(name: str) -> None:
     _check(task, ro, torch.float64, 1e-6)
 
 
-@pytest.mark.parametrize("name", NEW_TASKS)
+@pytest.mark.parametrize("name", tuple(EXPECTED))
 def test_task_metadata(name: str) -> None:
     env_id, obs_dim, act_dim, bound, length, model_in, model_out = EXPECTED[name]
     task = make_task(name)
@@ -137,7 +135,7 @@ def test_task_agrees_with_its_env(name: str) -> None:
 
 
 def test_registry() -> None:
-    assert set(TASKS) == set(NEW_TASKS) | {"cartpole", "inverted_pendulum"}
+    assert set(TASKS) == set(EXPECTED) | set(CARTPOLE_FAMILY)
     for name, entry in TASKS.items():
         assert make_task(name) == entry.factory() and make_task(name).name == name
         assert entry.summary and "\n" not in entry.summary
