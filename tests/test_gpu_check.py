@@ -2,7 +2,6 @@
 on fakes; its CPU path runs end to end at toy sizes (slow tier), so the day a GPU is lent the
 only untried thing is the device."""
 import re
-import subprocess
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -76,15 +75,17 @@ def _number(cell: str) -> float:
 
 
 @pytest.mark.slow
-def test_cpu_path_end_to_end_at_toy_sizes(tmp_path):
+def test_cpu_path_end_to_end_at_toy_sizes(tmp_path, monkeypatch, capsys):
+    """In this process (``python -m tools.gpu_check`` only adds ``sys.exit(main())``): its
+    bridge tests and launcher runs are subprocesses of their own either way."""
     out = tmp_path / "gpu_check.md"
-    proc = subprocess.run(
-        [sys.executable, "-m", "tools.gpu_check", "--device", "cpu", "--out", str(out),
+    monkeypatch.chdir(ROOT)  # the bridge tests are named by their path in the checkout
+    code = gpu_check.main(
+        ["--device", "cpu", "--out", str(out),
          "--presets", "paper", "--population", "8", "--particles", "5", "--horizon", "2",
          "--iterations", "1", "--hidden", "16,16", "--repeats", "1", "--warmup", "1",
-         "--trials", "1", "--episode-length", "5", "--epochs", "1"],
-        cwd=ROOT, capture_output=True, text=True, timeout=1200)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+         "--trials", "1", "--episode-length", "5", "--epochs", "1"])
+    assert code == 0, capsys.readouterr().err[-2000:]
     text = out.read_text()
     assert text.startswith("gpu_check on cpu (")
     rows = gpu_check.parse_table(text)

@@ -1,5 +1,6 @@
 """--resume: a run killed midway continues to the same results as an uninterrupted run (CPU)."""
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -29,14 +30,19 @@ def _run_dir(stdout: str) -> Path:
 def test_killed_run_resumes_to_identical_results(tmp_path, model):
     flags = [*TINY, "--model", model]
     head, _ = rundir.git_commit(rundir.REPO, exclude=rundir.REPO / record.DEFAULT_DEST)
+    # The three processes run the same XLA programs (an epinet's): compiled once, by the first,
+    # and loaded by the others from a cache that changes no number.
+    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(tmp_path / "xla_cache"),
+           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+           "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0"}
     full = subprocess.run([*CMD, *flags, "--out", str(tmp_path / "full")], capture_output=True,
-                          text=True, timeout=600)
+                          text=True, timeout=600, env=env)
     assert full.returncode == 0, full.stderr
     reference = read_trials(_run_dir(full.stdout) / "trials.csv")
 
     out = tmp_path / "killed"
     proc = subprocess.Popen([*CMD, *flags, "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.time() + 300
     while time.time() < deadline:
         dirs = list(out.glob("*/trials.csv"))
@@ -49,7 +55,7 @@ def test_killed_run_resumes_to_identical_results(tmp_path, model):
     assert len(read_trials(run_dir / "trials.csv")) < len(reference)  # it really was cut short
 
     resumed = subprocess.run([*CMD, "--resume", str(run_dir)], capture_output=True, text=True,
-                             timeout=600)
+                             timeout=600, env=env)
     assert resumed.returncode == 0, resumed.stderr
     assert _run_dir(resumed.stdout) == run_dir
     rows = read_trials(run_dir / "trials.csv")

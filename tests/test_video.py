@@ -4,6 +4,7 @@ Tests that render MuJoCo need an OpenGL backend (EGL or OSMesa) and skip without
 """
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from dataclasses import replace
@@ -217,24 +218,32 @@ def test_run_pets_records_each_trial_and_returns_do_not_change(tmp_path: Path, g
 
 
 @pytest.mark.slow
-def test_replay_of_a_checkpoint_writes_a_gif(tmp_path: Path, gl: str) -> None:
-    tiny = ["--trials", "1", "--episode-length", "12", "--population", "20", "--particles", "5",
-            "--horizon", "5", "--epochs", "1", "--no-progress", "--threads", "1",
-            "--out", str(tmp_path)]
-    proc = subprocess.run([sys.executable, "-m", "runs.cartpole", *tiny], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    run_dir = Path(proc.stdout.strip().splitlines()[-1].removeprefix("results: "))
-    for extra in ([], ["--trial", "1"]):
-        out = tmp_path / f"replay{len(extra)}.gif"
-        proc = subprocess.run([sys.executable, "-m", "runs.video", str(run_dir), "--out", str(out),
-                               "--scale", "4", "--stride", "2", "--threads", "1", *extra],
-                              cwd=ROOT, capture_output=True, text=True, timeout=300)
-        assert proc.returncode == 0, proc.stderr
-        assert proc.stdout.startswith(f"{out}: return ")
-        frames = imageio.mimread(out)
-        assert len(frames) == 7  # 13 frames (reset + 12 steps), every 2nd
-        assert frames[0].shape[:2] == (120, 120)
+def test_replay_of_a_checkpoint_writes_a_gif(tmp_path: Path, gl: str, monkeypatch,
+                                             capsys) -> None:
+    """The launcher and ``runs.video`` in this process (their ``python -m`` modules only call
+    ``main``); ``--threads 1`` is undone after them, so later tests keep this process's."""
+    from runs.launch import runner
+    from runs.launch.owners import launcher_for
+
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
+    threads = torch.get_num_threads()
+    launcher = launcher_for("cartpole")
+    try:
+        run_dir = runner.main(launcher.prog, launcher.envs, launcher.default_env, [
+            "--trials", "1", "--episode-length", "12", "--population", "20", "--particles",
+            "5", "--horizon", "5", "--epochs", "1", "--no-progress", "--threads", "1",
+            "--out", str(tmp_path)])
+        for extra in ([], ["--trial", "1"]):
+            out = tmp_path / f"replay{len(extra)}.gif"
+            capsys.readouterr()
+            assert video.main([str(run_dir), "--out", str(out), "--scale", "4", "--stride",
+                               "2", "--threads", "1", *extra]) == out
+            assert capsys.readouterr().out.startswith(f"{out}: return ")
+            frames = imageio.mimread(out)
+            assert len(frames) == 7  # 13 frames (reset + 12 steps), every 2nd
+            assert frames[0].shape[:2] == (120, 120)
+    finally:
+        torch.set_num_threads(threads)
 
 
 def test_replay_of_a_non_run_is_a_clean_error(tmp_path: Path) -> None:
