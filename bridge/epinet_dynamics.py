@@ -80,7 +80,7 @@ class EpinetDynamics:
     @property
     def planning_params(self) -> tuple[epinet_jax.Params, EpinetState]:
         """The ``(params, state)`` every prediction uses: :attr:`params` with the base weights
-        in ``config.inference_dtype`` (the same arrays in float32)."""
+        in ``config.planning_dtype`` (the same arrays in float32)."""
         return self._plan_params, self._state
 
     def logvar_bounds(self) -> tuple[Tensor, Tensor]:
@@ -90,19 +90,19 @@ class EpinetDynamics:
 
     def planning_mlps(self) -> list[tuple[int, tuple[int, ...], str]]:
         """The MLPs one planning pass runs, in order, as ``(groups, sizes, dtype)``: the base
-        ``(in, *hidden, 2 out)`` in ``config.inference_dtype``, then the learnable epinet and the
+        ``(in, *hidden, 2 out)`` in ``config.planning_dtype``, then the learnable epinet and the
         prior, ``(inputs, *epinet_hidden, out * index_dim)`` in float32 (what a benchmark sizes
         its matmul bound by)."""
         cfg, features = self.config, self._net.feature_dim
         head = (*cfg.epinet_hidden, self.out_dim * cfg.index_dim)
         prior_in = features + (cfg.index_dim if cfg.prior_sees_index else 0)
-        return [(1, (self.in_dim, *cfg.hidden, 2 * self.out_dim), cfg.inference_dtype),
+        return [(1, (self.in_dim, *cfg.hidden, 2 * self.out_dim), cfg.planning_dtype),
                 (1, (features + cfg.index_dim, *head), "float32"),
                 (1, (prior_in, *head), "float32")]
 
     def _set_params(self, params: epinet_jax.Params) -> None:
         self._params = params
-        self._plan_params = epinet_jax.with_base_dtype(params, self.config.inference_dtype)
+        self._plan_params = epinet_jax.with_base_dtype(params, self.config.planning_dtype)
 
     def fit(self, inputs: Tensor, targets: Tensor, generator: torch.Generator) -> FitReport:
         """Train on all data ``inputs [M, in]``, ``targets [M, out]`` (float64 is cast to float32).
@@ -192,9 +192,7 @@ class EpinetDynamics:
         """Restore a :meth:`get_state` checkpoint taken from a model of the same shape and config."""
         if (checkpoint["in_dim"], checkpoint["out_dim"]) != (self.in_dim, self.out_dim):
             raise ValueError("checkpoint dims differ from this model's")
-        saved_fields: dict[str, Any] = {
-            k: tuple(v) if isinstance(v, list) else v for k, v in checkpoint["config"].items()}
-        saved_config = EpinetConfig(**saved_fields)
+        saved_config = EpinetConfig.from_saved(checkpoint["config"])
         if saved_config != self.config:
             diff = ", ".join(
                 f"{f.name}={getattr(saved_config, f.name)!r} (this model: {getattr(self.config, f.name)!r})"

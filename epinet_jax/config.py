@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,7 @@ class EpinetConfig:
     """Coefficient of ``sum(max_logvar) - sum(min_logvar)`` in the loss of this one network:
     PETS adds 0.01 to the sum of its 5 members' NLLs, 0.002 per network, which is what the
     ensemble's per-network coefficient also defaults to."""
-    inference_dtype: str = "float32"
+    planning_dtype: str = "float32"
     """Dtype of the base network's matmuls when planning: ``bfloat16`` multiplies bfloat16
     copies of the base weights (cast once per fit) and bfloat16 activations with float32
     accumulation; biases, swish, the log-variance head, the epinet and its prior stay float32,
@@ -71,7 +72,17 @@ class EpinetConfig:
             raise ValueError(f"holdout_fraction must be in [0, 1), got {self.holdout_fraction}")
         if self.max_train_steps is not None and self.max_train_steps < 1:
             raise ValueError(f"max_train_steps={self.max_train_steps} must be >= 1 or None")
-        if self.inference_dtype not in ("float32", "bfloat16"):
-            raise ValueError(f"inference_dtype '{self.inference_dtype}' is not one of float32, bfloat16")
+        if self.planning_dtype not in ("float32", "bfloat16"):
+            raise ValueError(f"planning_dtype '{self.planning_dtype}' is not one of float32, bfloat16")
         if self.index_dim < 1 or self.num_index_samples < 1 or self.batch_size < 1:
             raise ValueError("index_dim, num_index_samples and batch_size must be >= 1")
+
+    @classmethod
+    def from_saved(cls, fields: dict[str, Any]) -> "EpinetConfig":
+        """The config of a saved ``dataclasses.asdict`` (a checkpoint's ``config``), its lists
+        back to tuples. A checkpoint written before ``planning_dtype`` had that name holds it
+        as ``inference_dtype``; both name the one setting, so an old checkpoint loads."""
+        saved: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
+        if "inference_dtype" in saved and "planning_dtype" not in saved:
+            saved["planning_dtype"] = saved.pop("inference_dtype")
+        return cls(**saved)

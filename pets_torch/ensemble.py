@@ -45,14 +45,14 @@ class EnsembleConfig:
     NLLs, adds ``B c (sum(max_logvar) - sum(min_logvar))``, so each member feels ``c`` (PETS's
     0.01 on the sum at B = 5), the same as one epinet with
     :attr:`epinet_jax.EpinetConfig.logvar_bound_penalty`."""
-    inference_dtype: str = "float32"
+    planning_dtype: str = "float32"
     """dtype of the network passes when planning: ``float32`` or ``bfloat16`` (about 4x the matmul
     throughput on CPUs with AMX and on GPUs; the state, noise and rewards stay float32). Training
     is always float32."""
 
     def __post_init__(self) -> None:
-        if self.inference_dtype not in ("float32", "bfloat16"):
-            raise ValueError(f"inference_dtype '{self.inference_dtype}' is not one of float32, bfloat16")
+        if self.planning_dtype not in ("float32", "bfloat16"):
+            raise ValueError(f"planning_dtype '{self.planning_dtype}' is not one of float32, bfloat16")
         if self.max_train_steps is not None and self.max_train_steps < 1:
             raise ValueError(f"max_train_steps={self.max_train_steps} must be >= 1 or None")
         if not 0.0 <= self.holdout_fraction < 1.0:
@@ -145,7 +145,7 @@ class ProbabilisticEnsemble(nn.Module):
         self.to(device)
         self.normalizer = Normalizer(in_dim, device)
         self.optimizer = torch.optim.Adam(self.parameters(), lr=config.learning_rate)
-        self._infer_dtype = getattr(torch, config.inference_dtype)
+        self._planning_dtype = getattr(torch, config.planning_dtype)
         self._infer_cache: tuple[list[Tensor], list[Tensor]] | None = None
         self._scratch: dict[tuple[int, int, torch.device], list[Tensor]] = {}
 
@@ -169,9 +169,9 @@ class ProbabilisticEnsemble(nn.Module):
     def planning_mlps(self) -> list[tuple[int, tuple[int, ...], str]]:
         """The MLPs one planning pass runs, as ``(groups, sizes, dtype)``: one, its
         ``num_members`` members batched, sizes ``(in, *hidden, 2 out)``, in
-        ``config.inference_dtype`` (what a benchmark sizes its matmul bound by)."""
+        ``config.planning_dtype`` (what a benchmark sizes its matmul bound by)."""
         sizes = (self.in_dim, *(w.shape[-1] for w in self.weights))
-        return [(self.num_members, sizes, self.config.inference_dtype)]
+        return [(self.num_members, sizes, self.config.planning_dtype)]
 
     # -- forward ---------------------------------------------------------------------------------
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
@@ -205,7 +205,7 @@ class ProbabilisticEnsemble(nn.Module):
                 self._scratch.pop(next(iter(self._scratch)))
             with torch.inference_mode(False):  # usable inside and outside inference mode
                 self._scratch[key] = [
-                    torch.empty(batch, rows, w.shape[-1], dtype=self._infer_dtype, device=self.device)
+                    torch.empty(batch, rows, w.shape[-1], dtype=self._planning_dtype, device=self.device)
                     for w in self.weights[:-1]]
         return self._scratch[key]
 
@@ -218,7 +218,7 @@ class ProbabilisticEnsemble(nn.Module):
 
     @torch.no_grad()
     def _infer(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        """Planning-time forward in ``inference_dtype``, raw ``x [B, n, in]``.
+        """Planning-time forward in ``planning_dtype``, raw ``x [B, n, in]``.
 
         The weights are cast once per fit. In float32 the input standardisation is folded into
         the first layer (``W / std``, ``b - (mean / std) W``) so the hot path skips two
@@ -227,7 +227,7 @@ class ProbabilisticEnsemble(nn.Module):
         error grows with each input's ``|mean| / std`` (pusher's object coordinates: 141 and
         48; docs/benchmarks.md, "bfloat16 and the input normaliser").
         """
-        fold = self._infer_dtype == torch.float32
+        fold = self._planning_dtype == torch.float32
         if self._infer_cache is None:
             ws, bs = list(self.weights), list(self.biases)
             if fold:
@@ -235,12 +235,12 @@ class ProbabilisticEnsemble(nn.Module):
                 bs[0] = self.biases[0] - ((self.normalizer.mean / self.normalizer.std)
                                           @ self.weights[0]).unsqueeze(1)
             self._infer_cache = (
-                [w.detach().to(self._infer_dtype) for w in ws],
-                [b.detach().to(self._infer_dtype) for b in bs],
+                [w.detach().to(self._planning_dtype) for w in ws],
+                [b.detach().to(self._planning_dtype) for b in bs],
             )
         if not fold:
             x = self.normalizer(x)
-        h = self._mlp(x.to(self._infer_dtype), *self._infer_cache, self._scratch_for(*x.shape[:2]))
+        h = self._mlp(x.to(self._planning_dtype), *self._infer_cache, self._scratch_for(*x.shape[:2]))
         return self._head(h.float())
 
     # -- DynamicsModel ---------------------------------------------------------------------------

@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 
 DTYPES = ("float32", "bfloat16")
-"""The planning dtypes the models take (their configs' ``inference_dtype``)."""
+"""The planning dtypes the models take (their configs' ``planning_dtype``)."""
 
 
 def native_bfloat16(device: str) -> bool:

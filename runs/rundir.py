@@ -97,12 +97,32 @@ def read_argv(path: Path) -> list[str]:
 
 
 def read_config(path: Path) -> dict[str, Any]:
-    """A run's ``config.json``: a JSON object naming its task and env."""
-    config = read_json(path, dict)
+    """A run's ``config.json``: a JSON object naming its task and env, in today's names
+    (:func:`upgrade_config`)."""
+    config = upgrade_config(read_json(path, dict))
     for key in ("task", "env_id"):
         if not isinstance(config.get(key), str):
             raise RunFileError(f"{path}: not a run's config (no \"{key}\")")
     return config
+
+
+RENAMED_MODEL_SETTINGS = {"inference_dtype": "planning_dtype"}
+"""``model_config`` keys of older ``config.json`` files, and today's names of the same settings."""
+
+
+def upgrade_config(config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` (a ``config.json``'s contents) with the settings an older file names otherwise
+    under today's names (:data:`RENAMED_MODEL_SETTINGS`), each in its place; the argument is
+    left as it was. Every reader of a ``config.json`` goes through it, so an old run resumes,
+    is reused and is compared as the settings it ran with."""
+    model = config.get("model_config")
+    if not isinstance(model, dict):
+        return config
+    renames = {old: new for old, new in RENAMED_MODEL_SETTINGS.items()
+               if old in model and new not in model}
+    if not renames:
+        return config
+    return {**config, "model_config": {renames.get(k, k): v for k, v in model.items()}}
 
 
 def _json_type(value: Any) -> str:

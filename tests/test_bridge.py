@@ -287,7 +287,7 @@ def test_planning_uncertainty_and_bonus_indices_are_one_stream():
 
 def test_planning_mlps_are_the_parameter_shapes():
     model = EpinetDynamics(6, 4, EpinetConfig(hidden=(16, 16), weight_decays=(0.0,) * 3,
-                                              inference_dtype="bfloat16"))
+                                              planning_dtype="bfloat16"))
     assert model.planning_mlps() == [(1, (6, 16, 16, 8), "bfloat16"),
                                      (1, (30, 15, 15, 32), "float32"),
                                      (1, (22, 15, 15, 32), "float32")]
@@ -350,7 +350,7 @@ def test_bfloat16_planning_trains_the_same_and_predicts_close(fitted):
     model = fitted[0]
     g = torch.Generator().manual_seed(0)
     x, y = _pendulum_data(800, g)  # the fixture's data and generator stream
-    half = EpinetDynamics(3, 2, dataclasses.replace(SMALL, inference_dtype="bfloat16"), seed=0)
+    half = EpinetDynamics(3, 2, dataclasses.replace(SMALL, planning_dtype="bfloat16"), seed=0)
     half.fit(x[:400], y[:400], g)
     half.fit(x, y, g)
     assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(half.params[0]),

@@ -139,7 +139,7 @@ def test_max_train_steps_caps_the_fit():
 
 def test_bfloat16_inference_close_to_float32():
     m32 = _model()
-    m16 = _model(EnsembleConfig(**{**SMALL.__dict__, "inference_dtype": "bfloat16"}))
+    m16 = _model(EnsembleConfig(**{**SMALL.__dict__, "planning_dtype": "bfloat16"}))
     m16.load_state_dict(m32.state_dict())
     x = torch.randn(5, 64, 3)
     a, _ = m32._infer(x)
@@ -149,7 +149,7 @@ def test_bfloat16_inference_close_to_float32():
 
 @pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
 def test_reused_activations_give_the_fresh_passes_values_and_never_alias(dtype):
-    m = _model(replace(SMALL, inference_dtype=dtype))
+    m = _model(replace(SMALL, planning_dtype=dtype))
     m.normalizer.fit(torch.randn(100, 3) * 2)
     fresh = m._infer_cache  # built on the first call below
     shapes = [(5, 40), (5, 7), (5, 40)]
@@ -203,8 +203,8 @@ def test_subset_predicts_as_its_members_did():
 def test_bad_config_is_rejected():
     with pytest.raises(ValueError, match="weight_decays"):
         EnsembleConfig(hidden=(10, 10), weight_decays=(1.0,))
-    with pytest.raises(ValueError, match="inference_dtype"):
-        EnsembleConfig(inference_dtype="float16")
+    with pytest.raises(ValueError, match="planning_dtype"):
+        EnsembleConfig(planning_dtype="float16")
     with pytest.raises(ValueError, match="multiple"):
         _model().sample_index(2, 7, torch.Generator())
 
@@ -216,7 +216,7 @@ def test_bfloat16_planning_keeps_its_accuracy_for_inputs_far_from_zero():
     x = 100.0 + torch.randn(2000, 4, generator=gen)
     y = torch.sin(x - 100.0)
     configs = {dtype: EnsembleConfig(num_members=2, hidden=(64, 64), weight_decays=(0, 0, 0),
-                                     max_train_steps=300, inference_dtype=dtype)
+                                     max_train_steps=300, planning_dtype=dtype)
                for dtype in ("float32", "bfloat16")}
     models = {d: ProbabilisticEnsemble(4, 4, c, torch.Generator().manual_seed(1))
               for d, c in configs.items()}

@@ -288,6 +288,6 @@ def test_bfloat16_planning_copy_casts_only_the_base_weights(tiny):
         np.testing.assert_allclose(b, a, rtol=0.05, atol=0.02)  # bf16 keeps 8 bits
 
 
-def test_inference_dtype_is_checked():
-    with pytest.raises(ValueError, match="inference_dtype 'float16' is not one of float32, bfloat16"):
-        dataclasses.replace(TINY, inference_dtype="float16")
+def test_planning_dtype_is_checked():
+    with pytest.raises(ValueError, match="planning_dtype 'float16' is not one of float32, bfloat16"):
+        dataclasses.replace(TINY, planning_dtype="float16")

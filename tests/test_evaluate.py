@@ -175,16 +175,16 @@ def test_replanning_dtype_is_the_runs_unless_the_cpu_lacks_bfloat16(tmp_path, mo
     capsys.readouterr()
     monkeypatch.setattr(precision, "native_bfloat16", lambda device: True)
     settings, model16 = run_model.load_run_model(run, 2)
-    assert settings.model_config.inference_dtype == "bfloat16" and capsys.readouterr().err == ""
+    assert settings.model_config.planning_dtype == "bfloat16" and capsys.readouterr().err == ""
     monkeypatch.setattr(precision, "native_bfloat16", lambda device: False)
     settings, model32 = run_model.load_run_model(run, 2)
-    assert settings.model_config.inference_dtype == "float32"
+    assert settings.model_config.planning_dtype == "float32"
     assert capsys.readouterr().err.splitlines() == [
         "note: planning in float32, not the run's bfloat16: cpu has no bfloat16 matmuls in "
         "hardware; pass --dtype bfloat16 to plan in bfloat16 anyway (emulated, many times slower)"]
     assert same_state(model16, model32)
     settings, _ = run_model.load_run_model(run, dtype="bfloat16")  # insisting is allowed
-    assert settings.model_config.inference_dtype == "bfloat16"
+    assert settings.model_config.planning_dtype == "bfloat16"
     [own] = evaluate.evaluate(run, [], 1, seed=2, dtype="float32")
     assert own.dtype == "float32" and "| float32 |" in evaluate.format_table([own])
 

@@ -38,7 +38,7 @@ def test_launcher_runs_each_variant(tmp_path, launcher, env):
     assert all(r["return"] not in ("", "nan") for r in rows)
     # --dtype auto without bfloat16 hardware: float32, with a note where the preset asked for
     # bfloat16 (every fast preset but mountain car's, which plans in float32 anyway)
-    planned = json.loads((run_dir / "config.json").read_text())["model_config"]["inference_dtype"]
+    planned = json.loads((run_dir / "config.json").read_text())["model_config"]["planning_dtype"]
     assert planned == "float32"
     assert ("note: planning in float32" in proc.stderr) == (env != "mountain_car")
 

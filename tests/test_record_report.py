@@ -47,7 +47,7 @@ def fake_run(root: Path, name: str, returns: list[float], *, model: str = "ensem
     argv = ["--env", env, "--model", model, "--seed", str(seed), "--trials", str(planned),
             *extra_argv]
     if "--dtype" not in extra_argv:
-        argv += ["--dtype", get_preset(env, "fast").model_config(model).inference_dtype]
+        argv += ["--dtype", get_preset(env, "fast").model_config(model).planning_dtype]
     write_config(run, resolved_settings(launcher.prog, launcher.envs, launcher.default_env, argv))
     (run / "argv.json").write_text(json.dumps(argv))
     with (run / "trials.csv").open("w", newline="") as f:
@@ -551,13 +551,13 @@ def test_records_planned_unlike_todays_preset_are_labelled_and_kept_apart(tmp_pa
 
 
 def test_an_epinet_recorded_before_bf16_planning_is_labelled_but_still_compared(tmp_path, git_repo):
-    """A config.json without the epinet's inference_dtype ran in float32: the tables say so,
+    """A config.json without the epinet's planning_dtype ran in float32: the tables say so,
     and the hybrid comparison still pairs it with the ensemble, naming each run's dtype."""
     runs, dest = tmp_path / "results", tmp_path / "records"
     ens = fake_run(runs, "cartpole-ensemble-tsinf-fast-s0", S1)
     old = fake_run(runs, "cartpole-epinet-tsinf-fast-s0", EPINET, model="epinet")
     config = json.loads((old / "config.json").read_text())
-    assert config["model_config"].pop("inference_dtype") == "bfloat16"  # today's preset
+    assert config["model_config"].pop("planning_dtype") == "bfloat16"  # today's preset
     (old / "config.json").write_text(json.dumps(config))
     assert preset_drift(config) == "dtype float32"
     for run in (ens, old):

@@ -129,22 +129,22 @@ def test_first_difference_names_the_dotted_key():
 @pytest.mark.parametrize("model", ["ensemble", "epinet"])
 def test_auto_dtype_plans_in_float32_where_bfloat16_is_not_in_hardware(monkeypatch, model):
     launcher = LAUNCHERS["reacher"]
-    assert get_preset("reacher3d", "fast").model_config(model).inference_dtype == "bfloat16"
+    assert get_preset("reacher3d", "fast").model_config(model).planning_dtype == "bfloat16"
     monkeypatch.setattr(precision, "native_bfloat16", lambda device: False)
     s = resolve(launcher, ["--model", model])
-    assert (s.model_config.inference_dtype, s.dtype_fallback) == ("float32", True)
-    assert s.config()["model_config"]["inference_dtype"] == "float32"
+    assert (s.model_config.planning_dtype, s.dtype_fallback) == ("float32", True)
+    assert s.config()["model_config"]["planning_dtype"] == "float32"
     s = resolve(launcher, ["--model", model, "--dtype", "bfloat16"])  # insisting is allowed
-    assert (s.model_config.inference_dtype, s.dtype_fallback) == ("bfloat16", False)
+    assert (s.model_config.planning_dtype, s.dtype_fallback) == ("bfloat16", False)
     monkeypatch.setattr(precision, "native_bfloat16", lambda device: True)
     s = resolve(launcher, ["--model", model])
-    assert (s.model_config.inference_dtype, s.dtype_fallback) == ("bfloat16", False)
+    assert (s.model_config.planning_dtype, s.dtype_fallback) == ("bfloat16", False)
     s = resolve(launcher, ["--model", model, "--dtype", "float32"])
-    assert (s.model_config.inference_dtype, s.dtype_fallback) == ("float32", False)
+    assert (s.model_config.planning_dtype, s.dtype_fallback) == ("float32", False)
     # a preset in float32 is left alone: auto never raises the dtype to bfloat16
     mountain = resolve(LAUNCHERS["mountain_car"], ["--model", model])
-    assert get_preset("mountain_car", "fast").model_config(model).inference_dtype == "float32"
-    assert (mountain.model_config.inference_dtype, mountain.dtype_fallback) == ("float32", False)
+    assert get_preset("mountain_car", "fast").model_config(model).planning_dtype == "float32"
+    assert (mountain.model_config.planning_dtype, mountain.dtype_fallback) == ("float32", False)
 
 
 @pytest.mark.parametrize("amx, avx512_bf16, native", [

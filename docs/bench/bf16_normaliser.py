@@ -34,7 +34,7 @@ run_dir = Path(sys.argv[2]) if len(sys.argv) > 2 and not sys.argv[2].isdigit() e
 episodes = int(sys.argv[2]) if len(sys.argv) > 2 and run_dir is None else 10
 held = int(sys.argv[3]) if len(sys.argv) > 3 else 2
 task = make_task(task_name)
-config = replace(get_preset(task_name, "fast").ensemble, inference_dtype="float32")
+config = replace(get_preset(task_name, "fast").ensemble, planning_dtype="float32")
 env = task.make_env()
 env.reset(seed=0)
 rng = np.random.default_rng(0)
@@ -63,7 +63,7 @@ with torch.no_grad():
     bs = [b.detach().to(bf) for b in [b0, *model.biases[1:]]]
     folded, _ = model._head(model._mlp(rows.to(bf), ws, bs).float())
     model16 = ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim,
-                                    replace(config, inference_dtype="bfloat16"))
+                                    replace(config, planning_dtype="bfloat16"))
     model16.set_state(model.get_state())
     first, _ = model16._infer(rows)
 scale = hy.std(0)

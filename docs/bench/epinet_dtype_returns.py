@@ -16,7 +16,7 @@ task = make_task("cartpole")
 for seed in (0, 1, 2):
     for dtype in ("float32", "bfloat16"):
         preset = get_preset("cartpole", "fast")
-        preset = replace(preset, epinet=replace(preset.epinet, inference_dtype=dtype))
+        preset = replace(preset, epinet=replace(preset.epinet, planning_dtype=dtype))
         streams = Streams.from_seed(seed)
         model = make_model("epinet", task, preset, streams, "cpu")
         results = run_pets(task, model, preset.planner, trials, streams)

@@ -37,6 +37,7 @@ from runs.rundir import (
     plot_learning_curve,
     read_argv,
     read_json,
+    upgrade_config,
 )
 
 DEFAULT_DEST = RECORDS
@@ -53,7 +54,7 @@ PLANNER_SETTINGS = (("cem", "population", "population"), ("cem", "iterations", "
 """Planner settings (section of ``config.json``'s ``planner``, field, label) that make two runs
 of one name different experiments: the sizes, and iCEM's settings (a run's name says only
 whether it ran iCEM)."""
-MODEL_SETTINGS = (("inference_dtype", "dtype", "float32"), ("prior_scale", "prior", None),
+MODEL_SETTINGS = (("planning_dtype", "dtype", "float32"), ("prior_scale", "prior", None),
                   ("epinet_hidden", "heads", None),
                   ("logvar_bound_penalty", "bound penalty", None))
 """Model settings (field of ``config.json``'s ``model_config``, label, the value when the field
@@ -74,7 +75,9 @@ their name without underscores)."""
 def planner_settings(config: dict[str, Any]) -> dict[str, str]:
     """``{label: value}`` of :data:`PLANNER_SETTINGS` in a ``config.json`` (those it holds)
     and, where it has a ``model_config``, of :data:`MODEL_SETTINGS`, the values as text
-    (``200``, ``1.3``, ``bfloat16``)."""
+    (``200``, ``1.3``, ``bfloat16``); an older file's settings under today's names
+    (:func:`runs.rundir.upgrade_config`)."""
+    config = upgrade_config(config)
     planner = config.get("planner") or {}
     found = {}
     for section, key, label in PLANNER_SETTINGS:
@@ -133,7 +136,8 @@ def other_changes(old: dict[str, Any], new: dict[str, Any]) -> list[tuple[str, A
     :func:`setting_changes` (which labels the planner's and model's it knows) and
     :data:`IGNORED_SETTINGS`; a key one of them lacks has the value ``absent``. CEM's elites,
     a tenth of the population, are not counted apart from the population."""
-    a, b = (_flat({k: v for k, v in c.items() if k not in IGNORED_SETTINGS}) for c in (old, new))
+    a, b = (_flat({k: v for k, v in upgrade_config(c).items() if k not in IGNORED_SETTINGS})
+            for c in (old, new))
     found = []
     for key in dict.fromkeys([*a, *b]):
         x, y = a.get(key, _ABSENT), b.get(key, _ABSENT)
@@ -268,7 +272,7 @@ def read_run_dir(run_dir: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
     for path in (config_path, trials_path):
         if not path.is_file():
             raise RecordError(f"{run_dir}: not a run directory (no {path.name})")
-    config = _read_json(config_path)
+    config = upgrade_config(_read_json(config_path))
     if not isinstance(config.get("task"), str):
         raise RecordError(f"{config_path}: no \"task\"")
     with trials_path.open(newline="") as f:
@@ -412,7 +416,7 @@ def _refuse_other_settings(target: Path, config: dict[str, Any]) -> None:
     if not (target / CONFIG).is_file():
         return
     try:
-        recorded = read_json(target / CONFIG)
+        recorded = upgrade_config(read_json(target / CONFIG))
     except RunFileError:  # a damaged record is replaced, as one of the same settings
         return
     changes = config_changes(recorded, config) if recorded else ""

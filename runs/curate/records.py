@@ -9,7 +9,7 @@ from pathlib import Path
 
 from runs.curate.record import DEFAULT_DEST, RUN_JSON, RecordError, RunMeta, planner_settings
 from runs.launch.names import optimizer_of
-from runs.rundir import CONFIG, PUBLISHED, TRIALS, RunFileError, jsonable, read_json
+from runs.rundir import CONFIG, PUBLISHED, TRIALS, RunFileError, jsonable, read_json, upgrade_config
 
 
 @dataclass(frozen=True)
@@ -117,7 +117,7 @@ def load_record(path: Path) -> Record:
     """The record in ``path``; ``RecordError`` (one line naming the file where one is at fault)
     if a file is missing or unreadable."""
     try:  # read as data: records are committed by anyone
-        config, data = read_json(path / CONFIG), read_json(path / RUN_JSON)
+        config, data = upgrade_config(read_json(path / CONFIG)), read_json(path / RUN_JSON)
     except RunFileError as err:
         raise RecordError(str(err)) from None
     try:
@@ -138,7 +138,7 @@ def load_record(path: Path) -> Record:
             trial=tuple(int(r["trial"]) for r in rows),
             returns=tuple(float(r["return"]) for r in rows), meta=meta,
             drift=preset_drift(config),
-            dtype=str((config.get("model_config") or {}).get("inference_dtype", "float32")),
+            dtype=str((config.get("model_config") or {}).get("planning_dtype", "float32")),
         )
     except (OSError, KeyError, TypeError, ValueError) as err:
         raise RecordError(f"{path}: not a readable record ({type(err).__name__}: {err})") from None

@@ -39,6 +39,7 @@ from runs.rundir import (
     read_argv,
     read_json,
     read_trials,
+    upgrade_config,
 )
 
 TARGETS: dict[str, float] = {name: entry.target_return for name, entry in TASKS.items()
@@ -103,7 +104,7 @@ def find_finished_run(runs_dir: Path, argv: Sequence[str], trials: int, settings
         if not (meta.is_file() and trials_csv.is_file()):
             continue
         try:  # read as data; a tag or config that is not what compare writes is not a match
-            if canonical_argv(read_argv(meta)) != wanted or read_json(config) != settings:
+            if canonical_argv(read_argv(meta)) != wanted or upgrade_config(read_json(config)) != settings:
                 continue
         except RunFileError:
             continue
@@ -143,7 +144,7 @@ def find_resumable_run(runs_dir: Path, argv: Sequence[str], settings: dict) -> P
         if not ((run / CHECKPOINT).is_file() and (run / ARGV).is_file()):
             continue  # killed before its first checkpoint: nothing to continue
         try:
-            if read_json(run / CONFIG) != settings:
+            if upgrade_config(read_json(run / CONFIG)) != settings:
                 continue
         except RunFileError:
             continue

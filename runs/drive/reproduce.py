@@ -12,7 +12,7 @@ from runs.launch import runner
 from runs.launch.flags import add_flag
 from runs.launch.owners import launcher_for
 from runs.launch.settings import resolve
-from runs.rundir import CONFIG, PUBLISHED, TRIALS, read_trials
+from runs.rundir import CONFIG, PUBLISHED, TRIALS, read_json, read_trials, upgrade_config
 
 
 def published() -> dict[str, dict]:
@@ -59,7 +59,7 @@ def main(argv: Sequence[str] | None = None) -> None:
 
 def report(run_dir: Path, fig: dict) -> str:
     """One line: the run's best return and trials beside the published figure."""
-    config = json.loads((run_dir / CONFIG).read_text())
+    config = upgrade_config(read_json(run_dir / CONFIG))
     rows = read_trials(run_dir / TRIALS)
     best = best_return(run_dir)
     ok = best >= fig["return"] - fig["tolerance"]

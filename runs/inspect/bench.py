@@ -294,8 +294,8 @@ def apply_overrides(preset: Preset, o: Overrides) -> Preset:
         ens = replace(ens, hidden=o.hidden, weight_decays=decays)
         epi = replace(epi, hidden=o.hidden, weight_decays=decays)
     ens = replace(ens, num_members=o.members or ens.num_members,
-                  inference_dtype=o.dtype or ens.inference_dtype)
-    epi = replace(epi, inference_dtype=o.dtype or epi.inference_dtype)
+                  planning_dtype=o.dtype or ens.planning_dtype)
+    epi = replace(epi, planning_dtype=o.dtype or epi.planning_dtype)
     return replace(preset, planner=planner, ensemble=ens, epinet=epi)
 
 

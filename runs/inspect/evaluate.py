@@ -179,7 +179,7 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
             times += step_s
         members = model.num_members if isinstance(model, ProbabilisticEnsemble) else None
         results.append(Evaluation(label, config, members, tuple(returns),
-                                  1000 * statistics.mean(times), settings.model_config.inference_dtype))
+                                  1000 * statistics.mean(times), settings.model_config.planning_dtype))
     env.close()
     return results
 

@@ -47,7 +47,7 @@ def _fit_sizes(run_dir: Path, trial: int) -> list[int]:
 def run_dtype(config: dict[str, Any]) -> str:
     """The planning dtype a run's ``config.json`` says it planned in (float32 before the
     setting existed)."""
-    return (config.get("model_config") or {}).get("inference_dtype", "float32")
+    return (config.get("model_config") or {}).get("planning_dtype", "float32")
 
 
 def load_run_model(run_dir: Path, trial: int | None = None, device: str | None = None,

@@ -162,7 +162,7 @@ _FLAGS: dict[str, dict[str, Any]] = {
     "--dtype": dict(
         default="auto", choices=("auto", *DTYPES),
         help="dtype of the models' matmuls when planning (training stays float32): auto = the "
-        f"preset's ({preset_values(_model_field('inference_dtype'))}), but float32 for "
+        f"preset's ({preset_values(_model_field('planning_dtype'))}), but float32 for "
         "bfloat16 on a device that does not multiply bfloat16 in hardware (AMX, AVX512-BF16 or "
         "a CUDA GPU), where torch emulates it many times slower (default: %(default)s)"),
     "--threads": dict(

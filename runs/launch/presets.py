@@ -79,9 +79,9 @@ _CARTPOLE_PAPER = Preset(
 # float32 where the hardware lacks them (on_device). Reasons: docs/design.md section 3.2.
 _CARTPOLE_FAST = Preset(
     ensemble=replace(_CARTPOLE_PAPER.ensemble, hidden=(200, 200, 200), epochs=25,
-                     inference_dtype="bfloat16", max_train_steps=FAST_MAX_TRAIN_STEPS),
+                     planning_dtype="bfloat16", max_train_steps=FAST_MAX_TRAIN_STEPS),
     epinet=replace(_CARTPOLE_PAPER.epinet, hidden=(200, 200, 200), epochs=25,
-                   inference_dtype="bfloat16", max_train_steps=FAST_MAX_TRAIN_STEPS),
+                   planning_dtype="bfloat16", max_train_steps=FAST_MAX_TRAIN_STEPS),
     planner=PlannerConfig(horizon=25, num_particles=5, cem=CEMConfig(population=200, elites=20)),
     trials=15,
     icem=FAST_ICEM,
@@ -115,8 +115,8 @@ def _fast(paper: Preset, trials: int, horizon: int | None = None) -> Preset:
     fast = paper.map_models(lambda c: replace(c, epochs=25, max_train_steps=FAST_MAX_TRAIN_STEPS))
     return replace(
         fast,
-        ensemble=replace(fast.ensemble, inference_dtype="bfloat16"),
-        epinet=replace(fast.epinet, inference_dtype="bfloat16"),
+        ensemble=replace(fast.ensemble, planning_dtype="bfloat16"),
+        epinet=replace(fast.epinet, planning_dtype="bfloat16"),
         planner=PlannerConfig(horizon=horizon or paper.planner.horizon, num_particles=5,
                               cem=CEMConfig(population=200, elites=20)),
         trials=trials,
@@ -204,7 +204,7 @@ def on_device(preset: Preset, device: str) -> Preset:
     becomes float32 where the device has no bfloat16 matmuls in hardware
     (:func:`pets_torch.precision.planning_dtype`)."""
     return preset.map_models(
-        lambda config: replace(config, inference_dtype=planning_dtype(config.inference_dtype, device)))
+        lambda config: replace(config, planning_dtype=planning_dtype(config.planning_dtype, device)))
 
 
 def derived_width(obs_dim: int, act_dim: int) -> int:

@@ -120,7 +120,7 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
     if args.dtype == "auto":
         preset = on_device(preset, args.device)
     else:
-        preset = preset.map_models(lambda config: replace(config, inference_dtype=args.dtype))
+        preset = preset.map_models(lambda config: replace(config, planning_dtype=args.dtype))
     return replace(preset, planner=planner, trials=args.trials or preset.trials)
 
 
@@ -157,8 +157,8 @@ def from_args(launcher: Launcher, args: argparse.Namespace, argv: Sequence[str],
     entry.check(preset.model_config(args.model), preset.planner)
     threads = args.threads if args.threads is not None else entry.default_threads
     asked = (base[1] if base is not None else get_preset(args.env, args.preset)
-             ).model_config(args.model).inference_dtype
-    fallback = args.dtype == "auto" and asked != preset.model_config(args.model).inference_dtype
+             ).model_config(args.model).planning_dtype
+    fallback = args.dtype == "auto" and asked != preset.model_config(args.model).planning_dtype
     return RunSettings(launcher=launcher, task=task, model=args.model, preset_name=args.preset,
                        preset=preset, seed=args.seed, device=args.device, threads=threads,
                        eval_every=args.eval_every, out=args.out, progress=not args.no_progress,
@@ -203,7 +203,7 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     saved = read_config(paths[1])
     if saved_args.dtype == "auto":
         # auto depends on the machine: a run goes on in the dtype it started in, here too
-        saved_args.dtype = _lookup(saved, "model_config.inference_dtype") or "float32"
+        saved_args.dtype = _lookup(saved, "model_config.planning_dtype") or "float32"
     settings = (launcher.settings or from_args)(launcher, saved_args, saved_argv)
     today = settings.config()
     key = first_difference(saved, today)

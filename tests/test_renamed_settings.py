@@ -1,0 +1,126 @@
+"""A setting renamed since a run was made: the run's files still load under the old name.
+
+The models' planning dtype was ``inference_dtype`` in ``config.json``'s ``model_config`` and in
+an epinet checkpoint's ``config``; today it is ``planning_dtype``. An old run directory resumes
+to the results of an uninterrupted run, an old checkpoint loads, and an old record compares as
+the same experiment as a new one of the same run.
+"""
+import json
+
+import pytest
+
+from bridge import EpinetDynamics
+from epinet_jax import EpinetConfig
+from runs.curate import record
+from runs.curate.records import preset_drift
+from runs.inspect.run_model import state_arrays
+from runs.launch import runner
+from runs.launch.launchers import LAUNCHERS
+from runs.launch.settings import resolve
+from runs.rundir import load_checkpoint, read_config, read_trials, save_checkpoint, upgrade_config
+
+LAUNCHER = LAUNCHERS["cartpole"]
+TINY = ["--episode-length", "10", "--population", "20", "--particles", "5", "--horizon", "5",
+        "--trials", "2", "--seed", "3", "--no-progress", "--no-tensorboard"]
+TIMING = {"train_s", "plan_ms_per_step", "episode_s", "wall_s"}
+
+
+def _renamed_back(fields: dict) -> dict:
+    """``fields`` as a file of before the rename held them: ``inference_dtype``, in its place."""
+    return {("inference_dtype" if k == "planning_dtype" else k): v for k, v in fields.items()}
+
+
+def test_upgrade_config_renames_the_old_key_in_its_place():
+    old = {"task": "cartpole", "model": "epinet",
+           "model_config": {"hidden": [200, 200], "inference_dtype": "bfloat16", "prior_scale": 1.0},
+           "seed": 0}
+    kept = json.loads(json.dumps(old))
+    new = upgrade_config(old)
+    assert new == {"task": "cartpole", "model": "epinet",
+                   "model_config": {"hidden": [200, 200], "planning_dtype": "bfloat16",
+                                    "prior_scale": 1.0},
+                   "seed": 0}
+    assert list(new) == ["task", "model", "model_config", "seed"]
+    assert list(new["model_config"]) == ["hidden", "planning_dtype", "prior_scale"]
+    assert old == kept  # the argument is not changed
+    assert upgrade_config(new) == new
+    # a file holding both names keeps both; one without a model_config, or from before the
+    # dtype existed, has nothing to rename
+    both = {"model_config": {"inference_dtype": "float32", "planning_dtype": "bfloat16"}}
+    assert upgrade_config(both) == both
+    assert upgrade_config({"task": "cartpole"}) == {"task": "cartpole"}
+    assert upgrade_config({"model_config": {"hidden": [8]}}) == {"model_config": {"hidden": [8]}}
+
+
+def test_read_config_gives_an_old_file_in_todays_names(tmp_path):
+    path = tmp_path / "config.json"
+    path.write_text(json.dumps({"task": "cartpole", "env_id": "PetsCartpole-v0",
+                                "model_config": {"inference_dtype": "float32"}}))
+    assert read_config(path) == {"task": "cartpole", "env_id": "PetsCartpole-v0",
+                                 "model_config": {"planning_dtype": "float32"}}
+
+
+def test_an_old_and_a_new_config_of_one_run_are_the_same_experiment():
+    new = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
+                                   ["--model", "epinet", "--dtype", "bfloat16"])
+    old = {**new, "model_config": _renamed_back(new["model_config"])}
+    assert "inference_dtype" in old["model_config"] and "planning_dtype" not in old["model_config"]
+    name = "cartpole-epinet-tsinf-fast-s0"
+    assert record.distinct_name(name, old, new) == name
+    assert record.distinct_name(name, new, old) == name
+    assert record.config_changes(old, new) == "" and record.config_changes(new, old) == ""
+    assert record.planner_settings(old)["dtype"] == "bfloat16"
+    assert preset_drift(old) == preset_drift(new) == ""
+    # the old name still tells another dtype apart
+    f32 = {**old, "model_config": {**old["model_config"], "inference_dtype": "float32"}}
+    assert record.distinct_name(name, f32, new) == "cartpole-epinet-tsinf-fast-float32-s0"
+
+
+def test_an_epinet_checkpoint_with_the_old_config_key_loads():
+    config = EpinetConfig(hidden=(8, 8, 8), epinet_hidden=(4,), index_dim=2)
+    state = EpinetDynamics(3, 2, config, seed=1).get_state()
+    old = {**state, "config": _renamed_back(state["config"])}
+    assert "inference_dtype" in old["config"] and "planning_dtype" not in old["config"]
+    other = EpinetDynamics(3, 2, config, seed=2)
+    other.set_state(old)
+    for a, b in zip(state_arrays(other.get_state()), state_arrays(state), strict=True):
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    half = {**old, "config": {**old["config"], "inference_dtype": "bfloat16"}}
+    with pytest.raises(ValueError, match=r"differs from this model's: planning_dtype='bfloat16' "
+                                         r"\(this model: 'float32'\)$"):
+        other.set_state(half)
+
+
+@pytest.mark.slow
+def test_a_run_directory_with_the_old_key_resumes_to_the_uninterrupted_results(tmp_path):
+    """An epinet run stopped after its checkpoint of trial 1, its config.json and checkpoint
+    edited back to ``inference_dtype``, resumes and ends with the rows of a run never stopped."""
+    def launch(argv):
+        return runner.main(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env, argv)
+
+    argv = ["--model", "epinet", *TINY]
+    full = launch([*argv, "--out", str(tmp_path / "full")])
+
+    def stop_in_trial_2(result):  # logged, but not yet checkpointed: the checkpoint is trial 1's
+        if result.trial == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(SystemExit) as stopped:
+        runner.run(resolve(LAUNCHER, [*argv, "--out", str(tmp_path / "old")]),
+                   on_trial=stop_in_trial_2)
+    assert stopped.value.code == 130
+    [run] = (tmp_path / "old").iterdir()
+    config = json.loads((run / "config.json").read_text())
+    config["model_config"] = _renamed_back(config["model_config"])
+    (run / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+    checkpoint = load_checkpoint(run / "checkpoint.pt")
+    assert checkpoint["trial"] == 1
+    checkpoint["model"]["config"] = _renamed_back(checkpoint["model"]["config"])
+    save_checkpoint(checkpoint, run / "checkpoint.pt")
+
+    assert launch(["--resume", str(run), "--no-progress"]) == run
+    rows, reference = read_trials(run / "trials.csv"), read_trials(full / "trials.csv")
+    assert [r["trial"] for r in rows] == ["0", "1", "2"]
+    assert ([{k: v for k, v in r.items() if k not in TIMING} for r in rows]
+            == [{k: v for k, v in r.items() if k not in TIMING} for r in reference])
+    assert "inference_dtype" in json.loads((run / "config.json").read_text())["model_config"]
