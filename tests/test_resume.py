@@ -131,10 +131,10 @@ def test_resume_keeps_the_dtype_the_run_started_in(tmp_path, monkeypatch):
         (tmp_path / dtype).mkdir()
         run_dir = _fake_run_dir(tmp_path / dtype, {})
         saved = json.loads((run_dir / "config.json").read_text())
-        assert saved["model_config"]["inference_dtype"] == dtype
+        assert saved["model_config"]["planning_dtype"] == dtype
         monkeypatch.setattr(precision, "native_bfloat16", lambda device, native=native: not native)
         settings = resolve(launcher, ["--resume", str(run_dir)])
-        assert settings.model_config.inference_dtype == dtype and not settings.dtype_fallback
+        assert settings.model_config.planning_dtype == dtype and not settings.dtype_fallback
         assert settings.config() == saved
 
 
