@@ -162,7 +162,7 @@ def check_resumable(state: dict[str, Any]) -> None:
     _check_stream_names(state["generators"])
 
 
-class _Evaluation:
+class _EvalEpisodes:
     """The ``eval_every`` episodes: planned without the epistemic bonus, in an env of their
     own, from a stream of their own; their transitions are not kept."""
 
@@ -197,7 +197,7 @@ class _Run:
     """The training episodes' env."""
     buffer: ReplayBuffer
     """Every real transition so far (PETS's data set D)."""
-    evaluation: _Evaluation | None
+    evaluation: _EvalEpisodes | None
 
     def episode(self, trial: int, policy: Callable[[np.ndarray], np.ndarray]) -> tuple[float, list[float]]:
         """One training episode of ``trial``, its transitions added to the buffer."""
@@ -229,7 +229,7 @@ def _open(task: Task, model: DynamicsModel, planner_config: PlannerConfig, strea
     """The envs, seeded, and an empty buffer."""
     env = task.make_env(render_mode=None if hooks.frame_hook is None else "rgb_array")
     env.reset(seed=streams.env_seed)
-    evaluation = (_Evaluation(task, model, planner_config, streams, device, eval_every)
+    evaluation = (_EvalEpisodes(task, model, planner_config, streams, device, eval_every)
                   if eval_every else None)
     return _Run(task, model, streams, device, hooks, env,
                 ReplayBuffer(task.obs_dim, task.act_dim), evaluation)
