@@ -9,9 +9,9 @@ mkdir -p "$out"
 for tree in "$old" "$new"; do
   tag=$(basename "$tree")
   for model in ensemble epinet; do
-    (cd "$tree" && python -m runs.cartpole --model "$model" --trials 3 --threads 1 --no-progress \
+    (cd "$tree" && python -m runs.cartpole --model "$model" --trials 2 --episode-length 60 --threads 1 --no-progress \
        --no-tensorboard --out "$out/$tag" > /dev/null)
-    (cd "$tree" && python -m runs.pusher --model "$model" --trials 2 --episode-length 40 \
+    (cd "$tree" && python -m runs.pusher --model "$model" --trials 2 --episode-length 30 \
        --threads 1 --no-progress --no-tensorboard --out "$out/$tag" > /dev/null)
   done
 done
