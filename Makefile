@@ -24,7 +24,7 @@ lint: $(STAMP)
 	$(PY) -m mypy
 
 test: $(STAMP) lint
-	$(PY) -m pytest -n 2 --maxschedchunk 1 --durations=25 $(ARGS)
+	$(PY) -m pytest -n 2 --durations=25 $(ARGS)
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -m "not slow and not long" $(ARGS)
