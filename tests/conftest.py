@@ -1,12 +1,12 @@
-"""How the suite shares a machine: one thread per pytest-xdist worker, the longest tests first,
-one XLA compilation cache for the whole run.
+"""How the suite shares a machine: one thread and one CPU per pytest-xdist worker, the longest
+tests first, one XLA compilation cache for the whole run.
 
 ``make test`` runs two workers on two cores. Left alone, each worker's torch and XLA would size
-their thread pools from the machine, so two workers would run four spinning threads on two cores;
-and pytest-xdist hands tests out in collection order, so the learning regressions, collected
-last, would start last and run alone at the end; and every epinet test, in-process or a command-line
-run in a subprocess, would compile the same XLA programs again. Each costs minutes (README,
-"Tests").
+their thread pools from the machine, so two workers would run four spinning threads on two cores
+(XLA's even with its one-thread flag); pytest-xdist hands tests out in collection order, so the
+learning regressions, collected last, would start last and run alone at the end; and every
+epinet test, in-process or a command-line run in a subprocess, would compile the same XLA
+programs again. Each costs minutes (README, "Tests").
 """
 from __future__ import annotations
 
@@ -21,7 +21,20 @@ _CACHE_VARIABLES = {"JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
                     "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0"}
 """Cache every program, not only those that took a second to compile."""
 
+
+def _pin_worker_to_one_cpu() -> None:
+    """Under pytest-xdist with no more workers than CPUs, keep worker ``gwN`` and its
+    subprocesses on CPU N: XLA's pool uses more cores than its flags say
+    (docs/cluster.md, "Threads"), and only the CPU affinity holds a process to its share."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    count = os.environ.get("PYTEST_XDIST_WORKER_COUNT")
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if worker.startswith("gw") and count and 1 < int(count) <= len(cpus):
+        os.sched_setaffinity(0, {cpus[int(worker[2:]) % len(cpus)]})
+
+
 if os.environ.get("PYTEST_XDIST_WORKER"):
+    _pin_worker_to_one_cpu()
     # Before torch or jax is imported, so that it holds in this process; a test's subprocesses
     # inherit it. A variable the caller set is left alone. (The flag is the launcher's
     # XLA_ONE_THREAD, written out: importing runs.launch here would import torch first.)

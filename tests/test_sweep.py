@@ -259,6 +259,6 @@ def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
 
 def test_the_workers_keep_xla_to_the_runs_cpus():
     assert ray_runs.worker_env(2, 0.0) == {
-        "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=2",
+        "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false",
         "OMP_NUM_THREADS": "2"}
     assert ray_runs.worker_env(1, 0.5)["XLA_PYTHON_CLIENT_PREALLOCATE"] == "false"

@@ -6,8 +6,9 @@ episodes of ``--steps`` steps (env seeds 0, 1, ...: for reacher3d, different goa
 same planner seed. One env step per candidate per planning step: keep the sizes small.
 
 A setting is ``cem`` or ``icem`` (the iCEM fields of ``pets_torch.cem.ICEM_SETTINGS``), then
-optional ``:beta=B`` (noise exponent), ``:scale=S`` (initial std, times ``(high - low) / 4``)
-and ``:clip`` (clip the noise at 2 std instead of the planner's truncation, the sampler iCEM
+optional ``:beta=B`` (noise exponent), ``:scale=S`` (initial std, times ``(high - low) / 4``),
+``:pop=N`` (the first iteration's candidates, elites in the same proportion as
+``--population`` and ``--elites``; e.g. half of CEM's, as the fast presets' iCEM) and ``:clip`` (clip the noise at 2 std instead of the planner's truncation, the sampler iCEM
 used before; for comparison only). Example::
 
     nice -n 10 .venv/bin/python docs/bench/exact_planner.py --task cartpole --steps 100 \\
@@ -46,7 +47,7 @@ class Setting:
 
 
 def parse_setting(text: str, base: CEMConfig) -> Setting:
-    """``cem|icem[:beta=B][:scale=S][:clip]`` -> :class:`Setting` on ``base``'s sizes."""
+    """``cem|icem[:beta=B][:scale=S][:pop=N][:clip]`` -> :class:`Setting` on ``base``'s sizes."""
     name, *opts = text.split(":")
     cfg = with_optimizer(base, name)
     scale, clip = 1.0, False
@@ -56,6 +57,10 @@ def parse_setting(text: str, base: CEMConfig) -> Setting:
             cfg = replace(cfg, noise_beta=float(value))
         elif key == "scale":
             scale = float(value)
+        elif key == "pop":
+            population = int(value)
+            elites = max(1, round(population * base.elites / base.population))
+            cfg = replace(cfg, population=population, elites=elites)
         elif key == "clip":
             clip = True
         else:
@@ -116,7 +121,7 @@ def main() -> None:
     parser.add_argument("--task", default="cartpole", help="a MuJoCo task (default cartpole)")
     parser.add_argument("--settings", nargs="+", default=["cem", "cem:clip", "icem:beta=2",
                                                           "icem:beta=2:clip"],
-                        help="rows: cem|icem[:beta=B][:scale=S][:clip]")
+                        help="rows: cem|icem[:beta=B][:scale=S][:pop=N][:clip]")
     parser.add_argument("--horizon", type=int, default=25, help="plan length (default 25)")
     parser.add_argument("--population", type=int, default=50, help="candidates (default 50)")
     parser.add_argument("--elites", type=int, default=5, help="elites (default 5)")

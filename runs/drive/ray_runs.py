@@ -120,8 +120,10 @@ def execute_run(spec: RunSpec, runs_dir: str, threads: int) -> str:
 def worker_env(cpus_per_run: int, gpus_per_run: float) -> dict[str, str]:
     """Environment of the Ray workers, set before jax or torch is imported there."""
     env = {
-        # XLA ignores OMP_NUM_THREADS and sizes its pool from the machine, not the task
-        "XLA_FLAGS": f"{XLA_ONE_THREAD} intra_op_parallelism_threads={cpus_per_run}",
+        # XLA ignores OMP_NUM_THREADS and sizes its pool from the machine, not the task, and
+        # has no flag for the pool's size: its work stays on the calling thread, so runs that
+        # share a machine never oversubscribe it (torch alone uses the run's CPUs)
+        "XLA_FLAGS": XLA_ONE_THREAD,
         "OMP_NUM_THREADS": str(cpus_per_run),
     }
     if gpus_per_run > 0:
