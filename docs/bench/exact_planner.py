@@ -8,8 +8,9 @@ same planner seed. One env step per candidate per planning step: keep the sizes 
 A setting is ``cem`` or ``icem`` (the iCEM fields of ``pets_torch.cem.ICEM_SETTINGS``), then
 optional ``:beta=B`` (noise exponent), ``:scale=S`` (initial std, times ``(high - low) / 4``),
 ``:pop=N`` (the first iteration's candidates, elites in the same proportion as
-``--population`` and ``--elites``; e.g. half of CEM's, as the fast presets' iCEM) and ``:clip`` (clip the noise at 2 std instead of the planner's truncation, the sampler iCEM
-used before; for comparison only). Example::
+``--population`` and ``--elites``; e.g. half of CEM's, as the fast presets' iCEM) and
+``:clip`` (clip the noise at 2 std instead of the planner's truncation, the sampler iCEM used
+before; for comparison only). Example::
 
     nice -n 10 .venv/bin/python docs/bench/exact_planner.py --task cartpole --steps 100 \\
         --settings cem cem:clip icem:beta=2 icem:beta=2:clip
