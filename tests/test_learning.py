@@ -47,8 +47,8 @@ def test_learns_cartpole_swingup_fast_preset(model_name):
     EPYC the ensemble's passed in 10-25 minutes and the epinet's in 13 minutes, each beside
     two other processes (all 5 trials, before the run stopped at the threshold). On a 2-core
     AMD EPYC with AVX-512 BF16 (Zen 4, bfloat16 planning, commit 1b52b9e) the epinet scored
-    12.6, 70.6, 118.0, 145.9, 177.3: it passes there at its last trial, in 559 s of an idle
-    core (the suite's longest test; the ensemble's took 365 s).
+    12.6, 70.6, 118.0, 145.9, 177.3: it passes there at its last trial, in 370 s of an idle
+    core pinned to the test's worker (the suite's longest test; the ensemble's took 220 s).
     """
     torch.manual_seed(0)  # nothing may depend on it; guards against hidden global RNG use
     threads = torch.get_num_threads()
