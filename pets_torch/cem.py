@@ -44,6 +44,9 @@ class CEMConfig:
     execute_best: bool = False
     """iCEM: execute the lowest-cost sequence seen in the plan instead of the final mean (the
     mean is then also a candidate of the last iteration)."""
+    init_std_scale: float = 1.0
+    """Scale of the std each plan's sampling starts from, and carried elites' freed steps are
+    drawn with: 1 is PETS's ``(high - low) / 4``."""
 
     def __post_init__(self) -> None:
         if not 0 < self.elites <= self.population:
@@ -56,6 +59,8 @@ class CEMConfig:
             raise ValueError(f"keep_elites={self.keep_elites} must be in [0, 1]")
         if self.noise_beta < 0:
             raise ValueError(f"noise_beta={self.noise_beta} must be >= 0")
+        if not self.init_std_scale > 0:
+            raise ValueError(f"init_std_scale={self.init_std_scale} must be > 0")
 
     @property
     def optimizer(self) -> str:
@@ -227,14 +232,13 @@ def plan_actions(
     config: CEMConfig,
     generator: torch.Generator,
     carried: Tensor | None = None,
-    init_std_scale: float = 1.0,
 ) -> PlanResult:
     """Minimise ``cost_fn`` over action sequences by CEM, or iCEM when its fields are set.
 
     ``cost_fn`` maps candidates ``[pop, H, a]`` to costs ``[pop]``; NaN costs count as the worst.
     ``init_mean [H, a]`` is the warm start, ``low``/``high [a]`` the action bounds, ``carried
     [k, H, a]`` the previous plan's kept elites already shifted (iCEM; joins iteration 0). The
-    variance starts at ``(init_std_scale * (high - low))^2 / 16`` (PETS's at scale 1) and is
+    variance starts at ``(config.init_std_scale * (high - low))^2 / 16`` (PETS's at 1) and is
     capped each iteration so that 2 std stay inside the bounds (so a scale above 1 changes
     nothing where the mean is mid-range); every sample is drawn by
     :func:`truncated_colored_noise` (noise within 2 std, white for CEM), so the noise exponent
@@ -243,7 +247,7 @@ def plan_actions(
     diverged rollout, which must not win.
     """
     mean = init_mean.clone()
-    var = ((init_std_scale * (high - low)) ** 2 / 16).expand_as(mean).clone()
+    var = ((config.init_std_scale * (high - low)) ** 2 / 16).expand_as(mean).clone()
     num_kept = config.kept_count()
     kept = carried if carried is not None and num_kept else init_mean.new_empty((0, *mean.shape))
     best, best_cost = mean, math.inf

@@ -128,12 +128,8 @@ class MPCPlanner:
         config: PlannerConfig,
         generator: torch.Generator,
         device: torch.device | str = "cpu",
-        init_std_scale: float = 1.0,
     ) -> None:
-        """``init_std_scale`` scales the std each plan's sampling starts from (1: PETS's
-        ``(high - low) / 4``; :func:`pets_torch.cem.plan_actions`)."""
         self.task, self.model, self.config, self.generator = task, model, config, generator
-        self.init_std_scale = init_std_scale
         self.device = torch.device(device)
         self.low, self.high = task.action_bounds(self.device)
         self.reset()
@@ -171,7 +167,7 @@ class MPCPlanner:
         o = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
         cem = self.config.cem
         result = plan_actions(lambda a: self.cost(o, a), self.plan, self.low, self.high, cem,
-                              self.generator, self._kept, self.init_std_scale)
+                              self.generator, self._kept)
         self.last_plan = result
         plan = result.action_sequence(cem)
         # Warm start: shift the plan by the steps it will execute, pad with the range's middle.
@@ -180,7 +176,7 @@ class MPCPlanner:
         self.plan = torch.cat([result.mean[k:], mid])
         if cem.kept_count():
             self._kept = shift_kept(result.kept, k, self.plan, self.low, self.high,
-                                    self.generator, cem.noise_beta, self.init_std_scale)
+                                    self.generator, cem.noise_beta, cem.init_std_scale)
         actions = list(plan[:k].cpu().numpy())
         self._queued = actions[1:]
         return actions[0]

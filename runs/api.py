@@ -36,8 +36,8 @@ from runs.launch.custom import (
 )
 from runs.launch.presets import make_model
 
-PLANNER_KEYS = ("propagation", "optimizer", "noise_beta", "population", "particles", "horizon",
-                "replan_every", "epistemic_bonus")
+PLANNER_KEYS = ("propagation", "optimizer", "noise_beta", "init_std_scale", "population",
+                "particles", "horizon", "replan_every", "epistemic_bonus")
 """What ``planner`` may set; each is the launchers' flag of that name (``--replan-every``...)."""
 TRAINING_KEYS = ("epochs", "max_train_steps", "index_dim", "prior_scale", "epinet_hidden")
 """What ``training`` may set, likewise (``epinet_hidden`` a sequence of widths)."""

@@ -108,13 +108,22 @@ def read_config(path: Path) -> dict[str, Any]:
 
 RENAMED_MODEL_SETTINGS = {"inference_dtype": "planning_dtype"}
 """``model_config`` keys of older ``config.json`` files, and today's names of the same settings."""
+ADDED_PLANNER_SETTINGS = {"init_std_scale": 1.0}
+"""``planner.cem`` keys added since ``config.json`` files were first written, and the value
+every run made before had."""
 
 
 def upgrade_config(config: dict[str, Any]) -> dict[str, Any]:
     """``config`` (a ``config.json``'s contents) with the settings an older file names otherwise
-    under today's names (:data:`RENAMED_MODEL_SETTINGS`), each in its place; the argument is
+    under today's names (:data:`RENAMED_MODEL_SETTINGS`), each in its place, and the settings
+    added since at the values it ran with (:data:`ADDED_PLANNER_SETTINGS`); the argument is
     left as it was. Every reader of a ``config.json`` goes through it, so an old run resumes,
     is reused and is compared as the settings it ran with."""
+    planner = config.get("planner")
+    if isinstance(planner, dict) and isinstance(planner.get("cem"), dict):
+        cem = planner["cem"]
+        if any(k not in cem for k in ADDED_PLANNER_SETTINGS):
+            config = {**config, "planner": {**planner, "cem": {**ADDED_PLANNER_SETTINGS, **cem}}}
     model = config.get("model_config")
     if not isinstance(model, dict):
         return config

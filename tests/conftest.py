@@ -42,7 +42,6 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
     os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")  # XLA_ONE_THREAD
 
 
-
 def pytest_configure(config: pytest.Config) -> None:
     """In the process that starts the run (not in a worker: the workers, started after this,
     and their subprocesses inherit the environment): a fresh directory for JAX's persistent

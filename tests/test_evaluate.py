@@ -1,5 +1,6 @@
 """``runs.evaluate``: a finished run's model replanned with other planner sizes, from the same
 resets; one-line errors for bad variants."""
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +46,8 @@ def test_optimizer_variant_takes_the_presets_icem_then_the_other_keys(run_dir):
     tuned = evaluate.planner_variant(base, "population=30,noise_beta=0.5,optimizer=icem", preset)
     assert (tuned.cem.population, tuned.cem.elites, tuned.cem.noise_beta) == (30, 3, 0.5)
     assert tuned.cem.population_decay == preset.optimizer("icem").population_decay
+    half = evaluate.planner_variant(base, "init_std_scale=0.5", preset)
+    assert half.cem == replace(base.cem, init_std_scale=0.5)
     [own, other] = evaluate.evaluate(run_dir, ["optimizer=icem,population=20"], 1, seed=3)
     assert other.planner.cem.optimizer == "icem" and own.returns != other.returns
 
@@ -130,6 +133,7 @@ def test_table_and_json(run_dir, tmp_path, capsys):
     (["--planner", "horizon=0"], "horizon=0 must be >= 1"),
     (["--planner", "optimizer=mppi"], "optimizer=mppi is not one of cem, icem"),
     (["--planner", "noise_beta=-1"], "noise_beta=-1 is not a number >= 0"),
+    (["--planner", "init_std_scale=0"], "init_std_scale=0 is not a number > 0"),
     (["--planner", "members=0"], "members=0 must be in 1..5"),
     (["--planner", "propagation=ts2"], "propagation=ts2 is not one of ts1, tsinf, expectation"),
     (["--planner", "members=6"], "members=6 must be in 1..5"),

@@ -24,6 +24,7 @@ def _help(flag: str) -> str:
 @pytest.mark.parametrize("flag, shown", [
     ("--propagation", "(default: the preset's, tsinf)"),
     ("--noise-beta", "(default: the preset's iCEM, 2)"),
+    ("--init-std-scale", "(default: the preset's, CEM 1; iCEM 1)"),
     ("--population", "one elite per 10 of them"),
     ("--replan-every", "(default: the preset's: fast 1 (mountain_car 5); paper 1)"),
     ("--max-train-steps", "(default: the preset's: fast 2500; paper none)"),

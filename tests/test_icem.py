@@ -199,11 +199,13 @@ def test_init_std_scale_narrows_the_first_samples_and_the_freed_steps():
         return (a**2).sum(dim=(1, 2))
 
     low, high = torch.tensor([-2.0]), torch.tensor([2.0])
-    cfg = CEMConfig(population=20000, elites=10, iterations=1)
-    plan_actions(cost, torch.zeros(5, 1), low, high, cfg, torch.Generator().manual_seed(0),
-                 init_std_scale=0.5)
+    cfg = CEMConfig(population=20000, elites=10, iterations=1, init_std_scale=0.5)
+    plan_actions(cost, torch.zeros(5, 1), low, high, cfg, torch.Generator().manual_seed(0))
     assert float(seen[0].std()) == pytest.approx(0.5 * 0.880, rel=0.02)
     assert float(seen[0].abs().max()) <= 1.0
     tail = shift_kept(torch.zeros(20000, 5, 1), 1, torch.zeros(5, 1), low, high,
                       torch.Generator().manual_seed(1), init_std_scale=0.5)[:, -1]
     assert float(tail.std()) == pytest.approx(0.5 * 0.880, rel=0.03)
+    for bad in (0.0, -1.0):
+        with pytest.raises(ValueError, match=rf"init_std_scale={bad} must be > 0"):
+            CEMConfig(init_std_scale=bad)

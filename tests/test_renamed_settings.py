@@ -1,9 +1,10 @@
-"""A setting renamed since a run was made: the run's files still load under the old name.
+"""A setting renamed or added since a run was made: the run's files still load as they ran.
 
 The models' planning dtype was ``inference_dtype`` in ``config.json``'s ``model_config`` and in
-an epinet checkpoint's ``config``; today it is ``planning_dtype``. An old run directory resumes
-to the results of an uninterrupted run, an old checkpoint loads, and an old record compares as
-the same experiment as a new one of the same run.
+an epinet checkpoint's ``config``; today it is ``planning_dtype``. The planner's
+``init_std_scale`` did not exist before; every earlier run sampled at 1. An old run directory
+resumes to the results of an uninterrupted run, an old checkpoint loads, and an old record
+compares as the same experiment as a new one of the same run.
 """
 import json
 
@@ -52,6 +53,31 @@ def test_upgrade_config_renames_the_old_key_in_its_place():
     assert upgrade_config({"model_config": {"hidden": [8]}}) == {"model_config": {"hidden": [8]}}
 
 
+def test_upgrade_config_gives_a_file_from_before_the_init_std_scale_its_value_then():
+    old = {"task": "pusher", "planner": {"horizon": 25, "cem": {"population": 200, "elites": 20}}}
+    kept = json.loads(json.dumps(old))
+    new = upgrade_config(old)
+    assert new["planner"] == {"horizon": 25, "cem": {"init_std_scale": 1.0, "population": 200,
+                                                     "elites": 20}}
+    assert old == kept and upgrade_config(new) == new
+    half = {"planner": {"cem": {"population": 200, "init_std_scale": 0.5}}}
+    assert upgrade_config(half) == half
+    assert upgrade_config({"planner": {"horizon": 25}}) == {"planner": {"horizon": 25}}
+
+
+def test_a_config_from_before_the_init_std_scale_is_the_same_experiment():
+    new = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env, [])
+    old = json.loads(json.dumps(new))
+    del old["planner"]["cem"]["init_std_scale"]
+    name = "cartpole-ensemble-tsinf-fast-s0"
+    assert record.distinct_name(name, old, new) == name
+    assert record.config_changes(old, new) == "" and preset_drift(old) == ""
+    half = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
+                                    ["--init-std-scale", "0.5"])
+    assert record.distinct_name(name, half, old) == "cartpole-ensemble-tsinf-fast-std0.5-s0"
+    assert preset_drift(half) == "std scale 0.5"
+
+
 def test_read_config_gives_an_old_file_in_todays_names(tmp_path):
     path = tmp_path / "config.json"
     path.write_text(json.dumps({"task": "cartpole", "env_id": "PetsCartpole-v0",
@@ -94,7 +120,8 @@ def test_an_epinet_checkpoint_with_the_old_config_key_loads():
 @pytest.mark.slow
 def test_a_run_directory_with_the_old_key_resumes_to_the_uninterrupted_results(tmp_path):
     """An epinet run stopped after its checkpoint of trial 1, its config.json and checkpoint
-    edited back to ``inference_dtype``, resumes and ends with the rows of a run never stopped."""
+    edited back to ``inference_dtype`` (and the config to before ``init_std_scale``), resumes
+    and ends with the rows of a run never stopped."""
     def launch(argv):
         return runner.main(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env, argv)
 
@@ -112,6 +139,7 @@ def test_a_run_directory_with_the_old_key_resumes_to_the_uninterrupted_results(t
     [run] = (tmp_path / "old").iterdir()
     config = json.loads((run / "config.json").read_text())
     config["model_config"] = _renamed_back(config["model_config"])
+    del config["planner"]["cem"]["init_std_scale"]
     (run / "config.json").write_text(json.dumps(config, indent=2) + "\n")
     checkpoint = load_checkpoint(run / "checkpoint.pt")
     assert checkpoint["trial"] == 1

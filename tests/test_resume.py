@@ -31,10 +31,8 @@ def test_killed_run_resumes_to_identical_results(tmp_path, model):
     flags = [*TINY, "--model", model]
     head, _ = rundir.git_commit(rundir.REPO, exclude=rundir.REPO / record.DEFAULT_DEST)
     # The three processes run the same XLA programs (an epinet's): compiled once, by the first,
-    # and loaded by the others from a cache that changes no number.
-    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(tmp_path / "xla_cache"),
-           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
-           "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0"}
+    # and loaded by the others from the run-wide cache that conftest.py names in the environment.
+    env = dict(os.environ)
     full = subprocess.run([*CMD, *flags, "--out", str(tmp_path / "full")], capture_output=True,
                           text=True, timeout=600, env=env)
     assert full.returncode == 0, full.stderr

@@ -110,6 +110,16 @@ def test_noise_beta_sets_icems_exponent_and_only_icems(capsys):
     assert "must be >= 0" in _exit_line(capsys, CARTPOLE, ["--optimizer", "icem", "--noise-beta", "-1"])
 
 
+def test_init_std_scale_sets_the_chosen_optimizers_scale(capsys):
+    for optimizer in ("cem", "icem"):
+        shipped = resolve(CARTPOLE, ["--optimizer", optimizer]).preset.planner.cem
+        half = resolve(CARTPOLE, ["--optimizer", optimizer, "--init-std-scale", "0.5"])
+        assert shipped.init_std_scale == 1.0
+        assert half.preset.planner.cem == replace(shipped, init_std_scale=0.5)
+        assert half.config()["planner"]["cem"]["init_std_scale"] == 0.5
+    assert "--init-std-scale: 0 must be > 0" in _exit_line(capsys, CARTPOLE, ["--init-std-scale", "0"])
+
+
 def test_resolve_checks_the_model_against_the_planner(capsys):
     line = _exit_line(capsys, CARTPOLE, ["--particles", "7"])
     assert "num_particles=7 must be a multiple of num_members=5" in line

@@ -40,9 +40,7 @@ class Setting:
     label: str
     """The setting as given on the command line."""
     cem: CEMConfig
-    """The optimiser, population and iterations from the command line."""
-    scale: float
-    """Initial std scale (``MPCPlanner``'s ``init_std_scale``)."""
+    """The optimiser, population, iterations and initial std scale from the command line."""
     clip: bool
     """Clip the noise at 2 std instead of truncating it."""
 
@@ -51,13 +49,13 @@ def parse_setting(text: str, base: CEMConfig) -> Setting:
     """``cem|icem[:beta=B][:scale=S][:pop=N][:clip]`` -> :class:`Setting` on ``base``'s sizes."""
     name, *opts = text.split(":")
     cfg = with_optimizer(base, name)
-    scale, clip = 1.0, False
+    clip = False
     for opt in opts:
         key, _, value = opt.partition("=")
         if key == "beta":
             cfg = replace(cfg, noise_beta=float(value))
         elif key == "scale":
-            scale = float(value)
+            cfg = replace(cfg, init_std_scale=float(value))
         elif key == "pop":
             population = int(value)
             elites = max(1, round(population * base.elites / base.population))
@@ -66,7 +64,7 @@ def parse_setting(text: str, base: CEMConfig) -> Setting:
             clip = True
         else:
             raise ValueError(f"unknown option {opt!r} in setting {text!r}")
-    return Setting(text, cfg, scale, clip)
+    return Setting(text, cfg, clip)
 
 
 def clipped_noise(num: int, horizon: int, act_dim: int, beta: float,
@@ -96,8 +94,7 @@ def run_setting(task_name: str, setting: Setting, horizon: int, steps: int, epis
     model = SimulatorModel(task)
     cfg = PlannerConfig(horizon=horizon, num_particles=1, propagation="expectation",
                         cem=setting.cem, replan_every=replan_every)
-    planner = MPCPlanner(task, model, cfg, torch.Generator().manual_seed(seed),
-                         init_std_scale=setting.scale)
+    planner = MPCPlanner(task, model, cfg, torch.Generator().manual_seed(seed))
     env = task.make_env()
     returns = []
     start = time.perf_counter()
@@ -145,7 +142,7 @@ def main() -> None:
         returns, seconds = run_setting(args.task, s, args.horizon, args.steps, args.episodes,
                                        args.replan_every, args.seed)
         shown = ", ".join(f"{r:.1f}" for r in returns)
-        print(f"| `{s.label}` | {s.cem.optimizer} | {s.cem.noise_beta:g} | {s.scale:g} | "
+        print(f"| `{s.label}` | {s.cem.optimizer} | {s.cem.noise_beta:g} | {s.cem.init_std_scale:g} | "
               f"{'clipped' if s.clip else 'truncated'} | {s.cem.samples_per_plan()} | {shown} | "
               f"{statistics.mean(returns):.1f} | {seconds:.0f} |", flush=True)
 

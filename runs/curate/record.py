@@ -50,7 +50,7 @@ NEEDED_COLUMNS = ("trial", "return", "wall_s")
 PLANNER_SETTINGS = (("cem", "population", "population"), ("cem", "iterations", "iterations"),
                     (None, "num_particles", "particles"), (None, "horizon", "horizon"),
                     ("cem", "noise_beta", "beta"), ("cem", "population_decay", "decay"),
-                    ("cem", "keep_elites", "kept elites"))
+                    ("cem", "keep_elites", "kept elites"), ("cem", "init_std_scale", "std scale"))
 """Planner settings (section of ``config.json``'s ``planner``, field, label) that make two runs
 of one name different experiments: the sizes, and iCEM's settings (a run's name says only
 whether it ran iCEM)."""
@@ -63,7 +63,7 @@ also make two runs of one name different experiments: the planning dtype, the ep
 scale and head widths, and the log-variance bound penalty (0.01 in every record made with
 free bounds, before they became ``min + softplus(gap)``; 0.002 per network since)."""
 NAME_TAGS = {"population": "pop", "iterations": "iters", "particles": "p", "horizon": "h",
-             "beta": "beta", "decay": "decay", "kept elites": "keep", "dtype": "",
+             "beta": "beta", "decay": "decay", "kept elites": "keep", "std scale": "std", "dtype": "",
              "prior": "prior", "heads": "heads", "bound penalty": "bp"}
 """The short tag of each :data:`PLANNER_SETTINGS` label in a suggested record name."""
 OTHER_TAGS = {"trials": "t", "episode_length": "len", "epochs": "ep", "eval_every": "eval",

@@ -41,10 +41,11 @@ from runs.launch.settings import fail
 from runs.rundir import CHECKPOINT
 
 PLANNER_KEYS = ("optimizer", "population", "particles", "horizon", "iterations", "noise_beta",
-                "propagation")
+                "init_std_scale", "propagation")
 """What a ``--planner`` variant may set. ``optimizer`` (``cem`` or ``icem``) takes the run's
 preset's optimiser of that name and is applied first; the population sets the elites to a
 tenth, as the launchers' ``--population`` does; ``noise_beta`` is iCEM's noise exponent;
+``init_std_scale`` the scale of the std each plan starts from (1: PETS's);
 ``propagation`` is ``ts1``, ``tsinf`` or ``expectation`` (the mean over the members or
 indices as one deterministic model: the planner without the model's spread)."""
 VARIANT_KEYS = (*PLANNER_KEYS, "members")
@@ -85,6 +86,19 @@ def _variant_values(text: str) -> dict[str, str]:
     return values
 
 
+def _float_value(text: str, values: dict[str, str], key: str, positive: bool) -> float:
+    """``values[key]`` as a finite float ``> 0`` (``positive``) or ``>= 0``; ValueError naming
+    it otherwise."""
+    try:
+        value = float(values[key])
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and (value > 0 if positive else value >= 0)):
+        raise ValueError(f"--planner '{text}': {key}={values[key]} is not a number "
+                         f"{'> 0' if positive else '>= 0'}")
+    return value
+
+
 def planner_variant(base: PlannerConfig, text: str, preset: Preset) -> PlannerConfig:
     """``base`` with ``text``'s ``key=value,...`` (keys from :data:`PLANNER_KEYS`; ``members``
     is left to :func:`model_variant`); ValueError with one line naming the bad key or value."""
@@ -105,14 +119,10 @@ def planner_variant(base: PlannerConfig, text: str, preset: Preset) -> PlannerCo
             if sizes[key] < 1:
                 raise ValueError(f"--planner '{text}': {key}={values[key]} must be >= 1")
     if "noise_beta" in values:
-        try:
-            beta = float(values["noise_beta"])
-        except ValueError:
-            beta = math.nan
-        if not (math.isfinite(beta) and beta >= 0):
-            raise ValueError(f"--planner '{text}': noise_beta={values['noise_beta']} is not a "
-                             "number >= 0")
-        cem = replace(cem, noise_beta=beta)
+        cem = replace(cem, noise_beta=_float_value(text, values, "noise_beta", positive=False))
+    if "init_std_scale" in values:
+        cem = replace(cem, init_std_scale=_float_value(text, values, "init_std_scale",
+                                                        positive=True))
     if "population" in sizes:
         cem = replace(cem, population=sizes["population"], elites=max(1, sizes["population"] // 10))
     if "iterations" in sizes:

@@ -19,6 +19,7 @@ from runs.argtypes import (
     finite_float,
     nonnegative_float,
     nonnegative_int,
+    positive_float,
     positive_int,
     widths,
 )
@@ -113,6 +114,11 @@ _FLAGS: dict[str, dict[str, Any]] = {
         help="iCEM's noise exponent: candidates' power spectrum ~ 1/f^BETA along the horizon, "
         "0 = white noise; needs --optimizer icem (default: the preset's iCEM, "
         f"{preset_values(lambda p: p.optimizer('icem').noise_beta)})"),
+    "--init-std-scale": dict(
+        type=positive_float, default=None, metavar="S",
+        help="scale of the std each plan's sampling starts from, 1 = PETS's (high - low) / 4 "
+        f"(default: the preset's, CEM {preset_values(lambda p: p.optimizer('cem').init_std_scale)}"
+        f"; iCEM {preset_values(lambda p: p.optimizer('icem').init_std_scale)})"),
     "--population": dict(
         type=positive_int, default=None,
         help=f"CEM candidates per iteration, one elite per {POPULATION_PER_ELITE} of them "

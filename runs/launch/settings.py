@@ -97,6 +97,8 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
             raise ValueError(f"--noise-beta {args.noise_beta:g} needs --optimizer icem "
                              f"(got --optimizer {args.optimizer}, which samples white noise)")
         cem = replace(cem, noise_beta=args.noise_beta)
+    if args.init_std_scale is not None:
+        cem = replace(cem, init_std_scale=args.init_std_scale)
     if args.population is not None:
         cem = replace(cem, population=args.population, elites=elites_for(args.population))
     horizon = args.horizon or planner.horizon
