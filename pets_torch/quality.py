@@ -15,6 +15,9 @@ whole set of transitions.
   consecutive steps of one episode (what a planner's rollout needs).
 - Epistemic spread: the variance over indices of the predicted mean; calibration: how that
   variance tracks the squared error of the index-mean across inputs.
+- Centred NLL: the marginal NLL with the indices' means moved onto their mean, so that the
+  difference says whether the spread of the means, rather than the mean and the variances,
+  earns a model its score.
 """
 from __future__ import annotations
 
@@ -116,6 +119,10 @@ class Scores:
     """Mean squared error of the index-mean prediction, per output dimension."""
     marginal_nll: float
     """Mean ``-log mean_k p(y | x, k)``."""
+    centred_nll: float
+    """The marginal NLL with every index's mean moved onto the index-mean, each keeping its
+    variance: ``marginal_nll - centred_nll`` is what the spread of the means adds (negative
+    where it helps, positive where the indices disagree more than the errors do)."""
     joint_random: float
     """Joint NLL at ``tau`` over random sets."""
     joint_dyadic: float
@@ -154,6 +161,7 @@ def score(model, inputs: Tensor, targets: Tensor, generator: torch.Generator, *,
     return Scores(
         mse=float(squared_error.mean()),
         marginal_nll=float(predictive_nll(mean, logvar, targets).mean()),
+        centred_nll=float(predictive_nll(centre.expand_as(mean), logvar, targets).mean()),
         joint_random=float(joint_nll(mean, logvar, targets,
                                      random_sets(n, tau, num_sets, generator)).mean()),
         joint_dyadic=float(joint_nll(mean, logvar, targets,

@@ -78,6 +78,24 @@ def test_spread_that_ignores_shared_errors_scores_worse_jointly_than_marginally(
     assert one.marginal_nll > s_shared.marginal_nll + 1.0
 
 
+def test_centred_nll_says_whether_the_spread_of_the_means_earns_the_score():
+    gen = torch.Generator().manual_seed(5)
+    k = 64
+    x, y, _ = episodes(60, 20, SHIFT, gen)  # errors the indices' offsets can explain
+    n = x.shape[0]
+    offsets = torch.randn(k, 1, 2, generator=gen) * SHIFT
+    offsets = (offsets - offsets.mean(0)).expand(k, n, 2)  # index-mean: the true mean
+    spread = score(KnownModel(offsets), x, y, gen, num_indices=k)
+    assert spread.marginal_nll < spread.centred_nll - 1.0
+    # the same spread where the data have no such error only costs
+    x0, y0, _ = episodes(60, 20, 0.0, gen)
+    idle = score(KnownModel(offsets), x0, y0, gen, num_indices=k)
+    assert idle.marginal_nll > idle.centred_nll + 0.3
+    true = score(KnownModel(torch.zeros(k, n, 2)), x0, y0, gen, num_indices=k)
+    assert true.centred_nll == pytest.approx(true.marginal_nll, abs=1e-9)
+    assert idle.centred_nll == pytest.approx(true.centred_nll, abs=1e-6)
+
+
 def test_joint_nll_of_one_index_is_the_mean_marginal_nll():
     gen = torch.Generator().manual_seed(2)
     mean, logvar = torch.randn(1, 30, 3, generator=gen), torch.randn(1, 30, 3, generator=gen)
@@ -145,8 +163,23 @@ def test_the_command_line_scores_a_runs_models_on_its_later_trials(run_dir, tmp_
     assert (out / "calibration.png").stat().st_size > 0
 
 
+def test_final_scores_the_checkpoints_model_on_another_runs_trials(run_dir, tmp_path, capsys):
+    other = tiny_cartpole_run(tmp_path / "other", 3, 30, "--epochs", "2", "--seed", "1")
+    results = quality.main([str(run_dir), "--trials", "1", "--final", "--data", str(other),
+                            "--from", "2", "--heldout", "2", "--tau", "5", "--threads", "1"])
+    # trial 1's model (fits replayed on the other run's data) and the checkpoint's, which
+    # plans trial 3 of a run of trials 0-2, both on the other run's trials 2-3
+    assert [(r.trial, r.transitions, r.heldout) for r in results] == [
+        (1, 60, f"{other.name} trials 2-3"), (3, 60, f"{other.name} trials 2-3")]
+    assert results[0].scores.mse != results[1].scores.mse
+    assert "| NLL, means centred |" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("args, needle", [
     (["--trials", "3"], "nothing held out from trial 3 on"),
+    ([], "nothing to score"),
+    (["--final"], "give --data OTHER_RUN and --from A"),
+    (["--trials", "1", "--from", "5"], "nothing held out from trial 5 on"),
     (["--trials", "x"], "not a comma-separated list"),
     (["--trials", "0"], "every entry must be >= 1"),
 ])

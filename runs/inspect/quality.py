@@ -7,7 +7,12 @@ MSE, marginal NLL, joint NLL at tau over random, dyadic and consecutive-step set
 epistemic and aleatoric variance, and the calibration of the epistemic variance against the
 mean's squared error (pets_torch/quality.py). Both models go through one code path.
 
+With ``--final`` the run's checkpoint model (the one its next trial would have planned with:
+no fits replayed) is scored too, on ``--data``'s trials from ``--from A`` on: transitions of
+another run, which that model never saw. ``--from`` moves every model's held-out trials.
+
 ``python -m runs.quality RUN_DIR [RUN_DIR ...] --trials 10,20 [--data OTHER_RUN] [--out DIR]``
+``python -m runs.quality RUN_DIR --final --data OTHER_RUN --from 91 --heldout 10``
 """
 from __future__ import annotations
 
@@ -43,7 +48,8 @@ class ModelScore:
     model: str
     """``ensemble`` or ``epinet`` (with its prior scale)."""
     trial: int
-    """The trial whose planning model is scored."""
+    """The trial whose planning model is scored (with ``--final``, the trial after the run's
+    last: the checkpoint's model plans it)."""
     heldout: str
     """Where the held-out transitions come from: ``RUN trials A-B``."""
     transitions: int
@@ -69,22 +75,33 @@ def heldout_transitions(data_dir: Path, first: int, count: int, device: str
 
 def score_runs(run_dirs: Sequence[Path], trials: Sequence[int], heldout: int,
                data_dir: Path | None = None, tau: int = 10, num_indices: int = 32,
-               seed: int = 0) -> list[ModelScore]:
+               seed: int = 0, final: bool = False,
+               first: int | None = None) -> list[ModelScore]:
     """Every (run, trial) model of ``run_dirs`` scored on held-out transitions (see the module
-    docstring); ``seed`` drives the index samples and the random and dyadic sets."""
+    docstring), then with ``final`` each run's checkpoint model; the held-out trials start at
+    ``first`` (default: the model's trial). ``seed`` drives the index samples and the random
+    and dyadic sets. ValueError for a ``final`` without a ``data_dir`` and ``first``."""
+    if final and (data_dir is None or first is None):
+        raise ValueError("--final scores the checkpoint's model, which was fitted on every trial "
+                         "of its run: give --data OTHER_RUN and --from A (its first held-out "
+                         "trial)")
     results = []
     for run_dir in run_dirs:
         config = read_config(run_dir / CONFIG)
-        for trial in trials:
-            settings, model = load_run_model(run_dir, trial=trial)
+        if data_dir is not None:
+            theirs = read_config(data_dir / CONFIG)
+            if theirs["task"] != config["task"]:
+                raise ValueError(f"--data {data_dir}: a run of {theirs['task']}, not of "
+                                 f"{config['task']} as {run_dir} is")
+        # the checkpoint's model plans the trial after the last one in trials.csv
+        models = [*trials, *([len(read_trials(run_dir / TRIALS))] if final else [])]
+        for i, trial in enumerate(models):
+            is_final = i >= len(trials)
+            settings, model = load_run_model(run_dir, trial=None if is_final else trial)
             source = data_dir or run_dir
-            if data_dir is not None:
-                theirs = read_config(data_dir / CONFIG)
-                if theirs["task"] != config["task"]:
-                    raise ValueError(f"--data {data_dir}: a run of {theirs['task']}, not of "
-                                     f"{config['task']} as {run_dir} is")
             device = str(config.get("device", "cpu"))
-            obs, act, nxt, lengths, label = heldout_transitions(source, trial, heldout, device)
+            obs, act, nxt, lengths, label = heldout_transitions(
+                source, trial if first is None else first, heldout, device)
             inputs, targets = model_data(settings.task, obs, act, nxt)
             gen = torch.Generator(device=device).manual_seed(seed)
             scores = score(model, inputs, targets, gen, tau=tau, num_indices=num_indices,
@@ -98,14 +115,16 @@ def score_runs(run_dirs: Sequence[Path], trials: Sequence[int], heldout: int,
 
 def format_table(results: Sequence[ModelScore]) -> str:
     """A markdown table, one row per scored model (NLLs in nats per transition)."""
-    lines = ["| run | model | trial | held out | MSE | NLL | joint random | joint dyadic | "
-             "joint consecutive | epistemic var | aleatoric var | rank corr |",
-             "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    lines = ["| run | model | trial | held out | MSE | NLL | NLL, means centred | joint random | "
+             "joint dyadic | joint consecutive | epistemic var | aleatoric var | rank corr |",
+             "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: "
+             "| ---: |"]
     for r in results:
         s = r.scores
         consecutive = "" if s.joint_consecutive is None else f"{s.joint_consecutive:.2f}"
         lines.append(f"| {r.run} | {r.model} | {r.trial} | {r.heldout} | {s.mse:.3g} | "
-                     f"{s.marginal_nll:.2f} | {s.joint_random:.2f} | {s.joint_dyadic:.2f} | "
+                     f"{s.marginal_nll:.2f} | {s.centred_nll:.2f} | {s.joint_random:.2f} | "
+                     f"{s.joint_dyadic:.2f} | "
                      f"{consecutive} | {s.epistemic_var:.3g} | {s.aleatoric_var:.3g} | "
                      f"{s.calibration.rank_correlation:.2f} |")
     return "\n".join(lines)
@@ -143,10 +162,15 @@ def plot_calibration(results: Sequence[ModelScore], path: Path) -> Path:
 def build_parser() -> CleanParser:
     p = CleanParser(prog="python -m runs.quality", description=__doc__.split("\n\n")[0])
     p.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR", help="run directories")
-    p.add_argument("--trials", type=positive_ints, required=True, metavar="T,T,...",
+    p.add_argument("--trials", type=positive_ints, default=(), metavar="T,T,...",
                    help="score the model that planned each of these trials")
+    p.add_argument("--final", action="store_true",
+                   help="also score the checkpoint's model (no fits replayed); needs --data "
+                   "and --from")
     p.add_argument("--heldout", type=positive_int, default=5, metavar="K",
                    help="held-out trials from trial T on (default: %(default)s)")
+    p.add_argument("--from", dest="first", type=positive_int, default=None, metavar="A",
+                   help="held-out trials from trial A on instead, for every model")
     p.add_argument("--data", type=Path, default=None, metavar="OTHER_RUN",
                    help="take the held-out transitions from this run of the same task")
     p.add_argument("--tau", type=positive_int, default=10, help="transitions per joint set "
@@ -171,11 +195,13 @@ def main(argv: Sequence[str] | None = None) -> list[ModelScore]:
         keep_xla_to_one_thread()
     try:
         trials = list(args.trials)
+        if not trials and not args.final:
+            raise ValueError("nothing to score: give --trials T,T,... or --final")
         for run_dir in [*args.run_dirs, *([args.data] if args.data else [])]:
             if not (run_dir / CHECKPOINT).is_file():
                 raise ValueError(f"{run_dir}: no {CHECKPOINT} (not a run directory?)")
         results = score_runs(args.run_dirs, trials, args.heldout, args.data, args.tau,
-                             args.indices, args.seed)
+                             args.indices, args.seed, args.final, args.first)
     except (ValueError, RunFileError) as err:
         p.error(str(err))
     table = format_table(results)
