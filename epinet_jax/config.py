@@ -61,6 +61,10 @@ class EpinetConfig:
     """Initial value of the learnable soft upper bound on the log-variance."""
     min_logvar_init: float = -10.0
     """Initial value of the learnable soft lower bound on the log-variance."""
+    min_logvar_gap: float = 0.0
+    """Least distance kept between the bounds, ``max = min + min_logvar_gap + softplus(gap)``:
+    with 0 the bound penalty can close the gap on an output until its log-variance is one
+    constant for every input (docs/hybrid.md, "A floor under the bound gap")."""
 
     def __post_init__(self) -> None:
         if len(self.weight_decays) != len(self.hidden) + 1:
@@ -74,6 +78,9 @@ class EpinetConfig:
             raise ValueError(f"max_train_steps={self.max_train_steps} must be >= 1 or None")
         if self.planning_dtype not in ("float32", "bfloat16"):
             raise ValueError(f"planning_dtype '{self.planning_dtype}' is not one of float32, bfloat16")
+        if not 0.0 <= self.min_logvar_gap < self.max_logvar_init - self.min_logvar_init:
+            raise ValueError(f"min_logvar_gap={self.min_logvar_gap} must be in [0, max_logvar_init"
+                             f" - min_logvar_init = {self.max_logvar_init - self.min_logvar_init})")
         if self.index_dim < 1 or self.num_index_samples < 1 or self.batch_size < 1:
             raise ValueError("index_dim, num_index_samples and batch_size must be >= 1")
 

@@ -92,12 +92,13 @@ class GaussianMLP(hk.Module):
     the upper one kept above the lower one by a softplus gap."""
 
     def __init__(self, hidden: tuple[int, ...], out_dim: int, max_logvar_init: float,
-                 min_logvar_init: float, name: str = "base"):
+                 min_logvar_init: float, min_logvar_gap: float = 0.0, name: str = "base"):
         super().__init__(name=name)
         self.hidden = hidden
         self.out_dim = out_dim
         self.max_logvar_init = max_logvar_init
         self.min_logvar_init = min_logvar_init
+        self.min_logvar_gap = min_logvar_gap
 
     def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
         """``x [N, in]`` (normalised) -> ``mean [N, out]``, ``logvar [N, out]``, ``features [N, in+h]``."""
@@ -112,8 +113,9 @@ class GaussianMLP(hk.Module):
         # bounds pin every log-variance at the lower one, whatever the input).
         raw_gap = hk.get_parameter(
             "raw_logvar_gap", [self.out_dim], init=hk.initializers.Constant(
-                inverse_softplus(self.max_logvar_init - self.min_logvar_init)))
-        max_lv = min_lv + jax.nn.softplus(raw_gap)
+                inverse_softplus(self.max_logvar_init - self.min_logvar_init
+                                 - self.min_logvar_gap)))
+        max_lv = min_lv + self.min_logvar_gap + jax.nn.softplus(raw_gap)
         logvar = max_lv - jax.nn.softplus(max_lv - raw_logvar)
         logvar = min_lv + jax.nn.softplus(logvar - min_lv)
         features = jax.lax.stop_gradient(jnp.concatenate([x, h], axis=-1))
@@ -173,7 +175,7 @@ def with_base_dtype(params: Params, dtype: str) -> Params:
 def _transforms(in_dim: int, out_dim: int, config: EpinetConfig):
     base = hk.without_apply_rng(hk.transform(
         lambda x: GaussianMLP(config.hidden, out_dim, config.max_logvar_init,
-                              config.min_logvar_init)(x)))
+                              config.min_logvar_init, config.min_logvar_gap)(x)))
 
     def index_mlp(name: str, index_in_hidden: bool, zero_output: bool) -> hk.Transformed:
         return hk.without_apply_rng(hk.transform(
@@ -210,9 +212,10 @@ class Epinet:
 
     def logvar_bounds(self, params: Params) -> tuple[jax.Array, jax.Array]:
         """The learnable soft bounds ``(max_logvar [out], min_logvar [out])``, ``max = min +
-        softplus(raw_logvar_gap)``."""
+        min_logvar_gap + softplus(raw_logvar_gap)``."""
         own = params["base"]["base"]
-        return own["min_logvar"] + jax.nn.softplus(own["raw_logvar_gap"]), own["min_logvar"]
+        return (own["min_logvar"] + self.config.min_logvar_gap
+                + jax.nn.softplus(own["raw_logvar_gap"]), own["min_logvar"])
 
     def sample_index(self, key: jax.Array, num: int, dtype: jnp.dtype = jnp.float32) -> jax.Array:
         """``num`` epistemic indices ``z ~ N(0, I_index_dim)`` drawn from ``key``,

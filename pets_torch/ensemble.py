@@ -40,6 +40,9 @@ class EnsembleConfig:
     """Initial soft upper bound of the log-variance."""
     min_logvar_init: float = -10.0
     """Initial soft lower bound of the log-variance."""
+    min_logvar_gap: float = 0.0
+    """Least distance kept between the bounds, ``max = min + min_logvar_gap + softplus(gap)``
+    (the same setting as :attr:`epinet_jax.EpinetConfig.min_logvar_gap`)."""
     logvar_bound_penalty: float = 0.002
     """Per-network coefficient ``c`` of the bound penalty: the loss, a sum of the B members'
     NLLs, adds ``B c (sum(max_logvar) - sum(min_logvar))``, so each member feels ``c`` (PETS's
@@ -57,6 +60,9 @@ class EnsembleConfig:
             raise ValueError(f"max_train_steps={self.max_train_steps} must be >= 1 or None")
         if not 0.0 <= self.holdout_fraction < 1.0:
             raise ValueError(f"holdout_fraction={self.holdout_fraction} must be in [0, 1)")
+        if not 0.0 <= self.min_logvar_gap < self.max_logvar_init - self.min_logvar_init:
+            raise ValueError(f"min_logvar_gap={self.min_logvar_gap} must be in [0, max_logvar_init"
+                             f" - min_logvar_init = {self.max_logvar_init - self.min_logvar_init})")
         if len(self.weight_decays) != len(self.hidden) + 1:
             raise ValueError(
                 f"weight_decays has {len(self.weight_decays)} entries; need {len(self.hidden) + 1} "
@@ -140,7 +146,8 @@ class ProbabilisticEnsemble(nn.Module):
         # (Declared in the order of the old max_logvar, min_logvar pair: an older checkpoint's
         # optimiser state then lines up.)
         self.raw_logvar_gap = nn.Parameter(torch.full(
-            (1, 1, out_dim), float(inverse_softplus(config.max_logvar_init - config.min_logvar_init))))
+            (1, 1, out_dim), float(inverse_softplus(config.max_logvar_init - config.min_logvar_init
+                                                    - config.min_logvar_gap))))
         self.min_logvar = nn.Parameter(torch.full((1, 1, out_dim), config.min_logvar_init))
         self.to(device)
         self.normalizer = Normalizer(in_dim, device)
@@ -155,8 +162,9 @@ class ProbabilisticEnsemble(nn.Module):
 
     @property
     def max_logvar(self) -> Tensor:
-        """The soft upper bound ``min_logvar + softplus(raw_logvar_gap)``, ``[1, 1, out]``."""
-        return self.min_logvar + F.softplus(self.raw_logvar_gap)
+        """The soft upper bound ``min_logvar + min_logvar_gap + softplus(raw_logvar_gap)``,
+        ``[1, 1, out]``."""
+        return self.min_logvar + self.config.min_logvar_gap + F.softplus(self.raw_logvar_gap)
 
     def logvar_bounds(self) -> tuple[Tensor, Tensor]:
         """The learned soft bounds ``(max_logvar [out], min_logvar [out])``, detached."""

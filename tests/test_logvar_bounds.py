@@ -26,7 +26,8 @@ def _data(n: int, rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor,
 
 def _bounds(model) -> tuple[torch.Tensor, torch.Tensor]:
     if isinstance(model, ProbabilisticEnsemble):
-        return model.max_logvar.detach().reshape(-1), model.min_logvar.detach().reshape(-1)
+        # copies: a later fit updates the parameter in place
+        return model.max_logvar.detach().reshape(-1), model.min_logvar.detach().reshape(-1).clone()
     max_lv, min_lv = model.network.logvar_bounds(model.params[0])
     return torch.from_numpy(np.array(max_lv)), torch.from_numpy(np.array(min_lv))
 
@@ -107,3 +108,27 @@ def test_an_ensemble_state_with_free_bounds_loads_with_their_gap():
     params["max_logvar"] = torch.tensor([[[0.5, -4.0]]])  # crossed on the second dimension
     with pytest.raises(ValueError, match="crossed on 1 of 2"):
         model.set_state({**state, "params": params})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["ensemble", "epinet"])
+def test_a_floor_keeps_the_gap_open_under_a_penalty_that_closes_it(name):
+    # Without the floor these fits close the gap to about 0.04 on both outputs of both models.
+    model = _model(name, 300, logvar_bound_penalty=1.0, learning_rate=5e-2, min_logvar_gap=2.0)
+    max_lv, min_lv = _bounds(model)
+    # the floor moves no bound at initialisation
+    assert torch.allclose(max_lv, torch.full_like(max_lv, 0.5), atol=1e-5)
+    assert torch.allclose(min_lv, torch.full_like(min_lv, -10.0))
+    for fit, (max_lv, min_lv) in enumerate(_fits(model, 2)):
+        gap = max_lv - min_lv
+        assert bool((gap >= 2.0 - 1e-4).all()), f"gap below the floor at fit {fit}: {gap}"
+    assert float(gap.max()) < 2.1  # the penalty still closes the free part
+
+
+@pytest.mark.parametrize("gap", [-0.5, 10.5, 12.0])
+def test_a_floor_outside_the_initial_gap_is_refused_naming_it(gap):
+    from epinet_jax import EpinetConfig
+
+    for config in (EnsembleConfig, EpinetConfig):
+        with pytest.raises(ValueError, match=rf"min_logvar_gap={gap} must be in \[0, "):
+            config(min_logvar_gap=gap)

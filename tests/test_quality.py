@@ -175,8 +175,21 @@ def test_final_scores_the_checkpoints_model_on_another_runs_trials(run_dir, tmp_
     assert "| NLL, means centred |" in capsys.readouterr().out
 
 
+def test_set_replays_the_fits_with_a_model_setting_changed(run_dir, capsys):
+    args = [str(run_dir), "--trials", "2", "--heldout", "1", "--tau", "5", "--threads", "1"]
+    [own] = quality.main(args)
+    [floored] = quality.main([*args, "--set", "min_logvar_gap=9"])
+    assert floored.model == "ensemble with min_logvar_gap=9"
+    assert own.model == "ensemble" and floored.scores.marginal_nll != own.scores.marginal_nll
+
+
 @pytest.mark.parametrize("args, needle", [
     (["--trials", "3"], "nothing held out from trial 3 on"),
+    (["--trials", "1", "--set", "bogus=1"], "'bogus=1' is not key=value with key a numeric "
+     "setting of EnsembleConfig: "),
+    (["--trials", "1", "--set", "epochs=x"], "epochs=x is not a number of type int"),
+    (["--trials", "1", "--set", "min_logvar_gap=20"], "min_logvar_gap=20.0 must be in [0, "),
+    (["--final", "--set", "epochs=1"], "--final scores the checkpoint's model, which has none"),
     ([], "nothing to score"),
     (["--final"], "give --data OTHER_RUN and --from A"),
     (["--trials", "1", "--from", "5"], "nothing held out from trial 5 on"),

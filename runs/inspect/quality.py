@@ -13,6 +13,8 @@ another run, which that model never saw. ``--from`` moves every model's held-out
 
 ``python -m runs.quality RUN_DIR [RUN_DIR ...] --trials 10,20 [--data OTHER_RUN] [--out DIR]``
 ``python -m runs.quality RUN_DIR --final --data OTHER_RUN --from 91 --heldout 10``
+``python -m runs.quality RUN_DIR --trials 91 --set min_logvar_gap=2`` (the fits replayed with a
+model setting changed)
 """
 from __future__ import annotations
 
@@ -75,12 +77,17 @@ def heldout_transitions(data_dir: Path, first: int, count: int, device: str
 
 def score_runs(run_dirs: Sequence[Path], trials: Sequence[int], heldout: int,
                data_dir: Path | None = None, tau: int = 10, num_indices: int = 32,
-               seed: int = 0, final: bool = False,
-               first: int | None = None) -> list[ModelScore]:
+               seed: int = 0, final: bool = False, first: int | None = None,
+               changes: str = "") -> list[ModelScore]:
     """Every (run, trial) model of ``run_dirs`` scored on held-out transitions (see the module
     docstring), then with ``final`` each run's checkpoint model; the held-out trials start at
     ``first`` (default: the model's trial). ``seed`` drives the index samples and the random
-    and dyadic sets. ValueError for a ``final`` without a ``data_dir`` and ``first``."""
+    and dyadic sets; ``changes`` (``key=value,...``) replays the fits with those model
+    settings changed (:func:`runs.inspect.run_model.load_run_model`). ValueError for a
+    ``final`` without a ``data_dir`` and ``first``, or with ``changes``."""
+    if final and changes:
+        raise ValueError(f"--set '{changes}' changes the model whose fits are replayed; --final "
+                         "scores the checkpoint's model, which has none")
     if final and (data_dir is None or first is None):
         raise ValueError("--final scores the checkpoint's model, which was fitted on every trial "
                          "of its run: give --data OTHER_RUN and --from A (its first held-out "
@@ -97,7 +104,8 @@ def score_runs(run_dirs: Sequence[Path], trials: Sequence[int], heldout: int,
         models = [*trials, *([len(read_trials(run_dir / TRIALS))] if final else [])]
         for i, trial in enumerate(models):
             is_final = i >= len(trials)
-            settings, model = load_run_model(run_dir, trial=None if is_final else trial)
+            settings, model = load_run_model(run_dir, trial=None if is_final else trial,
+                                             changes=changes)
             source = data_dir or run_dir
             device = str(config.get("device", "cpu"))
             obs, act, nxt, lengths, label = heldout_transitions(
@@ -109,6 +117,8 @@ def score_runs(run_dirs: Sequence[Path], trials: Sequence[int], heldout: int,
             name = settings.model
             if name == "epinet":
                 name += f" (prior {settings.preset.epinet.prior_scale:g})"
+            if changes:
+                name += f" with {changes}"
             results.append(ModelScore(run_dir.name, name, trial, label, inputs.shape[0], scores))
     return results
 
@@ -173,6 +183,9 @@ def build_parser() -> CleanParser:
                    help="held-out trials from trial A on instead, for every model")
     p.add_argument("--data", type=Path, default=None, metavar="OTHER_RUN",
                    help="take the held-out transitions from this run of the same task")
+    p.add_argument("--set", dest="changes", default="", metavar="KEY=VALUE,...",
+                   help="replay the fits with these numeric model settings changed (a what-if, "
+                   "e.g. min_logvar_gap=2 or prior_scale=3); not with --final")
     p.add_argument("--tau", type=positive_int, default=10, help="transitions per joint set "
                    "(default: %(default)s)")
     p.add_argument("--indices", type=positive_int, default=32,
@@ -201,7 +214,7 @@ def main(argv: Sequence[str] | None = None) -> list[ModelScore]:
             if not (run_dir / CHECKPOINT).is_file():
                 raise ValueError(f"{run_dir}: no {CHECKPOINT} (not a run directory?)")
         results = score_runs(args.run_dirs, trials, args.heldout, args.data, args.tau,
-                             args.indices, args.seed, args.final, args.first)
+                             args.indices, args.seed, args.final, args.first, args.changes)
     except (ValueError, RunFileError) as err:
         p.error(str(err))
     table = format_table(results)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +14,7 @@ from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Streams, check_resumable
 from pets_torch.precision import planning_dtype
+from runs.launch.models import model_entry
 from runs.launch.owners import launcher_for
 from runs.launch.presets import make_model
 from runs.launch.settings import RunSettings, resolve
@@ -50,9 +52,29 @@ def run_dtype(config: dict[str, Any]) -> str:
     return (config.get("model_config") or {}).get("planning_dtype", "float32")
 
 
+def model_changes(text: str, config: Any) -> dict[str, float | int]:
+    """``key=value,...`` -> the changes of numeric fields of the model config ``config`` (a
+    dataclass), each value read as its field's type; ValueError with one line naming a key
+    that is not such a field, or a value that is not a number of the field's type."""
+    numeric = {f.name: type(getattr(config, f.name)) for f in fields(config)
+               if type(getattr(config, f.name)) in (int, float)}
+    changes: dict[str, float | int] = {}
+    for item in (t for t in text.split(",") if t):
+        key, sep, value = item.partition("=")
+        if key not in numeric or not sep:
+            raise ValueError(f"--set '{text}': '{item}' is not key=value with key a numeric "
+                             f"setting of {type(config).__name__}: {', '.join(sorted(numeric))}")
+        try:
+            changes[key] = numeric[key](value)
+        except ValueError:
+            raise ValueError(f"--set '{text}': {key}={value} is not a number of type "
+                             f"{numeric[key].__name__}") from None
+    return changes
+
+
 def load_run_model(run_dir: Path, trial: int | None = None, device: str | None = None,
-                   data_dir: Path | None = None,
-                   dtype: str = "auto") -> tuple[RunSettings, DynamicsModel]:
+                   data_dir: Path | None = None, dtype: str = "auto",
+                   changes: str = "") -> tuple[RunSettings, DynamicsModel]:
     """``(settings, model)`` of a run directory: its command line resolved as ``--resume``
     would (but for the planning dtype, below), and the model as :func:`replay` uses it, on
     ``device`` (default: the run's).
@@ -68,8 +90,11 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
     trained. On the run's device and thread count that is trial ``trial``'s model bit for bit.
     With ``data_dir`` (another run of the same task) the same fits are made on that run's
     transitions, trial by trial: up to its trial ``trial``, or through all its trials and one
-    more fit on all its transitions. ValueError with one line for a ``data_dir`` of another
-    task or without a checkpoint, or a ``trial`` past the end of the data's run."""
+    more fit on all its transitions. ``changes`` (``key=value,...``, :func:`model_changes`)
+    replays the fits with those model settings changed: no longer the run's model, but what it would have been (it
+    needs ``trial``; the settings come back changed). ValueError with one line for a
+    ``data_dir`` of another task or without a checkpoint, a ``trial`` past the end of the
+    data's run, or ``changes`` without ``trial`` or that the model config cannot take."""
     config = read_config(run_dir / CONFIG)
     argv = read_argv(run_dir / ARGV)
     if data_dir is not None:
@@ -91,6 +116,14 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
                   "no bfloat16 matmuls in hardware; pass --dtype bfloat16 to plan in bfloat16 "
                   "anyway (emulated, many times slower)", file=sys.stderr)
     settings = resolve(launcher_for(config["task"]), [*argv, "--dtype", dtype])  # the last counts
+    if changes:
+        if trial is None:
+            raise ValueError(f"--set '{changes}' changes the model whose fits are replayed, and "
+                             "a checkpoint's model has none: give a trial")
+        config = settings.preset.model_config(settings.model)
+        config = replace(config, **model_changes(changes, config))
+        settings = replace(settings, preset=replace(
+            settings.preset, **{model_entry(settings.model).preset_field: config}))
     task = settings.task
     streams = Streams.from_seed(settings.seed, device)  # the run's own model initialisation
     model = make_model(settings.model, task, settings.preset, streams, device)
