@@ -49,6 +49,9 @@ class EpinetDynamics:
     def __init__(self, in_dim: int, out_dim: int, config: EpinetConfig = EpinetConfig(),
                  seed: int | jax.Array = 0, device: torch.device | str = "cpu"):
         """``seed``: an int or a jax PRNG key for the initial weights (prior included)."""
+        if config.num_bases != 1:
+            raise ValueError(f"num_bases={config.num_bases}: several bases are an "
+                             "EpinetEnsemble (bridge.epinet_ensemble)")
         self.in_dim = in_dim
         self.out_dim = out_dim
         self.config = config

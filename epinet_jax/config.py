@@ -66,6 +66,12 @@ class EpinetConfig:
     with 0 the bound penalty can close the gap on an output until its log-variance is one
     constant for every input (docs/hybrid.md, "A floor under the bound gap")."""
 
+    num_bases: int = 1
+    """Independent epinets, each its own base network, epinet and prior, fitted on its own
+    bootstrap of the data and mixed as an ensemble (index ``(base, z)``,
+    ``bridge.EpinetEnsemble``); 1 is the one epinet. Costs ``num_bases`` times its training
+    and planning."""
+
     def __post_init__(self) -> None:
         if len(self.weight_decays) != len(self.hidden) + 1:
             raise ValueError(
@@ -83,6 +89,8 @@ class EpinetConfig:
                              f" - min_logvar_init = {self.max_logvar_init - self.min_logvar_init})")
         if self.index_dim < 1 or self.num_index_samples < 1 or self.batch_size < 1:
             raise ValueError("index_dim, num_index_samples and batch_size must be >= 1")
+        if self.num_bases < 1:
+            raise ValueError(f"num_bases={self.num_bases} must be >= 1")
 
     @classmethod
     def from_saved(cls, fields: dict[str, Any]) -> "EpinetConfig":

@@ -155,13 +155,18 @@ def measure(model, inputs: Tensor, targets: Tensor, num_indices: int,
     """Aleatoric variance, epistemic JSD, predictive NLL and the state of the log-variance
     bounds of a :class:`~pets_torch.dynamics.DynamicsModel` on transitions ``inputs [N, in]``,
     ``targets [N, out]``; K = ``num_indices`` (B for an ensemble). The bounds come from the
-    model's ``logvar_bounds()`` (``(max [out], min [out])``) where it has one."""
+    model's ``logvar_bounds()`` where it has one: ``(max [out], min [out])``, or per network
+    ``[B, out]`` for a model whose K indices are B networks' in turn."""
     mean, logvar = model.predict_all(inputs, num_indices, generator)
     gap = at_bound = None
     bounds = getattr(model, "logvar_bounds", None)
     if bounds is not None:
         max_lv, min_lv = (b.to(logvar.device) for b in bounds())
         gap = float((max_lv - min_lv).min())
-        at_bound = share_at_bounds(logvar, max_lv, min_lv)
+        if max_lv.ndim == 2:  # bounds per network [B, out], indices network-major [B * k, ...]
+            at_bound = share_at_bounds(logvar.reshape(max_lv.shape[0], -1, *logvar.shape[1:]),
+                                       max_lv[:, None, None], min_lv[:, None, None])
+        else:
+            at_bound = share_at_bounds(logvar, max_lv, min_lv)
     return Measures(float(aleatoric(logvar).mean()), float(epistemic_jsd(mean, logvar).mean()),
                     float(predictive_nll(mean, logvar, targets).mean()), gap, at_bound)

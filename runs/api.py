@@ -39,7 +39,8 @@ from runs.launch.presets import make_model
 PLANNER_KEYS = ("propagation", "optimizer", "noise_beta", "init_std_scale", "population",
                 "particles", "horizon", "replan_every", "epistemic_bonus")
 """What ``planner`` may set; each is the launchers' flag of that name (``--replan-every``...)."""
-TRAINING_KEYS = ("epochs", "max_train_steps", "index_dim", "prior_scale", "epinet_hidden")
+TRAINING_KEYS = ("epochs", "max_train_steps", "index_dim", "prior_scale", "epinet_hidden",
+                 "bases")
 """What ``training`` may set, likewise (``epinet_hidden`` a sequence of widths)."""
 
 

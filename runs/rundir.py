@@ -112,11 +112,16 @@ ADDED_PLANNER_SETTINGS = {"init_std_scale": 1.0}
 """``planner.cem`` keys added since ``config.json`` files were first written, and the value
 every run made before had."""
 
+ADDED_MODEL_SETTINGS = {"ensemble": {"min_logvar_gap": 0.0},
+                        "epinet": {"min_logvar_gap": 0.0, "num_bases": 1}}
+"""``model_config`` keys added since, per model, and the value every run made before had."""
+
 
 def upgrade_config(config: dict[str, Any]) -> dict[str, Any]:
     """``config`` (a ``config.json``'s contents) with the settings an older file names otherwise
     under today's names (:data:`RENAMED_MODEL_SETTINGS`), each in its place, and the settings
-    added since at the values it ran with (:data:`ADDED_PLANNER_SETTINGS`); the argument is
+    added since at the values it ran with (:data:`ADDED_PLANNER_SETTINGS`,
+    :data:`ADDED_MODEL_SETTINGS`); the argument is
     left as it was. Every reader of a ``config.json`` goes through it, so an old run resumes,
     is reused and is compared as the settings it ran with."""
     planner = config.get("planner")
@@ -127,6 +132,10 @@ def upgrade_config(config: dict[str, Any]) -> dict[str, Any]:
     model = config.get("model_config")
     if not isinstance(model, dict):
         return config
+    added = ADDED_MODEL_SETTINGS.get(str(config.get("model")), {})
+    if any(k not in model for k in added):
+        model = {**added, **model}
+        config = {**config, "model_config": model}
     renames = {old: new for old, new in RENAMED_MODEL_SETTINGS.items()
                if old in model and new not in model}
     if not renames:

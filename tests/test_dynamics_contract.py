@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from bridge import EpinetDynamics
+from bridge import EpinetDynamics, EpinetEnsemble
 from epinet_jax import EpinetConfig
 from pets_torch.cem import CEMConfig
 from pets_torch.dynamics import DynamicsModel, FitReport
@@ -21,11 +21,15 @@ def make(name: str) -> DynamicsModel:
         return ProbabilisticEnsemble(IN, OUT, EnsembleConfig(hidden=(32, 32), weight_decays=(1e-5,) * 3,
                                                              epochs=3),
                                      torch.Generator().manual_seed(0))
+    if name == "epinets":  # five epinets, each its own base network
+        return EpinetEnsemble(IN, OUT, EpinetConfig(hidden=(32, 32), weight_decays=(1e-5,) * 3,
+                                                    epochs=3, num_bases=5), seed=0)
     return EpinetDynamics(IN, OUT, EpinetConfig(hidden=(32, 32), weight_decays=(1e-5,) * 3, epochs=3),
                           seed=0)
 
 
-MODELS = ["ensemble", "epinet"]
+MODELS = ["ensemble", "epinet", "epinets"]
+NAMES = {ProbabilisticEnsemble: "ensemble", EpinetDynamics: "epinet", EpinetEnsemble: "epinets"}
 
 
 def _data(m: int = 400, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
@@ -105,8 +109,7 @@ def test_fit_reduces_loss_and_reports(model):
 
 def test_same_generator_same_fit(model):
     x, y = _data()
-    name = "ensemble" if isinstance(model, ProbabilisticEnsemble) else "epinet"
-    a, b = make(name), make(name)
+    a, b = make(NAMES[type(model)]), make(NAMES[type(model)])
     ra = a.fit(x, y, torch.Generator().manual_seed(5))
     rb = b.fit(x, y, torch.Generator().manual_seed(5))
     assert ra.train_loss == rb.train_loss

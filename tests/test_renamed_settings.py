@@ -2,7 +2,8 @@
 
 The models' planning dtype was ``inference_dtype`` in ``config.json``'s ``model_config`` and in
 an epinet checkpoint's ``config``; today it is ``planning_dtype``. The planner's
-``init_std_scale`` did not exist before; every earlier run sampled at 1. An old run directory
+``init_std_scale`` did not exist before; every earlier run sampled at 1 (nor did the models'
+``min_logvar_gap`` and the epinet's ``num_bases``: 0 and 1). An old run directory
 resumes to the results of an uninterrupted run, an old checkpoint loads, and an old record
 compares as the same experiment as a new one of the same run.
 """
@@ -37,12 +38,14 @@ def test_upgrade_config_renames_the_old_key_in_its_place():
            "seed": 0}
     kept = json.loads(json.dumps(old))
     new = upgrade_config(old)
+    # (and the settings added since at the values it ran with)
     assert new == {"task": "cartpole", "model": "epinet",
-                   "model_config": {"hidden": [200, 200], "planning_dtype": "bfloat16",
-                                    "prior_scale": 1.0},
+                   "model_config": {"min_logvar_gap": 0.0, "num_bases": 1, "hidden": [200, 200],
+                                    "planning_dtype": "bfloat16", "prior_scale": 1.0},
                    "seed": 0}
     assert list(new) == ["task", "model", "model_config", "seed"]
-    assert list(new["model_config"]) == ["hidden", "planning_dtype", "prior_scale"]
+    assert list(new["model_config"]) == ["min_logvar_gap", "num_bases", "hidden",
+                                         "planning_dtype", "prior_scale"]
     assert old == kept  # the argument is not changed
     assert upgrade_config(new) == new
     # a file holding both names keeps both; one without a model_config, or from before the
@@ -76,6 +79,26 @@ def test_a_config_from_before_the_init_std_scale_is_the_same_experiment():
                                     ["--init-std-scale", "0.5"])
     assert record.distinct_name(name, half, old) == "cartpole-ensemble-tsinf-fast-std0.5-s0"
     assert preset_drift(half) == "std scale 0.5"
+
+
+@pytest.mark.parametrize("model, added", [("ensemble", {"min_logvar_gap": 0.0}),
+                                          ("epinet", {"min_logvar_gap": 0.0, "num_bases": 1})])
+def test_a_config_from_before_the_bound_floor_and_the_bases_is_the_same_experiment(model, added):
+    new = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
+                                   ["--model", model])
+    assert {k: new["model_config"][k] for k in added} == added
+    old = json.loads(json.dumps(new))
+    for key in added:
+        del old["model_config"][key]
+    assert upgrade_config(old)["model_config"] == new["model_config"]
+    name = f"cartpole-{model}-tsinf-fast-s0"
+    assert record.distinct_name(name, old, new) == name
+    assert record.config_changes(old, new) == "" and preset_drift(old) == ""
+    if model == "epinet":
+        three = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
+                                         ["--model", model, "--bases", "3", "--particles", "21"])
+        assert three["model_config"]["num_bases"] == 3
+        assert record.distinct_name(name, three, old).endswith("-bases3-s0")
 
 
 def test_read_config_gives_an_old_file_in_todays_names(tmp_path):

@@ -125,6 +125,10 @@ def test_resolve_checks_the_model_against_the_planner(capsys):
     assert "num_particles=7 must be a multiple of num_members=5" in line
     assert resolve(CARTPOLE, ["--model", "epinet", "--particles", "7"]).preset.planner.num_particles == 7
     assert resolve(CARTPOLE, ["--particles", "7", "--propagation", "expectation"])
+    line = _exit_line(capsys, CARTPOLE, ["--model", "epinet", "--bases", "3", "--particles", "20"])
+    assert "num_particles=20 must be a multiple of num_bases=3" in line
+    three = resolve(CARTPOLE, ["--model", "epinet", "--bases", "3", "--particles", "21"])
+    assert three.preset.epinet.num_bases == 3
 
 
 def test_first_difference_names_the_dotted_key():

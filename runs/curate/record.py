@@ -55,16 +55,16 @@ PLANNER_SETTINGS = (("cem", "population", "population"), ("cem", "iterations", "
 of one name different experiments: the sizes, and iCEM's settings (a run's name says only
 whether it ran iCEM)."""
 MODEL_SETTINGS = (("planning_dtype", "dtype", "float32"), ("prior_scale", "prior", None),
-                  ("epinet_hidden", "heads", None),
+                  ("epinet_hidden", "heads", None), ("num_bases", "bases", None),
                   ("logvar_bound_penalty", "bound penalty", None))
 """Model settings (field of ``config.json``'s ``model_config``, label, the value when the field
 is absent: runs recorded before it existed ran so; ``None``: a model without the setting) that
 also make two runs of one name different experiments: the planning dtype, the epinet's prior
-scale and head widths, and the log-variance bound penalty (0.01 in every record made with
+scale, head widths and number of base networks, and the log-variance bound penalty (0.01 in every record made with
 free bounds, before they became ``min + softplus(gap)``; 0.002 per network since)."""
 NAME_TAGS = {"population": "pop", "iterations": "iters", "particles": "p", "horizon": "h",
              "beta": "beta", "decay": "decay", "kept elites": "keep", "std scale": "std", "dtype": "",
-             "prior": "prior", "heads": "heads", "bound penalty": "bp"}
+             "prior": "prior", "heads": "heads", "bases": "bases", "bound penalty": "bp"}
 """The short tag of each :data:`PLANNER_SETTINGS` label in a suggested record name."""
 OTHER_TAGS = {"trials": "t", "episode_length": "len", "epochs": "ep", "eval_every": "eval",
               "max_train_steps": "steps"}

@@ -162,6 +162,11 @@ _FLAGS: dict[str, dict[str, Any]] = {
         type=widths, default=None,
         help="epinet: comma-separated hidden widths of the epinet and its prior (default: the "
         f"preset's: {preset_values(_model_field('epinet_hidden'))})"),
+    "--bases": dict(
+        type=positive_int, default=None, metavar="B",
+        help="epinet: independent epinets, each its own base network, epinet and prior, "
+        "mixed as an ensemble (costs B times one; default: the preset's, "
+        f"{preset_values(_model_field('num_bases'))})"),
     "--episode-length": dict(
         type=positive_int, default=None,
         help="override the task's episode length (for quick tries)"),

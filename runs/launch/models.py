@@ -59,10 +59,19 @@ def _check_ensemble(config: Any, planner: PlannerConfig) -> None:
 
 
 def _epinet(task: Task, config: Any, streams: Streams, device: str) -> DynamicsModel:
-    from bridge import EpinetDynamics  # imports jax: only for an epinet run
+    from bridge import EpinetDynamics, EpinetEnsemble  # imports jax: only for an epinet run
 
     seed = int(torch.randint(2**31, (1,), generator=streams.init, device=streams.init.device))
+    if config.num_bases > 1:
+        return EpinetEnsemble(task.model_in_dim, task.model_out_dim, config, seed, device)
     return EpinetDynamics(task.model_in_dim, task.model_out_dim, config, seed, device)
+
+
+def _check_epinet(config: Any, planner: PlannerConfig) -> None:
+    """Trajectory sampling gives every base the same number of particles."""
+    if planner.propagation != "expectation" and planner.num_particles % config.num_bases:
+        raise ValueError(f"num_particles={planner.num_particles} must be a multiple of "
+                         f"num_bases={config.num_bases}")
 
 
 MODELS: dict[str, ModelEntry] = {
@@ -72,7 +81,8 @@ MODELS: dict[str, ModelEntry] = {
     ),
     "epinet": ModelEntry(
         "JAX epinet (one base network plus an index-conditioned epinet) called through the "
-        "DLPack bridge", "epinet", _epinet,
+        "DLPack bridge (num_bases > 1: several, each its own base network)", "epinet",
+        _epinet, check=_check_epinet,
         # Its torch side is small elementwise work; spinning OpenMP threads would take the
         # cores from XLA's pool (310 vs 380 ms per fast-preset action on 2 cores).
         default_threads=1, uses_xla=True,

@@ -114,7 +114,7 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
     )
     given = {"epochs": args.epochs, "max_train_steps": args.max_train_steps,
              "index_dim": args.index_dim, "prior_scale": args.prior_scale,
-             "epinet_hidden": args.epinet_hidden}
+             "epinet_hidden": args.epinet_hidden, "num_bases": args.bases}
     given = {k: v for k, v in given.items() if v is not None}
     if given.get("max_train_steps") == 0:  # --max-train-steps 0: no cap
         given["max_train_steps"] = None
