@@ -11,6 +11,7 @@ networks. ``EpinetConfig.num_bases`` selects it (:func:`runs.launch.models.MODEL
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,6 +32,10 @@ class BasesIndex:
     """``[N]`` int64 base ids in ``0..B-1``."""
     z: Tensor
     """``[N, index_dim]`` float32 epinet indices ``z ~ N(0, I)``."""
+    counts: tuple[int, ...] | None = None
+    """Rows per base when the rows are sorted by base (set by :meth:`EpinetEnsemble.group`,
+    once per plan), so :meth:`EpinetEnsemble.predict` slices without a per-step host sync;
+    ``None``: any order, rows gathered per base."""
 
 
 class EpinetEnsemble:
@@ -90,7 +95,8 @@ class EpinetEnsemble:
     def group(self, index: BasesIndex) -> tuple[Tensor, BasesIndex]:
         """Rows sorted by base (stable), so that :meth:`predict` calls each base on one slice."""
         order = torch.argsort(index.bases, stable=True)
-        return order, BasesIndex(index.bases[order], index.z[order])
+        counts = torch.bincount(index.bases, minlength=self.num_bases).tolist()
+        return order, BasesIndex(index.bases[order], index.z[order], tuple(counts))
 
     def predict(self, inputs: Tensor, index: BasesIndex) -> tuple[Tensor, Tensor]:
         """``inputs [N, in]``, ``index`` -> ``(mean, logvar)`` ``[N, out]``: row n from base
@@ -98,10 +104,10 @@ class EpinetEnsemble:
         if index.bases.shape != (inputs.shape[0],):
             raise ValueError(f"index must hold N={inputs.shape[0]} bases, got "
                              f"{tuple(index.bases.shape)}")
-        counts = torch.bincount(index.bases, minlength=self.num_bases).tolist()
-        if bool((index.bases[1:] >= index.bases[:-1]).all()):  # grouped: slices, no gather
+        if index.counts is not None:
             parts = [base.predict(x, z) for base, x, z in zip(
-                self.bases, inputs.split(counts), index.z.split(counts)) if x.shape[0]]
+                self.bases, inputs.split(index.counts), index.z.split(index.counts))
+                if x.shape[0]]
             return torch.cat([m for m, _ in parts]), torch.cat([lv for _, lv in parts])
         out_mean = inputs.new_empty(inputs.shape[0], self.out_dim)
         out_logvar = torch.empty_like(out_mean)
@@ -116,8 +122,7 @@ class EpinetEnsemble:
         members: ``(mean_b mu_b, log mean_b var_b)``, each ``[N, out]``."""
         mean, logvar = zip(*(base.predict_expectation(inputs) for base in self.bases))
         return (torch.stack(mean).mean(0),
-                torch.logsumexp(torch.stack(logvar), 0) - torch.log(torch.tensor(
-                    float(self.num_bases))))
+                torch.logsumexp(torch.stack(logvar), 0) - math.log(self.num_bases))
 
     def predict_all(self, inputs: Tensor, num_indices: int, generator: torch.Generator
                     ) -> tuple[Tensor, Tensor]:

@@ -1,4 +1,6 @@
 """Several epinets, each its own base network, as one dynamics model with index (base, z)."""
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -52,8 +54,13 @@ def test_each_particle_is_predicted_by_its_own_base_in_any_row_order(model):
         assert torch.allclose(mean[rows], want_mean) and torch.allclose(logvar[rows], want_logvar)
     order, grouped = model.group(index)
     assert bool((grouped.bases[1:] >= grouped.bases[:-1]).all())
+    assert index.counts is None and grouped.counts == (8, 8, 8)
     g_mean, g_logvar = model.predict(x[order], grouped)
     assert torch.allclose(g_mean, mean[order]) and torch.allclose(g_logvar, logvar[order])
+    # sorted rows without counts take the gathering path and agree
+    unmarked = dataclasses.replace(grouped, counts=None)
+    u_mean, u_logvar = model.predict(x[order], unmarked)
+    assert torch.allclose(u_mean, g_mean) and torch.allclose(u_logvar, g_logvar)
     with pytest.raises(ValueError, match="multiple of num_bases=3"):
         model.sample_index(4, 5, gen)
 
