@@ -11,7 +11,7 @@ from pets_torch.tasks import TASKS
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.models import MODELS, default_threads, model_entry
 from runs.launch.owners import launcher_for
-from runs.launch.presets import PRESET_NAMES, PRESETS, get_preset
+from runs.launch.presets import PRESET_NAMES, PRESETS, get_preset, with_default_optimizer
 from runs.launch.settings import first_difference, resolve
 from usage import usage_error
 
@@ -108,6 +108,20 @@ def test_noise_beta_sets_icems_exponent_and_only_icems(capsys):
     line = _exit_line(capsys, CARTPOLE, ["--noise-beta", "1.5"])
     assert "--noise-beta 1.5 needs --optimizer icem (got --optimizer cem" in line
     assert "must be >= 0" in _exit_line(capsys, CARTPOLE, ["--optimizer", "icem", "--noise-beta", "-1"])
+
+
+def test_a_preset_may_plan_with_icem_by_default_and_cem_stays_one_flag_away(monkeypatch, capsys):
+    shipped = PRESETS["cartpole"]["fast"]
+    assert shipped.default_optimizer == "cem"
+    monkeypatch.setitem(PRESETS["cartpole"], "fast", with_default_optimizer(shipped, "icem"))
+    default = resolve(CARTPOLE, [])
+    assert default.preset.planner.cem == shipped.optimizer("icem")
+    assert default.run_name.startswith("cartpole-ensemble-tsinf-icem-fast")
+    cem = resolve(CARTPOLE, ["--optimizer", "cem"]).preset.planner.cem
+    assert cem == shipped.planner.cem and cem.population == 200  # not iCEM's population
+    assert resolve(CARTPOLE, ["--noise-beta", "1"]).preset.planner.cem.noise_beta == 1.0
+    line = _exit_line(capsys, CARTPOLE, ["--optimizer", "cem", "--noise-beta", "1"])
+    assert "--noise-beta 1 needs --optimizer icem (got --optimizer cem" in line
 
 
 def test_init_std_scale_sets_the_chosen_optimizers_scale(capsys):

@@ -274,13 +274,13 @@ class Overrides:
     dtype: str | None = None
     """Planning dtype of both models' matmuls, ``float32`` or ``bfloat16`` (the epinet's
     base network; its heads stay float32)."""
-    optimizer: str = "cem"
-    """``cem`` or ``icem``."""
+    optimizer: str | None = None
+    """``cem`` or ``icem``; ``None``: the preset's."""
 
 
 def apply_overrides(preset: Preset, o: Overrides) -> Preset:
     """``preset`` resized by ``o``; every iteration runs (``min_variance = 0``)."""
-    cem = preset.optimizer(o.optimizer)
+    cem = preset.optimizer(o.optimizer or preset.default_optimizer)
     if o.population is not None:
         cem = replace(cem, population=o.population, elites=max(1, o.population // 10))
     cem = replace(cem, iterations=o.iterations or cem.iterations, min_variance=0.0)
@@ -451,8 +451,8 @@ def build_parser() -> CleanParser:
     p.add_argument("--dtype", choices=("float32", "bfloat16"), default=None,
                    help="planning dtype of the matmuls (the epinet's base network; its heads "
                         "stay float32) (default: the launchers' --dtype auto on this device)")
-    p.add_argument("--optimizer", choices=OPTIMIZERS, default="cem",
-                   help="cem, or icem with the preset's iCEM settings (default: %(default)s)")
+    p.add_argument("--optimizer", choices=OPTIMIZERS, default=None,
+                   help="cem, or icem with the preset's iCEM settings (default: the preset's)")
     p.add_argument("--threads", type=positive_int, default=None,
                    help="torch threads (default: the launchers' choice per model)")
     p.add_argument("--repeats", type=positive_int, default=5,

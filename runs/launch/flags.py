@@ -104,15 +104,16 @@ _FLAGS: dict[str, dict[str, Any]] = {
         default="cpu", choices=("cpu", "cuda"),
         help="torch device for model and planner (default: %(default)s)"),
     "--optimizer": dict(
-        default="cem", choices=OPTIMIZERS,
+        default=None, choices=OPTIMIZERS,
         help="action-sequence optimiser: cem = the PETS paper's cross-entropy method; "
         "icem = iCEM (Pinneri et al. 2020: coloured-noise samples, a population that "
         "shrinks each iteration, elites kept into the next iteration and the next "
-        "step), with the preset's iCEM settings (default: %(default)s)"),
+        "step), with the preset's iCEM settings (default: the preset's, "
+        f"{preset_values(lambda p: p.default_optimizer)})"),
     "--noise-beta": dict(
         type=nonnegative_float, default=None, metavar="BETA",
         help="iCEM's noise exponent: candidates' power spectrum ~ 1/f^BETA along the horizon, "
-        "0 = white noise; needs --optimizer icem (default: the preset's iCEM, "
+        "0 = white noise; needs iCEM (default: the preset's iCEM, "
         f"{preset_values(lambda p: p.optimizer('icem').noise_beta)})"),
     "--init-std-scale": dict(
         type=positive_float, default=None, metavar="S",

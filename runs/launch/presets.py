@@ -31,18 +31,27 @@ class Preset:
     epinet: EpinetConfig
     """Model settings for ``--model epinet`` (same base network as one ensemble member)."""
     planner: PlannerConfig
-    """CEM-MPC settings."""
+    """CEM-MPC settings; its ``cem`` is the optimiser a run without ``--optimizer`` uses."""
     trials: int
     """Default number of MPC trials after the random rollout."""
     icem: CEMConfig | None = None
     """The optimiser ``--optimizer icem`` uses; ``None``: the planner's CEM with the iCEM
     settings of :func:`pets_torch.cem.with_optimizer`."""
+    cem: CEMConfig | None = None
+    """The optimiser ``--optimizer cem`` uses where the planner's is iCEM
+    (:func:`with_default_optimizer`); ``None``: the planner's as plain CEM."""
 
     def optimizer(self, name: str) -> CEMConfig:
         """The CEM config for ``--optimizer name`` (``cem`` or ``icem``)."""
-        if name == "icem" and self.icem is not None:
-            return self.icem
+        chosen = {"cem": self.cem, "icem": self.icem}.get(name)
+        if chosen is not None:
+            return chosen
         return with_optimizer(self.planner.cem, name)
+
+    @property
+    def default_optimizer(self) -> str:
+        """``cem`` or ``icem``: what the planner's CEM config is."""
+        return self.planner.cem.optimizer
 
     def model_config(self, model: str) -> Any:
         """The config of registered model ``model`` (:data:`runs.launch.models.MODELS`)."""
@@ -122,6 +131,13 @@ def _fast(paper: Preset, trials: int, horizon: int | None = None) -> Preset:
         trials=trials,
         icem=FAST_ICEM,
     )
+
+
+def with_default_optimizer(preset: Preset, name: str) -> Preset:
+    """``preset`` planning with its ``--optimizer name`` config unless told otherwise; the other
+    optimiser stays what ``--optimizer`` gives."""
+    return replace(preset, planner=replace(preset.planner, cem=preset.optimizer(name)),
+                   cem=preset.optimizer("cem"), icem=preset.optimizer("icem"))
 
 
 def _with_prior(preset: Preset, scale: float) -> Preset:

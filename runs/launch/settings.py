@@ -91,11 +91,12 @@ class RunSettings:
 
 def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
     """Apply command-line overrides to a preset."""
-    planner, cem = preset.planner, preset.optimizer(args.optimizer)
+    optimizer = args.optimizer or preset.default_optimizer
+    planner, cem = preset.planner, preset.optimizer(optimizer)
     if args.noise_beta is not None:
-        if args.optimizer != "icem":
+        if optimizer != "icem":
             raise ValueError(f"--noise-beta {args.noise_beta:g} needs --optimizer icem "
-                             f"(got --optimizer {args.optimizer}, which samples white noise)")
+                             f"(got --optimizer {optimizer}, which samples white noise)")
         cem = replace(cem, noise_beta=args.noise_beta)
     if args.init_std_scale is not None:
         cem = replace(cem, init_std_scale=args.init_std_scale)
