@@ -13,7 +13,8 @@ from runs.launch.launchers import LAUNCHERS
 from usage import usage_error
 
 TINY = ["--trials", "1", "--episode-length", "10", "--population", "20", "--particles", "5",
-        "--horizon", "5", "--threads", "1", "--no-progress", "--no-tensorboard"]
+        "--horizon", "5", "--threads", "1", "--no-progress", "--no-tensorboard",
+        "--optimizer", "cem"]  # the variants below change CEM into iCEM
 
 
 @pytest.fixture(scope="module")

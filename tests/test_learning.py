@@ -33,22 +33,16 @@ def test_learns_cartpole_swingup_fast_preset(model_name):
     """Fast preset, seed 0, 5 MPC trials: the best return must reach 150 (of at most 200). The
     run stops at the first trial that does: the later ones cannot change the verdict.
 
-    Why these numbers: on seed 0 the ensemble scored 20, 64, 163, 179, 179 in trials 1-5 and
-    the epinet 3, 55, 142, 122, 167 (docs/hybrid.md, at commit 75cf3c9, before the member-major
-    ordering and the separate measurement stream changed the draws; the full runs passed 170
-    at trials 4 and 6; the test still passes after that change). Since the epinet plans with
-    bfloat16 matmuls (commit 3c69993) it scores -0.8, 45.3, 158.3, 129.3, 176.3 on seed 0
-    (docs/hybrid.md, "Planning with bfloat16 matmuls"). Random
-    actions score about -5 and a controller that has not learnt the swing-up stays under ~100,
-    so 150 within 5 trials catches a real regression in the model, planner or task, with
-    margin for float differences between machines, at about 2.5 (ensemble) and 6 (epinet)
-    minutes of CI on the development Xeon (AMX, bfloat16 planning). A CPU without bfloat16
-    hardware plans both in float32, as the launchers' ``--dtype auto`` does: on a 2-core AVX2
-    EPYC the ensemble's passed in 10-25 minutes and the epinet's in 13 minutes, each beside
-    two other processes (all 5 trials, before the run stopped at the threshold). On a 2-core
-    AMD EPYC with AVX-512 BF16 (Zen 4, bfloat16 planning, commit 1b52b9e) the epinet scored
-    12.6, 70.6, 118.0, 145.9, 177.3: it passes there at its last trial, in 370 s of an idle
-    core pinned to the test's worker (the suite's longest test; the ensemble's took 220 s).
+    Why these numbers: random actions score about -5 and a controller that has not learnt the
+    swing-up stays under ~100, so 150 within 5 trials catches a real regression in the model,
+    planner or task, with margin for float differences between machines. With the preset's
+    iCEM (its default since 2026-12-21; the 2-core AMD EPYC with AVX-512 BF16, bfloat16
+    planning, commit 754bfec) seed 0 scored 18.6, 52.5, 107.1, 166.3 (ensemble) and 3.9, 72.9,
+    121.0, 136.1, 164.4 (epinet) in trials 1-5; with the CEM before it 15.1, 62.4, 134.2, 176.8
+    and 12.6, 70.6, 118.0, 145.9, 177.3 (docs/benchmarks.md, "iCEM with learned models"). The
+    epinet's run is the suite's longest test. A CPU without bfloat16 hardware plans in float32,
+    as the launchers' ``--dtype auto`` does (with CEM on a 2-core AVX2 EPYC the ensemble's took
+    10-25 minutes and the epinet's 13, each beside two other processes).
     """
     torch.manual_seed(0)  # nothing may depend on it; guards against hidden global RNG use
     threads = torch.get_num_threads()

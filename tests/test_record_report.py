@@ -40,7 +40,8 @@ def fake_run(root: Path, name: str, returns: list[float], *, model: str = "ensem
              extra_argv: tuple[str, ...] = ()) -> Path:
     """A run directory in the launchers' format: config.json as they resolve it today,
     argv.json, trials.csv (trial t ends at wall_s 10 t + 0.5), a plot and a checkpoint. It
-    plans in the preset's dtype whatever this machine's CPU would choose (``--dtype auto``)."""
+    plans in the preset's dtype whatever this machine's CPU would choose (``--dtype auto``),
+    and with CEM unless ``extra_argv`` names the optimiser (cartpole's preset plans with iCEM)."""
     run = root / name
     run.mkdir(parents=True)
     launcher = next(l for l in LAUNCHERS.values() if env in l.envs)
@@ -48,6 +49,8 @@ def fake_run(root: Path, name: str, returns: list[float], *, model: str = "ensem
             *extra_argv]
     if "--dtype" not in extra_argv:
         argv += ["--dtype", get_preset(env, "fast").model_config(model).planning_dtype]
+    if "--optimizer" not in extra_argv:
+        argv += ["--optimizer", "cem"]
     write_config(run, resolved_settings(launcher.prog, launcher.envs, launcher.default_env, argv))
     (run / "argv.json").write_text(json.dumps(argv))
     with (run / "trials.csv").open("w", newline="") as f:

@@ -105,32 +105,34 @@ def test_noise_beta_sets_icems_exponent_and_only_icems(capsys):
     assert shipped.noise_beta == 2.0 and icem.noise_beta == 0.0
     assert icem.optimizer == "icem"  # still decays and keeps elites
     assert replace(icem, noise_beta=2.0) == shipped
-    line = _exit_line(capsys, CARTPOLE, ["--noise-beta", "1.5"])
+    line = _exit_line(capsys, CARTPOLE, ["--optimizer", "cem", "--noise-beta", "1.5"])
     assert "--noise-beta 1.5 needs --optimizer icem (got --optimizer cem" in line
     assert "must be >= 0" in _exit_line(capsys, CARTPOLE, ["--optimizer", "icem", "--noise-beta", "-1"])
 
 
-def test_a_preset_may_plan_with_icem_by_default_and_cem_stays_one_flag_away(monkeypatch, capsys):
-    shipped = PRESETS["cartpole"]["fast"]
-    assert shipped.default_optimizer == "cem"
-    monkeypatch.setitem(PRESETS["cartpole"], "fast", with_default_optimizer(shipped, "icem"))
+def test_fast_cartpole_plans_with_icem_and_cem_stays_one_flag_away(capsys):
+    preset = get_preset("cartpole", "fast")
     default = resolve(CARTPOLE, [])
-    assert default.preset.planner.cem == shipped.optimizer("icem")
+    icem = default.preset.planner.cem
+    assert icem == preset.optimizer("icem") and icem.optimizer == "icem"
+    assert (icem.population, icem.noise_beta, icem.init_std_scale) == (100, 2.0, 0.5)
     assert default.run_name.startswith("cartpole-ensemble-tsinf-icem-fast")
     cem = resolve(CARTPOLE, ["--optimizer", "cem"]).preset.planner.cem
-    assert cem == shipped.planner.cem and cem.population == 200  # not iCEM's population
+    assert cem.optimizer == "cem" and (cem.population, cem.init_std_scale) == (200, 1.0)
+    assert with_default_optimizer(preset, "cem").planner.cem == cem
     assert resolve(CARTPOLE, ["--noise-beta", "1"]).preset.planner.cem.noise_beta == 1.0
     line = _exit_line(capsys, CARTPOLE, ["--optimizer", "cem", "--noise-beta", "1"])
     assert "--noise-beta 1 needs --optimizer icem (got --optimizer cem" in line
+    assert get_preset("pusher", "fast").default_optimizer == "cem"
 
 
 def test_init_std_scale_sets_the_chosen_optimizers_scale(capsys):
-    for optimizer in ("cem", "icem"):
+    for optimizer, scale in (("cem", 1.0), ("icem", 0.5)):
         shipped = resolve(CARTPOLE, ["--optimizer", optimizer]).preset.planner.cem
-        half = resolve(CARTPOLE, ["--optimizer", optimizer, "--init-std-scale", "0.5"])
-        assert shipped.init_std_scale == 1.0
-        assert half.preset.planner.cem == replace(shipped, init_std_scale=0.5)
-        assert half.config()["planner"]["cem"]["init_std_scale"] == 0.5
+        half = resolve(CARTPOLE, ["--optimizer", optimizer, "--init-std-scale", "0.25"])
+        assert shipped.init_std_scale == scale
+        assert half.preset.planner.cem == replace(shipped, init_std_scale=0.25)
+        assert half.config()["planner"]["cem"]["init_std_scale"] == 0.25
     assert "--init-std-scale: 0 must be > 0" in _exit_line(capsys, CARTPOLE, ["--init-std-scale", "0"])
 
 

@@ -129,7 +129,7 @@ def test_failing_run_is_reported_and_the_others_finish(tmp_path):
     flags = ["--envs", "cartpole", "--seeds", "0,1", "--trials", "1", "--out", str(tmp_path),
              "--", *TINY]
     spec = next(s for s in sweep.plan_runs(sweep.parse_settings(flags)) if s.seed == "0")
-    run = tmp_path / "runs" / "cartpole-ensemble-tsinf-fast-s0"
+    run = tmp_path / "runs" / "cartpole-ensemble-tsinf-icem-fast-s0"
     run.mkdir(parents=True)
     (run / compare.TAG).write_text(json.dumps(list(spec.argv)))
     (run / "argv.json").write_text(json.dumps([*spec.argv, "--out", str(run.parent), "--no-progress"]))

@@ -178,6 +178,14 @@ _MOUNTAIN_FAST = Preset(
     trials=15,
 )
 
+# Fast cartpole plans with iCEM: at half CEM's population, beta 2 and half PETS's initial std
+# (the best of the exact-rollout planners), both models passed 170 within 5 trials on seeds
+# 0-2, as with CEM, at about a quarter of CEM's planning time (docs/benchmarks.md, "iCEM with
+# learned models"). `--optimizer cem` gives the CEM above; the variants (inverted_pendulum)
+# follow the family.
+_CARTPOLE_FAST = with_default_optimizer(
+    replace(_CARTPOLE_FAST, icem=replace(FAST_ICEM, init_std_scale=0.5)), "icem")
+
 PRESETS: dict[str, dict[str, Preset]] = {
     "cartpole": {"paper": _CARTPOLE_PAPER, "fast": _CARTPOLE_FAST},
     "reacher": {"paper": _REACHER_PAPER, "fast": _fast(_REACHER_PAPER, 30)},
@@ -233,15 +241,17 @@ def derived_preset(obs_dim: int, act_dim: int, name: str) -> tuple[Preset, str]:
     """The preset ``name`` of a task nobody tuned (a custom env), derived from its sizes, and
     one line saying how (``config.json``'s ``preset_source``).
 
-    ``fast``: the cartpole fast preset (its planner, epochs, step cap, planning dtype and iCEM)
-    with three hidden layers of :func:`derived_width`; ``paper``: the cartpole paper preset as
-    it is (3 x 500), the PETS paper's smallest task."""
+    ``fast``: the cartpole fast preset (its CEM planner, epochs, step cap, planning dtype and
+    iCEM) with three hidden layers of :func:`derived_width`, planning with CEM unless told
+    otherwise, as iCEM's settings were confirmed on the tuned tasks only; ``paper``: the
+    cartpole paper preset as it is (3 x 500), the PETS paper's smallest task."""
     get_preset("cartpole", name)  # the same error for an unknown preset name
     if name == "paper":
         return _CARTPOLE_PAPER, "derived: the cartpole paper preset unchanged (3 x 500)"
     width = derived_width(obs_dim, act_dim)
     hidden = (width,) * 3
-    preset = _CARTPOLE_FAST.map_models(lambda config: replace(config, hidden=hidden))
+    preset = with_default_optimizer(_CARTPOLE_FAST, "cem").map_models(
+        lambda config: replace(config, hidden=hidden))
     return preset, (f"derived from sizes (obs {obs_dim}, act {act_dim}): the cartpole fast "
                     f"preset with 3 x {width} hidden (16 per input, 64 to 200)")
 
