@@ -22,8 +22,9 @@ from runs.launch.settings import resolve
 from runs.rundir import load_checkpoint, read_config, read_trials, save_checkpoint, upgrade_config
 
 LAUNCHER = LAUNCHERS["cartpole"]
+# CEM: before init_std_scale existed every run planned at scale 1, and cartpole's iCEM plans at 0.5
 TINY = ["--episode-length", "10", "--population", "20", "--particles", "5", "--horizon", "5",
-        "--trials", "2", "--seed", "3", "--no-progress", "--no-tensorboard"]
+        "--trials", "2", "--seed", "3", "--no-progress", "--no-tensorboard", "--optimizer", "cem"]
 TIMING = {"train_s", "plan_ms_per_step", "episode_s", "wall_s"}
 
 
@@ -69,14 +70,15 @@ def test_upgrade_config_gives_a_file_from_before_the_init_std_scale_its_value_th
 
 
 def test_a_config_from_before_the_init_std_scale_is_the_same_experiment():
-    new = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env, [])
+    new = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
+                                   ["--optimizer", "cem"])  # scale 1, as every run before
     old = json.loads(json.dumps(new))
     del old["planner"]["cem"]["init_std_scale"]
     name = "cartpole-ensemble-tsinf-fast-s0"
     assert record.distinct_name(name, old, new) == name
     assert record.config_changes(old, new) == "" and preset_drift(old) == ""
     half = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
-                                    ["--init-std-scale", "0.5"])
+                                    ["--optimizer", "cem", "--init-std-scale", "0.5"])
     assert record.distinct_name(name, half, old) == "cartpole-ensemble-tsinf-fast-std0.5-s0"
     assert preset_drift(half) == "std scale 0.5"
 
