@@ -126,6 +126,16 @@ def test_fast_cartpole_plans_with_icem_and_cem_stays_one_flag_away(capsys):
     assert get_preset("pusher", "fast").default_optimizer == "cem"
 
 
+def test_a_resolved_preset_keeps_the_presets_own_optimizers():
+    pusher = LAUNCHERS["pusher"]
+    shipped = get_preset("pusher", "fast")
+    for argv in ([], ["--optimizer", "icem", "--population", "30", "--noise-beta", "1"]):
+        preset = resolve(pusher, argv).preset
+        assert preset.optimizer("cem") == shipped.optimizer("cem")
+        assert preset.optimizer("icem") == shipped.optimizer("icem")
+    assert shipped.optimizer("cem").population == 200  # not iCEM's 100 renamed CEM
+
+
 def test_init_std_scale_sets_the_chosen_optimizers_scale(capsys):
     for optimizer, scale in (("cem", 1.0), ("icem", 0.5)):
         shipped = resolve(CARTPOLE, ["--optimizer", optimizer]).preset.planner.cem

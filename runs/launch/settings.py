@@ -124,7 +124,10 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
         preset = on_device(preset, args.device)
     else:
         preset = preset.map_models(lambda config: replace(config, planning_dtype=args.dtype))
-    return replace(preset, planner=planner, trials=args.trials or preset.trials)
+    # the preset's own optimisers stay on it, so that a variant of the run (runs.evaluate's
+    # optimizer=cem from an iCEM run) gets the preset's CEM, not the chosen one renamed
+    return replace(preset, planner=planner, trials=args.trials or preset.trials,
+                   cem=preset.optimizer("cem"), icem=preset.optimizer("icem"))
 
 
 def _with_fields(config: Any, values: dict[str, Any]) -> Any:
