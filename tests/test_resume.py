@@ -136,6 +136,24 @@ def test_resume_keeps_the_dtype_the_run_started_in(tmp_path, monkeypatch):
         assert settings.config() == saved
 
 
+def test_resume_keeps_the_optimizer_the_run_started_with(tmp_path):
+    """A run started on its preset's default optimiser goes on with that optimiser after the
+    default changed (cartpole's CEM became iCEM): its argv names none."""
+    from runs.launch.settings import resolve
+
+    launcher = LAUNCHERS["cartpole"]
+    run_dir = _fake_run_dir(tmp_path, {})
+    cem_argv = [*TINY, "--optimizer", "cem"]  # what the default resolved to when it was CEM
+    write_config(run_dir, runner.resolved_settings(launcher.prog, launcher.envs,
+                                                launcher.default_env, cem_argv))
+    saved = json.loads((run_dir / "config.json").read_text())
+    assert json.loads((run_dir / "argv.json").read_text()) == TINY
+    settings = resolve(launcher, ["--resume", str(run_dir)])
+    assert settings.preset.planner.cem.optimizer == "cem" and settings.config() == saved
+    today = resolve(launcher, TINY)  # a fresh run without --optimizer plans with iCEM
+    assert today.preset.planner.cem.optimizer == "icem"
+
+
 @pytest.mark.slow
 def test_resuming_a_finished_run_says_so_and_changes_nothing(tmp_path):
     """Nothing to continue: no resume is added to code.json (which runs.record would publish

@@ -12,6 +12,7 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, NoReturn, Sequence
 
+from pets_torch.optimizers import PLAIN_CEM, optimizer_name
 from pets_torch.tasks import make_task
 from pets_torch.tasks.task import Task
 from runs.launch.flags import launcher_parser
@@ -192,6 +193,20 @@ def _lookup(config: dict[str, Any], key: str) -> Any:
     return value
 
 
+def _saved_optimizer(config: dict[str, Any]) -> str | None:
+    """``cem`` or ``icem``: the optimiser a ``config.json``'s planner ran (None where it names
+    no CEM settings)."""
+    cem = _lookup(config, "planner.cem")
+    if not isinstance(cem, dict):
+        return None
+    values = {k: cem.get(k, v) for k, v in PLAIN_CEM.items()}
+    try:
+        return optimizer_name(float(values["noise_beta"]), float(values["population_decay"]),
+                              float(values["keep_elites"]), bool(values["execute_best"]))
+    except (TypeError, ValueError):
+        return None  # not numbers: the comparison with today's config names the key
+
+
 def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
              args: argparse.Namespace) -> RunSettings:
     """The settings of ``--resume RUN_DIR``: its saved flags, resolved today, which must give
@@ -210,6 +225,10 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     if saved_args.dtype == "auto":
         # auto depends on the machine: a run goes on in the dtype it started in, here too
         saved_args.dtype = _lookup(saved, "model_config.planning_dtype") or "float32"
+    if saved_args.optimizer is None:
+        # a preset's default optimiser can change (cartpole's and reacher3d's became iCEM): a
+        # run started on the default goes on with the one it started with
+        saved_args.optimizer = _saved_optimizer(saved)
     settings = (launcher.settings or from_args)(launcher, saved_args, saved_argv)
     today = settings.config()
     key = first_difference(saved, today)
