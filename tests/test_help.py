@@ -23,11 +23,11 @@ def _help(flag: str) -> str:
 
 @pytest.mark.parametrize("flag, shown", [
     ("--propagation", "(default: the preset's, tsinf)"),
-    ("--noise-beta", "(default: the preset's iCEM, 2)"),
-    ("--init-std-scale", "(default: the preset's, CEM 1; iCEM fast 1 (cartpole and "
-                         "inverted_pendulum 0.5); paper 1)"),
-    ("--optimizer", "(default: the preset's, fast cem (cartpole and inverted_pendulum icem); "
-                    "paper cem)"),
+    ("--noise-beta", "(default: the preset's iCEM, fast 2 (reacher3d 1); paper 2)"),
+    ("--init-std-scale", "(default: the preset's, CEM 1; iCEM fast 1 (cartpole, "
+                         "inverted_pendulum and reacher3d 0.5); paper 1)"),
+    ("--optimizer", "(default: the preset's, fast cem (cartpole, inverted_pendulum and "
+                    "reacher3d icem); paper cem)"),
     ("--population", "one elite per 10 of them"),
     ("--replan-every", "(default: the preset's: fast 1 (mountain_car 5); paper 1)"),
     ("--max-train-steps", "(default: the preset's: fast 2500; paper none)"),

@@ -12,7 +12,8 @@
   candidates); the pusher epinet took 3.4 hours (float32 planning) and 2.0 hours (bf16 base
   matmuls, the preset). So the three ensemble tests of a task take 5-9 hours on such a CPU,
   and each pusher epinet test, which runs the ensemble too, 4-6 hours. ``docs/results.md`` has the wall time
-  of every recorded run, ``docs/benchmarks.md`` the cost per trial.
+  of every recorded run, ``docs/benchmarks.md`` the cost per trial. Since 2026-12-21 the
+  reacher3d fast preset plans with iCEM, at about a third of that CEM's time per step.
 
 Cartpole at the fast preset is also checked in CI (tests/test_learning.py).
 """

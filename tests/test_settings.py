@@ -126,6 +126,21 @@ def test_fast_cartpole_plans_with_icem_and_cem_stays_one_flag_away(capsys):
     assert get_preset("pusher", "fast").default_optimizer == "cem"
 
 
+def test_fast_reacher3d_plans_with_icem_at_beta_1_and_cem_stays_one_flag_away():
+    reacher = LAUNCHERS["reacher"]
+    default = resolve(reacher, [])
+    assert default.task.name == "reacher3d" and default.run_name.startswith("reacher3d-ensemble-tsinf-icem-fast")
+    icem = default.preset.planner.cem
+    assert (icem.optimizer, icem.population, icem.noise_beta, icem.init_std_scale) == ("icem", 100, 1.0, 0.5)
+    # what the measured run was started with, before the default changed
+    given = resolve(reacher, ["--optimizer", "icem", "--noise-beta", "1", "--init-std-scale", "0.5"])
+    assert given.config() == default.config()
+    cem = resolve(reacher, ["--optimizer", "cem"]).preset.planner.cem
+    assert (cem.optimizer, cem.population, cem.elites, cem.init_std_scale) == ("cem", 400, 40, 1.0)
+    gym = resolve(reacher, ["--env", "reacher_gym"]).preset.planner.cem  # not measured: CEM
+    assert (gym.optimizer, gym.population) == ("cem", 200)
+
+
 def test_a_resolved_preset_keeps_the_presets_own_optimizers():
     pusher = LAUNCHERS["pusher"]
     shipped = get_preset("pusher", "fast")

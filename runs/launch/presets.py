@@ -201,11 +201,17 @@ _REACHER_FAST = PRESETS["reacher"]["fast"]
 # preset's population, not the model").
 _REACHER3D_FAST_PLANNER = replace(
     _REACHER_FAST.planner, cem=replace(_REACHER_FAST.planner.cem, population=400, elites=40))
+# ... and since iCEM was measured on it, reacher3d plans with iCEM: half PETS's initial std and
+# beta 1 (the exact-rollout planners' best there), at 316 candidates per plan against CEM's
+# 2,000; on seed 0 its best of 30 trials beat CEM's (docs/benchmarks.md, "iCEM with learned
+# models"). `--optimizer cem` gives the 400-candidate CEM above.
+_REACHER3D_ICEM = replace(FAST_ICEM, noise_beta=1.0, init_std_scale=0.5)
 
 TASK_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     # Balancing from upright is learnt in fewer trials than the swing-up.
     "inverted_pendulum": {"fast": {"trials": 10}},
-    "reacher3d": {"fast": {"planner": _REACHER3D_FAST_PLANNER}},
+    "reacher3d": {"fast": {"planner": replace(_REACHER3D_FAST_PLANNER, cem=_REACHER3D_ICEM),
+                           "cem": _REACHER3D_FAST_PLANNER.cem, "icem": _REACHER3D_ICEM}},
 }
 """Preset fields a task variant sets differently from its family: task -> preset -> values."""
 
