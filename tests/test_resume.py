@@ -170,11 +170,41 @@ def test_resuming_a_finished_run_says_so_and_changes_nothing(tmp_path):
     assert again.returncode == 0, again.stderr
     assert again.stderr.splitlines() == [
         f"python -m runs.cartpole: --resume {run_dir}: already finished (2 of 2 trials); "
-        "nothing to run"]
+        "nothing to run (--trials N continues it to N trials)"]
     assert again.stdout.splitlines() == full.stdout.splitlines()[-2:]  # the returns, the directory
     assert {name: ((run_dir / name).read_bytes(), (run_dir / name).stat().st_mtime_ns)
             for name in kept} == kept
     assert json.loads(kept["code.json"][0])["resumed"] == []
+
+
+@pytest.mark.slow
+def test_trials_continues_a_finished_run_as_if_it_had_started_with_them(tmp_path):
+    full = subprocess.run([*CMD, *TINY, "--out", str(tmp_path / "full")], capture_output=True,
+                          text=True, timeout=600)  # 3 trials
+    assert full.returncode == 0, full.stderr
+    reference = read_trials(_run_dir(full.stdout) / "trials.csv")
+    short = subprocess.run([*CMD, *TINY[:1], "2", *TINY[2:], "--out", str(tmp_path / "short")],
+                           capture_output=True, text=True, timeout=600)
+    assert short.returncode == 0, short.stderr
+    run_dir = _run_dir(short.stdout)
+    fewer = subprocess.run([*CMD, "--resume", str(run_dir), "--trials", "1"], capture_output=True,
+                           text=True, timeout=300)
+    assert fewer.returncode == 2 and fewer.stderr.splitlines() == [
+        f"python -m runs.cartpole: error: --trials 1: {run_dir} has 2 finished trials; pass "
+        "more to continue it"]
+    more = subprocess.run([*CMD, "--resume", str(run_dir), "--trials", "3"], capture_output=True,
+                          text=True, timeout=600)
+    assert more.returncode == 0, more.stderr
+    rows = read_trials(run_dir / "trials.csv")
+    assert [r["trial"] for r in rows] == ["0", "1", "2", "3"]
+    for col in ("return", "model_loss", "epistemic", "heldout_nll"):
+        assert [r[col] for r in rows] == [r[col] for r in reference], col
+    argv = json.loads((run_dir / "argv.json").read_text())
+    assert argv.count("--trials") == 1 and argv[-2:] == ["--trials", "3"]
+    assert json.loads((run_dir / "config.json").read_text())["trials"] == 3
+    again = subprocess.run([*CMD, "--resume", str(run_dir)], capture_output=True, text=True,
+                           timeout=300)
+    assert again.returncode == 0 and "already finished (3 of 3 trials)" in again.stderr
 
 
 def test_a_run_of_another_launchers_task_names_the_launcher_that_resumes_it(tmp_path):

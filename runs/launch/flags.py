@@ -187,8 +187,9 @@ _FLAGS: dict[str, dict[str, Any]] = {
     "--resume": dict(
         type=Path, default=None, metavar="RUN_DIR",
         help="continue a killed run from its last finished trial, with its own saved "
-        "flags (other flags are ignored); same results as an uninterrupted run on CPU. "
-        "Refused when those flags resolve to other settings today than its config.json"),
+        "flags (other flags are ignored, but --trials N, which continues it, finished or not, "
+        "to N trials); same results as an uninterrupted run on CPU. Refused when those flags "
+        "resolve to other settings today than its config.json"),
     "--record-video": dict(
         type=nonnegative_int, default=0, metavar="N",
         help="render the episode of every N-th trial (N, 2N, ...) with MuJoCo's offscreen "

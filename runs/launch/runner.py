@@ -32,6 +32,7 @@ from runs.rundir import (
     new_run_dir,
     note_code,
     plot_learning_curve,
+    read_argv,
     read_config,
     read_trials,
     save_checkpoint,
@@ -96,6 +97,10 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
     use_threads(settings)
     checkpoint = _load_checkpoint(settings) if settings.resume is not None else None
     if checkpoint is not None and int(checkpoint["trial"]) >= settings.preset.trials:
+        done = int(checkpoint["trial"])
+        if done > settings.preset.trials:  # only --trials asks for fewer than the run has
+            fail(settings.launcher.prog, f"--trials {settings.preset.trials}: {settings.resume} "
+                 f"has {done} finished trials; pass more to continue it")
         return _already_finished(settings)
     run_dir = _open_run_dir(settings, checkpoint)
     if on_start is not None:
@@ -119,8 +124,8 @@ def _already_finished(settings: RunSettings) -> Path:
     checkpoint stay as they are."""
     assert settings.resume is not None  # a checkpoint is only loaded to resume
     print(f"{settings.launcher.prog}: --resume {settings.resume}: already finished "
-          f"({settings.preset.trials} of {settings.preset.trials} trials); nothing to run",
-          file=sys.stderr)
+          f"({settings.preset.trials} of {settings.preset.trials} trials); nothing to run "
+          f"(--trials N continues it to N trials)", file=sys.stderr)
     _print_outcome(settings.resume)
     return settings.resume
 
@@ -129,6 +134,8 @@ def _open_run_dir(settings: RunSettings, checkpoint: dict[str, Any] | None) -> P
     """The run directory, made for a fresh run, with this start noted in its ``code.json``;
     the planning dtype's fallback is told here, after the checks that end a run in one line."""
     run_dir = settings.resume if settings.resume is not None else _new_run(settings)
+    if settings.resume is not None:
+        _note_more_trials(settings)
     if settings.dtype_fallback:
         print(f"note: planning in float32, not the preset's bfloat16: {settings.device} has no "
               "bfloat16 matmuls in hardware; pass --dtype bfloat16 to plan in bfloat16 anyway "
@@ -216,6 +223,22 @@ def _new_run(settings: RunSettings) -> Path:
         fail(settings.launcher.prog,
              f"--out {settings.out}: cannot write a run directory there ({err.strerror or err})")
     return run_dir
+
+
+def _note_more_trials(settings: RunSettings) -> None:
+    """A resumed run continued with ``--trials N``: its ``config.json`` and ``argv.json`` say N,
+    so that a later plain ``--resume`` goes on to N (config first: a plain resume of a run cut
+    between the two writes is refused in one line, and ``--trials N`` mends it)."""
+    assert settings.resume is not None
+    run_dir = settings.resume
+    if read_argv(run_dir / ARGV) == list(settings.argv):
+        return
+    try:
+        write_config(run_dir, settings.config())
+        (run_dir / ARGV).write_text(json.dumps(list(settings.argv)))
+    except OSError as err:
+        fail(settings.launcher.prog,
+             f"--resume {run_dir}: cannot write its {CONFIG} and {ARGV} ({err.strerror or err})")
 
 
 def _load_checkpoint(settings: RunSettings) -> dict[str, Any]:

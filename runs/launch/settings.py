@@ -193,6 +193,19 @@ def _lookup(config: dict[str, Any], key: str) -> Any:
     return value
 
 
+def _without_trials(argv: Sequence[str]) -> list[str]:
+    """``argv`` without its ``--trials N`` (or ``--trials=N``)."""
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg == "--trials":
+            skip = True
+        elif not arg.startswith("--trials="):
+            out.append(arg)
+    return out
+
+
 def _saved_optimizer(config: dict[str, Any]) -> str | None:
     """``cem`` or ``icem``: the optimiser a ``config.json``'s planner ran (None where it names
     no CEM settings)."""
@@ -211,7 +224,10 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
              args: argparse.Namespace) -> RunSettings:
     """The settings of ``--resume RUN_DIR``: its saved flags, resolved today, which must give
     its saved ``config.json`` (a preset changed since would otherwise continue the run under
-    other settings than its finished trials had)."""
+    other settings than its finished trials had). ``--trials N`` is the one flag taken beside
+    it: the run goes on to N trials (the trial count only ends the loop, so the trials are
+    those of a run started with N), and its ``argv.json`` and ``config.json`` say N once it
+    goes on (:func:`runs.launch.runner.run`)."""
     run_dir = args.resume
     paths = [run_dir / ARGV, run_dir / CONFIG, run_dir / CHECKPOINT]
     if not all(p.is_file() for p in paths):
@@ -229,8 +245,13 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
         # a preset's default optimiser can change (cartpole's and reacher3d's became iCEM): a
         # run started on the default goes on with the one it started with
         saved_args.optimizer = _saved_optimizer(saved)
+    if args.trials is not None:
+        saved_args.trials = args.trials
+        saved_argv = [*_without_trials(saved_argv), "--trials", str(args.trials)]
     settings = (launcher.settings or from_args)(launcher, saved_args, saved_argv)
     today = settings.config()
+    if args.trials is not None:
+        saved = {**saved, "trials": today["trials"]}
     key = first_difference(saved, today)
     if key is not None:
         raise ValueError(
