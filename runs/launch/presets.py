@@ -202,8 +202,8 @@ _REACHER_FAST = PRESETS["reacher"]["fast"]
 _REACHER3D_FAST_PLANNER = replace(
     _REACHER_FAST.planner, cem=replace(_REACHER_FAST.planner.cem, population=400, elites=40))
 # ... and since iCEM was measured on it, reacher3d plans with iCEM: half PETS's initial std and
-# beta 1 (the exact-rollout planners' best there), at 316 candidates per plan against CEM's
-# 2,000; on seed 0 its best of 30 trials beat CEM's (docs/benchmarks.md, "iCEM with learned
+# beta 1 (the exact-rollout planners' best there), at about 330 samples per plan against
+# CEM's 2,000; on seed 0 its best of 30 trials beat CEM's (docs/benchmarks.md, "iCEM with learned
 # models"). `--optimizer cem` gives the 400-candidate CEM above.
 _REACHER3D_ICEM = replace(FAST_ICEM, noise_beta=1.0, init_std_scale=0.5)
 

@@ -12,13 +12,12 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, NoReturn, Sequence
 
-from pets_torch.optimizers import PLAIN_CEM, optimizer_name
 from pets_torch.tasks import make_task
 from pets_torch.tasks.task import Task
 from runs.launch.flags import launcher_parser
 from runs.launch.launchers import Launcher
 from runs.launch.models import model_entry
-from runs.launch.names import run_name
+from runs.launch.names import optimizer_of, run_name
 from runs.launch.presets import Preset, elites_for, get_preset, on_device
 from runs.rundir import ARGV, CHECKPOINT, CONFIG, jsonable, read_argv, read_config
 
@@ -206,20 +205,6 @@ def _without_trials(argv: Sequence[str]) -> list[str]:
     return out
 
 
-def _saved_optimizer(config: dict[str, Any]) -> str | None:
-    """``cem`` or ``icem``: the optimiser a ``config.json``'s planner ran (None where it names
-    no CEM settings)."""
-    cem = _lookup(config, "planner.cem")
-    if not isinstance(cem, dict):
-        return None
-    values = {k: cem.get(k, v) for k, v in PLAIN_CEM.items()}
-    try:
-        return optimizer_name(float(values["noise_beta"]), float(values["population_decay"]),
-                              float(values["keep_elites"]), bool(values["execute_best"]))
-    except (TypeError, ValueError):
-        return None  # not numbers: the comparison with today's config names the key
-
-
 def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
              args: argparse.Namespace) -> RunSettings:
     """The settings of ``--resume RUN_DIR``: its saved flags, resolved today, which must give
@@ -244,7 +229,8 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     if saved_args.optimizer is None:
         # a preset's default optimiser can change (cartpole's and reacher3d's became iCEM): a
         # run started on the default goes on with the one it started with
-        saved_args.optimizer = _saved_optimizer(saved)
+        cem = _lookup(saved, "planner.cem")
+        saved_args.optimizer = optimizer_of(cem) if isinstance(cem, dict) else None
     if args.trials is not None:
         saved_args.trials = args.trials
         saved_argv = [*_without_trials(saved_argv), "--trials", str(args.trials)]
