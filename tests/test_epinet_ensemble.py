@@ -88,3 +88,25 @@ def test_state_round_trip_predicts_the_same(model):
     with pytest.raises(ValueError, match="config differs"):
         EpinetEnsemble(3, 2, EpinetConfig(hidden=(16, 16), weight_decays=(1e-4,) * 3,
                                           num_bases=2)).set_state(model.get_state())
+
+
+@pytest.mark.slow
+def test_the_epinets_model_runs_from_the_command_line(tmp_path):
+    """``--model epinets``: a registered model of its own, five bases on cartpole, whose run
+    directory names it and whose config holds the bases it planned with."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-m", "runs.cartpole", "--model", "epinets", "--trials", "1",
+         "--episode-length", "25", "--population", "20", "--horizon", "5", "--epochs", "2",
+         "--no-progress", "--no-tensorboard", "--threads", "1", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    [run] = list(tmp_path.glob("cartpole-epinets-*"))
+    config = json.loads((run / "config.json").read_text())
+    assert config["model"] == "epinets" and config["model_config"]["num_bases"] == 5
+    rows = (run / "trials.csv").read_text().splitlines()
+    header, last = rows[0].split(","), rows[-1].split(",")
+    assert len(rows) == 3 and float(last[header.index("epistemic")]) > 0

@@ -504,7 +504,7 @@ def test_hybrid_section_compares_over_the_trials_every_run_reached(records):
 
 
 def test_the_ensemble_is_compared_with_every_other_registered_model():
-    assert verdict.BASELINE == "ensemble" and verdict.compared_models() == ("epinet",)
+    assert verdict.BASELINE == "ensemble" and verdict.compared_models() == ("epinet", "epinets")
 
 
 @pytest.mark.parametrize("epinet, ensemble, word", [(-100.0, -100.0, "level"), (-109.0, -100.0, "level"),

@@ -27,7 +27,9 @@ def test_every_registered_model_has_a_config_in_every_preset_of_every_task():
         for name in PRESET_NAMES:
             preset = get_preset(task, name)
             for model in MODELS:
-                assert preset.model_config(model) is getattr(preset, model_entry(model).preset_field)
+                config = getattr(preset, model_entry(model).preset_field)
+                if config is not None:  # a derived config (the epinets') is tested below
+                    assert preset.model_config(model) is config
     assert isinstance(get_preset("cartpole", "fast").model_config("ensemble"), EnsembleConfig)
     assert isinstance(get_preset("cartpole", "fast").model_config("epinet"), EpinetConfig)
 
@@ -80,7 +82,7 @@ def test_launchers_are_the_task_registry_grouped_by_family():
 def test_resolve_gives_the_chosen_models_config_and_threads():
     for model in MODELS:
         s = resolve(CARTPOLE, ["--model", model, "--epochs", "3", "--index-dim", "4"])
-        assert s.model == model and s.threads == {"ensemble": None, "epinet": 1}[model]
+        assert s.model == model and s.threads == {"ensemble": None, "epinet": 1, "epinets": 1}[model]
         config = s.config()
         assert config["model"] == model
         assert config["model_config"]["epochs"] == 3
@@ -222,3 +224,26 @@ def test_planning_dtype_names_the_allowed_dtypes():
 def test_bad_dtype_is_a_one_line_error(capsys):
     line = _exit_line(capsys, LAUNCHERS["reacher"], ["--dtype", "half"])
     assert "invalid choice: 'half' (choose from 'auto', 'float32', 'bfloat16')" in line
+
+
+def test_epinets_are_the_tasks_epinet_with_the_ensembles_count_of_bases():
+    """``--model epinets`` follows every change to the task's epinet (pusher's prior 1 and
+    50 x 50 heads) and to its flags, with one base per ensemble member unless ``--bases``."""
+    for task in TASKS:
+        preset = get_preset(task, "fast")
+        expected = replace(preset.epinet, num_bases=preset.ensemble.num_members)
+        assert preset.model_config("epinets") == expected
+    pusher = resolve(LAUNCHERS["pusher"], ["--model", "epinets", "--prior-scale", "0.3"])
+    config = pusher.model_config
+    assert (config.num_bases, config.prior_scale, config.epinet_hidden) == (5, 0.3, (50, 50))
+    assert config.planning_dtype == resolve(LAUNCHERS["pusher"], ["--model", "epinet"]
+                                            ).model_config.planning_dtype
+    assert pusher.run_name.startswith("pusher-epinets-") and pusher.threads == 1
+    assert resolve(CARTPOLE, ["--model", "epinets", "--bases", "2", "--particles", "4"]
+                   ).model_config.num_bases == 2
+    assert resolve(CARTPOLE, ["--model", "epinet"]).model_config.num_bases == 1
+
+
+def test_epinets_need_particles_in_multiples_of_their_bases(capsys):
+    line = _exit_line(capsys, CARTPOLE, ["--model", "epinets", "--particles", "6"])
+    assert "num_particles=6 must be a multiple of num_bases=5" in line

@@ -330,7 +330,11 @@ def torch_threads(run_dir: Path, config: dict[str, Any]) -> tuple[int | None, st
     config.json does not hold it, argv.json (the launch flags, kept for ``--resume``) does."""
     if isinstance(config.get("threads"), int):
         return config["threads"], CONFIG
-    default = ("default: 1 for the epinet" if config.get("model") == "epinet"
+    from runs.launch.models import MODELS
+
+    model = config.get("model")
+    threads = MODELS[model].default_threads if model in MODELS else None
+    default = (f"default: {threads} for the {model}" if threads is not None
                else "default: torch's, all usable cores")
     argv_path = run_dir / ARGV
     try:

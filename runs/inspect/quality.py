@@ -115,8 +115,8 @@ def score_runs(run_dirs: Sequence[Path], trials: Sequence[int], heldout: int,
             scores = score(model, inputs, targets, gen, tau=tau, num_indices=num_indices,
                            episode_lengths=lengths)
             name = settings.model
-            if name == "epinet":
-                name += f" (prior {settings.preset.epinet.prior_scale:g})"
+            if name in ("epinet", "epinets"):
+                name += f" (prior {settings.model_config.prior_scale:g})"
             if changes:
                 name += f" with {changes}"
             results.append(ModelScore(run_dir.name, name, trial, label, inputs.shape[0], scores))

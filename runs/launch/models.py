@@ -87,6 +87,11 @@ MODELS: dict[str, ModelEntry] = {
         # cores from XLA's pool (310 vs 380 ms per fast-preset action on 2 cores).
         default_threads=1, uses_xla=True,
     ),
+    "epinets": ModelEntry(
+        "several JAX epinets, each its own base network, epinet and prior, mixed as an "
+        "ensemble: the epinet's settings with as many bases as the ensemble has members",
+        "epinets", _epinet, check=_check_epinet, default_threads=1, uses_xla=True,
+    ),
 }
 """Registered models by name (the ``--model`` values)."""
 

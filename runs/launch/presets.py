@@ -40,6 +40,10 @@ class Preset:
     cem: CEMConfig | None = None
     """The optimiser ``--optimizer cem`` uses where the planner's is iCEM
     (:func:`with_default_optimizer`); ``None``: the planner's as plain CEM."""
+    epinets: EpinetConfig | None = None
+    """Model settings for ``--model epinets``; ``None``: the epinet's, with as many base
+    networks as the ensemble has members unless the epinet's own ``num_bases`` (``--bases``)
+    asks for several (:meth:`model_config`)."""
 
     def optimizer(self, name: str) -> CEMConfig:
         """The CEM config for ``--optimizer name`` (``cem`` or ``icem``)."""
@@ -55,12 +59,23 @@ class Preset:
 
     def model_config(self, model: str) -> Any:
         """The config of registered model ``model`` (:data:`runs.launch.models.MODELS`)."""
-        return getattr(self, model_entry(model).preset_field)
+        return self._field_config(model_entry(model).preset_field)
+
+    def _field_config(self, field: str) -> Any:
+        config = getattr(self, field)
+        if config is None and field == "epinets":
+            # derived when asked, so that every change to the epinet (a task's, a flag's)
+            # reaches the epinets too
+            bases = self.epinet.num_bases
+            return replace(self.epinet, num_bases=bases if bases > 1 else self.ensemble.num_members)
+        return config
 
     def map_models(self, change: Callable[[Any], Any]) -> "Preset":
-        """This preset with ``change(config)`` as every registered model's config."""
+        """This preset with ``change(config)`` as every registered model's config (a derived
+        one, ``None`` here, follows the config it derives from)."""
         fields = {e.preset_field for e in MODELS.values()}
-        return replace(self, **{f: change(getattr(self, f)) for f in fields})
+        return replace(self, **{f: change(getattr(self, f)) for f in fields
+                                if getattr(self, f) is not None})
 
 
 FAST_MAX_TRAIN_STEPS = 2500
