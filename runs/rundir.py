@@ -330,22 +330,49 @@ PUBLISHED = REPO / "tests" / "data" / "published_pets.json"
 """The published PETS figures the reproductions and the report are held against."""
 
 
-def note_code(run_dir: Path, after_trial: int | None, repo: Path = REPO) -> None:
+def note_code(run_dir: Path, after_trial: int | None, repo: Path = REPO, *,
+              planning_dtype: str | None = None, planned_before: str | None = None) -> None:
     """Write ``run_dir/code.json`` for a fresh run (``after_trial`` None), or add the code of a
-    resume after ``after_trial`` to it. Outside a git checkout the commit is null."""
+    resume after ``after_trial`` to it. Outside a git checkout the commit is null.
+    ``planning_dtype``: that of the trials from here on (``--resume --dtype`` can change it);
+    ``planned_before``: that of the trials so far, kept as the start's where code.json does not
+    say it yet (a run started before it did)."""
     sha, dirty = git_commit(repo, exclude=repo / RECORDS)
     path = run_dir / CODE_JSON
+    entry: dict[str, Any] = {"after_trial": after_trial, "commit": sha, "dirty": dirty}
+    if planning_dtype is not None:
+        entry["planning_dtype"] = planning_dtype
     if after_trial is None or not path.is_file():
         code: dict[str, Any] = {"commit": sha, "dirty": dirty, "resumed": []}
-        if after_trial is not None:  # a run from before code.json: its start is unknown
+        if after_trial is None:
+            if planning_dtype is not None:
+                code["planning_dtype"] = planning_dtype
+        else:  # a run from before code.json: its start is unknown
             code["commit"] = code["dirty"] = None
-            code["resumed"].append({"after_trial": after_trial, "commit": sha, "dirty": dirty})
+            if planned_before is not None:
+                code["planning_dtype"] = planned_before
+            code["resumed"].append(entry)
     else:
         code = read_json(path)  # RunFileError (one line) for a file that is not JSON
         if not isinstance(code.setdefault("resumed", []), list):
             raise RunFileError(f"{path}: not a code record (\"resumed\" is not a list)")
-        code["resumed"].append({"after_trial": after_trial, "commit": sha, "dirty": dirty})
+        if planned_before is not None and "planning_dtype" not in code and not any(
+                "planning_dtype" in r for r in code["resumed"] if isinstance(r, dict)):
+            code["planning_dtype"] = planned_before
+        code["resumed"].append(entry)
     path.write_text(json.dumps(code, indent=1) + "\n")
+
+
+def planning_dtype_changes(code: dict[str, Any]) -> list[str]:
+    """``["float32 after trial 11"]``: where a ``code.json``'s resumes changed the planning
+    dtype (``--resume --dtype``), in order; empty when the run kept one dtype throughout."""
+    changes, current = [], code.get("planning_dtype")
+    for r in code.get("resumed") or []:
+        dtype = r.get("planning_dtype") if isinstance(r, dict) else None
+        if dtype is not None and current is not None and dtype != current:
+            changes.append(f"{dtype} after trial {r.get('after_trial')}")
+        current = dtype or current
+    return changes
 
 
 def git_commit(repo: Path, exclude: Path | None = None) -> tuple[str | None, bool | None]:

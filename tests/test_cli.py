@@ -65,8 +65,10 @@ def test_run_writes_outputs_and_same_seed_gives_same_returns(tmp_path):
     assert runs[0] != runs[1] and runs[0].parent == runs[1].parent == tmp_path  # no overwrite
     for run_dir in runs:
         assert (run_dir / "config.json").is_file()
+        config = json.loads((run_dir / "config.json").read_text())
         assert json.loads((run_dir / "code.json").read_text()) == {
-            "commit": head, "dirty": dirty, "resumed": []}
+            "commit": head, "dirty": dirty, "resumed": [],
+            "planning_dtype": config["model_config"]["planning_dtype"]}
         assert (run_dir / "learning_curve.png").stat().st_size > 1000
         with (run_dir / "trials.csv").open() as f:
             assert tuple(f.readline().strip().split(",")) == TRIAL_COLUMNS

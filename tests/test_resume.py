@@ -239,3 +239,45 @@ def test_ctrl_c_names_the_command_that_continues_the_run(tmp_path, monkeypatch, 
         "hardware; pass --dtype bfloat16 to plan in bfloat16 anyway (emulated, many times slower)",
         f"interrupted; finished trials are in {run_dir / 'trials.csv'}; continue with: "
         f"python -m runs.cartpole --resume {run_dir}"]
+
+
+@pytest.mark.slow
+def test_dtype_on_resume_plans_the_later_trials_in_it_and_says_from_when(tmp_path):
+    """A run moved to a CPU that would emulate its planning dtype goes on in another one: its
+    argv.json and config.json say the new dtype (a later plain resume keeps it), code.json and
+    the record say after which trial it changed."""
+    from runs.launch.settings import resolve
+
+    flags = [*TINY[:1], "1", *TINY[2:], "--dtype", "float32"]  # 1 trial
+    first = subprocess.run([*CMD, *flags, "--out", str(tmp_path)], capture_output=True,
+                           text=True, timeout=600)
+    assert first.returncode == 0, first.stderr
+    run_dir = _run_dir(first.stdout)
+    more = subprocess.run([*CMD, "--resume", str(run_dir), "--trials", "2", "--dtype", "bfloat16"],
+                          capture_output=True, text=True, timeout=600)
+    assert more.returncode == 0, more.stderr
+    assert [r["trial"] for r in read_trials(run_dir / "trials.csv")] == ["0", "1", "2"]
+    argv = json.loads((run_dir / "argv.json").read_text())
+    assert argv.count("--dtype") == 1 and argv[argv.index("--dtype") + 1] == "bfloat16"
+    config = json.loads((run_dir / "config.json").read_text())
+    assert config["model_config"]["planning_dtype"] == "bfloat16" and config["trials"] == 2
+    code = json.loads((run_dir / "code.json").read_text())
+    assert code["planning_dtype"] == "float32"
+    assert [(r["after_trial"], r["planning_dtype"]) for r in code["resumed"]] == [(1, "bfloat16")]
+    assert rundir.planning_dtype_changes(code) == ["bfloat16 after trial 1"]
+    launcher = LAUNCHERS["cartpole"]
+    later = resolve(launcher, ["--resume", str(run_dir), "--trials", "3"])
+    assert later.model_config.planning_dtype == "bfloat16"
+    target = record.record_run(run_dir, tmp_path / "records", name="moved")
+    meta = json.loads((target / "run.json").read_text())
+    assert meta["planning_dtype_changes"] == ["bfloat16 after trial 1"]
+
+
+def test_planning_dtype_changes_of_an_old_code_record():
+    """A code.json from before resumes noted their dtype: no change is claimed; one whose start
+    was filled in at the first resume that did."""
+    assert rundir.planning_dtype_changes({"commit": "a", "resumed": [{"after_trial": 3}]}) == []
+    code = {"planning_dtype": "bfloat16", "resumed": [
+        {"after_trial": 3}, {"after_trial": 11, "planning_dtype": "float32"},
+        {"after_trial": 14, "planning_dtype": "float32"}]}
+    assert rundir.planning_dtype_changes(code) == ["float32 after trial 11"]

@@ -34,6 +34,7 @@ from runs.rundir import (
     TRIALS,
     RunFileError,
     git_commit,
+    planning_dtype_changes,
     plot_learning_curve,
     read_argv,
     read_json,
@@ -226,6 +227,9 @@ class RunMeta:
     """``copied``, or ``redrawn`` from trials.csv when the run's plot was missing or older."""
     resumed_with: tuple[str, ...] = ()
     """Commits other than ``commit`` that continued the run after a ``--resume``."""
+    planning_dtype_changes: tuple[str, ...] = ()
+    """``float32 after trial 11``: a ``--resume --dtype`` that planned the later trials in
+    another dtype than ``config.json``'s first trials (which then says the last one)."""
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -233,7 +237,8 @@ class RunMeta:
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> "RunMeta":
         return cls(**{**data, "machine": Machine(**data["machine"]),
-                      "resumed_with": tuple(data.get("resumed_with", ()))})
+                      "resumed_with": tuple(data.get("resumed_with", ())),
+                      "planning_dtype_changes": tuple(data.get("planning_dtype_changes", ()))})
 
 
 def run_code(run_dir: Path, repo: Path, exclude: Path | None = None,
@@ -254,6 +259,13 @@ def run_code(run_dir: Path, repo: Path, exclude: Path | None = None,
         return code.get("commit"), dirty, others, bool(resumes)
     except (AttributeError, KeyError, TypeError) as err:
         raise RecordError(f"{path}: not a readable code record ({type(err).__name__})") from None
+
+
+def _dtype_changes(run_dir: Path) -> tuple[str, ...]:
+    """:func:`runs.rundir.planning_dtype_changes` of ``run_dir``'s ``code.json`` (none without
+    one)."""
+    path = run_dir / CODE_JSON
+    return tuple(planning_dtype_changes(_read_json(path))) if path.is_file() else ()
 
 
 def _read_json(path: Path, kind: type = dict) -> Any:
@@ -409,6 +421,7 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
         resumed=resumed or was_resumed or bool(previous.get("resumed")),
         restarted=restarted or bool(previous.get("restarted")),
         learning_curve="redrawn" if redraw else "copied", resumed_with=others,
+        planning_dtype_changes=_dtype_changes(run_dir),
     )
     _write_record(run_dir, target, meta, redraw)
     return target

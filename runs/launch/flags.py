@@ -188,8 +188,9 @@ _FLAGS: dict[str, dict[str, Any]] = {
         type=Path, default=None, metavar="RUN_DIR",
         help="continue a killed run from its last finished trial, with its own saved "
         "flags (other flags are ignored, but --trials N, which continues it, finished or not, "
-        "to N trials); same results as an uninterrupted run on CPU. Refused when those flags "
-        "resolve to other settings today than its config.json"),
+        "to N trials, and --dtype D, which plans its later trials in D on a CPU that would "
+        "emulate its own dtype); same results as an uninterrupted run on CPU. Refused when "
+        "those flags resolve to other settings today than its config.json"),
     "--record-video": dict(
         type=nonnegative_int, default=0, metavar="N",
         help="render the episode of every N-th trial (N, 2N, ...) with MuJoCo's offscreen "

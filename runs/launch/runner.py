@@ -134,14 +134,19 @@ def _open_run_dir(settings: RunSettings, checkpoint: dict[str, Any] | None) -> P
     """The run directory, made for a fresh run, with this start noted in its ``code.json``;
     the planning dtype's fallback is told here, after the checks that end a run in one line."""
     run_dir = settings.resume if settings.resume is not None else _new_run(settings)
+    planned_before = None
     if settings.resume is not None:
+        planned_before = read_config(run_dir / CONFIG).get("model_config", {}).get(
+            "planning_dtype")
         _note_more_trials(settings)
     if settings.dtype_fallback:
         print(f"note: planning in float32, not the preset's bfloat16: {settings.device} has no "
               "bfloat16 matmuls in hardware; pass --dtype bfloat16 to plan in bfloat16 anyway "
               "(emulated, many times slower)", file=sys.stderr)
     try:
-        note_code(run_dir, None if checkpoint is None else int(checkpoint["trial"]))
+        note_code(run_dir, None if checkpoint is None else int(checkpoint["trial"]),
+                  planning_dtype=settings.model_config.planning_dtype,
+                  planned_before=planned_before)
     except OSError as err:  # provenance is not worth stopping a run for
         print(f"note: could not write {run_dir / CODE_JSON} ({err.strerror or err})", file=sys.stderr)
     except RunFileError as err:  # a damaged code.json: left as it is, the run goes on
@@ -226,9 +231,10 @@ def _new_run(settings: RunSettings) -> Path:
 
 
 def _note_more_trials(settings: RunSettings) -> None:
-    """A resumed run continued with ``--trials N``: its ``config.json`` and ``argv.json`` say N,
-    so that a later plain ``--resume`` goes on to N (config first: a plain resume of a run cut
-    between the two writes is refused in one line, and ``--trials N`` mends it)."""
+    """A resumed run continued with ``--trials N`` or ``--dtype D``: its ``config.json`` and
+    ``argv.json`` say N and D, so that a later plain ``--resume`` goes on alike (config first: a
+    plain resume of a run cut between the two writes is refused in one line, and the same
+    flags mend it)."""
     assert settings.resume is not None
     run_dir = settings.resume
     if read_argv(run_dir / ARGV) == list(settings.argv):

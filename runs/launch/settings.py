@@ -192,15 +192,15 @@ def _lookup(config: dict[str, Any], key: str) -> Any:
     return value
 
 
-def _without_trials(argv: Sequence[str]) -> list[str]:
-    """``argv`` without its ``--trials N`` (or ``--trials=N``)."""
+def _without_flag(argv: Sequence[str], flag: str) -> list[str]:
+    """``argv`` without its ``flag VALUE`` (or ``flag=VALUE``)."""
     out, skip = [], False
     for arg in argv:
         if skip:
             skip = False
-        elif arg == "--trials":
+        elif arg == flag:
             skip = True
-        elif not arg.startswith("--trials="):
+        elif not arg.startswith(f"{flag}="):
             out.append(arg)
     return out
 
@@ -212,7 +212,9 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     other settings than its finished trials had). ``--trials N`` is the one flag taken beside
     it: the run goes on to N trials (the trial count only ends the loop, so the trials are
     those of a run started with N), and its ``argv.json`` and ``config.json`` say N once it
-    goes on (:func:`runs.launch.runner.run`)."""
+    goes on (:func:`runs.launch.runner.run`). ``--dtype D`` (not auto) is the other: the
+    trials after the resume plan in D, for a run moved to a CPU that would emulate its dtype
+    many times slower; ``code.json`` notes from which trial on."""
     run_dir = args.resume
     paths = [run_dir / ARGV, run_dir / CONFIG, run_dir / CHECKPOINT]
     if not all(p.is_file() for p in paths):
@@ -223,7 +225,13 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     if saved_args.resume is not None:
         raise ValueError(f"--resume {run_dir}: its {ARGV} is itself a --resume")
     saved = read_config(paths[1])
-    if saved_args.dtype == "auto":
+    if args.dtype != "auto":
+        saved_args.dtype = args.dtype
+        saved_argv = [*_without_flag(saved_argv, "--dtype"), "--dtype", args.dtype]
+        if isinstance(saved.get("model_config"), dict):
+            saved = {**saved, "model_config": {**saved["model_config"],
+                                               "planning_dtype": args.dtype}}
+    elif saved_args.dtype == "auto":
         # auto depends on the machine: a run goes on in the dtype it started in, here too
         saved_args.dtype = _lookup(saved, "model_config.planning_dtype") or "float32"
     if saved_args.optimizer is None:
@@ -233,7 +241,7 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
         saved_args.optimizer = optimizer_of(cem) if isinstance(cem, dict) else None
     if args.trials is not None:
         saved_args.trials = args.trials
-        saved_argv = [*_without_trials(saved_argv), "--trials", str(args.trials)]
+        saved_argv = [*_without_flag(saved_argv, "--trials"), "--trials", str(args.trials)]
     settings = (launcher.settings or from_args)(launcher, saved_args, saved_argv)
     today = settings.config()
     if args.trials is not None:
