@@ -192,10 +192,12 @@ class EpinetDynamics:
         }
 
     def set_state(self, checkpoint: dict[str, Any]) -> None:
-        """Restore a :meth:`get_state` checkpoint taken from a model of the same shape and config."""
+        """Restore a :meth:`get_state` checkpoint taken from a model of the same shape and config
+        (but for its planning dtype, which casts the parameters only for planning)."""
         if (checkpoint["in_dim"], checkpoint["out_dim"]) != (self.in_dim, self.out_dim):
             raise ValueError("checkpoint dims differ from this model's")
-        saved_config = EpinetConfig.from_saved(checkpoint["config"])
+        saved_config = dataclasses.replace(EpinetConfig.from_saved(checkpoint["config"]),
+                                           planning_dtype=self.config.planning_dtype)
         if saved_config != self.config:
             diff = ", ".join(
                 f"{f.name}={getattr(saved_config, f.name)!r} (this model: {getattr(self.config, f.name)!r})"

@@ -344,6 +344,20 @@ def test_checkpoint_round_trip(fitted):
             pickle.loads(blob))
 
 
+def test_a_checkpoint_loads_into_a_model_planning_in_another_dtype(fitted):
+    """A run moved to another CPU may resume in another planning dtype (``--resume --dtype``):
+    the learned state is float32 either way, and the planning copy follows the new dtype."""
+    model, x, *_ = fitted
+    half = EpinetDynamics(3, 2, dataclasses.replace(SMALL, planning_dtype="bfloat16"), seed=1)
+    half.set_state(model.get_state())
+    z = model.sample_index(4, 5, torch.Generator().manual_seed(8))
+    assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(half.params[0]),
+                                                    jax.tree.leaves(model.params[0])))
+    assert "bfloat16" in {str(w.dtype) for w in jax.tree.leaves(half.planning_params[0]["base"])}
+    torch.testing.assert_close(half.predict(x[:20], z)[0], model.predict(x[:20], z)[0],
+                               rtol=0.05, atol=0.05)
+
+
 def test_bfloat16_planning_trains_the_same_and_predicts_close(fitted):
     """Training is float32 whatever the planning dtype: the same seed fits the same weights,
     and the bfloat16 planning copy predicts within bfloat16's precision of float32."""

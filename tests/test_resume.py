@@ -242,13 +242,14 @@ def test_ctrl_c_names_the_command_that_continues_the_run(tmp_path, monkeypatch, 
 
 
 @pytest.mark.slow
-def test_dtype_on_resume_plans_the_later_trials_in_it_and_says_from_when(tmp_path):
+@pytest.mark.parametrize("model", ["ensemble", "epinet"])
+def test_dtype_on_resume_plans_the_later_trials_in_it_and_says_from_when(tmp_path, model):
     """A run moved to a CPU that would emulate its planning dtype goes on in another one: its
     argv.json and config.json say the new dtype (a later plain resume keeps it), code.json and
     the record say after which trial it changed."""
     from runs.launch.settings import resolve
 
-    flags = [*TINY[:1], "1", *TINY[2:], "--dtype", "float32"]  # 1 trial
+    flags = [*TINY[:1], "1", *TINY[2:], "--dtype", "float32", "--model", model]  # 1 trial
     first = subprocess.run([*CMD, *flags, "--out", str(tmp_path)], capture_output=True,
                            text=True, timeout=600)
     assert first.returncode == 0, first.stderr
