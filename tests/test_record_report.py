@@ -663,3 +663,20 @@ def test_a_record_names_a_run_inside_the_repository_relative_to_it(tmp_path):
     assert record.source_of(inside, repo) == "results/run-s0"
     assert record.source_of(outside, repo) == str(outside.resolve())
 
+
+
+def test_a_change_of_planning_dtype_at_a_resume_is_in_the_record_and_the_report(tmp_path,
+                                                                               git_repo):
+    run = fake_run(tmp_path, "cartpole-ensemble-tsinf-fast-s0", [-5.0, 40.0, 50.0])
+    rundir.note_code(run, None, repo=git_repo, planning_dtype="bfloat16")
+    rundir.note_code(run, 1, repo=git_repo, planning_dtype="float32", planned_before="bfloat16")
+    target = record.record_run(run, tmp_path / "records", repo=git_repo)
+    meta = json.loads((target / "run.json").read_text())
+    assert meta["planning_dtype_changes"] == ["float32 after trial 1"]
+    assert "planned in float32 after trial 1" in render._notes_cell(load_record(target))
+    plain = fake_run(tmp_path, "cartpole-ensemble-tsinf-fast-s1", [-5.0, 40.0], seed=1)
+    rundir.note_code(plain, None, repo=git_repo, planning_dtype="float32")
+    rundir.note_code(plain, 1, repo=git_repo, planning_dtype="float32", planned_before="float32")
+    meta = json.loads((record.record_run(plain, tmp_path / "records", repo=git_repo)
+                       / "run.json").read_text())
+    assert meta["planning_dtype_changes"] == []
