@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import platform
 import re
 import subprocess
 import time
@@ -339,16 +340,17 @@ def note_code(run_dir: Path, after_trial: int | None, repo: Path = REPO, *,
     say it yet (a run started before it did)."""
     sha, dirty = git_commit(repo, exclude=repo / RECORDS)
     path = run_dir / CODE_JSON
-    entry: dict[str, Any] = {"after_trial": after_trial, "commit": sha, "dirty": dirty}
+    entry: dict[str, Any] = {"after_trial": after_trial, "commit": sha, "dirty": dirty,
+                             "cpu": cpu_model()}
     if planning_dtype is not None:
         entry["planning_dtype"] = planning_dtype
     if after_trial is None or not path.is_file():
-        code: dict[str, Any] = {"commit": sha, "dirty": dirty, "resumed": []}
+        code: dict[str, Any] = {"commit": sha, "dirty": dirty, "resumed": [], "cpu": entry["cpu"]}
         if after_trial is None:
             if planning_dtype is not None:
                 code["planning_dtype"] = planning_dtype
         else:  # a run from before code.json: its start is unknown
-            code["commit"] = code["dirty"] = None
+            code["commit"] = code["dirty"] = code["cpu"] = None
             if planned_before is not None:
                 code["planning_dtype"] = planned_before
             code["resumed"].append(entry)
@@ -363,16 +365,49 @@ def note_code(run_dir: Path, after_trial: int | None, repo: Path = REPO, *,
     path.write_text(json.dumps(code, indent=1) + "\n")
 
 
-def planning_dtype_changes(code: dict[str, Any]) -> list[str]:
-    """``["float32 after trial 11"]``: where a ``code.json``'s resumes changed the planning
-    dtype (``--resume --dtype``), in order; empty when the run kept one dtype throughout."""
-    changes, current = [], code.get("planning_dtype")
+def resume_changes(code: dict[str, Any], key: str) -> list[str]:
+    """``["float32 after trial 11"]``: where a ``code.json``'s resumes changed ``key``
+    (``planning_dtype`` with ``--resume --dtype``, ``cpu`` on another machine), in order; empty
+    when it stayed one value throughout, or the start's is not known (a run started before
+    code.json noted it)."""
+    changes, current = [], code.get(key)
     for r in code.get("resumed") or []:
-        dtype = r.get("planning_dtype") if isinstance(r, dict) else None
-        if dtype is not None and current is not None and dtype != current:
-            changes.append(f"{dtype} after trial {r.get('after_trial')}")
-        current = dtype or current
+        value = r.get(key) if isinstance(r, dict) else None
+        if value is not None and current is not None and value != current:
+            changes.append(f"{value} after trial {r.get('after_trial')}")
+        current = value or current
     return changes
+
+
+_MATMUL_EXTENSIONS = (("amx_bf16", "AMX"), ("avx512_bf16", "AVX-512 BF16"),
+                      ("avx512f", "AVX-512"), ("avx2", "AVX2"))
+"""``/proc/cpuinfo`` flags that set a CPU's matmul speed, widest first, and their names."""
+
+
+def cpu_model(cpuinfo: str | None = None) -> str | None:
+    """The CPU's model name from ``/proc/cpuinfo`` (or the text ``cpuinfo``) with its family,
+    model and widest matmul extension, ``AMD EPYC (family 25 model 1, AVX2)``: a cloud VM's
+    name alone often does not tell one CPU generation, or planning speed, from another. Else
+    what ``platform`` knows."""
+    try:
+        text = Path("/proc/cpuinfo").read_text() if cpuinfo is None else cpuinfo
+    except OSError:
+        text = ""
+    fields: dict[str, str] = {}
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        fields.setdefault(key.strip(), value.strip())
+        if not line.strip() and fields:
+            break  # the first processor's block is enough
+    name = fields.get("model name")
+    if not name:
+        return platform.processor() or platform.machine() or None
+    flags = set(fields.get("flags", "").split())
+    kind = [f"family {fields['cpu family']} model {fields['model']}"] if (
+        "cpu family" in fields and "model" in fields) else []
+    kind += [label for flag, label in _MATMUL_EXTENSIONS if flag in flags][:1]
+    return f"{name} ({', '.join(kind)})" if kind else name
+
 
 
 def git_commit(repo: Path, exclude: Path | None = None) -> tuple[str | None, bool | None]:

@@ -68,7 +68,7 @@ def test_run_writes_outputs_and_same_seed_gives_same_returns(tmp_path):
         config = json.loads((run_dir / "config.json").read_text())
         assert json.loads((run_dir / "code.json").read_text()) == {
             "commit": head, "dirty": dirty, "resumed": [],
-            "planning_dtype": config["model_config"]["planning_dtype"]}
+            "planning_dtype": config["model_config"]["planning_dtype"], "cpu": record.cpu_model()}
         assert (run_dir / "learning_curve.png").stat().st_size > 1000
         with (run_dir / "trials.csv").open() as f:
             assert tuple(f.readline().strip().split(",")) == TRIAL_COLUMNS

@@ -90,6 +90,17 @@ def _cpu_model() -> str:
     return next(l.split(":", 1)[1].strip() for l in lines if l.startswith("model name"))
 
 
+def test_the_cpu_is_named_with_its_family_model_and_matmul_extension():
+    zen3 = ("processor\t: 0\nvendor_id\t: AuthenticAMD\ncpu family\t: 25\nmodel\t\t: 1\n"
+            "model name\t: AMD EPYC\nflags\t\t: fpu sse avx avx2 fma\n\nprocessor\t: 1\n"
+            "model name\t: other\n")
+    assert record.cpu_model(zen3) == "AMD EPYC (family 25 model 1, AVX2)"
+    zen4 = zen3.replace("model\t\t: 1", "model\t\t: 17").replace("avx2", "avx2 avx512f avx512_bf16")
+    assert record.cpu_model(zen4) == "AMD EPYC (family 25 model 17, AVX-512 BF16)"
+    assert record.cpu_model("model name\t: Some CPU\n") == "Some CPU"
+    assert record.cpu_model("model name\t: X\nflags\t: avx512f amx_bf16\n") == "X (AMX)"
+
+
 # runs.record -------------------------------------------------------------------------------
 
 def test_record_holds_exactly_the_results_and_run_json(tmp_path, git_repo):
@@ -111,7 +122,7 @@ def test_record_holds_exactly_the_results_and_run_json(tmp_path, git_repo):
     assert meta["torch_threads"] == 2
     assert meta["resumed"] is False and meta["restarted"] is False
     assert meta["learning_curve"] == "copied"
-    assert meta["machine"]["cpu"] == _cpu_model()
+    assert meta["machine"]["cpu"].startswith(_cpu_model() + " (family ")
     assert meta["machine"]["cores"] == len(os.sched_getaffinity(0))
     import torch
 
@@ -365,7 +376,7 @@ def test_report_tables_plots_and_provenance(records, tmp_path, git_repo):
     assert "](results/cartpole/cartpole-ensemble-tsinf-fast-s0/)" in md
     assert "![cartpole: best return so far per trial](results/cartpole.png)" in md
     commit = f"`{_head(git_repo)[:10]}`"
-    machine = f"{_cpu_model()}, {len(os.sched_getaffinity(0))} cores"
+    machine = f"{record.cpu_model()}, {len(os.sched_getaffinity(0))} cores"
     provenance = [l for part in md.split("Provenance:")[1:]
                   for l in part.strip().split("\n\n")[0].splitlines()
                   if l.startswith(("| cartpole-", "| inverted_pendulum-"))]
@@ -518,7 +529,8 @@ def test_the_commit_is_the_code_that_ran_the_run(tmp_path, git_repo):
     run = fake_run(tmp_path, "cartpole-ensemble-tsinf-fast-s0", [-5.0, 40.0, 50.0])
     rundir.note_code(run, None, repo=git_repo)  # as the launcher does at the start
     start = json.loads((run / rundir.CODE_JSON).read_text())
-    assert start == {"commit": _head(git_repo), "dirty": False, "resumed": []}
+    assert start == {"commit": _head(git_repo), "dirty": False, "resumed": [],
+                     "cpu": record.cpu_model()}
     (git_repo / "code.py").write_text("x = 3\n")  # the code changes, then the run is resumed
     git = ["git", "-C", str(git_repo), "-c", "user.name=t", "-c", "user.email=t@example.com"]
     subprocess.run([*git, "commit", "-qam", "two"], check=True)
@@ -651,7 +663,7 @@ def test_runs_on_other_cpus_are_compared_apart(tmp_path, git_repo):
     moved.write_text(json.dumps(meta))
     recs = load_records(dest)
     text = "\n".join(verdict.hybrid_section(recs, load_published()))
-    assert f"### cartpole, fast preset, cem, on {_cpu_model()}\n" in text
+    assert f"### cartpole, fast preset, cem, on {record.cpu_model()}\n" in text
     assert "Other CPU" not in text  # no ensemble ran there: nothing to pair it with
     assert "epinet seed 0 bfloat16." in text and "| epinet | 1 |" in text
 
@@ -674,6 +686,14 @@ def test_a_change_of_planning_dtype_at_a_resume_is_in_the_record_and_the_report(
     meta = json.loads((target / "run.json").read_text())
     assert meta["planning_dtype_changes"] == ["float32 after trial 1"]
     assert "planned in float32 after trial 1" in render._notes_cell(load_record(target))
+    assert meta["cpu_changes"] == []  # the same CPU throughout
+    code = json.loads((run / rundir.CODE_JSON).read_text())
+    code["cpu"] = "Other CPU (family 6 model 143, AMX)"  # as if it had started elsewhere
+    (run / rundir.CODE_JSON).write_text(json.dumps(code))
+    target = record.record_run(run, tmp_path / "records", repo=git_repo)
+    here = record.cpu_model()
+    assert json.loads((target / "run.json").read_text())["cpu_changes"] == [f"{here} after trial 1"]
+    assert f"continued on {here} after trial 1" in render._notes_cell(load_record(target))
     plain = fake_run(tmp_path, "cartpole-ensemble-tsinf-fast-s1", [-5.0, 40.0], seed=1)
     rundir.note_code(plain, None, repo=git_repo, planning_dtype="float32")
     rundir.note_code(plain, 1, repo=git_repo, planning_dtype="float32", planned_before="float32")

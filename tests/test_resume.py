@@ -265,7 +265,7 @@ def test_dtype_on_resume_plans_the_later_trials_in_it_and_says_from_when(tmp_pat
     code = json.loads((run_dir / "code.json").read_text())
     assert code["planning_dtype"] == "float32"
     assert [(r["after_trial"], r["planning_dtype"]) for r in code["resumed"]] == [(1, "bfloat16")]
-    assert rundir.planning_dtype_changes(code) == ["bfloat16 after trial 1"]
+    assert rundir.resume_changes(code, "planning_dtype") == ["bfloat16 after trial 1"]
     launcher = LAUNCHERS["cartpole"]
     later = resolve(launcher, ["--resume", str(run_dir), "--trials", "3"])
     assert later.model_config.planning_dtype == "bfloat16"
@@ -274,11 +274,12 @@ def test_dtype_on_resume_plans_the_later_trials_in_it_and_says_from_when(tmp_pat
     assert meta["planning_dtype_changes"] == ["bfloat16 after trial 1"]
 
 
-def test_planning_dtype_changes_of_an_old_code_record():
+def test_resume_changes_of_an_old_code_record():
     """A code.json from before resumes noted their dtype: no change is claimed; one whose start
     was filled in at the first resume that did."""
-    assert rundir.planning_dtype_changes({"commit": "a", "resumed": [{"after_trial": 3}]}) == []
+    assert rundir.resume_changes({"commit": "a", "resumed": [{"after_trial": 3}]},
+                                "planning_dtype") == []
     code = {"planning_dtype": "bfloat16", "resumed": [
         {"after_trial": 3}, {"after_trial": 11, "planning_dtype": "float32"},
         {"after_trial": 14, "planning_dtype": "float32"}]}
-    assert rundir.planning_dtype_changes(code) == ["float32 after trial 11"]
+    assert rundir.resume_changes(code, "planning_dtype") == ["float32 after trial 11"]

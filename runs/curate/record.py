@@ -13,7 +13,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import platform
 import shutil
 import sys
 from dataclasses import asdict, dataclass
@@ -33,11 +32,12 @@ from runs.rundir import (
     REPO,
     TRIALS,
     RunFileError,
+    cpu_model,
     git_commit,
-    planning_dtype_changes,
     plot_learning_curve,
     read_argv,
     read_json,
+    resume_changes,
     upgrade_config,
 )
 
@@ -230,6 +230,9 @@ class RunMeta:
     planning_dtype_changes: tuple[str, ...] = ()
     """``float32 after trial 11``: a ``--resume --dtype`` that planned the later trials in
     another dtype than ``config.json``'s first trials (which then says the last one)."""
+    cpu_changes: tuple[str, ...] = ()
+    """``AMD EPYC (family 25 model 1, AVX2) after trial 11``: a resume on another CPU kind than
+    the one before it (``machine`` is where the record was made)."""
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -238,7 +241,8 @@ class RunMeta:
     def from_json(cls, data: dict[str, Any]) -> "RunMeta":
         return cls(**{**data, "machine": Machine(**data["machine"]),
                       "resumed_with": tuple(data.get("resumed_with", ())),
-                      "planning_dtype_changes": tuple(data.get("planning_dtype_changes", ()))})
+                      "planning_dtype_changes": tuple(data.get("planning_dtype_changes", ())),
+                      "cpu_changes": tuple(data.get("cpu_changes", ()))})
 
 
 def run_code(run_dir: Path, repo: Path, exclude: Path | None = None,
@@ -261,11 +265,10 @@ def run_code(run_dir: Path, repo: Path, exclude: Path | None = None,
         raise RecordError(f"{path}: not a readable code record ({type(err).__name__})") from None
 
 
-def _dtype_changes(run_dir: Path) -> tuple[str, ...]:
-    """:func:`runs.rundir.planning_dtype_changes` of ``run_dir``'s ``code.json`` (none without
-    one)."""
+def _resume_changes(run_dir: Path, key: str) -> tuple[str, ...]:
+    """:func:`runs.rundir.resume_changes` of ``run_dir``'s ``code.json`` (none without one)."""
     path = run_dir / CODE_JSON
-    return tuple(planning_dtype_changes(_read_json(path))) if path.is_file() else ()
+    return tuple(resume_changes(_read_json(path), key)) if path.is_file() else ()
 
 
 def _read_json(path: Path, kind: type = dict) -> Any:
@@ -302,17 +305,6 @@ def read_run_dir(run_dir: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
             raise RecordError(f"{trials_path}: line {i}: trial, return or wall_s is not a "
                               "number") from None
     return config, rows
-
-
-def cpu_model() -> str | None:
-    """The CPU's model name from ``/proc/cpuinfo`` (else what ``platform`` knows)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine() or None
 
 
 def usable_cores() -> int:
@@ -421,7 +413,8 @@ def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = Fals
         resumed=resumed or was_resumed or bool(previous.get("resumed")),
         restarted=restarted or bool(previous.get("restarted")),
         learning_curve="redrawn" if redraw else "copied", resumed_with=others,
-        planning_dtype_changes=_dtype_changes(run_dir),
+        planning_dtype_changes=_resume_changes(run_dir, "planning_dtype"),
+        cpu_changes=_resume_changes(run_dir, "cpu"),
     )
     _write_record(run_dir, target, meta, redraw)
     return target

@@ -198,6 +198,8 @@ def _notes_cell(r: Record) -> str:
         notes.append("continued by code at " + ", ".join(f"`{c[:10]}`" for c in r.meta.resumed_with))
     if r.meta.planning_dtype_changes:
         notes.append("planned in " + ", then ".join(r.meta.planning_dtype_changes))
+    if r.meta.cpu_changes:
+        notes.append("continued on " + ", then ".join(r.meta.cpu_changes))
     if r.meta.restarted:
         notes.append("cut off and restarted from trial 0")
     if r.trials_planned is not None and r.meta.trials < r.trials_planned:
