@@ -686,6 +686,9 @@ def test_a_change_of_planning_dtype_at_a_resume_is_in_the_record_and_the_report(
     meta = json.loads((target / "run.json").read_text())
     assert meta["planning_dtype_changes"] == ["float32 after trial 1"]
     assert "planned in float32 after trial 1" in render._notes_cell(load_record(target))
+    loaded = load_record(target)
+    assert loaded.label.endswith(", dtype float32 after trial 1")  # not "float32" throughout
+    assert loaded.dtype == "float32 after trial 1"
     assert meta["cpu_changes"] == []  # the same CPU throughout
     code = json.loads((run / rundir.CODE_JSON).read_text())
     code["cpu"] = "Other CPU (family 6 model 143, AMX)"  # as if it had started elsewhere

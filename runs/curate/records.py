@@ -6,6 +6,7 @@ import csv
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 from runs.curate.record import DEFAULT_DEST, RUN_JSON, RecordError, RunMeta, planner_settings
 from runs.launch.names import optimizer_of
@@ -49,7 +50,8 @@ class Record:
     """How the record's planner differs from today's preset of the same name (e.g.
     ``population 200``); empty when it plans as today's preset does."""
     dtype: str = "float32"
-    """The model's planning dtype (``float32`` for records from before it was a setting)."""
+    """The model's planning dtype (``float32`` for records from before it was a setting), or
+    from which trial on, for a run whose resumes changed it (``float32 after trial 11``)."""
 
     @property
     def planner_drift(self) -> str:
@@ -137,11 +139,22 @@ def load_record(path: Path) -> Record:
             trials_planned=config.get("trials"),
             trial=tuple(int(r["trial"]) for r in rows),
             returns=tuple(float(r["return"]) for r in rows), meta=meta,
-            drift=preset_drift(config),
-            dtype=str((config.get("model_config") or {}).get("planning_dtype", "float32")),
+            drift=_with_dtype_changes(preset_drift(config), meta.planning_dtype_changes),
+            dtype=", then ".join(meta.planning_dtype_changes) or str(
+                (config.get("model_config") or {}).get("planning_dtype", "float32")),
         )
     except (OSError, KeyError, TypeError, ValueError) as err:
         raise RecordError(f"{path}: not a readable record ({type(err).__name__}: {err})") from None
+
+
+def _with_dtype_changes(drift: str, changes: Sequence[str]) -> str:
+    """``drift`` whose planning dtype, the last of a run whose resumes changed it, says from
+    when (``dtype float32 after trial 11``); a run whose first trials planned as the preset
+    does gets the part added."""
+    if not changes:
+        return drift
+    parts = [d for d in drift.split(", ") if d and not d.startswith("dtype ")]
+    return ", ".join([*parts, "dtype " + ", then ".join(changes)])
 
 
 def load_records(root: Path = DEFAULT_DEST) -> list[Record]:
