@@ -71,14 +71,15 @@ def test_upgrade_config_gives_a_file_from_before_the_init_std_scale_its_value_th
 
 def test_a_config_from_before_the_init_std_scale_is_the_same_experiment():
     new = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
-                                   ["--optimizer", "cem"])  # scale 1, as every run before
+                                   ["--optimizer", "cem", "--dtype", "bfloat16"])  # scale 1
     old = json.loads(json.dumps(new))
     del old["planner"]["cem"]["init_std_scale"]
     name = "cartpole-ensemble-tsinf-fast-s0"
     assert record.distinct_name(name, old, new) == name
     assert record.config_changes(old, new) == "" and preset_drift(old) == ""
     half = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
-                                    ["--optimizer", "cem", "--init-std-scale", "0.5"])
+                                    ["--optimizer", "cem", "--init-std-scale", "0.5",
+                                     "--dtype", "bfloat16"])
     assert record.distinct_name(name, half, old) == "cartpole-ensemble-tsinf-fast-std0.5-s0"
     assert preset_drift(half) == "std scale 0.5"
 
@@ -86,8 +87,9 @@ def test_a_config_from_before_the_init_std_scale_is_the_same_experiment():
 @pytest.mark.parametrize("model, added", [("ensemble", {"min_logvar_gap": 0.0}),
                                           ("epinet", {"min_logvar_gap": 0.0, "num_bases": 1})])
 def test_a_config_from_before_the_bound_floor_and_the_bases_is_the_same_experiment(model, added):
+    # the preset's dtype: auto would plan in float32 on a CPU without bfloat16 matmuls
     new = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
-                                   ["--model", model])
+                                   ["--model", model, "--dtype", "bfloat16"])
     assert {k: new["model_config"][k] for k in added} == added
     old = json.loads(json.dumps(new))
     for key in added:
@@ -136,10 +138,14 @@ def test_an_epinet_checkpoint_with_the_old_config_key_loads():
     other.set_state(old)
     for a, b in zip(state_arrays(other.get_state()), state_arrays(state), strict=True):
         assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    # another planning dtype loads (a resume may change it); another setting does not
     half = {**old, "config": {**old["config"], "inference_dtype": "bfloat16"}}
-    with pytest.raises(ValueError, match=r"differs from this model's: planning_dtype='bfloat16' "
-                                         r"\(this model: 'float32'\)$"):
-        other.set_state(half)
+    other.set_state(half)
+    assert other.config.planning_dtype == "float32"
+    wider = {**old, "config": {**old["config"], "index_dim": 3}}
+    with pytest.raises(ValueError, match=r"differs from this model's: index_dim=3 "
+                                         r"\(this model: 2\)$"):
+        other.set_state(wider)
 
 
 @pytest.mark.slow
