@@ -409,7 +409,6 @@ def cpu_model(cpuinfo: str | None = None) -> str | None:
     return f"{name} ({', '.join(kind)})" if kind else name
 
 
-
 def git_commit(repo: Path, exclude: Path | None = None) -> tuple[str | None, bool | None]:
     """HEAD of ``repo`` and whether its work tree differs from it, ignoring ``exclude`` (the
     records themselves); ``(None, None)`` outside a git repository."""

@@ -11,6 +11,7 @@ from runs.curate import record
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 from runs.rundir import TRIAL_COLUMNS, read_trials
+from usage import usage_error
 
 TINY = ["--trials", "2", "--episode-length", "15", "--population", "20", "--particles", "5",
         "--horizon", "5", "--no-progress", "--threads", "1"]
@@ -35,12 +36,20 @@ def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
         (["--frobnicate"], "unrecognized arguments: --frobnicate"),
     ],
 )
-def test_bad_input_is_one_line_and_exit_2(args, needle):
-    proc = _run(*args)
+def test_bad_input_is_one_line_and_exit_2(args, needle, capsys):
+    launcher = LAUNCHERS["cartpole"]
+    line = usage_error(lambda argv: runner.main(launcher.prog, launcher.envs,
+                                                launcher.default_env, argv), args, capsys)
+    assert line.startswith("python -m runs.cartpole: error: ") and needle in line
+
+
+def test_bad_input_from_the_shell_is_one_line_and_exit_2():
+    """The same contract end to end, as a process: no traceback reaches the terminal."""
+    proc = _run("--particles", "7")
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
-    assert needle in lines[0]
+    assert "must be a multiple of num_members=5" in lines[0]
     assert "Traceback" not in proc.stderr
 
 

@@ -383,12 +383,18 @@ every other step; the derived preset's 3 x 64 networks."""
 @pytest.mark.slow
 @pytest.mark.parametrize("model", ["ensemble", "epinet"])
 def test_pendulum_swings_up_and_holds(model):
-    """Pendulum-v1 through the API with the README's reward: the last 3 of 10 trials average at
-    least -250 (random actions score about -1200; upright from the start, about -120)."""
-    run = api.run("Pendulum-v1", pendulum_reward, model=model, trials=10, seed=0, threads=1,
+    """Pendulum-v1 through the API with the README's reward: the last 3 of 7 trials average at
+    least -250 (random actions score about -1200; upright from the start, about -120).
+
+    Seed 0 (2-core AMD EPYC, Zen 3, float32 planning): ensemble -1287.4, -540.5, -251.5, -0.6,
+    -116.9, -0.7, -116.4 in trials 1-7, epinet -1049.5, -689.7, -382.9, -2.2, -117.6, -0.9,
+    -117.2: both swing up from trial 4, and trials 5-7 average -78. Later trials change what
+    the start state asks (trials 8-10: -263, -129, -265 for both), not the verdict, and cost
+    the most (the most data to fit)."""
+    run = api.run("Pendulum-v1", pendulum_reward, model=model, trials=7, seed=0, threads=1,
                   planner=PENDULUM_PLANNER, tensorboard=False)
     returns = [r.ret for r in run]
-    assert len(returns) == 11
+    assert len(returns) == 8
     assert returns[0] < -600  # the random-action episode
     assert sum(returns[-3:]) / 3 >= -250, returns
 
