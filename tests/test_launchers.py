@@ -7,9 +7,12 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
+from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 from runs.rundir import read_trials
+from usage import usage_error
 
 TINY = ["--trials", "1", "--episode-length", "6", "--population", "10", "--particles", "5",
         "--horizon", "3", "--no-progress", "--threads", "1"]
@@ -43,21 +46,27 @@ def test_launcher_runs_each_variant(tmp_path, launcher, env):
     assert ("note: planning in float32" in proc.stderr) == (env != "mountain_car")
 
 
-@pytest.mark.parametrize("launcher", sorted(LAUNCHERS))
-def test_launcher_rejects_other_tasks_env(launcher):
-    proc = subprocess.run([sys.executable, "-m", f"runs.{launcher}", "--env", "pong"],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2 and "invalid choice: 'pong'" in proc.stderr
-    assert proc.stderr.count("\n") == 1
+def _main(launcher: str):
+    """The launcher's ``main`` as its module's ``__main__`` calls it, taking ``argv``."""
+    spec = LAUNCHERS[launcher]
+    return lambda argv: runner.main(spec.prog, spec.envs, spec.default_env, argv)
 
 
 @pytest.mark.parametrize("launcher", sorted(LAUNCHERS))
-def test_unwritable_out_is_one_line_naming_it(launcher):
-    proc = subprocess.run([sys.executable, "-m", f"runs.{launcher}", *TINY, "--out", "/proc/x"],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2, proc.stderr
-    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
-    assert proc.stderr.startswith(f"python -m runs.{launcher}: error: --out /proc/x: ")
+def test_launcher_rejects_other_tasks_env(launcher, capsys):
+    line = usage_error(_main(launcher), ["--env", "pong"], capsys)
+    assert line.startswith(f"python -m runs.{launcher}: error: ") and "invalid choice: 'pong'" in line
+
+
+@pytest.mark.parametrize("launcher", sorted(LAUNCHERS))
+def test_unwritable_out_is_one_line_naming_it(launcher, capsys):
+    # no --threads: a run sets torch's thread count before it makes its directory, and this
+    # process goes on to other tests
+    threads = torch.get_num_threads()
+    line = usage_error(_main(launcher), ["--trials", "1", "--no-progress", "--out", "/proc/x"],
+                       capsys)
+    assert line.startswith(f"python -m runs.{launcher}: error: --out /proc/x: ")
+    assert torch.get_num_threads() == threads
 
 
 def test_every_family_has_its_launcher_module():
