@@ -39,6 +39,20 @@ def _leaf_array(leaf: Any) -> np.ndarray:
     return leaf.detach().cpu().numpy() if isinstance(leaf, Tensor) else np.asarray(leaf)
 
 
+def check_saved_config(saved: dict[str, Any], config: EpinetConfig) -> None:
+    """ValueError naming each field where a checkpoint's config differs from ``config``, but
+    for the planning dtype: the learned state is float32 whatever it is, so a run moved to
+    another CPU resumes in another one (``--resume --dtype``)."""
+    saved_config = dataclasses.replace(EpinetConfig.from_saved(saved),
+                                       planning_dtype=config.planning_dtype)
+    if saved_config != config:
+        diff = ", ".join(
+            f"{f.name}={getattr(saved_config, f.name)!r} (this model: {getattr(config, f.name)!r})"
+            for f in dataclasses.fields(EpinetConfig)
+            if getattr(saved_config, f.name) != getattr(config, f.name))
+        raise ValueError(f"checkpoint config differs from this model's: {diff}")
+
+
 class EpinetDynamics:
     """Gaussian epinet dynamics model ``p(target | x, z)``, ``z ~ N(0, I_index_dim)``.
 
@@ -196,14 +210,7 @@ class EpinetDynamics:
         (but for its planning dtype, which casts the parameters only for planning)."""
         if (checkpoint["in_dim"], checkpoint["out_dim"]) != (self.in_dim, self.out_dim):
             raise ValueError("checkpoint dims differ from this model's")
-        saved_config = dataclasses.replace(EpinetConfig.from_saved(checkpoint["config"]),
-                                           planning_dtype=self.config.planning_dtype)
-        if saved_config != self.config:
-            diff = ", ".join(
-                f"{f.name}={getattr(saved_config, f.name)!r} (this model: {getattr(self.config, f.name)!r})"
-                for f in dataclasses.fields(EpinetConfig)
-                if getattr(saved_config, f.name) != getattr(self.config, f.name))
-            raise ValueError(f"checkpoint config differs from this model's: {diff}")
+        check_saved_config(checkpoint["config"], self.config)
 
         def restore(saved: Any, like: Any) -> Any:
             leaves, treedef = jax.tree.flatten(like)

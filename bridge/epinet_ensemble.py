@@ -19,7 +19,7 @@ import jax
 import torch
 from torch import Tensor
 
-from bridge.epinet_dynamics import EpinetDynamics
+from bridge.epinet_dynamics import EpinetDynamics, check_saved_config
 from epinet_jax import EpinetConfig
 from pets_torch.dynamics import FitReport
 
@@ -153,10 +153,8 @@ class EpinetEnsemble:
                 "bases": [base.get_state() for base in self.bases]}
 
     def set_state(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`get_state` of a model of the same config; ValueError otherwise."""
-        saved = EpinetConfig.from_saved(state["config"])
-        if saved != self.config:
-            raise ValueError(f"checkpoint config differs from this model's: {saved} "
-                             f"(this model: {self.config})")
+        """Restore :meth:`get_state` of a model of the same config but for its planning dtype
+        (:func:`check_saved_config`); ValueError otherwise."""
+        check_saved_config(state["config"], self.config)
         for base, base_state in zip(self.bases, state["bases"], strict=True):
             base.set_state(base_state)
