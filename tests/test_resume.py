@@ -154,6 +154,32 @@ def test_resume_keeps_the_optimizer_the_run_started_with(tmp_path):
     assert today.preset.planner.cem.optimizer == "icem"
 
 
+def test_a_checkpoint_whose_model_does_not_load_is_refused_before_the_run_is_touched(tmp_path):
+    """An old ensemble checkpoint whose log-variance bounds had crossed: one line and exit 2,
+    and code.json gets no resume (it would name code that never ran a trial of the run)."""
+    from pets_torch.loop import Streams
+    from runs.launch.presets import make_model
+    from runs.launch.settings import resolve
+
+    settings = resolve(LAUNCHERS["cartpole"], TINY)
+    streams = Streams.from_seed(7)
+    state = make_model("ensemble", settings.task, settings.preset, streams, "cpu").get_state()
+    params = dict(state["params"])
+    params.pop("raw_logvar_gap")
+    params["max_logvar"] = params["min_logvar"] - 1.0  # the old parameterisation, crossed
+    checkpoint = {"trial": 1, "buffer": None, "model": {**state, "params": params},
+                  "generators": streams.get_state(), "env_rng": None, "eval_env_rng": None}
+    run_dir = _fake_run_dir(tmp_path, checkpoint)
+    code = {"commit": None, "dirty": None, "resumed": []}
+    (run_dir / "code.json").write_text(json.dumps(code))
+    err = _resume_error(run_dir)
+    assert err.startswith(f"python -m runs.cartpole: error: --resume {run_dir}: its checkpoint's "
+                          "model does not load into the model its settings make: the "
+                          "checkpoint's log-variance bounds have crossed on "), err
+    assert json.loads((run_dir / "code.json").read_text()) == code
+    assert not (run_dir / "trials.csv").exists()
+
+
 @pytest.mark.slow
 def test_resuming_a_finished_run_says_so_and_changes_nothing(tmp_path):
     """Nothing to continue: no resume is added to code.json (which runs.record would publish

@@ -10,6 +10,7 @@ from typing import Any, Callable, Sequence
 
 import torch
 
+from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Hooks, Streams, TrialResult, check_resumable, run_pets
 from runs.argtypes import CleanParser
 from runs.launch.flags import launcher_parser
@@ -102,10 +103,14 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
             fail(settings.launcher.prog, f"--trials {settings.preset.trials}: {settings.resume} "
                  f"has {done} finished trials; pass more to continue it")
         return _already_finished(settings)
+    streams = Streams.from_seed(settings.seed, settings.device)
+    model = make_model(settings.model, settings.task, settings.preset, streams, settings.device)
+    if checkpoint is not None:
+        _check_checkpoint_model(settings, model, checkpoint)
     run_dir = _open_run_dir(settings, checkpoint)
     if on_start is not None:
         on_start(run_dir)
-    _run_trials(settings, run_dir, checkpoint, on_trial)
+    _run_trials(settings, run_dir, checkpoint, on_trial, streams, model)
     plot_learning_curve(run_dir, settings.run_name)
     _print_outcome(run_dir)
     return run_dir
@@ -154,12 +159,24 @@ def _open_run_dir(settings: RunSettings, checkpoint: dict[str, Any] | None) -> P
     return run_dir
 
 
+def _check_checkpoint_model(settings: RunSettings, model: DynamicsModel,
+                            checkpoint: dict[str, Any]) -> None:
+    """Exit 2 in one line, before the run directory is touched, when ``model`` (built as the
+    run's settings say) cannot take the checkpoint's model state: an old checkpoint whose
+    bounds had crossed, or one of another configuration. The loop restores it again."""
+    assert settings.resume is not None  # only called for a run that resumes
+    try:
+        model.set_state(checkpoint["model"])
+    except (ValueError, KeyError, RuntimeError) as err:
+        fail(settings.launcher.prog, f"--resume {settings.resume}: its checkpoint's model does "
+             f"not load into the model its settings make: {err}")
+
+
 def _run_trials(settings: RunSettings, run_dir: Path, checkpoint: dict[str, Any] | None,
-                on_trial: Callable[[TrialResult], None] | None) -> None:
-    """The PETS loop with its logs, from the start or after ``checkpoint``'s trial; Ctrl-C
-    ends the command with code 130 and the line that resumes it."""
-    streams = Streams.from_seed(settings.seed, settings.device)
-    model = make_model(settings.model, settings.task, settings.preset, streams, settings.device)
+                on_trial: Callable[[TrialResult], None] | None, streams: Streams,
+                model: DynamicsModel) -> None:
+    """The PETS loop of ``model`` with its logs, from the start or after ``checkpoint``'s
+    trial; Ctrl-C ends the command with code 130 and the line that resumes it."""
     after = None if checkpoint is None else checkpoint["trial"]
     bar = _progress(settings, after)
     tb = TensorBoardLog(run_dir, after, settings.config()) if settings.tensorboard else None
