@@ -78,32 +78,23 @@ def test_all_indices_are_every_bases_samples_in_turn(model):
     assert 0.0 <= m.at_bound <= 1.0 and m.epistemic > 0
 
 
-def test_state_round_trip_predicts_the_same(model):
+def test_state_round_trip_predicts_the_same_through_another_planning_dtype(model):
+    """As one epinet's (tests/test_bridge.py): a run moved to a CPU without bfloat16 matmuls
+    resumes planning in float32 (``--resume --dtype``); the learned state is float32 either way,
+    so a state that went through a bfloat16 model comes back bit for bit."""
+    half = EpinetEnsemble(3, 2, dataclasses.replace(CONFIG, planning_dtype="bfloat16"), seed=9)
+    half.set_state(model.get_state())
     other = EpinetEnsemble(3, 2, CONFIG, seed=9)
-    other.set_state(model.get_state())
+    other.set_state(half.get_state())
     x, _ = _data(12, seed=5)
     index = model.sample_index(2, 6, torch.Generator().manual_seed(6))
-    for a, b in zip(model.predict(x, index), other.predict(x, index)):
+    for a, b, c in zip(model.predict(x, index), other.predict(x, index), half.predict(x, index)):
         assert torch.equal(a, b)
+        torch.testing.assert_close(c, a, rtol=0.05, atol=0.05)
     with pytest.raises(ValueError, match=r"config differs from this model's: num_bases=3 "
                                          r"\(this model: 2\)$"):
         EpinetEnsemble(3, 2, dataclasses.replace(CONFIG, num_bases=2)).set_state(
             model.get_state())
-
-
-def test_a_checkpoint_loads_into_a_model_planning_in_another_dtype(model):
-    """As one epinet's (tests/test_bridge.py): a run moved to a CPU without bfloat16 matmuls
-    resumes planning in float32 (``--resume --dtype``); the learned state is float32 either way."""
-    half = EpinetEnsemble(3, 2, dataclasses.replace(CONFIG, planning_dtype="bfloat16"), seed=9)
-    half.set_state(model.get_state())
-    back = EpinetEnsemble(3, 2, CONFIG, seed=9)
-    back.set_state(half.get_state())
-    x, _ = _data(12, seed=5)
-    index = model.sample_index(2, 6, torch.Generator().manual_seed(6))
-    for a, b in zip(model.predict(x, index), back.predict(x, index)):
-        assert torch.equal(a, b)
-    for a, b in zip(model.predict(x, index), half.predict(x, index)):
-        torch.testing.assert_close(a, b, rtol=0.05, atol=0.05)
 
 
 @pytest.mark.slow
