@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
 import tempfile
 from pathlib import Path
 
@@ -86,3 +87,16 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         return first.get(item.nodeid, len(first)), 0 if item.get_closest_marker("slow") else 1
 
     items.sort(key=rank)
+
+
+@pytest.fixture
+def git_repo(tmp_path) -> Path:
+    """A clean one-commit git repository."""
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    (repo / "code.py").write_text("x = 1\n")
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@example.com"]
+    subprocess.run([*git, "init", "-q"], check=True)
+    subprocess.run([*git, "add", "code.py"], check=True)
+    subprocess.run([*git, "commit", "-q", "-m", "one"], check=True)
+    return repo

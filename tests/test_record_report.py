@@ -67,19 +67,6 @@ def fake_run(root: Path, name: str, returns: list[float], *, model: str = "ensem
     return run
 
 
-@pytest.fixture
-def git_repo(tmp_path) -> Path:
-    """A clean one-commit git repository."""
-    repo = tmp_path / "repo"
-    repo.mkdir()
-    (repo / "code.py").write_text("x = 1\n")
-    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@example.com"]
-    subprocess.run([*git, "init", "-q"], check=True)
-    subprocess.run([*git, "add", "code.py"], check=True)
-    subprocess.run([*git, "commit", "-q", "-m", "one"], check=True)
-    return repo
-
-
 def _head(repo: Path) -> str:
     return subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True,
                           text=True, check=True).stdout.strip()
@@ -431,8 +418,8 @@ def test_readme_summary_replaces_only_what_lies_between_the_markers(records, tmp
     assert text.startswith(head + START + "\n") and text.endswith(END + tail)
     block = text[len(head) + len(START): -len(END + tail)]
     assert "old numbers" not in block
-    assert ("| cartpole | ensemble (fast preset) | 2 | 12–20 | 179.0 (168.0–190.0) "
-            "| 180 in 15 trials |") in block
+    # these CEM runs are not today's cartpole preset (iCEM): the headline has none of them
+    assert "| cartpole | ensemble | – | – | – | 15 | 180 in 15 trials | no runs |" in block
     assert "[docs/results.md](docs/results.md)" in block
     assert "results summary updated" in capsys.readouterr().out
     report.main(["--records", str(records), "--out", str(tmp_path / "docs" / "results.md"),

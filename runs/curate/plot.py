@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 from runs.curate.figures import best_so_far, groups
 from runs.curate.records import Published, Record
@@ -44,5 +44,64 @@ def plot_task(task: str, records: Sequence[Record], fig: Published | None, path:
     ax.legend()
     figure.tight_layout()
     figure.savefig(path, dpi=100)
+    plt.close(figure)
+    return path
+
+
+def provenance_line(records: Sequence[Record]) -> str:
+    """``recorded 2026-12-21 to 2026-12-24, commits 29f111d..46bb788, on AMD EPYC (Zen 4)``:
+    when and by which code and CPUs ``records`` were made (a resume's commits included)."""
+    dates = sorted(r.meta.date[:10] for r in records)
+    ordered = sorted(records, key=lambda r: r.meta.date)
+    commits = [c[:7] for r in ordered for c in (r.meta.commit, *r.meta.resumed_with) if c]
+    span = (dates[0] if dates[0] == dates[-1] else f"{dates[0]} to {dates[-1]}")
+    code = ("" if not commits else f", commit {commits[0]}" if len(set(commits)) == 1
+            else f", commits {commits[0]}..{commits[-1]}")
+    cpus = sorted({r.cpu for r in records} | {c for r in records for c in r.meta.cpu_changes})
+    return f"recorded {span}{code}, on {'; '.join(cpus)}"
+
+
+def plot_headline(task: str, rows: Mapping[str, Sequence[Record]], trials: int,
+                  fig: Published | None, path: Path) -> Path:
+    """A task's headline figure: per model, the mean best return so far over its seeds up to
+    ``trials`` with its 95% interval as a band (min-max with fewer than three seeds), the
+    published figure as a line; the legend beside the axes and the records' dates, commits
+    and CPUs under them."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from matplotlib.ticker import MaxNLocator
+
+    from runs.curate.stats import MIN_RUNS, curve_band
+
+    figure, ax = plt.subplots(figsize=(9, 4.5))
+    everyone: list[Record] = []
+    for model, runs in rows.items():
+        curves = [best_so_far(r)[1][:trials] for r in runs]
+        if not curves:
+            continue
+        everyone += runs
+        mean, lo, hi = curve_band(np.array(curves))
+        x = np.arange(1, trials + 1)
+        band = "95% interval" if len(curves) >= MIN_RUNS else "min-max"
+        line, = ax.plot(x, mean, label=f"{model}: mean of {len(curves)} seeds")
+        ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2,
+                        label=f"{model}: {band} over seeds")
+    if fig is not None:
+        ax.axhline(fig.ret, color="black", ls="--", lw=1,
+                   label=f"published: {fig.ret:g} in {fig.trials} trials")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_xlim(1, trials)
+    ax.set_xlabel("trial")
+    ax.set_ylabel("best return so far")
+    ax.set_title(f"{task}: today's defaults, best return so far over seeds")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0, fontsize=9)
+    if everyone:
+        figure.text(0.01, 0.01, provenance_line(everyone), fontsize=7, color="0.3")
+    figure.tight_layout(rect=(0, 0.04, 1, 1))
+    figure.savefig(path, dpi=100, bbox_inches="tight")
     plt.close(figure)
     return path

@@ -375,13 +375,26 @@ def source_of(run_dir: Path, repo: Path) -> str:
         return str(path)
 
 
+def record_name(config: dict[str, Any]) -> str:
+    """A record's name from its settings: :func:`runs.launch.names.config_run_name` with a tag
+    before the seed for every setting in which the run differs from today's preset of its
+    task, model, optimiser, propagation and bonus, but for the trial count and the planning
+    dtype (:data:`runs.curate.today.ASIDE`): ``reacher3d-ensemble-tsinf-fast-pop200-s0``."""
+    from runs.curate.today import named_flags, todays_config, without_aside
+
+    name = config_run_name(config)
+    today = todays_config(config["task"], config["model"], int(config["seed"]),
+                          named_flags(config))
+    return name if today is None else distinct_name(name, without_aside(config), today)
+
+
 def record_path(dest: Path, run_dir: Path, config: dict[str, Any], name: str | None = None) -> Path:
     """Where the record of ``run_dir`` goes: ``dest/<task>/<name>``, the name made from its
-    settings (:func:`runs.launch.names.config_run_name`) unless given, not the run directory's, which
-    carries a ``-2`` when another run took the name first."""
+    settings (:func:`record_name`) unless given, not the run directory's, which carries a
+    ``-2`` when another run took the name first."""
     if name is not None and (not name or "/" in name or name.startswith(".")):
         raise RecordError(f"record name '{name}' must be a plain folder name")
-    return dest / config["task"] / (name or config_run_name(config))
+    return dest / config["task"] / (name or record_name(upgrade_config(config)))
 
 
 def record_run(run_dir: Path, dest: Path = DEFAULT_DEST, *, resumed: bool = False,

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 from runs.curate.record import DEFAULT_DEST, RUN_JSON, RecordError, RunMeta, planner_settings
 from runs.launch.names import optimizer_of
@@ -52,6 +52,8 @@ class Record:
     dtype: str = "float32"
     """The model's planning dtype (``float32`` for records from before it was a setting), or
     from which trial on, for a run whose resumes changed it (``float32 after trial 11``)."""
+    config: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    """The record's ``config.json``, under today's names (:func:`runs.rundir.upgrade_config`)."""
 
     @property
     def planner_drift(self) -> str:
@@ -142,6 +144,7 @@ def load_record(path: Path) -> Record:
             drift=_with_dtype_changes(preset_drift(config), meta.planning_dtype_changes),
             dtype=", then ".join(meta.planning_dtype_changes) or str(
                 (config.get("model_config") or {}).get("planning_dtype", "float32")),
+            config=config,
         )
     except (OSError, KeyError, TypeError, ValueError) as err:
         raise RecordError(f"{path}: not a readable record ({type(err).__name__}: {err})") from None

@@ -13,9 +13,18 @@ from runs.curate.figures import (
     short_of,
     summary_rows,
 )
+from runs.curate.headline import HEADLINE_TRIALS, Selection
+from runs.curate.headline_md import (
+    aggregate_lines,
+    cost_table,
+    differences_table,
+    headline_table,
+    method_note,
+)
 from runs.curate.markdown import DASH, num, rel, span, table
 from runs.curate.record import Machine, RunMeta
 from runs.curate.records import Published, Record
+from runs.curate.scores import Headline
 from runs.curate.verdict import hybrid_section
 
 MARKERS = ("<!-- results-summary:start -->", "<!-- results-summary:end -->")
@@ -30,43 +39,81 @@ _INTRO = (
     "best return within the published trials with the published return minus its "
     "tolerance. Wall times are as the runs saw them, including whatever else shared "
     "the machine, which run.json does not record (docs/benchmarks.md has idle-machine "
-    "costs). A run whose planner differs from today's preset of its name says how in "
-    "its model column (e.g. `population 200`) and is kept apart from the preset's "
-    "runs. What was found out about the runs: docs/reproduction.md.")
+    "costs). The headline pools, per task and model, only records of runs at today's "
+    "preset that ran the headline's trials, one per seed; every other record is in the "
+    "archive below with the reason, and a run whose planner differs from today's preset "
+    "of its name says how in its model column (e.g. `population 200`). What was found "
+    "out about the runs: docs/reproduction.md.")
 
 
 def render_report(records: Sequence[Record], published: dict[str, Published],
-                  plots: dict[str, Path], out: Path) -> str:
-    """The markdown of ``docs/results.md``; ``plots`` maps tasks to their plot files."""
-    lines = ["# Results", "", _INTRO, "", "## Summary", ""]
-    lines += _summary_table(summary_rows(records, published))
+                  plots: dict[str, Path], out: Path, selection: Selection | None = None,
+                  headline: Headline | None = None) -> str:
+    """The markdown of ``docs/results.md``: the headline (``headline`` over ``selection``'s
+    rows), each task's headline records, then the archive of every other record; ``plots``
+    maps tasks to their plot files."""
+    lines = ["# Results", "", _INTRO]
+    if selection is not None and headline is not None:
+        lines += ["", "## Headline: today's defaults", "", method_note(), ""]
+        lines += headline_table(headline)
+        lines += ["", "Paired differences (same seeds):", ""] + differences_table(headline)
+        lines += ["", *aggregate_lines(headline)]
+        lines += ["", "Cost per trial, means over the headline records' MPC trials as they ran "
+                  "(other work may have shared the machine):", ""] + cost_table(headline)
+        for task in sorted({t for t, _ in selection.rows}):
+            runs = [r for (t, _), rs in selection.rows.items() if t == task for r in rs]
+            lines += _task_section(task, runs, published.get(task), plots.get(task), out,
+                                   heading=f"{task} (headline: {HEADLINE_TRIALS[task]} trials)")
+        archived = [r for r, _ in selection.archive]
+    else:
+        archived = list(records)
+    lines += ["", "## Archive", "",
+              "Every record outside the headline, kept for its history; none is pooled into "
+              "a headline row.", ""]
+    if selection is not None:
+        lines += table(("record", "why it is not in the headline"),
+                       [(r.name, why) for r, why in selection.archive])
+        lines += ["", "### Archive: records grouped by configuration", ""]
+    lines += _summary_table(summary_rows(archived, published))
     by_task: dict[str, list[Record]] = {}
-    for r in records:
+    for r in archived:
         by_task.setdefault(r.task, []).append(r)
     for task, runs in by_task.items():
-        lines += _task_section(task, runs, published.get(task), plots.get(task), out)
-    hybrid = hybrid_section(records, published)
+        plot = None if selection is not None and task in HEADLINE_TRIALS else plots.get(task)
+        lines += _task_section(task, runs, published.get(task), plot, out,
+                               heading=f"Archive: {task}", level="###")
+    hybrid = hybrid_section(archived, published)
     if hybrid:
-        lines += ["", "## The hybrid (JAX epinet through DLPack) against the ensemble"] + hybrid
+        lines += ["", "### Archive: the hybrid against the ensemble, by experiment"] + [
+            x.replace("### ", "#### ") for x in hybrid]
     return "\n".join(lines) + "\n"
 
 
-def readme_summary(groups: Sequence[GroupSummary], link: str) -> str:
-    """The compact table that goes between the README's markers."""
-    lines = table(("task", "model", "seeds", "trials", "best return mean (min–max)", "published"),
-                  [(g.task, f"{g.model} ({g.preset} preset)", str(len(g.seeds)),
-                    span(g.trials, "d"), _best_cell(g), _published_cell(g.published))
-                   for g in groups])
-    return "\n".join(lines + ["", f"Per run, with commits, machines and the plots: [{link}]({link})."])
+def readme_summary(h: Headline, plots: dict[str, Path], link: str, root: Path) -> str:
+    """What goes between the README's markers: the headline table, the across-task line and
+    one figure per headline task (``plots`` by task, linked relative to ``root``)."""
+    lines = headline_table(h)
+    if h.improvement is not None:
+        tasks = next(iter(h.aggregates.values())).tasks
+        lines += ["", f"Across {', '.join(tasks)} (published-normalised best return): "
+                  + "; ".join(f"{m} mean {a.mean.text('.3f')}, IQM {a.iqm.text('.3f')}"
+                              for m, a in h.aggregates.items())
+                  + f"; P(epinet > ensemble) {h.improvement.text('.2f')}."]
+    figures = [f"![{t}: best return so far, today's defaults]({rel(p, root)})"
+               for t, p in sorted(plots.items()) if t in {r.task for r in h.rows}]
+    lines += ["", *figures] if figures else []
+    return "\n".join(lines + ["", f"Intervals, paired differences, costs and every record: "
+                                   f"[{link}]({link})."])
 
 
-def replace_between_markers(text: str, block: str) -> str | None:
-    """``text`` with what lies between the results-summary markers replaced by ``block``;
-    None when the markers are missing or out of order."""
-    start, end = text.find(MARKERS[0]), text.find(MARKERS[1])
+def replace_between_markers(text: str, block: str,
+                            markers: tuple[str, str] = MARKERS) -> str | None:
+    """``text`` with what lies between ``markers`` (the results summary's) replaced by
+    ``block``; None when the markers are missing or out of order."""
+    start, end = text.find(markers[0]), text.find(markers[1])
     if start < 0 or end < start:
         return None
-    head = text[: start + len(MARKERS[0])]
+    head = text[: start + len(markers[0])]
     return f"{head}\n{block}\n{text[end:]}"
 
 
@@ -82,9 +129,9 @@ def _summary_table(groups: Sequence[GroupSummary]) -> list[str]:
 
 
 def _task_section(task: str, runs: Sequence[Record], fig: Published | None, plot: Path | None,
-                  out: Path) -> list[str]:
+                  out: Path, heading: str | None = None, level: str = "##") -> list[str]:
     """One task's heading, published figure, plot, runs, projections and provenance."""
-    lines = ["", f"## {task}", ""]
+    lines = ["", f"{level} {heading or task}", ""]
     if fig is not None:
         lines += [f"Published: {fig.ret:g} within {fig.trials} trials, tolerance "
                   f"{fig.tolerance:g} ({fig.source}).", ""]

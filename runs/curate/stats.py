@@ -1,0 +1,158 @@
+"""Interval estimates over few runs, as Agarwal et al. 2021 ("Deep RL at the edge of the
+statistical precipice") compute them, with their library ``rliable``: 95% stratified-bootstrap
+confidence intervals (percentile method), the interquartile mean and the probability of
+improvement. Nothing here resamples by hand; every interval comes from ``rliable``.
+
+``rliable`` 1.2.0's bootstraps draw their indices from NumPy's *global* generator
+(``StratifiedBootstrap.update_indices`` calls ``np.random.choice``), whatever ``random_state``
+says; every estimate here seeds that generator with :data:`SEED` and restores its state after,
+so a report is the same each time it is written and leaves no trace on the caller's draws.
+"""
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+from typing import Callable, Iterator, Mapping, Sequence
+
+import numpy as np
+
+CONFIDENCE = 0.95
+"""Coverage of every interval."""
+REPS = 10_000
+"""Bootstrap replications per interval (``rliable``'s default is 50,000; at 3-10 runs per task
+the interval's ends move by less than the table's last digit between the two)."""
+SEED = 0
+"""The seed of the bootstrap's draws."""
+POI_REPS = 2_000
+"""Replications for the probability of improvement, whose statistic (a Mann-Whitney U test per
+task, in SciPy) costs about a millisecond each."""
+MIN_RUNS = 3
+"""Fewer runs than this get no interval: a bootstrap over one or two runs says nothing."""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A point estimate with its 95% interval over ``n`` runs; ``lo``/``hi`` are None where
+    ``n < MIN_RUNS``."""
+
+    point: float
+    lo: float | None
+    hi: float | None
+    n: int
+
+    @property
+    def has_interval(self) -> bool:
+        return self.lo is not None and self.hi is not None
+
+    def text(self, fmt: str = ".1f") -> str:
+        """``179.9 [179.1, 180.5]``, or the point alone without an interval."""
+        if not self.has_interval:
+            return f"{self.point:{fmt}}"
+        return f"{self.point:{fmt}} [{self.lo:{fmt}}, {self.hi:{fmt}}]"
+
+
+@contextlib.contextmanager
+def _seeded() -> Iterator[None]:
+    state = np.random.get_state()
+    np.random.seed(SEED)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
+def _interval(scores: np.ndarray | list[np.ndarray], func: Callable[..., np.ndarray],
+              reps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``rliable``'s point estimate and ``[2, ...]`` interval of ``func`` over ``scores``: one
+    ``[runs, tasks]`` matrix (runs resampled within each column), or a list of matrices each
+    resampled on its own (tasks with different numbers of runs)."""
+    from rliable import library as rly  # imports scipy and arch: only when an interval is drawn
+
+    with _seeded():
+        points, intervals = rly.get_interval_estimates(
+            {"x": scores}, func, reps=reps or REPS, confidence_interval_size=CONFIDENCE)
+    return np.asarray(points["x"], dtype=float), np.asarray(intervals["x"], dtype=float)
+
+
+def mean_interval(values: Sequence[float]) -> Estimate:
+    """Mean of ``values`` (one per run of one task) and its stratified-bootstrap interval."""
+    x = np.asarray(values, dtype=float)
+    if x.size < MIN_RUNS:
+        return Estimate(float(x.mean()), None, None, int(x.size))
+    point, ci = _interval(x.reshape(-1, 1), lambda s: np.array([s.mean()]))
+    return Estimate(float(point[0]), float(ci[0, 0]), float(ci[1, 0]), int(x.size))
+
+
+def paired_difference(x: Mapping[int, float], y: Mapping[int, float]) -> Estimate:
+    """Mean over the seeds both have of ``x[seed] - y[seed]`` (a paired design: the same seed
+    drives both runs), with its interval."""
+    seeds = sorted(set(x) & set(y))
+    if not seeds:
+        raise ValueError("no seed in common: nothing to pair")
+    return mean_interval([x[s] - y[s] for s in seeds])
+
+
+def curve_band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per column of ``curves`` ``[runs, trials]``: the mean over runs and the ends of its
+    interval (each trial's runs resampled on their own); with fewer than :data:`MIN_RUNS` runs
+    the band is the runs' min and max."""
+    curves = np.asarray(curves, dtype=float)
+    mean = curves.mean(axis=0)
+    if curves.shape[0] < MIN_RUNS:
+        return mean, curves.min(axis=0), curves.max(axis=0)
+    _, ci = _interval(curves, lambda s: s.mean(axis=0))
+    return mean, ci[0], ci[1]
+
+
+@dataclass(frozen=True)
+class Aggregate:
+    """Scores aggregated over tasks: the mean of the per-task means, and the interquartile
+    mean of all runs pooled, each with its interval (runs resampled within their task)."""
+
+    mean: Estimate
+    iqm: Estimate
+    tasks: tuple[str, ...]
+
+
+def aggregate(scores: Mapping[str, Sequence[float]]) -> Aggregate:
+    """:class:`Aggregate` of ``{task: normalised score per run}``."""
+    from rliable import metrics
+
+    tasks = tuple(scores)
+    arrays = [np.asarray(scores[t], dtype=float).reshape(-1, 1) for t in tasks]
+    n = min(a.shape[0] for a in arrays)
+
+    def both(*parts: np.ndarray) -> np.ndarray:
+        return np.array([np.mean([p.mean() for p in parts]),
+                         metrics.aggregate_iqm(np.concatenate([p.ravel() for p in parts]))])
+
+    point, ci = _interval(arrays, both)
+    runs = sum(a.shape[0] for a in arrays)
+
+    def estimate(i: int) -> Estimate:
+        if n < MIN_RUNS:
+            return Estimate(float(point[i]), None, None, runs)
+        return Estimate(float(point[i]), float(ci[0, i]), float(ci[1, i]), runs)
+
+    return Aggregate(estimate(0), estimate(1), tasks)
+
+
+def probability_of_improvement(x: Mapping[str, Sequence[float]],
+                               y: Mapping[str, Sequence[float]]) -> Estimate:
+    """P(X > Y) averaged over the tasks both have (``rliable.metrics.
+    probability_of_improvement``, a Mann-Whitney U statistic per task), with its interval
+    (every model's runs of every task resampled on their own)."""
+    from rliable import metrics
+
+    tasks = [t for t in x if t in y]
+    arrays = [np.asarray(d[t], dtype=float).reshape(-1, 1) for t in tasks for d in (x, y)]
+
+    def poi(*parts: np.ndarray) -> np.ndarray:
+        return np.array([np.mean([metrics.probability_of_improvement(parts[i], parts[i + 1])
+                                  for i in range(0, len(parts), 2)])])
+
+    point, ci = _interval(arrays, poi, POI_REPS)  # read here: tests may lower it
+    n = min(a.shape[0] for a in arrays)
+    if n < MIN_RUNS:
+        return Estimate(float(point[0]), None, None, n)
+    return Estimate(float(point[0]), float(ci[0, 0]), float(ci[1, 0]), n)
