@@ -399,12 +399,12 @@ def test_pendulum_swings_up_and_holds(model):
     assert sum(returns[-3:]) / 3 >= -250, returns
 
 
-def test_the_readme_example_reward_is_the_shipped_one():
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+def test_the_usage_guides_example_reward_is_the_shipped_one():
+    readme = (Path(__file__).resolve().parent.parent / "docs" / "usage.md").read_text()
     block = readme.split("```python\n", 1)[1].split("```", 1)[0]
     source = block[block.index("def pendulum_reward"):].split("\n\n", 1)[0]
     scope: dict = {"torch": torch}
-    exec(source, scope)  # the README's own text, so the example cannot drift from the module
+    exec(source, scope)  # the guide's own text, so the example cannot drift from the module
     gen = torch.Generator().manual_seed(0)
     th = torch.rand(500, generator=gen) * 2 * math.pi - math.pi
     obs = torch.stack([th.cos(), th.sin(), torch.randn(500, generator=gen) * 4], 1)

@@ -55,7 +55,7 @@ def aggregate_lines(h: Headline) -> list[str]:
     if not h.aggregates:
         return ["No task has three seeds of both models yet: no aggregate across tasks."]
     tasks = next(iter(h.aggregates.values())).tasks
-    rows = [(m, a.mean.text(".2f"), a.iqm.text(".2f"), str(a.mean.n))
+    rows = [(m, a.mean.text(".3f"), a.iqm.text(".3f"), str(a.mean.n))
             for m, a in h.aggregates.items()]
     lines = [f"Across the tasks with three or more seeds of both models ({', '.join(tasks)}): "
              "the best return normalised as (score − random) / (published − random), with "
