@@ -175,22 +175,26 @@ def test_a_rerun_planned_otherwise_keeps_the_old_record_unless_told(tmp_path, gi
                    extra_argv=("--population", "200"))
     new = fake_run(tmp_path, "reacher3d-ensemble-tsinf-fast-s0-2", [-500.0, -40.0], env="reacher3d")
     kept = record.record_run(old, dest, repo=git_repo)
+    # named by what sets it apart from today's preset (CEM at 400 candidates for reacher3d)
+    assert kept.name == "reacher3d-ensemble-tsinf-fast-pop200-s0"
     with pytest.raises(record.RecordError,
-                       match=r"population 200 -> 400.*--name reacher3d-ensemble-tsinf-fast-pop400-s0,"):
-        record.record_run(new, dest, repo=git_repo)
+                       match=r"population 200 -> 400.*--name reacher3d-ensemble-tsinf-fast-pop200-"
+                             r"pop400-s0,"):
+        record.record_run(new, dest, repo=git_repo, name=kept.name)
     assert json.loads((kept / "run.json").read_text())["source"] == str(old.resolve())
 
-    assert "--replace" in usage_error(record.main, [str(new), "--dest", str(dest)], capsys)
+    assert "--replace" in usage_error(record.main, [str(new), "--dest", str(dest), "--name",
+                                                    kept.name], capsys)
 
-    record.main([str(new), "--dest", str(dest), "--name", "reacher3d-ensemble-tsinf-fast-pop400-s0"])
+    record.main([str(new), "--dest", str(dest)])
     assert sorted(p.name for p in (dest / "reacher3d").iterdir()) == [
-        "reacher3d-ensemble-tsinf-fast-pop400-s0", "reacher3d-ensemble-tsinf-fast-s0"]
+        "reacher3d-ensemble-tsinf-fast-pop200-s0", "reacher3d-ensemble-tsinf-fast-s0"]
     with pytest.raises(SystemExit):
         record.main([str(new), str(old), "--dest", str(dest), "--name", "x"])
     with pytest.raises(record.RecordError, match="plain folder name"):
         record.record_run(new, dest, repo=git_repo, name="../x")
 
-    replaced = record.record_run(new, dest, repo=git_repo, replace=True)
+    replaced = record.record_run(new, dest, repo=git_repo, name=kept.name, replace=True)
     assert replaced == kept
     assert json.loads((kept / "run.json").read_text())["source"] == str(new.resolve())
     assert record.setting_changes(json.loads((old / "config.json").read_text()),
@@ -207,11 +211,14 @@ def test_a_run_trained_otherwise_keeps_the_old_record_but_another_device_does_no
     short = fake_run(tmp_path, "short", [0.0, 5.0], planned=1,
                      extra_argv=("--epochs", "1", "--episode-length", "10"))
     kept = record.record_run(longer, dest, repo=git_repo)
+    assert kept.name == "cartpole-ensemble-tsinf-fast-ep3-s0"
+    assert record.record_run(short, dest, repo=git_repo).name == (
+        "cartpole-ensemble-tsinf-fast-len10-ep1-s0")  # its own name: nothing to refuse
     with pytest.raises(record.RecordError) as refused:
-        record.record_run(short, dest, repo=git_repo)
+        record.record_run(short, dest, repo=git_repo, name=kept.name)
     assert str(refused.value) == (
         f"{kept} records a run of other settings (episode_length 200 -> 10, trials 2 -> 1, "
-        "epochs 3 -> 1); keep both with --name cartpole-ensemble-tsinf-fast-len10-t1-ep1-s0, "
+        "epochs 3 -> 1); keep both with --name cartpole-ensemble-tsinf-fast-ep3-len10-t1-ep1-s0, "
         "or pass --replace")
     assert json.loads((kept / "run.json").read_text())["source"] == str(longer.resolve())
 
@@ -284,7 +291,10 @@ def test_records_a_real_run(tmp_path):
                     "--particles", "5", "--horizon", "5", "--epochs", "1", "--threads", "1",
                     "--out", str(tmp_path / "results"), "--no-progress"])
     record.main([str(run), "--dest", str(tmp_path / "records")])
-    target = tmp_path / "records" / "cartpole" / run.name
+    # the record's name says every setting the command line changed but the trial count
+    name = "cartpole-ensemble-tsinf-icem-fast-pop20-h5-len10-ep1-s0"
+    assert run.name == "cartpole-ensemble-tsinf-icem-fast-s0"
+    target = tmp_path / "records" / "cartpole" / name
     assert sorted(p.name for p in target.iterdir()) == [
         "config.json", "learning_curve.png", "run.json", "trials.csv"]
     meta = json.loads((target / "run.json").read_text())
@@ -594,8 +604,9 @@ def test_an_epinet_at_another_prior_scale_is_kept_apart_from_the_presets(tmp_pat
         record.record_run(run, dest, repo=git_repo)
     with pytest.raises(record.RecordError, match=r"prior 1 -> 0.3.*--name "
                                                  r"cartpole-epinet-tsinf-fast-prior0.3-s0,"):
-        record.record_run(other, dest, repo=git_repo)
-    record.record_run(other, dest, name="cartpole-epinet-tsinf-fast-prior0.3-s0", repo=git_repo)
+        record.record_run(other, dest, repo=git_repo, name="cartpole-epinet-tsinf-fast-s0")
+    assert record.record_run(other, dest, repo=git_repo).name == (
+        "cartpole-epinet-tsinf-fast-prior0.3-s0")
     recs = load_records(dest)
     assert [(r.label, r.planner_drift) for r in recs] == [
         ("ensemble", ""), ("epinet", ""), ("epinet, prior 0.3", "prior 0.3")]
