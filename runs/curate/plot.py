@@ -41,9 +41,11 @@ def plot_task(task: str, records: Sequence[Record], fig: Published | None, path:
     ax.set_ylabel("best return so far (MPC trials)")
     ax.set_title(f"{task}: mean and min-max over seeds")
     ax.grid(alpha=0.3)
-    ax.legend()
-    figure.tight_layout()
-    figure.savefig(path, dpi=100)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0, fontsize=8)
+    if records:
+        figure.text(0.01, 0.01, provenance_line(records), fontsize=7, color="0.3")
+    figure.tight_layout(rect=(0, 0.04, 1, 1))
+    figure.savefig(path, dpi=100, bbox_inches="tight")
     plt.close(figure)
     return path
 
