@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import contextlib
 import functools
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Iterator
 
 import jax
 import torch
@@ -41,7 +41,7 @@ _ALIGNMENT = 64
 """Bytes; jax's CPU client copies DLPack buffers whose data pointer is not a multiple of this."""
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def jax_device_for(device: torch.device) -> jax.Device:
     """The jax device holding the same memory as torch ``device`` (``cpu`` or ``cuda:i``)."""
     if device.type == "cpu":

@@ -93,7 +93,7 @@ class EpinetConfig:
             raise ValueError(f"num_bases={self.num_bases} must be >= 1")
 
     @classmethod
-    def from_saved(cls, fields: dict[str, Any]) -> "EpinetConfig":
+    def from_saved(cls, fields: dict[str, Any]) -> EpinetConfig:
         """The config of a saved ``dataclasses.asdict`` (a checkpoint's ``config``), its lists
         back to tuples. A checkpoint written before ``planning_dtype`` had that name holds it
         as ``inference_dtype``; both name the one setting, so an old checkpoint loads."""

@@ -171,7 +171,7 @@ def with_base_dtype(params: Params, dtype: str) -> Params:
     return {**params, "base": base}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _transforms(in_dim: int, out_dim: int, config: EpinetConfig):
     base = hk.without_apply_rng(hk.transform(
         lambda x: GaussianMLP(config.hidden, out_dim, config.max_logvar_init,

@@ -45,7 +45,7 @@ class ReplayBuffer:
                 for name in ("obs", "act", "next_obs")}
 
     @classmethod
-    def from_state(cls, state: dict[str, Tensor | np.ndarray]) -> "ReplayBuffer":
+    def from_state(cls, state: dict[str, Tensor | np.ndarray]) -> ReplayBuffer:
         """The buffer :meth:`state` saved (tensors on any device, or numpy arrays)."""
         arrays = {name: _numpy(state[name]) for name in ("obs", "act", "next_obs")}
         size = len(arrays["obs"])

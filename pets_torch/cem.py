@@ -9,8 +9,9 @@ One config covers both: its iCEM fields default to the values that make iCEM pla
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any, Callable
+from typing import Any
 
 import torch
 from torch import Tensor
@@ -174,12 +175,22 @@ def truncated_colored_noise(num: int, horizon: int, act_dim: int, beta: float,
                        f"2 std in {MAX_REDRAW_ROUNDS} rounds; shorten the horizon")
 
 
+def initial_var(mean: Tensor, low: Tensor, high: Tensor, scale: float = 1.0) -> Tensor:
+    """The variance a plan's sampling starts from, ``(scale * (high - low))^2 / 16`` (PETS's
+    reset variance at scale 1), as ``mean [H, a]``'s shape (a view: clone to write)."""
+    return ((scale * (high - low)) ** 2 / 16).expand_as(mean)
+
+
+def capped_var(mean: Tensor, low: Tensor, high: Tensor, var: Tensor) -> Tensor:
+    """PETS's cap: ``min((mean - low)^2 / 4, (high - mean)^2 / 4, var)``, so that 2 std
+    around ``mean [H, a]`` stay inside the bounds -> ``[H, a]``."""
+    return torch.minimum(torch.minimum((mean - low) ** 2 / 4, (high - mean) ** 2 / 4), var)
+
+
 def initial_std(mean: Tensor, low: Tensor, high: Tensor, scale: float = 1.0) -> Tensor:
-    """The std a plan's sampling starts from at ``mean [H, a]``: ``scale * (high - low) / 4``
-    (PETS's reset variance at scale 1), capped so that 2 std stay inside the bounds
-    -> ``[H, a]``."""
-    var = ((scale * (high - low)) ** 2 / 16).expand_as(mean)
-    return torch.minimum(torch.minimum((mean - low) ** 2 / 4, (high - mean) ** 2 / 4), var).sqrt()
+    """The std a plan's sampling starts from at ``mean [H, a]``: :func:`initial_var`, capped
+    by :func:`capped_var` -> ``[H, a]``."""
+    return capped_var(mean, low, high, initial_var(mean, low, high, scale)).sqrt()
 
 
 @dataclass(frozen=True)
@@ -247,7 +258,7 @@ def plan_actions(
     diverged rollout, which must not win.
     """
     mean = init_mean.clone()
-    var = ((config.init_std_scale * (high - low)) ** 2 / 16).expand_as(mean).clone()
+    var = initial_var(mean, low, high, config.init_std_scale).clone()
     num_kept = config.kept_count()
     kept = carried if carried is not None and num_kept else init_mean.new_empty((0, *mean.shape))
     best, best_cost = mean, math.inf
@@ -255,7 +266,7 @@ def plan_actions(
     for i in range(config.iterations):
         if float(var.max()) < config.min_variance:
             break
-        capped = torch.minimum(torch.minimum((mean - low) ** 2 / 4, (high - mean) ** 2 / 4), var)
+        capped = capped_var(mean, low, high, var)
         shape = (config.population_at(i), *mean.shape)
         noise = truncated_colored_noise(shape[0], shape[1], shape[2], config.noise_beta,
                                         generator, mean.device)

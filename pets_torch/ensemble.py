@@ -378,7 +378,7 @@ class ProbabilisticEnsemble(nn.Module):
             hold_mse = best_mse
         return FitReport(epoch_loss, hold_mse, epochs_run, time.perf_counter() - start, steps)
 
-    def subset(self, num_members: int) -> "ProbabilisticEnsemble":
+    def subset(self, num_members: int) -> ProbabilisticEnsemble:
         """The first ``num_members`` members as an ensemble of their own: copies of their
         weights, with this one's normaliser and log-variance bounds. Planning with it asks what
         the planner gains from the members' disagreement (``num_members=1``: one model, no

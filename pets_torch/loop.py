@@ -2,8 +2,9 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -14,6 +15,7 @@ from pets_torch.dynamics import DynamicsModel
 from pets_torch.mpc import MPCPlanner, PlannerConfig
 from pets_torch.tasks.task import Task
 from pets_torch.uncertainty import measure
+from pets_torch.value import TerminalValue
 
 
 @dataclass(frozen=True)
@@ -39,7 +41,7 @@ class Streams:
     """Index samples of the per-trial uncertainty measurement."""
 
     @classmethod
-    def from_seed(cls, seed: int, device: torch.device | str = "cpu") -> "Streams":
+    def from_seed(cls, seed: int, device: torch.device | str = "cpu") -> Streams:
         # generate_state(n)'s first words do not depend on n, so a stream added at the end
         # leaves the seeds of the others as they were.
         s = np.random.SeedSequence(seed).generate_state(6)
@@ -97,6 +99,12 @@ class TrialResult:
     at_bound: float | None = None
     """Share of that model's predicted log-variances on this trial's transitions within
     :data:`~pets_torch.uncertainty.BOUND_TOLERANCE` of either bound."""
+    value_mse: float | None = None
+    """The terminal value's last fitting error before this trial (returns' units squared);
+    None without a terminal value."""
+    region_share: float | None = None
+    """Share of this trial's steps taken from a state in the task's ``region_fn`` (the noisy
+    TV's band); None for a task without one."""
 
 
 FrameHook = Callable[[int], Callable[[Any], None] | None]
@@ -167,10 +175,12 @@ class _EvalEpisodes:
     own, from a stream of their own; their transitions are not kept."""
 
     def __init__(self, task: Task, model: DynamicsModel, planner_config: PlannerConfig,
-                 streams: Streams, device: torch.device | str, every: int) -> None:
+                 streams: Streams, device: torch.device | str, every: int,
+                 value: TerminalValue | None) -> None:
         self.task, self.every = task, every
-        self.planner = MPCPlanner(task, model, replace(planner_config, epistemic_bonus=0.0),
-                                  streams.evaluate, device)
+        # the terminal value stays: it is the task's return, not a bonus
+        plain = replace(planner_config, epistemic_bonus=0.0, bonus_kind=None)
+        self.planner = MPCPlanner(task, model, plain, streams.evaluate, device, value)
         self.env = task.make_env()
         self.env.reset(seed=streams.env_seed + 1)
 
@@ -198,6 +208,8 @@ class _Run:
     buffer: ReplayBuffer
     """Every real transition so far (PETS's data set D)."""
     evaluation: _EvalEpisodes | None
+    value: TerminalValue | None
+    """The planners' terminal value (``PlannerConfig.terminal_value``), or None."""
 
     def episode(self, trial: int, policy: Callable[[np.ndarray], np.ndarray]) -> tuple[float, list[float]]:
         """One training episode of ``trial``, its transitions added to the buffer."""
@@ -216,6 +228,7 @@ class _Run:
                 "model": self.model.get_state(), "generators": self.streams.get_state(),
                 "env_rng": _env_rng(self.env),
                 "eval_env_rng": _env_rng(eval_env) if eval_env is not None else None,
+                "value": self.value.get_state() if self.value is not None else None,
             })
 
     def close(self) -> None:
@@ -229,10 +242,12 @@ def _open(task: Task, model: DynamicsModel, planner_config: PlannerConfig, strea
     """The envs, seeded, and an empty buffer."""
     env = task.make_env(render_mode=None if hooks.frame_hook is None else "rgb_array")
     env.reset(seed=streams.env_seed)
-    evaluation = (_EvalEpisodes(task, model, planner_config, streams, device, eval_every)
+    value = (TerminalValue(task, planner_config.terminal_value, streams.init, device)
+             if planner_config.terminal_value is not None else None)
+    evaluation = (_EvalEpisodes(task, model, planner_config, streams, device, eval_every, value)
                   if eval_every else None)
     return _Run(task, model, streams, device, hooks, env,
-                ReplayBuffer(task.obs_dim, task.act_dim), evaluation)
+                ReplayBuffer(task.obs_dim, task.act_dim), evaluation, value)
 
 
 def _random_trial(run: _Run) -> TrialResult:
@@ -262,6 +277,10 @@ def _restore(run: _Run, state: dict[str, Any]) -> int:
     _set_env_rng(run.env, state["env_rng"])
     if run.evaluation is not None and state["eval_env_rng"] is not None:
         _set_env_rng(run.evaluation.env, state["eval_env_rng"])
+    if run.value is not None:
+        if state.get("value") is None:
+            raise ValueError("the checkpoint holds no terminal value, which this run plans with")
+        run.value.set_state(state["value"])
     return state["trial"] + 1
 
 
@@ -270,17 +289,23 @@ def _mpc_trial(run: _Run, planner: MPCPlanner, trial: int, uncertainty_indices: 
     episode's transitions, and evaluate if due."""
     inputs, targets = model_data(run.task, *run.buffer.tensors(device=run.device))
     report = run.model.fit(inputs, targets, run.streams.train)
+    value_mse = (run.value.fit(*run.buffer.tensors(device=run.device), run.streams.train)
+                 if run.value is not None else None)
     planner.reset()
     start, t0 = len(run.buffer), time.perf_counter()
     ret, times = run.episode(trial, planner.act)
     episode_s = time.perf_counter() - t0
     new_inputs, new_targets = model_data(run.task, *run.buffer.tensors(start, device=run.device))
     scores = measure(run.model, new_inputs, new_targets, uncertainty_indices, run.streams.measure)
+    share = None
+    if run.task.region_fn is not None:
+        visited = run.task.region_fn(run.buffer.tensors(start, device=run.device)[0])
+        share = float(visited.float().mean())
     eval_ret = run.evaluation.episode(trial) if run.evaluation is not None else None
     result = TrialResult(trial, len(run.buffer), ret, report.train_loss, report.holdout_mse,
                          report.seconds, 1000 * float(np.mean(times)), episode_s,
                          scores.aleatoric, scores.epistemic, scores.nll, eval_ret,
-                         scores.bound_gap, scores.at_bound)
+                         scores.bound_gap, scores.at_bound, value_mse, share)
     run.finish(result)
     return result
 
@@ -304,7 +329,9 @@ def run_pets(
     After each episode the model that planned it is scored on the new transitions (aleatoric,
     epistemic, predictive NLL with ``uncertainty_indices`` indices). Every ``eval_every`` trials
     (0: never) an extra episode is planned without the epistemic bonus, in its own env, and its
-    transitions are not kept. ``hooks`` see each step and trial and receive a checkpoint after
+    transitions are not kept. With ``planner_config.terminal_value`` a value V is fitted on all data
+    after the model, before each MPC episode, and both planners (the evaluation's too) add it at
+    the horizon's end. ``hooks`` see each step and trial and receive a checkpoint after
     every trial; passing one back as ``resume`` continues after its trial with the same results
     as an uninterrupted run (on CPU). Returns the trials run by this call.
     """
@@ -314,7 +341,7 @@ def run_pets(
             results, first = [_random_trial(run)], 1
         else:
             results, first = [], _restore(run, resume)
-        planner = MPCPlanner(task, model, planner_config, streams.plan, device)
+        planner = MPCPlanner(task, model, planner_config, streams.plan, device, run.value)
         for trial in range(first, num_trials + 1):
             results.append(_mpc_trial(run, planner, trial, uncertainty_indices))
     finally:

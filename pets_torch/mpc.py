@@ -1,6 +1,7 @@
 """Model-predictive control: CEM over action sequences scored by trajectory sampling."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -10,7 +11,8 @@ from torch import Tensor
 from pets_torch.cem import CEMConfig, PlanResult, plan_actions, shift_kept, worst_if_not_finite
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.tasks.task import Task, never_terminates
-from pets_torch.uncertainty import epistemic_jsd
+from pets_torch.uncertainty import BONUS_KINDS, bonus_measure
+from pets_torch.value import ValueConfig
 
 PROPAGATIONS = ("ts1", "tsinf", "expectation")
 
@@ -34,6 +36,16 @@ class PlannerConfig:
     every particle; > 0 explores, < 0 is risk-averse, 0 is plain PETS."""
     bonus_indices: int = 8
     """K, the epistemic indices the bonus compares (an ensemble always uses its B members)."""
+    bonus_kind: str | None = None
+    """What ``epistemic_bonus`` multiplies: ``None`` (or ``epistemic``) the JSD of the K
+    predictions; ``variance`` their mixture's total variance, aleatoric plus epistemic
+    (:func:`pets_torch.uncertainty.total_variance`, prediction-error curiosity; docs/design.md
+    section 11.2). None rather than a name by default, so that a ``config.json`` written before
+    the setting existed reads as the same settings."""
+    terminal_value: ValueConfig | None = None
+    """Adds ``gamma^H V(s_H)`` at the horizon's end of every particle still alive, V learned
+    from the buffer (:class:`pets_torch.value.TerminalValue`; docs/design.md section 11.1);
+    None: plain PETS, the rewards inside the horizon only."""
     replan_every: int = 1
     """Run CEM every this many steps and execute that many actions of each plan in between
     (1 is PETS; larger values trade control quality for speed on long, slow tasks)."""
@@ -45,6 +57,11 @@ class PlannerConfig:
             raise ValueError(f"horizon={self.horizon} and num_particles={self.num_particles} must be >= 1")
         if not 1 <= self.replan_every <= self.horizon:
             raise ValueError(f"replan_every={self.replan_every} must be in [1, horizon={self.horizon}]")
+        if self.bonus_kind is not None:
+            if self.bonus_kind not in BONUS_KINDS:
+                raise ValueError(f"bonus kind '{self.bonus_kind}' is not one of {', '.join(BONUS_KINDS)}")
+            if not self.epistemic_bonus:
+                raise ValueError(f"bonus kind '{self.bonus_kind}' needs a bonus beta != 0")
 
 
 def rollout_returns(
@@ -57,6 +74,9 @@ def rollout_returns(
     generator: torch.Generator,
     epistemic_bonus: float = 0.0,
     bonus_indices: int = 8,
+    bonus_kind: str | None = None,
+    terminal_value: Callable[[Tensor], Tensor] | None = None,
+    value_discount: float = 1.0,
 ) -> Tensor:
     """Sum of predicted rewards per particle: ``obs [o]``, ``actions [C, H, a]`` -> ``[C, P]``.
 
@@ -64,7 +84,9 @@ def rollout_returns(
     once (TS-inf) or every step (TS1); aleatoric noise is sampled every step; under
     ``expectation`` P is 1 and the mean over indices is propagated without noise. Rewards stop
     after a predicted termination. With ``epistemic_bonus`` beta, each step's reward gains
-    ``beta * JSD`` of ``bonus_indices`` predictions at the particle's model input.
+    ``beta * JSD`` of ``bonus_indices`` predictions at the particle's model input (``bonus_kind``
+    ``variance``: ``beta *`` their total variance). With ``terminal_value`` V, each particle
+    still alive after the horizon gains ``value_discount^H * V(s_H)`` (``s_H [N, o] -> [N]``).
 
     Under TS-inf the particles are put once, for the whole plan, in the row order the model
     evaluates fastest (:meth:`DynamicsModel.group`: member-major for the ensemble), so no step
@@ -83,6 +105,7 @@ def rollout_returns(
     state = obs.expand(n, -1)
     total = torch.zeros(n, device=obs.device)
     terminates = task.termination_fn is not never_terminates
+    bonus_fn = bonus_measure(bonus_kind)
     alive = torch.ones(n, dtype=torch.bool, device=obs.device) if terminates else None
     for t in range(h):
         act = acts[t]
@@ -104,7 +127,7 @@ def rollout_returns(
         next_state = task.obs_postproc(state, pred)
         reward = task.reward_fn(state, act, next_state)
         if epistemic_bonus:
-            reward = reward + epistemic_bonus * epistemic_jsd(k_mean, k_logvar)
+            reward = reward + epistemic_bonus * bonus_fn(k_mean, k_logvar)
         if terminates:
             assert alive is not None  # set above whenever the task terminates
             total += torch.where(alive, reward, torch.zeros_like(reward))
@@ -112,6 +135,9 @@ def rollout_returns(
         else:
             total += reward
         state = next_state
+    if terminal_value is not None:
+        tail = value_discount**h * terminal_value(state)
+        total += tail if alive is None else torch.where(alive, tail, torch.zeros_like(tail))
     if order is not None:  # back to candidate-major order
         total = torch.empty_like(total).index_copy_(0, order, total)
     return total.view(c, p)
@@ -119,7 +145,8 @@ def rollout_returns(
 
 class MPCPlanner:
     """Replans with CEM every ``replan_every`` steps (every step in PETS); warm-starts from the
-    previous plan shifted by the steps executed."""
+    previous plan shifted by the steps executed. ``value`` is the terminal value V
+    (``[N, o] -> [N]``) that ``config.terminal_value`` asks for, or None without one."""
 
     def __init__(
         self,
@@ -128,8 +155,12 @@ class MPCPlanner:
         config: PlannerConfig,
         generator: torch.Generator,
         device: torch.device | str = "cpu",
+        value: Callable[[Tensor], Tensor] | None = None,
     ) -> None:
+        if (value is None) != (config.terminal_value is None):
+            raise ValueError("a planner with terminal_value set needs the value V, and only such a one")
         self.task, self.model, self.config, self.generator = task, model, config, generator
+        self.value = value
         self.device = torch.device(device)
         self.low, self.high = task.action_bounds(self.device)
         self.reset()
@@ -153,7 +184,8 @@ class MPCPlanner:
         returns = rollout_returns(
             self.task, self.model, obs, actions, self.config.num_particles,
             self.config.propagation, self.generator, self.config.epistemic_bonus,
-            self.config.bonus_indices,
+            self.config.bonus_indices, self.config.bonus_kind, self.value,
+            self.config.terminal_value.discount if self.config.terminal_value is not None else 1.0,
         )
         costs = worst_if_not_finite(-returns)
         return costs.double().mean(dim=1).to(returns.dtype)

@@ -26,8 +26,9 @@ are unlimited hinges, so the dynamics and the delta targets are the same.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -56,25 +57,25 @@ class SimulatorConfig:
     particle; only envs that draw something at reset, such as the reacher's goal, read it)."""
 
 
-def _qpos_qvel(model: "SimulatorModel", s: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+def _qpos_qvel(model: SimulatorModel, s: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
     nq = model.nq
     return s[:nq].copy(), s[nq:].copy()
 
 
-def _reacher3d(model: "SimulatorModel", s: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+def _reacher3d(model: SimulatorModel, s: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
     qvel = np.zeros(model.nv)
     qvel[:7] = s[10:17]
     return s[:10].copy(), qvel
 
 
-def _reacher_gym(model: "SimulatorModel", s: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+def _reacher_gym(model: SimulatorModel, s: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
     qpos = np.concatenate([np.arctan2(s[2:4], s[0:2]), s[4:6]])
     qvel = np.zeros(model.nv)
     qvel[:2] = s[6:8]
     return qpos, qvel
 
 
-def _pusher(model: "SimulatorModel", s: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+def _pusher(model: SimulatorModel, s: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
     qpos, qvel = np.zeros(model.nq), np.zeros(model.nv)
     qpos[:7], qvel[:7] = s[:7], s[7:14]
     bodies = ("object", "goal") if s.shape[0] >= 23 else ("object",)

@@ -11,7 +11,8 @@ upper bound; both are exactly 0 when all K agree and at most log K.
 from __future__ import annotations
 
 import math
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import torch
 from torch import Tensor
@@ -90,6 +91,32 @@ def epistemic_jsd(mean: Tensor, logvar: Tensor, distance: str = "bhattacharyya")
     k = mean.shape[0]
     log_mean_exp = torch.logsumexp(-d, dim=-1) - math.log(k)  # [N, K]
     return (-log_mean_exp.mean(-1)).clamp_min(0.0)
+
+
+def total_variance(mean: Tensor, logvar: Tensor) -> Tensor:
+    """Variance of the equal-weight mixture of K Gaussians, averaged over output dims:
+    ``mean, logvar [K, N, d]`` -> ``[N]`` (target units squared; docs/design.md section 11.2).
+
+    ``mean_k var_k + mean_k (mu_k - mean_j mu_j)^2``: the aleatoric part (7.1) plus the spread of
+    the K means (the population variance over K). It is the expected squared error of the
+    mixture's mean, what prediction-error curiosity rewards; unlike the JSD it keeps the
+    irreducible noise, so it does not shrink with data where the env is noisy."""
+    spread = mean.var(dim=0, unbiased=False)  # [N, d]
+    return (logvar.exp().mean(dim=0) + spread).mean(dim=-1)
+
+
+BONUS_KINDS = ("epistemic", "variance")
+"""What the planning bonus measures (:func:`bonus_measure`)."""
+
+
+def bonus_measure(kind: str | None) -> Callable[[Tensor, Tensor], Tensor]:
+    """The measure a planning bonus multiplies: ``None`` or ``epistemic`` -> :func:`epistemic_jsd`
+    (nats), ``variance`` -> :func:`total_variance`; each ``[K, N, d], [K, N, d] -> [N]``."""
+    if kind is None or kind == "epistemic":
+        return epistemic_jsd
+    if kind == "variance":
+        return total_variance
+    raise ValueError(f"bonus kind '{kind}' is not one of {', '.join(BONUS_KINDS)}")
 
 
 def epistemic_jsd_monte_carlo(mean: Tensor, logvar: Tensor, samples: int,

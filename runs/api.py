@@ -17,8 +17,9 @@ import json
 import queue
 import threading
 import warnings
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping
+from typing import Any
 
 import gymnasium as gym
 
@@ -69,7 +70,7 @@ class PetsRun(Iterator[TrialResult]):
         self._thread: threading.Thread | None = None
         self._done = False
 
-    def __iter__(self) -> "PetsRun":
+    def __iter__(self) -> PetsRun:
         return self
 
     def __next__(self) -> TrialResult:
@@ -99,7 +100,7 @@ class PetsRun(Iterator[TrialResult]):
         if self._thread is not None:
             self._thread.join()
 
-    def __enter__(self) -> "PetsRun":
+    def __enter__(self) -> PetsRun:
         return self
 
     def __exit__(self, *exc: Any) -> None:
@@ -280,4 +281,19 @@ def run(env: str | gym.Env, reward_fn: RewardFn, *, model: str = "ensemble",
     settings = custom_settings(LAUNCHER, args, argv, source)
     for line in settings.probe_warnings:
         warnings.warn(line, stacklevel=2)
+    if out is not None:
+        for line in unnamed_warnings(source):
+            warnings.warn(line, stacklevel=2)
     return PetsRun(settings, write=out is not None)
+
+
+def unnamed_warnings(source: EnvSource) -> list[str]:
+    """One line per env or function of ``source`` that its run directory cannot name again (a
+    lambda, a closure, a function of ``__main__``): the run goes on, but ``--resume``,
+    ``runs.evaluate`` and ``runs.video`` will refuse it, so it is said before the first trial."""
+    named = (("env", source.env_id), ("reward_fn", source.reward),
+             ("termination_fn", source.termination))
+    return [f"{what} {name} has no importable name: this run goes on, but --resume, "
+            "runs.evaluate and runs.video cannot rebuild it from its run directory; define it "
+            "in a module and import it from there (docs/extending.md)"
+            for what, name in named if name is not None and name.startswith(UNNAMED)]

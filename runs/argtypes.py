@@ -3,7 +3,8 @@ and exit code 2, and checked types whose errors name the bad value."""
 from __future__ import annotations
 
 import argparse
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 
 class CleanParser(argparse.ArgumentParser):

@@ -2,9 +2,15 @@
 InvertedPendulum-v5 balance task with ``--env inverted_pendulum``)."""
 from __future__ import annotations
 
+from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
-from runs.launch.runner import main
+
+
+def main() -> None:
+    """The launcher on ``sys.argv``'s flags (also the ``pets-cartpole`` console script)."""
+    launcher = LAUNCHERS["cartpole"]
+    runner.main(launcher)
+
 
 if __name__ == "__main__":
-    launcher = LAUNCHERS["cartpole"]
-    main(launcher.prog, launcher.envs, launcher.default_env)
+    main()

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence, cast
+from typing import cast
 
 from runs.launch.custom import LAUNCHER, PROG, CustomRunSettings
 from runs.launch.settings import resolve
 
 
-def main(argv: Sequence[str] | None = None) -> Path:
+def run(argv: Sequence[str] | None = None) -> Path:
     """Parse the flags, check the env and functions, run PETS, write the run directory; returns
     its path. Bad input: one line on stderr and exit code 2, before any trial."""
     settings = cast(CustomRunSettings, resolve(LAUNCHER, argv))  # LAUNCHER's settings= builds one
@@ -21,6 +22,11 @@ def main(argv: Sequence[str] | None = None) -> Path:
 
     return runner.run(settings)
 
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """:func:`run` without its result (also the ``pets-custom`` console script, whose exit
+    status a returned path would turn into 1)."""
+    run(argv)
 
 
 if __name__ == "__main__":

@@ -1,9 +1,15 @@
 """``python -m runs.halfcheetah``: PETS on the halfcheetah task (``--env`` picks the variant; see --help)."""
 from __future__ import annotations
 
+from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
-from runs.launch.runner import main
+
+
+def main() -> None:
+    """The launcher on ``sys.argv``'s flags (also the ``pets-halfcheetah`` console script)."""
+    launcher = LAUNCHERS["halfcheetah"]
+    runner.main(launcher)
+
 
 if __name__ == "__main__":
-    launcher = LAUNCHERS["halfcheetah"]
-    main(launcher.prog, launcher.envs, launcher.default_env)
+    main()

@@ -1,9 +1,15 @@
 """``python -m runs.pusher``: PETS on the pusher task (``--env`` picks the variant; see --help)."""
 from __future__ import annotations
 
+from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
-from runs.launch.runner import main
+
+
+def main() -> None:
+    """The launcher on ``sys.argv``'s flags (also the ``pets-pusher`` console script)."""
+    launcher = LAUNCHERS["pusher"]
+    runner.main(launcher)
+
 
 if __name__ == "__main__":
-    launcher = LAUNCHERS["pusher"]
-    main(launcher.prog, launcher.envs, launcher.default_env)
+    main()

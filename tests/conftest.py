@@ -73,9 +73,9 @@ LONGEST_FIRST = (
     "tests/test_custom_env.py::test_pendulum_swings_up_and_holds[epinet]",
 )
 """The learning regressions, each minutes long, in the order that gives each of two workers
-one cartpole and one pendulum test: with ``--maxschedchunk 1`` (setup.cfg) pytest-xdist hands
-out two tests per worker, then one at a time. The other ``slow`` tests follow, then the unit
-tests."""
+one cartpole and one pendulum test: with ``--maxschedchunk 1`` (pyproject.toml) pytest-xdist
+hands out two tests per worker, then one at a time. The other ``slow`` tests follow, then the
+unit tests."""
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

@@ -207,3 +207,14 @@ def test_epinet_bench_on_cpu_reports_every_crossing_zero_copy():
     steps = preset.planner.horizon * preset.planner.cem.iterations
     assert b.crossings > 0 and b.crossings % steps == 0 and b.shared == b.crossings
     assert (b.host, b.devices, b.transfer_error, b.clean) == (0, ("cpu",), "", True)
+
+
+def test_a_models_timing_is_three_short_lines():
+    r = bench.BenchResult(ms_per_action=300.0, network_ms=240.0, bound_ms=100.0, swish_ms=50.0,
+                          gflop_per_action=12.345, dtype="bfloat16")
+    text = bench.result_lines("ensemble", 1, r)
+    assert text.splitlines() == [
+        "  ensemble: 300.0 ms per action, 12.35 GFLOP, 1 thread, bfloat16",
+        "           bound 100.0 ms (the planner takes 3.00x it), floor 150.0 ms (2.00x)",
+        "           network 240.0 ms; 20% of the time outside it"]
+    assert max(len(line) for line in text.splitlines()) <= 90

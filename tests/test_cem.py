@@ -74,6 +74,7 @@ def test_planner_cost_ranks_every_non_finite_particle_worst(monkeypatch):
     monkeypatch.setattr(mpc, "rollout_returns", lambda *args, **kwargs: returns)
     planner = mpc.MPCPlanner.__new__(mpc.MPCPlanner)
     planner.task, planner.model, planner.generator = make_task("cartpole"), None, None
+    planner.value = None  # no terminal value: plain PETS
     planner.config = mpc.PlannerConfig(horizon=2, num_particles=2)
     costs = planner.cost(torch.zeros(4), torch.zeros(6, 2, 1))
     assert costs.shape == (6,) and costs.dtype == torch.float32

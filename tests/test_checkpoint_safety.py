@@ -17,14 +17,21 @@ import pytest
 import torch
 
 from pets_torch.loop import Hooks, Streams, run_pets
-from runs.drive import compare, ray_runs, sweep
+from runs.drive import ray_runs, reuse, sweep
 from runs.inspect import convert_checkpoint, evaluate, video
 from runs.inspect.run_model import state_arrays
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.presets import make_model
 from runs.launch.settings import resolve
-from runs.rundir import RunFileError, impurity, load_checkpoint, read_trials, save_checkpoint
+from runs.rundir import (
+    COMPARE_ARGV,
+    RunFileError,
+    impurity,
+    load_checkpoint,
+    read_trials,
+    save_checkpoint,
+)
 from usage import usage_error
 
 TINY = ["--episode-length", "10", "--population", "20", "--particles", "5", "--horizon", "5"]
@@ -43,7 +50,7 @@ class WritesMarker:
 
 
 def _launcher(argv):
-    return runner.main(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env, argv)
+    return runner.main(LAUNCHER, argv)
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +69,7 @@ def finished_run(tmp_path_factory, sweep_spec) -> Path:
     runs_dir = tmp_path_factory.mktemp("runs")
     torch.set_num_threads(1)
     run = _launcher([*sweep_spec.argv, "--out", str(runs_dir), "--no-progress"])
-    (run / compare.TAG).write_text(json.dumps(list(sweep_spec.argv)))
+    (run / COMPARE_ARGV).write_text(json.dumps(list(sweep_spec.argv)))
     return run
 
 
@@ -137,7 +144,7 @@ def test_the_sweep_refuses_to_resume_a_checkpoint_that_would_run_code(finished_r
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    assert compare.find_resumable_run(runs_dir, sweep_spec.argv, sweep_spec.settings) == run
+    assert reuse.find_resumable_run(runs_dir, sweep_spec.argv, sweep_spec.settings) == run
     with pytest.raises(ray_runs.RunFailed) as failed:
         ray_runs.execute_run(sweep_spec, str(runs_dir), 1)
     _refusal(str(failed.value), LAUNCHER.prog, run, "exec")

@@ -7,7 +7,6 @@ from pathlib import Path
 import pytest
 
 from runs import rundir
-from runs.curate import record
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 from runs.rundir import TRIAL_COLUMNS, read_trials
@@ -38,8 +37,7 @@ def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
 )
 def test_bad_input_is_one_line_and_exit_2(args, needle, capsys):
     launcher = LAUNCHERS["cartpole"]
-    line = usage_error(lambda argv: runner.main(launcher.prog, launcher.envs,
-                                                launcher.default_env, argv), args, capsys)
+    line = usage_error(lambda argv: runner.main(launcher, argv), args, capsys)
     assert line.startswith("python -m runs.cartpole: error: ") and needle in line
 
 
@@ -61,12 +59,33 @@ def test_help_explains_flags():
         assert flag in proc.stdout
 
 
+def _git(*args: str) -> str:
+    return subprocess.run(["git", "-C", str(rundir.REPO), *args], capture_output=True, text=True,
+                          check=True).stdout.strip()
+
+
+def _first_cpu_model_name() -> str | None:
+    """The first ``model name`` of /proc/cpuinfo, read here rather than by the code under test."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return None
+    names = [line.split(":", 1)[1].strip() for line in text.splitlines()
+             if line.startswith("model name")]
+    return names[0] if names else None
+
+
 @pytest.mark.slow
 def test_run_writes_outputs_and_same_seed_gives_same_returns(tmp_path):
-    head, dirty = rundir.git_commit(rundir.REPO, exclude=rundir.REPO / record.DEFAULT_DEST)
+    # What code.json must say, from git itself: HEAD, and whether the tree differs from it
+    # outside the records (docs/results), which the launcher leaves out of "dirty".
+    head = _git("rev-parse", "HEAD")
+    dirty = bool(_git("status", "--porcelain", "--", ".", ":(exclude)docs/results"))
+    cpu_name = _first_cpu_model_name()
     runs = []
     for _ in range(2):
-        proc = _run(*TINY, "--seed", "3", "--out", str(tmp_path))
+        # --dtype float32: the dtype recorded is then known here, whatever this CPU's bfloat16
+        proc = _run(*TINY, "--seed", "3", "--dtype", "float32", "--out", str(tmp_path))
         assert proc.returncode == 0, proc.stderr
         run_dir = Path(proc.stdout.strip().splitlines()[-1].removeprefix("results: "))
         runs.append(run_dir)
@@ -75,9 +94,12 @@ def test_run_writes_outputs_and_same_seed_gives_same_returns(tmp_path):
     for run_dir in runs:
         assert (run_dir / "config.json").is_file()
         config = json.loads((run_dir / "config.json").read_text())
-        assert json.loads((run_dir / "code.json").read_text()) == {
-            "commit": head, "dirty": dirty, "resumed": [],
-            "planning_dtype": config["model_config"]["planning_dtype"], "cpu": record.cpu_model()}
+        assert config["model_config"]["planning_dtype"] == "float32"
+        code = json.loads((run_dir / "code.json").read_text())
+        cpu = code.pop("cpu")
+        assert code == {"commit": head, "dirty": dirty, "resumed": [], "planning_dtype": "float32"}
+        if cpu_name is not None:  # "AMD EPYC (family 25 model 17, AVX512-BF16)": the name first
+            assert cpu.split(" (")[0] == cpu_name
         assert (run_dir / "learning_curve.png").stat().st_size > 1000
         with (run_dir / "trials.csv").open() as f:
             assert tuple(f.readline().strip().split(",")) == TRIAL_COLUMNS
@@ -86,7 +108,7 @@ def test_run_writes_outputs_and_same_seed_gives_same_returns(tmp_path):
     assert [r["holdout_mse"] for r in rows[0]] == ["", "", ""]
     assert [r["return"] for r in rows[0]] == [r["return"] for r in rows[1]]
     assert [r["model_loss"] for r in rows[0]] == [r["model_loss"] for r in rows[1]]
-    other = _run(*TINY, "--seed", "4", "--out", str(tmp_path))
+    other = _run(*TINY, "--seed", "4", "--dtype", "float32", "--out", str(tmp_path))
     other_dir = Path(other.stdout.strip().splitlines()[-1].removeprefix("results: "))
     assert read_trials(other_dir / "trials.csv")[1]["return"] != rows[0][1]["return"]
 
@@ -97,7 +119,7 @@ def test_eval_every_leaves_the_training_trials_unchanged(tmp_path):
     launcher = LAUNCHERS["cartpole"]
     runs = {}
     for eval_every in ("0", "1"):
-        run = runner.main(launcher.prog, launcher.envs, launcher.default_env,
+        run = runner.main(launcher,
                        [*TINY, "--seed", "5", "--eval-every", eval_every, "--out", str(tmp_path)])
         runs[eval_every] = read_trials(run / "trials.csv")
     assert all(r["eval_return"] == "" for r in runs["0"])

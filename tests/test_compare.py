@@ -194,7 +194,23 @@ def test_bad_flags_are_typed_as_the_launchers_type_them(tmp_path, capsys, args, 
 
 
 def test_targets_come_from_the_task_registry():
-    from pets_torch.tasks import TASKS
+    # The target_return of each registered task that has one (pets_torch/tasks/__init__.py):
+    # cartpole's 170 is the project's bar, the PETS tasks' are the published figures
+    # (runs/data/published_pets.json), mountain car's 1 is the goal's +100 paid at all. The
+    # gymnasium variants (inverted_pendulum, *_gym) have none, so compare has no default there.
+    assert compare.TARGETS == {"cartpole": 170.0, "reacher3d": -40.0, "pusher": -67.0,
+                               "halfcheetah": 7000.0, "mountain_car": 1.0,
+                               "mountain_car_tv": 1.0}
 
-    assert compare.TARGETS["cartpole"] == TASKS["cartpole"].target_return == 170.0
-    assert set(compare.TARGETS) == {n for n, e in TASKS.items() if e.target_return is not None}
+
+def test_the_target_is_not_scored_on_episodes_of_another_length(capsys):
+    """Cartpole's 170 is a return over 200 steps: a comparison of 50-step episodes scores no
+    run against it, and says why."""
+    whole = compare.plan_runs(_args(), Path("r"))
+    assert compare.task_target("cartpole", whole) == 170.0
+    assert capsys.readouterr().err == ""
+    short = compare.plan_runs(_args("--episode-length", "50"), Path("r"))
+    assert compare.task_target("cartpole", short) == float("inf")
+    assert capsys.readouterr().err == (
+        "note: the target return 170 is for 200-step episodes; these are 50 steps, so no run "
+        "is scored against it (give --target R)\n")

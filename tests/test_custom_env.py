@@ -411,3 +411,23 @@ def test_the_usage_guides_example_reward_is_the_shipped_one():
     act = torch.randn(500, 1, generator=gen) * 3
     assert torch.equal(scope["pendulum_reward"](obs, act, obs), pendulum_reward(obs, act, obs))
     assert 'api.run("Pendulum-v1", pendulum_reward, model="epinet"' in block
+
+
+def test_a_reward_no_tool_can_import_again_is_warned_of_before_the_first_trial(tmp_path):
+    """The usage guide's reward defined in a script (``__main__``) runs, but the run directory
+    cannot name it again: the API says so when the run is made, not when a tool refuses it."""
+    def local_reward(obs, act, next_obs):  # a closure: no module:function names it
+        return pendulum_reward(obs, act, next_obs)
+
+    with pytest.warns(UserWarning) as caught:
+        run = api.run("Pendulum-v1", local_reward, out=tmp_path, **TINY_API)
+    lines = [str(w.message) for w in caught if "no importable name" in str(w.message)]
+    assert lines == [
+        "reward_fn <local_reward of test_custom_env> has no importable name: this run goes on, "
+        "but --resume, runs.evaluate and runs.video cannot rebuild it from its run directory; "
+        "define it in a module and import it from there (docs/extending.md)"]
+    assert not any(tmp_path.iterdir())  # said before anything ran
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        api.run("Pendulum-v1", pendulum_reward, out=tmp_path, **TINY_API)  # named: no warning
+    del run

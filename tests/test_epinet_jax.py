@@ -117,12 +117,23 @@ def test_prior_that_sees_the_index_has_the_same_interface():
 
 def test_weight_decay_counts_base_and_learnable_weights_only(tiny):
     net, params, _ = tiny
-    expected = sum(wd * 0.5 * float(jnp.sum(w * w))
-                   for wd, w in zip(TINY.weight_decays, net.base_weights(params)))
-    expected += sum(TINY.epinet_weight_decay * 0.5 * float(jnp.sum(leaf * leaf))
-                    for leaves in params["epinet"].values()
-                    for name, leaf in leaves.items() if name.startswith("w"))
-    assert float(epinet_jax.weight_decay(net, params)) == pytest.approx(expected, rel=1e-5)
+
+    def filled(module: str, name: str, leaf: jax.Array) -> jax.Array:
+        # base weights 1, learnable-epinet weights 2, biases and log-variance bounds 100: a
+        # bias or bound counted by mistake would add at least 1e-4 * 0.5 * 2 * 100^2 = 1
+        if name.startswith("w"):
+            return jnp.full_like(leaf, 1.0 if module.startswith("base") else 2.0)
+        return jnp.full_like(leaf, 100.0)
+
+    params = {group: {module: {name: filled(module, name, leaf) for name, leaf in leaves.items()}
+                      for module, leaves in modules.items()}
+              for group, modules in params.items()}
+    # By hand, sum_l wd_l * 0.5 * sum(W_l^2) for Epinet(3, 2, TINY):
+    #   base 3x16, 16x16, 16x4 (mean and log-variance of 2 targets) at wd 1e-4, 2.5e-4, 5e-4:
+    #     0.5 * (1e-4 * 48 + 2.5e-4 * 256 + 5e-4 * 64) = 0.0504
+    #   epinet 23x8 (19 features + a 4-d index) and 8x8 (2 targets x 4 index weights) at 1e-4,
+    #     weights 2: 0.5 * 1e-4 * 4 * (184 + 64) = 0.0496
+    assert float(epinet_jax.weight_decay(net, params)) == pytest.approx(0.1, rel=1e-5)
 
 
 def test_normaliser_guards_constant_columns():

@@ -21,7 +21,7 @@ TINY = ["--trials", "1", "--episode-length", "10", "--population", "20", "--part
 def run_dir(tmp_path_factory) -> Path:
     launcher = LAUNCHERS["cartpole"]
     out = tmp_path_factory.mktemp("runs")
-    return runner.main(launcher.prog, launcher.envs, launcher.default_env, [*TINY, "--out", str(out)])
+    return runner.main(launcher, [*TINY, "--out", str(out)])
 
 
 def test_variants_replan_the_same_episodes(run_dir):
@@ -69,7 +69,7 @@ def other_seed(tmp_path_factory) -> Path:
     """A second cartpole run (seed 1, 2 trials): other transitions, the same task."""
     launcher = LAUNCHERS["cartpole"]
     out = tmp_path_factory.mktemp("other")
-    return runner.main(launcher.prog, launcher.envs, launcher.default_env,
+    return runner.main(launcher,
                     [*TINY, "--trials", "2", "--seed", "1", "--out", str(out)])
 
 
@@ -82,7 +82,7 @@ def same_state(a, b) -> bool:
 @pytest.mark.parametrize("model", ["ensemble", "epinet"])
 def test_replayed_fits_give_the_checkpoints_model_bit_for_bit(tmp_path, model):
     launcher = LAUNCHERS["cartpole"]
-    run = runner.main(launcher.prog, launcher.envs, launcher.default_env,
+    run = runner.main(launcher,
                    [*TINY, "--trials", "3", "--model", model, "--out", str(tmp_path)])
     _, saved = run_model.load_run_model(run)
     _, replayed = run_model.load_run_model(run, 3)
@@ -155,7 +155,7 @@ def test_an_unwritable_out_stops_before_the_episodes(run_dir, tmp_path, capsys, 
 
 def test_bad_refits_are_one_line_and_exit_2(run_dir, tmp_path, capsys):
     launcher = LAUNCHERS["mountain_car"]
-    car = runner.main(launcher.prog, launcher.envs, launcher.default_env, [*TINY, "--out", str(tmp_path)])
+    car = runner.main(launcher, [*TINY, "--out", str(tmp_path)])
     err = usage_error(evaluate.main, [str(run_dir), "--data", str(car)], capsys)
     assert f"--data {car}: a run of mountain_car" in err and "not of cartpole" in err
     err = usage_error(evaluate.main, [str(run_dir), "--data", str(tmp_path)], capsys)
@@ -175,7 +175,7 @@ def test_replanning_dtype_is_the_runs_unless_the_cpu_lacks_bfloat16(tmp_path, mo
     from pets_torch import precision
 
     launcher = LAUNCHERS["cartpole"]
-    run = runner.main(launcher.prog, launcher.envs, launcher.default_env,
+    run = runner.main(launcher,
                    [*TINY, "--trials", "2", "--dtype", "bfloat16", "--out", str(tmp_path)])
     capsys.readouterr()
     monkeypatch.setattr(precision, "native_bfloat16", lambda device: True)

@@ -29,12 +29,13 @@ def _help(flag: str) -> str:
     ("--optimizer", "(default: the preset's, fast cem (cartpole, inverted_pendulum and "
                     "reacher3d icem); paper cem)"),
     ("--population", "one elite per 10 of them"),
-    ("--replan-every", "(default: the preset's: fast 1 (mountain_car 5); paper 1)"),
+    ("--replan-every", "(default: the preset's: fast 1 (mountain_car and mountain_car_tv 5); paper 1)"),
     ("--max-train-steps", "(default: the preset's: fast 2500; paper none)"),
     ("--index-dim", "(default: the preset's, 8)"),
     ("--prior-scale", "fast 1 (halfcheetah and halfcheetah_gym 0.1); paper 1)"),
     ("--epinet-hidden", "fast 15,15 (pusher and pusher_gym 50,50); paper 15,15)"),
-    ("--dtype", "auto = the preset's (fast bfloat16 (mountain_car float32); paper float32)"),
+    ("--dtype", "auto = the preset's (fast bfloat16 (mountain_car and mountain_car_tv float32); "
+     "paper float32)"),
     ("--threads", "all cores for the ensemble, 1 for the epinet"),
 ])
 def test_launcher_help_shows_the_presets_values(flag, shown):
@@ -43,6 +44,6 @@ def test_launcher_help_shows_the_presets_values(flag, shown):
 
 def test_preset_values_name_the_tasks_away_from_the_common_value():
     assert preset_values(lambda p: p.planner.horizon) == (
-        "fast 25 (halfcheetah, halfcheetah_gym and mountain_car 30); "
+        "fast 25 (halfcheetah, halfcheetah_gym, mountain_car and mountain_car_tv 30); "
         "paper 25 (halfcheetah and halfcheetah_gym 30)")
     assert preset_values(lambda p: p.planner.num_particles) == "fast 5; paper 20"

@@ -49,7 +49,7 @@ def test_launcher_runs_each_variant(tmp_path, launcher, env):
 def _main(launcher: str):
     """The launcher's ``main`` as its module's ``__main__`` calls it, taking ``argv``."""
     spec = LAUNCHERS[launcher]
-    return lambda argv: runner.main(spec.prog, spec.envs, spec.default_env, argv)
+    return lambda argv: runner.main(spec, argv)
 
 
 @pytest.mark.parametrize("launcher", sorted(LAUNCHERS))
@@ -78,6 +78,7 @@ def test_every_family_has_its_launcher_module():
 _XLA_PROBE = """
 import json, os, sys
 from runs.launch import runner
+from runs.launch.launchers import Launcher
 import runs.launch.presets as presets
 seen = {}
 real = presets.make_model
@@ -86,7 +87,7 @@ def spy(name, *args):  # the env as the model is built, then stop: the flags are
     raise SystemExit(0)
 runner.make_model = spy
 try:
-    runner.main("python -m runs.cartpole", {"cartpole": ""}, "cartpole", sys.argv[1:])
+    runner.main(Launcher("python -m runs.cartpole", {"cartpole": ""}, "cartpole"), sys.argv[1:])
 finally:
     print(json.dumps(seen))
 """

@@ -46,7 +46,7 @@ import sys
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 launcher = LAUNCHERS["cartpole"]
-runner.main(launcher.prog, launcher.envs, launcher.default_env, {argv!r})
+runner.main(launcher, {argv!r})
 assert "jax" not in sys.modules, sorted(m for m in sys.modules if m.split(".")[0] == "jax")[:5]
 """
 
@@ -145,3 +145,20 @@ def test_the_rundir_module_is_torch_free() -> None:
     result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                             text=True, timeout=120)
     assert result.returncode == 0, result.stderr
+
+
+def test_run_directory_files_are_named_in_rundir_only() -> None:
+    """No module of ``runs`` outside ``runs/rundir/`` spells a file name of a run directory or
+    a record; each takes it from :mod:`runs.rundir.names`."""
+    import ast
+
+    from runs.rundir import names
+
+    files = {v for k, v in vars(names).items() if k.isupper() and isinstance(v, str)}
+    spelled = [f"{path.relative_to(ROOT)}:{node.lineno}: {node.value}"
+               for path in sorted((ROOT / "runs").rglob("*.py"))
+               if "rundir" not in path.relative_to(ROOT / "runs").parts
+               for node in ast.walk(ast.parse(path.read_text()))
+               if isinstance(node, ast.Constant) and node.value in files]
+    assert files >= {"argv.json", "trials.csv", "compare_argv.json", "run.json"}
+    assert not spelled, spelled

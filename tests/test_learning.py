@@ -33,16 +33,19 @@ def test_learns_cartpole_swingup_fast_preset(model_name):
     """Fast preset, seed 0, 5 MPC trials: the best return must reach 150 (of at most 200). The
     run stops at the first trial that does: the later ones cannot change the verdict.
 
-    Why these numbers: random actions score about -5 and a controller that has not learnt the
-    swing-up stays under ~100, so 150 within 5 trials catches a real regression in the model,
-    planner or task, with margin for float differences between machines. With the preset's
-    iCEM (its default since 2026-12-21; the 2-core AMD EPYC with AVX-512 BF16, bfloat16
-    planning, commit 754bfec) seed 0 scored 18.6, 52.5, 107.1, 166.3 (ensemble) and 3.9, 72.9,
-    121.0, 136.1, 164.4 (epinet) in trials 1-5; with the CEM before it 15.1, 62.4, 134.2, 176.8
-    and 12.6, 70.6, 118.0, 145.9, 177.3 (docs/benchmarks.md, "iCEM with learned models"). The
-    epinet's run is the suite's longest test. A CPU without bfloat16 hardware plans in float32,
-    as the launchers' ``--dtype auto`` does (with CEM on a 2-core AVX2 EPYC the ensemble's took
-    10-25 minutes and the epinet's 13, each beside two other processes).
+    Why 150 within 5 trials: random actions score about -5 and a controller that has not learnt
+    the swing-up stays under ~100, so the bar catches a real regression in the model, planner
+    or task, with margin for float differences between machines.
+
+    Measured with the preset's planner (iCEM), bfloat16 planning, on the 2-core AMD EPYC with
+    AVX-512 BF16, returns of trials 1-5: ensemble 18.6, 52.5, 107.1, 166.3 (stopped there);
+    epinet 3.9, 72.9, 121.0, 136.1, 164.4. With CEM (200 candidates x 5 iterations; the records
+    ``cartpole-{ensemble,epinet}-tsinf-fast-bp0.002-s0``): ensemble 15.1, 62.4, 134.2, 176.8;
+    epinet 12.6, 70.6, 118.0, 145.9, 177.3 (both in docs/benchmarks.md, "iCEM with learned
+    models"). The epinet's run is the suite's longest
+    test. A CPU without bfloat16 hardware plans in float32, as the launchers' ``--dtype auto``
+    does; on a 2-core AVX2 EPYC, with CEM and two other processes beside it, the ensemble's run
+    took 10-25 minutes and the epinet's 13.
     """
     torch.manual_seed(0)  # nothing may depend on it; guards against hidden global RNG use
     threads = torch.get_num_threads()

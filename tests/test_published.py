@@ -2,7 +2,7 @@
 ``pytest -m long``). They run on CUDA when torch sees a GPU, else on the CPU.
 
 - ``paper`` preset, ensemble, seed 0: the published figure less its tolerance
-  (``tests/data/published_pets.json``). GPU-sized: about 6 s per planned action on the 2-core
+  (``runs/data/published_pets.json``). GPU-sized: about 6 s per planned action on the 2-core
   development CPU, so on a CPU a cartpole run alone takes hours.
 - ``fast`` preset, 100 trials: the ensemble's best return on every seed 0-2 at least the
   published figure less its tolerance (reacher3d >= -55, pusher >= -87), and the epinet's best

@@ -51,7 +51,7 @@ def fake_run(root: Path, name: str, returns: list[float], *, model: str = "ensem
         argv += ["--dtype", get_preset(env, "fast").model_config(model).planning_dtype]
     if "--optimizer" not in extra_argv:
         argv += ["--optimizer", "cem"]
-    write_config(run, resolved_settings(launcher.prog, launcher.envs, launcher.default_env, argv))
+    write_config(run, resolved_settings(launcher, argv))
     (run / "argv.json").write_text(json.dumps(argv))
     with (run / "trials.csv").open("w", newline="") as f:
         w = csv.writer(f)
@@ -286,7 +286,7 @@ def test_records_a_real_run(tmp_path):
     from runs.launch import runner
 
     launcher = LAUNCHERS["cartpole"]
-    run = runner.main(launcher.prog, launcher.envs, launcher.default_env,
+    run = runner.main(launcher,
                    ["--trials", "1", "--episode-length", "10", "--population", "20",
                     "--particles", "5", "--horizon", "5", "--epochs", "1", "--threads", "1",
                     "--out", str(tmp_path / "results"), "--no-progress"])
@@ -701,3 +701,22 @@ def test_a_change_of_planning_dtype_at_a_resume_is_in_the_record_and_the_report(
     meta = json.loads((record.record_run(plain, tmp_path / "records", repo=git_repo)
                        / "run.json").read_text())
     assert meta["planning_dtype_changes"] == []
+
+
+def test_a_quick_try_on_shorter_episodes_is_not_scored_against_the_published_figure(
+        tmp_path, git_repo):
+    """A 20-step pusher run's return is over 20 of the published figure's 150 steps: its row
+    says so instead of "reached", and its label keeps it apart from full-length runs."""
+    dest = tmp_path / "records"
+    quick = fake_run(tmp_path, "quick", [-50.0, -10.0, -9.0], env="pusher",
+                     extra_argv=("--episode-length", "20"))
+    record.record_run(quick, dest, repo=git_repo)
+    [rec] = load_records(dest)
+    assert rec.label == "ensemble, episode length 20"
+    [group] = figures.summary_rows([rec], load_published())
+    assert group.other_length == 20 and group.reached is None
+    out = tmp_path / "docs" / "results.md"
+    report.write_report(dest, out, readme=None)
+    row = next(l for l in out.read_text().splitlines()
+               if l.startswith("| pusher | ensemble, episode length 20 |"))
+    assert row.endswith("| -67 in 100 trials | not comparable (20-step episodes) |")

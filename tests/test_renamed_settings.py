@@ -70,14 +70,14 @@ def test_upgrade_config_gives_a_file_from_before_the_init_std_scale_its_value_th
 
 
 def test_a_config_from_before_the_init_std_scale_is_the_same_experiment():
-    new = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
+    new = runner.resolved_settings(LAUNCHER,
                                    ["--optimizer", "cem", "--dtype", "bfloat16"])  # scale 1
     old = json.loads(json.dumps(new))
     del old["planner"]["cem"]["init_std_scale"]
     name = "cartpole-ensemble-tsinf-fast-s0"
     assert record.distinct_name(name, old, new) == name
     assert record.config_changes(old, new) == "" and preset_drift(old) == ""
-    half = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
+    half = runner.resolved_settings(LAUNCHER,
                                     ["--optimizer", "cem", "--init-std-scale", "0.5",
                                      "--dtype", "bfloat16"])
     assert record.distinct_name(name, half, old) == "cartpole-ensemble-tsinf-fast-std0.5-s0"
@@ -88,7 +88,7 @@ def test_a_config_from_before_the_init_std_scale_is_the_same_experiment():
                                           ("epinet", {"min_logvar_gap": 0.0, "num_bases": 1})])
 def test_a_config_from_before_the_bound_floor_and_the_bases_is_the_same_experiment(model, added):
     # the preset's dtype: auto would plan in float32 on a CPU without bfloat16 matmuls
-    new = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
+    new = runner.resolved_settings(LAUNCHER,
                                    ["--model", model, "--dtype", "bfloat16"])
     assert {k: new["model_config"][k] for k in added} == added
     old = json.loads(json.dumps(new))
@@ -99,7 +99,7 @@ def test_a_config_from_before_the_bound_floor_and_the_bases_is_the_same_experime
     assert record.distinct_name(name, old, new) == name
     assert record.config_changes(old, new) == "" and preset_drift(old) == ""
     if model == "epinet":
-        three = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
+        three = runner.resolved_settings(LAUNCHER,
                                          ["--model", model, "--bases", "3", "--particles", "21"])
         assert three["model_config"]["num_bases"] == 3
         assert record.distinct_name(name, three, old).endswith("-bases3-s0")
@@ -114,7 +114,7 @@ def test_read_config_gives_an_old_file_in_todays_names(tmp_path):
 
 
 def test_an_old_and_a_new_config_of_one_run_are_the_same_experiment():
-    new = runner.resolved_settings(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env,
+    new = runner.resolved_settings(LAUNCHER,
                                    ["--model", "epinet", "--dtype", "bfloat16"])
     old = {**new, "model_config": _renamed_back(new["model_config"])}
     assert "inference_dtype" in old["model_config"] and "planning_dtype" not in old["model_config"]
@@ -154,7 +154,7 @@ def test_a_run_directory_with_the_old_key_resumes_to_the_uninterrupted_results(t
     edited back to ``inference_dtype`` (and the config to before ``init_std_scale``), resumes
     and ends with the rows of a run never stopped."""
     def launch(argv):
-        return runner.main(LAUNCHER.prog, LAUNCHER.envs, LAUNCHER.default_env, argv)
+        return runner.main(LAUNCHER, argv)
 
     argv = ["--model", "epinet", *TINY]
     full = launch([*argv, "--out", str(tmp_path / "full")])

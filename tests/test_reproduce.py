@@ -55,7 +55,10 @@ class _Launched(Exception):
 
 
 @pytest.mark.parametrize("args, prog, argv", [
-    (["--task", "cartpole"], "python -m runs.cartpole",
+    (["--task", "cartpole"], "python -m runs.cartpole",  # a CPU: the fast preset
+     ["--env", "cartpole", "--model", "ensemble", "--seed", "0", "--preset", "fast", "--trials",
+      "15", "--device", "cpu", "--out", "results/reproduce"]),
+    (["--task", "cartpole", "--preset", "paper"], "python -m runs.cartpole",
      ["--env", "cartpole", "--model", "ensemble", "--seed", "0", "--preset", "paper", "--trials",
       "15", "--device", "cpu", "--out", "results/reproduce"]),
     (["--task", "pusher", "--model", "epinet", "--trials", "3", "--seed", "2", "--threads", "1",
@@ -73,3 +76,13 @@ def test_the_launcher_gets_the_published_trials_and_the_given_flags(monkeypatch,
     with pytest.raises(_Launched) as run:
         main(args)
     assert run.value.args == (prog, argv)
+
+
+def test_a_best_return_after_the_published_trials_does_not_count(tmp_path):
+    """Cartpole's figure is 180 within 15 trials: a run that reaches 190 only at trial 16 is
+    scored on its first 15 (best 100), and says so."""
+    fig = published()["cartpole"]
+    run = _fake_run(tmp_path, [0.0] + [100.0] * 15 + [190.0])
+    line = report(run, fig)
+    assert line.startswith("cartpole epinet fast: best return 100.0 in 15 trials")
+    assert line.endswith(": not reached")

@@ -82,8 +82,7 @@ def _fake_run_dir(tmp_path, checkpoint: dict) -> Path:
     run_dir = tmp_path / "run"
     run_dir.mkdir()
     (run_dir / "argv.json").write_text(json.dumps(TINY))
-    write_config(run_dir, runner.resolved_settings(launcher.prog, launcher.envs,
-                                                launcher.default_env, TINY))
+    write_config(run_dir, runner.resolved_settings(launcher, TINY))
     torch.save(checkpoint, run_dir / "checkpoint.pt")
     return run_dir
 
@@ -144,8 +143,7 @@ def test_resume_keeps_the_optimizer_the_run_started_with(tmp_path):
     launcher = LAUNCHERS["cartpole"]
     run_dir = _fake_run_dir(tmp_path, {})
     cem_argv = [*TINY, "--optimizer", "cem"]  # what the default resolved to when it was CEM
-    write_config(run_dir, runner.resolved_settings(launcher.prog, launcher.envs,
-                                                launcher.default_env, cem_argv))
+    write_config(run_dir, runner.resolved_settings(launcher, cem_argv))
     saved = json.loads((run_dir / "config.json").read_text())
     assert json.loads((run_dir / "argv.json").read_text()) == TINY
     settings = resolve(launcher, ["--resume", str(run_dir)])
@@ -260,11 +258,16 @@ def test_ctrl_c_names_the_command_that_continues_the_run(tmp_path, monkeypatch, 
         runner.run(settings)
     assert stopped.value.code == 130
     [run_dir] = tmp_path.iterdir()
-    assert capsys.readouterr().err.splitlines() == [
+    note, stop = capsys.readouterr().err.splitlines()
+    assert note == (
         "note: planning in float32, not the preset's bfloat16: cpu has no bfloat16 matmuls in "
-        "hardware; pass --dtype bfloat16 to plan in bfloat16 anyway (emulated, many times slower)",
-        f"interrupted; finished trials are in {run_dir / 'trials.csv'}; continue with: "
-        f"python -m runs.cartpole --resume {run_dir}"]
+        "hardware; pass --dtype bfloat16 to plan in bfloat16 anyway (emulated, many times slower)")
+    head, command = stop.split("; continue with: ")
+    assert head == f"interrupted; finished trials are in {run_dir / 'trials.csv'}"
+    # the command runs as printed: its interpreter is this one (the venv's), not a bare python
+    exe, rest = command.split(" ", 1)
+    assert exe != "python" and Path(exe).resolve() == Path(sys.executable).resolve()
+    assert rest == f"-m runs.cartpole --resume {run_dir}"
 
 
 @pytest.mark.slow

@@ -64,7 +64,9 @@ LAUNCHED = {  # family: (prog, default env, each variant's --env help)
         "halfcheetah_gym": "gymnasium HalfCheetah-v5 (made with the x position kept in obs so "
                            "the reward is exact), 1000 steps"}),
     "mountain_car": ("python -m runs.mountain_car", "mountain_car", {
-        "mountain_car": "gymnasium MountainCarContinuous-v0: sparse +100 at the goal, 999 steps"}),
+        "mountain_car": "gymnasium MountainCarContinuous-v0: sparse +100 at the goal, 999 steps",
+        "mountain_car_tv": "mountain car with a noisy TV: a third observation, U(-1, 1) noise "
+        "at positions -0.8 to -0.65, 0 elsewhere, 999 steps"}),
 }
 
 

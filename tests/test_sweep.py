@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from runs import rundir
-from runs.drive import compare, ray_runs, sweep
+from runs.drive import compare, ray_runs, reuse, sweep
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 from runs.rundir import read_trials
@@ -34,7 +34,7 @@ def _sweep(out: Path, seeds: str, trials: int, extra: list[str], *more: str,
 def _reference(out: Path, seed: int, trials: int, extra: list[str], model: str = "ensemble") -> list[dict]:
     """The same run made by the launcher in this process."""
     launcher = LAUNCHERS["cartpole"]
-    run = runner.main(launcher.prog, launcher.envs, launcher.default_env,
+    run = runner.main(launcher,
                    ["--model", model, "--seed", str(seed), "--trials", str(trials), *extra,
                     "--threads", "1", "--out", str(out), "--no-progress"])
     return read_trials(run / "trials.csv")
@@ -47,7 +47,7 @@ def _results(rows: list[dict]) -> list[dict]:
 def _sweep_run(runs_dir: Path, seed: int) -> Path:
     """The directory holding the sweep's finished cartpole run of ``seed``."""
     for run in sorted(runs_dir.iterdir()):
-        argv = json.loads((run / compare.TAG).read_text())
+        argv = json.loads((run / rundir.COMPARE_ARGV).read_text())
         if argv[argv.index("--seed") + 1] == str(seed) and (run / "trials.csv").is_file():
             rows = read_trials(run / "trials.csv")
             if rows and int(rows[-1]["trial"]) == int(argv[argv.index("--trials") + 1]):
@@ -113,7 +113,7 @@ def test_killed_sweep_restarts_to_the_same_results(tmp_path):
     restarted = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert restarted.returncode == 0, restarted.stderr
     assert "2 runs, 2 done" in restarted.stdout
-    tag = json.loads((killed / compare.TAG).read_text())
+    tag = json.loads((killed / rundir.COMPARE_ARGV).read_text())
     seed = int(tag[tag.index("--seed") + 1])
     assert _sweep_run(out / "runs", seed) == killed  # resumed in place, not started again
     for s in (0, 1):
@@ -131,7 +131,7 @@ def test_failing_run_is_reported_and_the_others_finish(tmp_path):
     spec = next(s for s in sweep.plan_runs(sweep.parse_settings(flags)) if s.seed == "0")
     run = tmp_path / "runs" / "cartpole-ensemble-tsinf-icem-fast-s0"
     run.mkdir(parents=True)
-    (run / compare.TAG).write_text(json.dumps(list(spec.argv)))
+    (run / rundir.COMPARE_ARGV).write_text(json.dumps(list(spec.argv)))
     (run / "argv.json").write_text(json.dumps([*spec.argv, "--out", str(run.parent), "--no-progress"]))
     (run / "config.json").write_text(json.dumps(spec.settings, indent=2))
     (run / "checkpoint.pt").write_bytes(b"cut short")
@@ -177,12 +177,12 @@ def test_bad_flags_are_one_line_and_exit_2(tmp_path, capsys, flags, message):
 def test_canonical_argv_ignores_flag_order_but_not_values():
     a = ["--env", "cartpole", "--seed", "1", "--trials", "5", "--eval-every", "2", "--no-tensorboard"]
     b = ["--no-tensorboard", "--eval-every=2", "--trials", "5", "--env", "cartpole", "--seed", "1"]
-    assert compare.canonical_argv(a) == compare.canonical_argv(b)
-    assert compare.canonical_argv(a) != compare.canonical_argv([*a[:3], "2", *a[4:]])
+    assert reuse.canonical_argv(a) == reuse.canonical_argv(b)
+    assert reuse.canonical_argv(a) != reuse.canonical_argv([*a[:3], "2", *a[4:]])
     # negative values stay with their flag; a repeated flag keeps its order (the last one wins)
-    assert compare.canonical_argv(["--epistemic-bonus", "-0.5"]) == (("--epistemic-bonus", "-0.5"),)
-    assert (compare.canonical_argv(["--seed", "1", "--seed", "2"])
-            != compare.canonical_argv(["--seed", "2", "--seed", "1"]))
+    assert reuse.canonical_argv(["--epistemic-bonus", "-0.5"]) == (("--epistemic-bonus", "-0.5"),)
+    assert (reuse.canonical_argv(["--seed", "1", "--seed", "2"])
+            != reuse.canonical_argv(["--seed", "2", "--seed", "1"]))
 
 
 def _fake_run(runs_dir: Path, name: str, argv: list[str], rows: int, settings: dict,
@@ -190,7 +190,7 @@ def _fake_run(runs_dir: Path, name: str, argv: list[str], rows: int, settings: d
     """A run directory as the launcher leaves it: tag, config, ``rows`` trials, checkpoint."""
     run = runs_dir / name
     run.mkdir(parents=True)
-    (run / compare.TAG).write_text(json.dumps(argv))
+    (run / rundir.COMPARE_ARGV).write_text(json.dumps(argv))
     (run / "config.json").write_text(json.dumps(settings))
     (run / "argv.json").write_text(json.dumps(argv))
     lines = ["trial,return"] + [f"{t},{-t}" for t in range(rows)]
@@ -207,10 +207,10 @@ def test_reuse_and_resume_match_the_flags_in_any_order(tmp_path):
     compare_order = ["--env", "cartpole", "--seed", "1", "--trials", "3", "--threads", "1",
                      "--eval-every", "2"]
     done = _fake_run(tmp_path, "done", sweep_order, 4, settings)
-    assert compare.find_finished_run(tmp_path, compare_order, 3, settings) == done
-    assert compare.find_finished_run(tmp_path, compare_order, 3, {"seed": 2}) is None
-    assert compare.find_finished_run(tmp_path, compare_order, 4, settings) is None  # unfinished
-    assert compare.find_resumable_run(tmp_path, compare_order, settings) == done
+    assert reuse.find_finished_run(tmp_path, compare_order, 3, settings) == done
+    assert reuse.find_finished_run(tmp_path, compare_order, 3, {"seed": 2}) is None
+    assert reuse.find_finished_run(tmp_path, compare_order, 4, settings) is None  # unfinished
+    assert reuse.find_resumable_run(tmp_path, compare_order, settings) == done
 
 
 def test_a_restart_removes_only_starts_killed_before_their_first_checkpoint(tmp_path):
@@ -219,7 +219,7 @@ def test_a_restart_removes_only_starts_killed_before_their_first_checkpoint(tmp_
     partial = _fake_run(tmp_path, "partial", argv, 2, {})
     other = _fake_run(tmp_path, "other", [*argv[:3], "1", *argv[4:]], 1, {}, checkpoint=False)
     reordered = ["--trials", "3", "--seed", "0", "--env", "cartpole"]
-    assert compare.remove_stale_starts(tmp_path, reordered) == [stale]
+    assert reuse.remove_stale_starts(tmp_path, reordered) == [stale]
     assert not stale.exists() and partial.is_dir() and other.is_dir()
 
 
@@ -228,7 +228,7 @@ def test_launcher_flags_are_the_sweeps_own_and_reach_every_run():
 
     s = sweep.parse_settings(["--envs", "cartpole", "--seeds", "0", "--trials", "2",
                               "--population", "30", "--eval-every", "2", "--", "--horizon", "4"])
-    assert s.extra == ("--population", "30", "--eval-every", "2", "--horizon", "4")
+    assert s.extra == ("--population", "30", "--horizon", "4") and s.eval_every == 2
     [spec] = sweep.plan_runs(s)
     assert spec.settings["planner"]["cem"]["population"] == 30 and spec.settings["eval_every"] == 2
     assert spec.settings["planner"]["horizon"] == 4
@@ -239,21 +239,28 @@ def test_launcher_flags_are_the_sweeps_own_and_reach_every_run():
 
 
 def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
-    """The tags (compare_argv.json) that existing sweeps wrote: a plan must build the very same
-    command lines, in the same order, so a restarted sweep finds every run again. Without
-    --trials each task's preset count is written out (paper: cartpole 50, mountain car 30)."""
+    """The tags (compare_argv.json) that existing sweeps wrote: a plan must build command lines
+    that match them, so a restarted sweep finds every run again, and compare's for the same
+    run (``--eval-every`` is the sweep's own flag, as compare's, placed where compare puts it;
+    reuse compares the flags in any order, so tags written with it among the launcher flags
+    still match). Without --trials each task's preset count is written out (paper: cartpole
+    50, mountain car 30)."""
     s = sweep.parse_settings(["--envs", "cartpole,mountain_car", "--epistemic-bonus", "0,0.25",
                               "--seeds", "1", "--cpus-per-run", "2", "--preset", "paper",
                               "--population", "30", "--eval-every", "2", "--", "--horizon", "4"])
-    flags = ["--population", "30", "--eval-every", "2", "--horizon", "4"]
+    flags = ["--population", "30", "--horizon", "4"]
     head = ["--model", "ensemble", "--seed", "1", "--preset", "paper", "--trials"]
-    assert [list(spec.argv) for spec in sweep.plan_runs(s)] == [
-        ["--env", "cartpole", *head, "50", *flags, "--threads", "2"],
-        ["--env", "cartpole", *head, "50", *flags, "--epistemic-bonus", "0.25", "--threads", "2"],
-        ["--env", "mountain_car", *head, "30", *flags, "--threads", "2"],
-        ["--env", "mountain_car", *head, "30", *flags, "--epistemic-bonus", "0.25",
-         "--threads", "2"],
+    tail = ["--eval-every", "2", "--threads", "2"]
+    planned = [list(spec.argv) for spec in sweep.plan_runs(s)]
+    assert planned == [
+        ["--env", "cartpole", *head, "50", *flags, *tail],
+        ["--env", "cartpole", *head, "50", *flags, "--epistemic-bonus", "0.25", *tail],
+        ["--env", "mountain_car", *head, "30", *flags, *tail],
+        ["--env", "mountain_car", *head, "30", *flags, "--epistemic-bonus", "0.25", *tail],
     ]
+    on_disk = ["--env", "cartpole", *head, "50", "--population", "30", "--eval-every", "2",
+               "--horizon", "4", "--threads", "2"]  # as sweeps wrote it before
+    assert reuse.canonical_argv(on_disk) == reuse.canonical_argv(planned[0])
     assert [spec.trials for spec in sweep.plan_runs(s)] == [50, 50, 30, 30]
 
 

@@ -40,6 +40,7 @@ EXPECTED = {
     "halfcheetah": ("PETSHalfCheetah-v0", 18, 6, 1.0, 1000, 24, 18),
     "halfcheetah_gym": ("HalfCheetah-v5", 18, 6, 1.0, 1000, 24, 18),
     "mountain_car": ("MountainCarContinuous-v0", 2, 1, 1.0, 999, 3, 2),
+    "mountain_car_tv": ("PETSMountainCarTV-v0", 3, 1, 1.0, 999, 3, 3),
 }
 
 

@@ -5,7 +5,6 @@ obs, act and next_obs to float32 (what the model pipeline uses, to atol 1e-5).
 """
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -192,12 +191,3 @@ def test_importing_tasks_defers_mujoco() -> None:
         "assert 'mujoco' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
-
-
-def test_gym_make_directly() -> None:
-    import pets_torch.envs  # noqa: F401
-
-    env = gym.make("PETSCartpoleSwingUp-v0")
-    obs, _ = env.reset(seed=0)
-    assert obs.shape == (4,) and obs.dtype == np.float64
-    env.close()

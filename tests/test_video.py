@@ -121,8 +121,9 @@ def test_unknown_backend_does_not_render() -> None:
     assert not video_log._renders_with("no-such-backend")
 
 
-def test_mountain_car_needs_pygame() -> None:
-    reason = video_log.video_unavailable(make_task("mountain_car"))
+@pytest.mark.parametrize("name", ["mountain_car", "mountain_car_tv"])
+def test_mountain_car_needs_pygame(name: str) -> None:
+    reason = video_log.video_unavailable(make_task(name))
     try:
         import pygame  # noqa: F401
     except ImportError:
@@ -165,7 +166,7 @@ def test_cartpole_episode_renders_to_mp4(tmp_path: Path, gl: str) -> None:
     assert (changes > 30).all()  # the cart and pole move in every frame
 
 
-@pytest.mark.parametrize("name", [n for n in TASKS if n != "mountain_car"])
+@pytest.mark.parametrize("name", [n for n in TASKS if not n.startswith("mountain_car")])
 def test_every_mujoco_task_renders(name: str, gl: str) -> None:
     env = make_task(name).make_env(render_mode="rgb_array")
     env.reset(seed=0)
@@ -229,7 +230,7 @@ def test_replay_of_a_checkpoint_writes_a_gif(tmp_path: Path, gl: str, monkeypatc
     threads = torch.get_num_threads()
     launcher = launcher_for("cartpole")
     try:
-        run_dir = runner.main(launcher.prog, launcher.envs, launcher.default_env, [
+        run_dir = runner.main(launcher, [
             "--trials", "1", "--episode-length", "12", "--population", "20", "--particles",
             "5", "--horizon", "5", "--epochs", "1", "--no-progress", "--threads", "1",
             "--out", str(tmp_path)])
@@ -277,7 +278,7 @@ def test_launcher_records_video_and_tensorboard_beside_trials_csv(tmp_path: Path
     from runs.rundir import read_trials
 
     launcher = launcher_for("cartpole")
-    run_dir = runner.main(launcher.prog, launcher.envs, launcher.default_env, [
+    run_dir = runner.main(launcher, [
         "--trials", "2", "--episode-length", "8", "--population", "20", "--particles", "5",
         "--horizon", "4", "--record-video", "2", "--out", str(tmp_path), "--no-progress"])
     assert sorted(p.name for p in run_dir.glob("video_*")) == ["video_trial002.mp4"]

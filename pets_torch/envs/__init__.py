@@ -9,6 +9,9 @@ are in :mod:`pets_torch.envs.params`, with the constants its task shares:
   velocity up front (dt 0.05).
 - ``PETSReacher3D-v0``: the PETS 7-DOF reacher with a 3-D goal in the state (dt 0.02).
 - ``PETSPusher-v0``: the PETS 7-DOF pusher, reward on the pre-step state (dt 0.04).
+- ``PETSMountainCarTV-v0``: gymnasium's continuous mountain car with a noisy TV observed in a
+  band of positions (:mod:`pets_torch.envs.mountain_car_tv`; its constants live there, as it
+  has no MuJoCo to keep out of the task).
 """
 from __future__ import annotations
 
@@ -24,3 +27,8 @@ for _params in PETS_ENVS:
             entry_point=_params.entry_point,
             max_episode_steps=_params.episode_length,
         )
+
+if "PETSMountainCarTV-v0" not in registry:  # numpy only; not a PETS env, so not in PETS_ENVS
+    register(id="PETSMountainCarTV-v0",
+             entry_point="pets_torch.envs.mountain_car_tv:MountainCarTVEnv",
+             max_episode_steps=999)

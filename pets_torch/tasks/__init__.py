@@ -10,8 +10,8 @@ points), so MuJoCo and the env classes load on the first ``gym.make``.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from pets_torch.tasks import cartpole, halfcheetah, inverted_pendulum, mountain_car, pusher, reacher
 from pets_torch.tasks.custom import CUSTOM_PREFIX
@@ -90,6 +90,12 @@ _ENTRIES = (
         # Every step costs -0.1 a^2 <= 0, so a return > 0 means the goal's +100 was paid.
         target_return=1.0,
     ),
+    TaskEntry(
+        mountain_car.mountain_car_tv_task, "mountain_car",
+        "mountain car with a noisy TV: a third observation, U(-1, 1) noise at positions "
+        "-0.8 to -0.65, 0 elsewhere",
+        target_return=1.0,  # as mountain_car: the same reward
+    ),
 )
 
 
@@ -110,7 +116,8 @@ TASKS: dict[str, TaskEntry] = _by_name(_ENTRIES)
 """Registered tasks by name, in registration order.
 
 The ``*_gym`` names are gymnasium's standard versions; the bare names are the PETS paper's
-(envs in ``pets_torch.envs``). ``inverted_pendulum`` and ``mountain_car`` are gymnasium's.
+(envs in ``pets_torch.envs``). ``inverted_pendulum`` and ``mountain_car`` are gymnasium's;
+``mountain_car_tv`` is gymnasium's mountain car with a noisy TV (``pets_torch.envs``).
 """
 
 

@@ -1,8 +1,9 @@
 """The task bundle: everything the planner and the loop know about an environment."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import torch
@@ -70,9 +71,12 @@ class Task:
     """``(obs, pred) -> next_obs``: inverse of ``targ_proc``."""
     env_kwargs: tuple[tuple[str, Any], ...] = ()
     """Extra keyword arguments for ``gymnasium.make``."""
+    region_fn: Callable[[Tensor], Tensor] | None = None
+    """``obs [N, o] -> bool [N]``: states of interest whose share of each trial's steps the
+    loop reports (``TrialResult.region_share``; the noisy TV's band); None: nothing to count."""
 
     @classmethod
-    def for_env(cls, name: str, env: "EnvParams", reward_fn: RewardFn, **fields) -> "Task":
+    def for_env(cls, name: str, env: EnvParams, reward_fn: RewardFn, **fields) -> Task:
         """The task of one of the project's own envs: id, sizes, episode length and action box
         from its ``pets_torch.envs.params`` entry, the rest from ``fields``."""
         return cls(name=name, env_id=env.env_id, obs_dim=env.obs_dim, act_dim=env.act_dim,

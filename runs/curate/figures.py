@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import math
 import statistics
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from runs.curate.records import Published, Record
 
@@ -41,6 +41,9 @@ class GroupSummary:
     published: Published | None
     best_within_published: tuple[float, ...]
     """Best return of each run within the published figure's trials (what the check uses)."""
+    other_length: int | None = None
+    """An episode length of these runs other than the task's (the published figure's), or
+    None: a return over other episodes is not comparable with the figure."""
 
     @property
     def best_mean(self) -> float | None:
@@ -49,7 +52,7 @@ class GroupSummary:
     @property
     def reached(self) -> bool | None:
         """Mean best return within the published trials >= published minus tolerance."""
-        if self.published is None or not self.best_within_published:
+        if self.published is None or not self.best_within_published or self.other_length:
             return None
         return statistics.mean(self.best_within_published) >= self.published.target
 
@@ -137,5 +140,18 @@ def summary_rows(records: Sequence[Record], published: dict[str, Published]) -> 
             task=task, model=model, preset=preset, seeds=tuple(r.seed for r in runs),
             trials=tuple(s.trials for s in sums),
             best=tuple(s.best for s in sums if s.best is not None), published=fig,
-            best_within_published=tuple(b for b in within if b is not None)))
+            best_within_published=tuple(b for b in within if b is not None),
+            other_length=_other_length(task, runs)))
     return out
+
+
+def _other_length(task: str, runs: Sequence[Record]) -> int | None:
+    """The first episode length of ``runs`` that is not ``task``'s own; None where all are
+    (or the task is not a registered one)."""
+    from pets_torch.tasks import TASKS  # torch: only when records are summarised
+
+    if task not in TASKS:
+        return None
+    own = TASKS[task].factory().episode_length
+    return next((int(n) for r in runs if (n := r.config.get("episode_length")) is not None
+                 and int(n) != own), None)

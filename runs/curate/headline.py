@@ -3,8 +3,8 @@ records of full-length runs at today's preset, one per seed; every other record 
 in the report's archive, with the reason, and can never move a headline number."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from runs.curate.record import config_changes
 from runs.curate.records import Record

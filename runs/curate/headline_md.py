@@ -2,7 +2,8 @@
 ``docs/results/headline.json``, by which ``runs.report`` says what a new report changed."""
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from runs.curate.markdown import DASH, table
 from runs.curate.scores import BASELINE, HYBRID, LAST, LEVEL_SHARE, Headline, Row

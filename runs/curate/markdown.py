@@ -3,8 +3,8 @@ links relative to the report."""
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 DASH = "–"
 """What a cell holds where there is no figure."""

@@ -1,8 +1,8 @@
 """The report's plot per task: best return so far against trial, per model and preset."""
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 from runs.curate.figures import best_so_far, groups
 from runs.curate.records import Published, Record

@@ -10,41 +10,28 @@ episode length, training, planner, model) is kept unless ``--replace`` says othe
 """
 from __future__ import annotations
 
-import csv
-import json
 import os
 import shutil
 import sys
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from runs.argtypes import CleanParser
 from runs.launch.names import config_run_name
-from runs.rundir import (
-    ARGV,
-    CODE_JSON,
-    CONFIG,
-    IGNORED_SETTINGS,
-    LEARNING_CURVE,
-    RECORDS,
-    REPO,
-    TRIALS,
-    RunFileError,
-    cpu_model,
-    git_commit,
-    plot_learning_curve,
-    read_argv,
-    read_json,
-    resume_changes,
-    upgrade_config,
-)
+from runs.rundir.atomic import write_file
+from runs.rundir.config import IGNORED_SETTINGS, upgrade_config
+from runs.rundir.errors import RunFileError, RunWriteError
+from runs.rundir.json_files import json_bytes, read_argv, read_json
+from runs.rundir.names import ARGV, CODE_JSON, CONFIG, LEARNING_CURVE, RECORDS, RUN_JSON, TRIALS
+from runs.rundir.provenance import REPO, cpu_model, git_commit, resume_changes
+from runs.rundir.trials import plot_learning_curve, read_trial_table
 
 DEFAULT_DEST = RECORDS
 COPIED = (CONFIG, TRIALS, LEARNING_CURVE)
 """The files a record copies from its run directory."""
-RUN_JSON = "run.json"
 NEEDED_COLUMNS = ("trial", "return", "wall_s")
 
 
@@ -238,7 +225,7 @@ class RunMeta:
         return asdict(self)
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> "RunMeta":
+    def from_json(cls, data: dict[str, Any]) -> RunMeta:
         return cls(**{**data, "machine": Machine(**data["machine"]),
                       "resumed_with": tuple(data.get("resumed_with", ())),
                       "planning_dtype_changes": tuple(data.get("planning_dtype_changes", ())),
@@ -290,12 +277,10 @@ def read_run_dir(run_dir: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
     config = upgrade_config(_read_json(config_path))
     if not isinstance(config.get("task"), str):
         raise RecordError(f"{config_path}: no \"task\"")
-    with trials_path.open(newline="") as f:
-        reader = csv.DictReader(f)
-        missing = [c for c in NEEDED_COLUMNS if c not in (reader.fieldnames or ())]
-        if missing:
-            raise RecordError(f"{trials_path}: no column {', '.join(missing)}")
-        rows = list(reader)
+    columns, rows = read_trial_table(trials_path)
+    missing = [c for c in NEEDED_COLUMNS if c not in columns]
+    if missing:
+        raise RecordError(f"{trials_path}: no column {', '.join(missing)}")
     if not rows:
         raise RecordError(f"{trials_path}: no finished trial yet")
     for i, row in enumerate(rows, start=2):  # line numbers as an editor shows them
@@ -484,7 +469,10 @@ def _write_record(run_dir: Path, target: Path, meta: RunMeta, redraw: bool) -> N
             shutil.copy2(run_dir / name, staging / name)
     if redraw:
         plot_learning_curve(staging, target.name)
-    (staging / RUN_JSON).write_text(json.dumps(meta.to_json(), indent=2) + "\n")
+    try:
+        write_file(staging / RUN_JSON, json_bytes(meta.to_json(), indent=2))
+    except RunWriteError as err:
+        raise RecordError(str(err)) from None
     if target.exists():
         shutil.rmtree(target)
     staging.rename(target)

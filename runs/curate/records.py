@@ -2,15 +2,19 @@
 :class:`Record` objects, and the published figures they are checked against."""
 from __future__ import annotations
 
-import csv
-import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
-from runs.curate.record import DEFAULT_DEST, RUN_JSON, RecordError, RunMeta, planner_settings
+from runs.curate.record import DEFAULT_DEST, RecordError, RunMeta, planner_settings
 from runs.launch.names import optimizer_of
-from runs.rundir import CONFIG, PUBLISHED, TRIALS, RunFileError, jsonable, read_json, upgrade_config
+from runs.rundir.config import upgrade_config
+from runs.rundir.errors import RunFileError
+from runs.rundir.json_files import jsonable, read_json
+from runs.rundir.names import CONFIG, RUN_JSON, TRIALS
+from runs.rundir.published import PUBLISHED, read_published
+from runs.rundir.trials import read_trials
 
 
 @dataclass(frozen=True)
@@ -87,7 +91,7 @@ class Record:
 
 def load_published(path: Path = PUBLISHED) -> dict[str, Published]:
     """The published figures by task."""
-    data = json.loads(path.read_text())
+    data = read_published(path)
     return {task: Published(float(v["return"]), int(v["trials"]), float(v["tolerance"]),
                             str(v.get("source", "")))
             for task, v in data.items() if not task.startswith("_")}
@@ -114,6 +118,12 @@ def preset_drift(config: dict) -> str:
     now = planner_settings(today)
     diffs = [f"{label} {value}" for label, value in planner_settings(config).items()
              if value != now.get(label)]
+    from pets_torch.tasks import TASKS
+
+    length = config.get("episode_length")
+    if config["task"] in TASKS and length is not None and (
+            int(length) != TASKS[config["task"]].factory().episode_length):
+        diffs.append(f"episode length {length}")  # its returns are over other episodes
     return ", ".join(diffs)
 
 
@@ -130,8 +140,7 @@ def load_record(path: Path) -> Record:
         raise RecordError(f"{path / RUN_JSON}: not a run record ({type(err).__name__}: "
                           f"{err})") from None
     try:
-        with (path / TRIALS).open(newline="") as f:
-            rows = list(csv.DictReader(f))
+        rows = read_trials(path / TRIALS)
         planner = config.get("planner") or {}
         return Record(
             path=path, task=config["task"], model=config["model"], preset=config["preset"],
@@ -172,14 +181,12 @@ def load_records(root: Path = DEFAULT_DEST) -> list[Record]:
 
 def trials_column(record: Record, column: str) -> list[str]:
     """``column`` of the record's ``trials.csv``, one cell per trial, ``nan`` where empty."""
-    with (record.path / TRIALS).open(newline="") as f:
-        return [row.get(column) or "nan" for row in csv.DictReader(f)]
+    return [row.get(column) or "nan" for row in read_trials(record.path / TRIALS)]
 
 
 def column_at(record: Record, column: str, trial: int) -> float | None:
     """``column`` of the record's ``trials.csv`` at ``trial``; None where empty or not run."""
-    with (record.path / TRIALS).open(newline="") as f:
-        for row in csv.DictReader(f):
-            if int(row["trial"]) == trial and row.get(column):
-                return float(row[column])
+    for row in read_trials(record.path / TRIALS):
+        if int(row["trial"]) == trial and row.get(column):
+            return float(row[column])
     return None

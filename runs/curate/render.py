@@ -2,8 +2,8 @@
 from __future__ import annotations
 
 import statistics
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from runs.curate.figures import (
     AT_TRIALS,
@@ -35,7 +35,7 @@ _INTRO = (
     "RUN_DIR` (config.json, trials.csv, learning_curve.png and run.json per run); do not "
     "edit by hand. Returns are of MPC trials (trial 0, random actions, is left out). "
     "Published figures are read off the PETS paper's plots "
-    "(`tests/data/published_pets.json`); the check compares the mean over seeds of the "
+    "(`runs/data/published_pets.json`); the check compares the mean over seeds of the "
     "best return within the published trials with the published return minus its "
     "tolerance. Wall times are as the runs saw them, including whatever else shared "
     "the machine, which run.json does not record (docs/benchmarks.md has idle-machine "
@@ -212,6 +212,8 @@ def _published_cell(fig: Published | None) -> str:
 
 def _check_cell(g: GroupSummary) -> str:
     fig = g.published
+    if fig is not None and g.other_length:
+        return f"not comparable ({g.other_length}-step episodes)"
     if fig is None or g.reached is None:
         return DASH
     mean = statistics.mean(g.best_within_published)

@@ -1,14 +1,14 @@
 """``python -m runs.report``: ``docs/results.md``, a plot per task and the README's results
 summary, all from the records ``python -m runs.record`` keeps under ``docs/results``.
 
-Every number comes from a record (or the published figures in tests/data), none by hand.
+Every number comes from a record (or the published figures in runs/data), none by hand.
 """
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 from runs.argtypes import CleanParser
 from runs.curate.headline import HEADLINE_TRIALS, select
@@ -28,7 +28,7 @@ from runs.curate.record import DEFAULT_DEST, RecordError
 from runs.curate.records import load_published, load_records
 from runs.curate.render import MARKERS, readme_summary, render_report, replace_between_markers
 from runs.curate.scores import headline
-from runs.rundir import PUBLISHED
+from runs.rundir.published import PUBLISHED
 
 VERDICT_MARKERS = ("<!-- verdict:start -->", "<!-- verdict:end -->")
 """The lines of the verdict page (docs/hybrid.md) between which the headline's tables go."""
@@ -109,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--readme", type=Path, default=Path("README.md"),
                    help="file whose results-summary markers get the summary (default: %(default)s)")
     p.add_argument("--published", type=Path, default=PUBLISHED,
-                   help="published figures by task (default: tests/data/published_pets.json)")
+                   help="published figures by task (default: runs/data/published_pets.json)")
     p.add_argument("--verdict", type=Path, default=Path("docs") / "hybrid.md",
                    help=f"file whose {VERDICT_MARKERS[0]} markers get the headline's tables "
                         "(default: %(default)s)")

@@ -6,8 +6,8 @@ mean and IQM and the probability that the epinet beats the ensemble; and a verdi
 from __future__ import annotations
 
 import statistics
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
 from runs.curate.figures import best_within
 from runs.curate.headline import HEADLINE_MODELS, HEADLINE_TRIALS, Selection

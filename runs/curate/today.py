@@ -12,7 +12,7 @@ where it ran, how many trials it was asked for (the headline asks that it ran it
 planning dtype that ``--dtype auto`` picks by CPU (the tables name each record's dtype)."""
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _todays(task: str, model: str, seed: int, flags: tuple[str, ...]) -> dict[str, Any] | None:
     # the launchers import torch: only when a record is named or a report written
     from pets_torch.tasks import TASKS

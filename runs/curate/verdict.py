@@ -4,7 +4,8 @@ one-line verdict."""
 from __future__ import annotations
 
 import statistics
-from typing import Sequence, cast
+from collections.abc import Sequence
+from typing import cast
 
 from runs.curate.figures import best_within
 from runs.curate.markdown import num, small, table

@@ -4,9 +4,31 @@ equals the one built today, so every tool must build the same one for the same r
 from __future__ import annotations
 
 import argparse
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from runs.launch.flags import add_flag, flag_keywords
+
+OWNED_FLAGS = ("--env", "--model", "--seed", "--epistemic-bonus", "--eval-every", "--preset",
+               "--trials", "--out", "--threads", "--resume", "--no-progress")
+"""Launcher flags that compare and sweep set themselves, from flags of their own; the others
+they take as the launchers define them and pass to every run (:func:`add_launcher_flags`);
+after ``--`` they are refused, as they would silently override the tool's own."""
+
+
+def model_label(model: str, bonus: str, bonuses: Sequence[str]) -> str:
+    """A run's row in compare's and sweep's tables: the model, with its bonus unless every
+    run is plain PETS (``bonuses`` are all the bonuses the tool runs, as typed)."""
+    return model if all(not float(b) for b in bonuses) else f"{model} β={bonus}"
+
+
+def preset_trials(launcher: Any, env: str, model: str, preset: str, flags: Sequence[str]) -> int:
+    """The trial count of ``env``'s ``preset`` for ``model`` with ``flags``: what compare and
+    sweep run when ``--trials`` is not given, written out so that a run's tag says it."""
+    from runs.launch.runner import resolved_settings  # the launchers import torch
+
+    probe = ["--env", env, "--model", model, "--preset", preset, *flags]
+    return int(resolved_settings(launcher, probe)["trials"])
 
 
 def run_argv(env: str, model: str, bonus: str, seed: str, trials: int, preset: str,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import json
 import os
 import sys
 import time
@@ -13,18 +12,11 @@ from pathlib import Path
 
 import torch
 
-from runs.drive.compare import (
-    TAG,
-    canonical_argv,
-    find_resumable_run,
-    remove_stale_starts,
-    tagged_runs,
-    trial_rows,
-)
+from runs.drive.reuse import canonical_argv, launch_argv, tagged_runs, tagger, trial_rows
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.models import XLA_ONE_THREAD
-from runs.rundir import TRIALS
+from runs.rundir.names import COMPARE_ARGV, TRIALS
 
 MAX_RETRIES = 2
 """Ray reruns a task whose worker or node died (not one that raised); the rerun resumes from the
@@ -98,17 +90,12 @@ def execute_run(spec: RunSpec, runs_dir: str, threads: int) -> str:
     l = LAUNCHERS[spec.launcher]
     runs = Path(runs_dir)
     # Looked for here, not in the driver, so Ray's rerun after a lost worker resumes too.
-    partial = find_resumable_run(runs, spec.argv, spec.settings)
-    if partial is None:
-        for run in remove_stale_starts(runs, spec.argv):
-            print(f"removed {run}: started and killed before its first checkpoint", file=sys.stderr)
-    argv = (["--resume", str(partial), "--no-progress"] if partial is not None
-            else [*spec.argv, "--out", str(runs), "--no-progress"])
-    tag = lambda d: (d / TAG).write_text(json.dumps(list(spec.argv)))  # noqa: E731
+    argv = launch_argv(runs, spec.argv, spec.settings, spec.label)
+    tag = tagger(spec.argv)
     tail = _Tail(sys.stderr)
     try:
         with contextlib.redirect_stderr(tail), contextlib.redirect_stdout(io.StringIO()):
-            run_dir = runner.main(l.prog, l.envs, l.default_env, argv, on_start=tag)
+            run_dir = runner.main(l, argv, on_start=tag)
     except SystemExit as err:  # the launcher's one-line flag errors (exit 2), Ctrl-C (130)
         raise RunFailed(tail.last_line() or f"exit code {err.code}") from None
     except Exception as err:  # noqa: BLE001 - any error of the run is reported, not fatal
@@ -180,8 +167,8 @@ def _refresh(states: list[RunState], runs_dir: Path, started: float) -> None:
         if not dirs:
             continue
         # several: stale starts killed before a checkpoint; the latest written is live
-        st.run_dir = max(dirs, key=lambda d: _mtime(d / TRIALS, d / TAG))
-        if _mtime(st.run_dir / TAG) >= started:
+        st.run_dir = max(dirs, key=lambda d: _mtime(d / TRIALS, d / COMPARE_ARGV))
+        if _mtime(st.run_dir / COMPARE_ARGV) >= started:
             st.state = "running"
 
 

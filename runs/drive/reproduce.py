@@ -1,10 +1,11 @@
-"""``python -m runs.reproduce --task cartpole --model ensemble``: run a task (paper preset by
-default) and print its best return beside the published PETS figure (tests/data)."""
+"""``python -m runs.reproduce --task cartpole --model ensemble``: run a task (the paper preset
+on a GPU, the fast one on a CPU, by default) and print its best return within the published
+trials beside the published PETS figure (runs/data)."""
 from __future__ import annotations
 
-import json
+import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from runs.argtypes import CleanParser
 from runs.drive.plan import run_argv
@@ -12,12 +13,16 @@ from runs.launch import runner
 from runs.launch.flags import add_flag
 from runs.launch.owners import launcher_for
 from runs.launch.settings import resolve
-from runs.rundir import CONFIG, PUBLISHED, TRIALS, read_json, read_trials, upgrade_config
+from runs.rundir.config import upgrade_config
+from runs.rundir.json_files import read_json
+from runs.rundir.names import CONFIG, TRIALS
+from runs.rundir.published import read_published
+from runs.rundir.trials import read_trials
 
 
 def published() -> dict[str, dict]:
     """The published figures by task (figure readings; see the file's ``_note``)."""
-    data = json.loads(PUBLISHED.read_text())
+    data = read_published()
     return {k: v for k, v in data.items() if not k.startswith("_")}
 
 
@@ -33,7 +38,9 @@ def build_parser(figures: dict[str, dict]) -> CleanParser:
     p = CleanParser(prog="python -m runs.reproduce", description=__doc__.split("\n\n")[0])
     p.add_argument("--task", required=True, choices=tuple(figures))
     add_flag(p, "--model")
-    add_flag(p, "--preset", default="paper")
+    add_flag(p, "--preset", default=None,
+             help="fast or paper (default: paper with --device cuda; fast on a CPU, where the "
+                  "paper's hyperparameters take many seconds per action)")
     add_flag(p, "--trials", help="MPC trials (default: the published figure's)")
     add_flag(p, "--seed")
     add_flag(p, "--device")
@@ -50,8 +57,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.resume is not None:
         launch = ["--resume", str(args.resume)]
     else:
+        preset = args.preset or ("paper" if args.device == "cuda" else "fast")
+        if args.preset is None and preset == "fast":
+            print("note: the fast preset, on a CPU; --preset paper runs the paper's "
+                  "hyperparameters (GPU-sized)", file=sys.stderr)
         launch = run_argv(args.task, args.model, "0", str(args.seed), args.trials or fig["trials"],
-                          args.preset, ["--device", args.device, "--out", str(args.out)],
+                          preset, ["--device", args.device, "--out", str(args.out)],
                           threads=args.threads)
     run_dir = runner.run(resolve(launcher_for(args.task), launch))
     print(report(run_dir, fig))
@@ -61,9 +72,9 @@ def report(run_dir: Path, fig: dict) -> str:
     """One line: the run's best return and trials beside the published figure."""
     config = upgrade_config(read_json(run_dir / CONFIG))
     rows = read_trials(run_dir / TRIALS)
-    best = best_return(run_dir)
+    best = best_return(run_dir, fig["trials"])
     ok = best >= fig["return"] - fig["tolerance"]
     return (f"{config['task']} {config['model']} {config['preset']}: best return {best:.1f} in "
-            f"{len(rows) - 1} trials; published about {fig['return']:g} within {fig['trials']} "
+            f"{min(len(rows) - 1, fig['trials'])} trials; published about {fig['return']:g} within {fig['trials']} "
             f"trials (tolerance {fig['tolerance']:g}): {'reached' if ok else 'not reached'}")
 

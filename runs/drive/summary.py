@@ -8,7 +8,8 @@ import statistics
 from dataclasses import dataclass
 from pathlib import Path
 
-from runs.rundir import TRIALS, read_trials
+from runs.rundir.names import TRIALS
+from runs.rundir.trials import read_trials
 
 
 @dataclass(frozen=True)

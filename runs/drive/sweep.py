@@ -17,9 +17,9 @@ import json
 import math
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 from runs.argtypes import (
     CleanParser,
@@ -32,21 +32,27 @@ from runs.argtypes import (
     positive_int,
 )
 from runs.drive import compare, summary
-from runs.drive.compare import find_finished_run
-from runs.drive.plan import add_launcher_flags, flag_value, given_flags, run_argv
+from runs.drive.plan import (
+    OWNED_FLAGS,
+    add_launcher_flags,
+    flag_value,
+    given_flags,
+    model_label,
+    preset_trials,
+    run_argv,
+)
 from runs.drive.ray_runs import RayOptions, RunSpec, RunState, format_table, run_on_ray
+from runs.drive.reuse import find_finished_run
 from runs.launch import runner
 from runs.launch.flags import add_flag, model_name
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.models import MODELS
+from runs.launch.owners import launcher_for
 
 SWEEP_RECORD = "sweep.json"
 """``--out/sweep.json``: the sweep's own command line, rewritten at every start; its mtime is
 the start time the table's running/queued split is measured against (the same clock as the
 run directories' files, even when the driver runs on another machine)."""
-OWNED_FLAGS = ("--env", "--model", "--seed", "--preset", "--trials", "--epistemic-bonus",
-               "--out", "--threads", "--resume", "--no-progress")
-"""Launcher flags the sweep sets itself; after ``--`` they would silently override its own."""
 TASK_NAMES = tuple(sorted(env for launcher in LAUNCHERS.values() for env in launcher.envs))
 """What ``--envs`` takes: the tasks of every launcher."""
 
@@ -81,6 +87,8 @@ class SweepSettings:
     ``--``."""
     refresh_s: float = 5.0
     """Seconds between progress tables."""
+    eval_every: int = 0
+    """Every this many trials an evaluation episode planned without the bonus (0: none)."""
 
 
 def ray_gpus(text: str) -> float:
@@ -106,6 +114,7 @@ def build_parser() -> CleanParser:
     p.add_argument("--seeds", type=csv_of(nonnegative_int), default=["0", "1", "2"],
                    help="default: 0,1,2")
     add_flag(p, "--preset")
+    add_flag(p, "--eval-every")
     p.add_argument("--trials", type=positive_int, default=None,
                    help="MPC trials per run (default: each task's preset)")
     p.add_argument("--cpus-per-run", type=positive_int, default=1, metavar="C",
@@ -146,7 +155,8 @@ def parse_settings(argv: Sequence[str] | None) -> SweepSettings:
     return SweepSettings(envs=tuple(a.envs), models=tuple(a.models), bonuses=tuple(a.epistemic_bonus),
                          seeds=tuple(a.seeds), preset=a.preset, trials=a.trials,
                          cpus_per_run=a.cpus_per_run, gpus_per_run=a.gpus_per_run,
-                         address=a.address, out=a.out, extra=tuple(extra), refresh_s=a.refresh)
+                         address=a.address, out=a.out, extra=tuple(extra), refresh_s=a.refresh,
+                         eval_every=a.eval_every)
 
 
 def plan_runs(s: SweepSettings) -> list[RunSpec]:
@@ -154,17 +164,14 @@ def plan_runs(s: SweepSettings) -> list[RunSpec]:
     here, with the launcher's one-line error, before anything starts."""
     specs = []
     for env in s.envs:
-        name = next(k for k, launcher in LAUNCHERS.items() if env in launcher.envs)
-        l = LAUNCHERS[name]
+        l = launcher_for(env)
+        name = next(k for k, launcher in LAUNCHERS.items() if launcher is l)
         for model, bonus, seed in itertools.product(s.models, s.bonuses, s.seeds):
-            trials = s.trials
-            if trials is None:  # the preset's count, written out so the tag says it
-                probe = ["--env", env, "--model", model, "--preset", s.preset, *s.extra]
-                trials = runner.resolved_settings(l.prog, l.envs, l.default_env, probe)["trials"]
+            trials = s.trials or preset_trials(l, env, model, s.preset, s.extra)
             # the runs' threads are Ray's CPUs, so compare's --threads C reuses them
-            argv = run_argv(env, model, bonus, seed, trials, s.preset, s.extra,
+            argv = run_argv(env, model, bonus, seed, trials, s.preset, s.extra, s.eval_every,
                             threads=s.cpus_per_run)
-            settings = runner.resolved_settings(l.prog, l.envs, l.default_env, argv)
+            settings = runner.resolved_settings(l, argv)
             specs.append(RunSpec(env, model, bonus, seed, name, tuple(argv), trials, settings))
     return specs
 
@@ -178,7 +185,7 @@ def write_summaries(s: SweepSettings, states: list[RunState], out: Path) -> dict
         runs: dict[str, list[Path]] = {}
         for st in states:
             if st.spec.env == env and st.state in ("done", "reused") and st.run_dir is not None:
-                label = st.spec.model if len(s.bonuses) == 1 else f"{st.spec.model} β={st.spec.bonus}"
+                label = model_label(st.spec.model, st.spec.bonus, s.bonuses)
                 runs.setdefault(label, []).append(st.run_dir)
         if not runs:
             continue

@@ -24,15 +24,22 @@ queued kernels count where they run. The epinet's JAX side then runs on the GPU 
 arrays crossing the DLPack bridge; one untimed action is watched (:func:`bridge.dlpack.
 watch_crossings`, and JAX's transfer guard set to disallow) to report whether any crossing
 went through host memory or copied.
+
+``--profile N`` adds, per model, torch.profiler's op table over N actions of the same planner
+(ops by self CPU time): which ops an action's time goes to, where the bound and floor say only
+how far it is from its matmuls.
 """
 from __future__ import annotations
 
+import argparse
 import contextlib
+import functools
 import os
 import statistics
 import time
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
-from typing import Callable, Iterator, Protocol, Sequence, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import torch
@@ -41,8 +48,9 @@ import torch.nn.functional as F
 from pets_torch.cem import OPTIMIZERS
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Streams
-from pets_torch.mpc import PROPAGATIONS, MPCPlanner
+from pets_torch.mpc import PROPAGATIONS, MPCPlanner, PlannerConfig
 from pets_torch.tasks import TASKS, make_task
+from pets_torch.tasks.task import Task
 from runs.argtypes import CleanParser, finite_float, nonnegative_int, positive_int, widths
 from runs.launch.models import MODELS, default_threads, model_entry
 from runs.launch.presets import PRESET_NAMES, Preset, get_preset, make_model, on_device
@@ -173,7 +181,8 @@ def matmul_bound_seconds(shape: NetworkShape, rows: int, repeats: int = 20,
         a = torch.randn(shape.groups, per, i, generator=g).to(device=device, dtype=dt)
         w = torch.randn(shape.groups, i, o, generator=g).to(device=device, dtype=dt)
         out = torch.empty(shape.groups, per, o, dtype=dt, device=device)
-        total += median_seconds(lambda: torch.bmm(a, w, out=out), 3, repeats, sync, inner)
+        total += median_seconds(functools.partial(torch.bmm, a, w, out=out), 3, repeats, sync,
+                                inner)
     return total
 
 
@@ -188,7 +197,8 @@ def swish_seconds(shape: NetworkShape, rows: int, repeats: int = 20, device: str
     for k, _, o in shape.swished():
         h = torch.randn(shape.groups, per, o, generator=g).to(
             device=device, dtype=shape.layer_dtype(k))
-        total += median_seconds(lambda: F.silu(h, inplace=True), 3, repeats, sync, inner)
+        total += median_seconds(functools.partial(F.silu, h, inplace=True), 3, repeats, sync,
+                                inner)
     return total
 
 
@@ -338,20 +348,48 @@ class BenchResult:
         return max(0.0, 1 - self.network_ms / self.ms_per_action)
 
 
-def bench(model_name: str, task_name: str, preset: Preset, repeats: int, warmup: int = 2,
-          bonus: float = 0.0, device: str = "cpu") -> BenchResult:
-    """Time one plan of ``model_name`` on ``task_name`` under ``preset`` (every iteration run)
-    on torch device ``device``."""
+def fitted_planner(model_name: str, task_name: str, preset: Preset, cfg: PlannerConfig,
+                   device: str) -> tuple[Task, DynamicsModel, MPCPlanner, np.ndarray]:
+    """The task, ``model_name`` fit once on 256 random transitions (real weights, so the
+    planner's work is that of a trained model), its planner under ``cfg``, and the
+    all-zeros observation every timed action plans from."""
     task = make_task(task_name)
-    entry = model_entry(model_name)
-    cfg = replace(preset.planner, epistemic_bonus=bonus)
     model = make_model(model_name, task, preset, Streams.from_seed(0, device), device)
     g = torch.Generator(device=device).manual_seed(0)
     x = torch.randn(256, task.model_in_dim, generator=g, device=device)
     y = 0.1 * torch.randn(256, task.model_out_dim, generator=g, device=device)
-    model.fit(x, y, g)  # real weights
+    model.fit(x, y, g)
     planner = MPCPlanner(task, model, cfg, Streams.from_seed(0, device).plan, device)
-    obs = np.zeros(task.obs_dim, dtype=np.float32)
+    return task, model, planner, np.zeros(task.obs_dim, dtype=np.float32)
+
+
+def profile_actions(model_name: str, task_name: str, preset: Preset, actions: int,
+                    warmup: int = 1, device: str = "cpu", rows: int = 30) -> str:
+    """torch.profiler's op table (``rows`` ops by self CPU time) over ``actions`` actions of
+    the bench's planner after ``warmup`` untimed ones: where an action's time goes, op by op.
+    The epinet's JAX work shows only as the bridge's calls, not as XLA's ops."""
+    from torch.profiler import ProfilerActivity, profile
+
+    _, _, planner, obs = fitted_planner(model_name, task_name, preset, preset.planner, device)
+    for _ in range(warmup):
+        planner.act(obs)
+    activities = [ProfilerActivity.CPU]
+    if torch.device(device).type == "cuda":
+        activities.append(ProfilerActivity.CUDA)
+    with profile(activities=activities) as prof:
+        for _ in range(actions):
+            planner.act(obs)
+        synchronizer(device)()
+    return str(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=rows))
+
+
+def bench(model_name: str, task_name: str, preset: Preset, repeats: int, warmup: int = 2,
+          bonus: float = 0.0, device: str = "cpu") -> BenchResult:
+    """Time one plan of ``model_name`` on ``task_name`` under ``preset`` (every iteration run)
+    on torch device ``device``."""
+    entry = model_entry(model_name)
+    cfg = replace(preset.planner, epistemic_bonus=bonus)
+    task, model, planner, obs = fitted_planner(model_name, task_name, preset, cfg, device)
     sync = synchronizer(device)
     seconds = median_seconds(lambda: planner.act(obs), warmup, repeats, sync)
     bridge = check_bridge(lambda: planner.act(obs), device) if entry.uses_xla else None
@@ -463,7 +501,39 @@ def build_parser() -> CleanParser:
                    help="also time planning with this epistemic bonus beta and print the cost ratio")
     p.add_argument("--train-rows", type=nonnegative_int, default=0,
                    help="also time one fit on this many transitions (default: off)")
+    p.add_argument("--profile", type=nonnegative_int, default=0, metavar="N",
+                   help="also print torch.profiler's op table over N actions (default: off)")
     return p
+
+
+def _extras(name: str, args: argparse.Namespace, preset: Preset, r: BenchResult,
+            device: str) -> None:
+    """What ``runs.bench`` prints of ``name`` beyond its timing: the bridge's watched action,
+    and where asked the bonus's cost, a fit's time and torch.profiler's table."""
+    if r.bridge is not None:
+        print(f"  {name:8s} bridge: {r.bridge.summary()}")
+    if args.bonus:
+        rb = bench(name, args.task, preset, args.repeats, args.warmup, args.bonus, device)
+        print(f"  {name:8s} with bonus {args.bonus:g}: {rb.ms_per_action:.1f} ms/action "
+              f"= {rb.ms_per_action / r.ms_per_action:.2f}x without")
+    if args.train_rows:
+        seconds = bench_training(name, args.task, preset, args.train_rows, device)
+        print(f"  {name:8s} training: {seconds:.2f} s per fit on {args.train_rows} transitions")
+    if args.profile:
+        print(f"  {name:8s} profile of {args.profile} actions:")
+        print(profile_actions(name, args.task, preset, args.profile, args.warmup, device))
+
+
+def result_lines(name: str, threads: int, r: BenchResult) -> str:
+    """A model's timing in three lines of at most 90 characters: the time per action, then
+    against the bound and the floor, then the network's share."""
+    pad = " " * (len(name) + 3)
+    return (f"  {name}: {r.ms_per_action:.1f} ms per action, {r.gflop_per_action:.2f} GFLOP, "
+            f"{threads} thread{'s' if threads != 1 else ''}, {r.dtype}\n"
+            f"{pad}bound {r.bound_ms:.1f} ms (the planner takes {r.over_bound:.2f}x it), "
+            f"floor {r.floor_ms:.1f} ms ({r.over_floor:.2f}x)\n"
+            f"{pad}network {r.network_ms:.1f} ms; {100 * r.outside_network:.0f}% of the time "
+            "outside it")
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -500,21 +570,8 @@ def main(argv: Sequence[str] | None = None) -> None:
                 if "jax" not in str(err):
                     raise
                 p.error(str(err).splitlines()[0])
-            print(f"  {name:8s} {torch.get_num_threads()} threads {r.dtype:8s} "
-                  f"{r.ms_per_action:8.1f} ms/action {r.gflop_per_action:7.2f} GFLOP/action  "
-                  f"bound {r.bound_ms:7.1f} ms  planner/bound {r.over_bound:4.2f}x "
-                  f"({100 / r.over_bound:3.0f}% of it)  floor {r.floor_ms:7.1f} ms  "
-                  f"planner/floor {r.over_floor:4.2f}x  network {r.network_ms:7.1f} ms  "
-                  f"outside network {100 * r.outside_network:3.0f}%")
-            if r.bridge is not None:
-                print(f"  {name:8s} bridge: {r.bridge.summary()}")
-            if args.bonus:
-                rb = bench(name, args.task, preset, args.repeats, args.warmup, args.bonus, device)
-                print(f"  {name:8s} with bonus {args.bonus:g}: {rb.ms_per_action:.1f} ms/action "
-                      f"= {rb.ms_per_action / r.ms_per_action:.2f}x without")
-            if args.train_rows:
-                s = bench_training(name, args.task, preset, args.train_rows, device)
-                print(f"  {name:8s} training: {s:.2f} s per fit on {args.train_rows} transitions")
+            print(result_lines(name, torch.get_num_threads(), r))
+            _extras(name, args, preset, r, device)
     if {"epinet", "ensemble"} <= results.keys():
         ratio = results["epinet"].ms_per_action / results["ensemble"].ms_per_action
         print(f"  epinet / ensemble planning time: {ratio:.2f}x")

@@ -11,15 +11,18 @@ value, before it replaces it.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import torch
 
 from runs.argtypes import CleanParser
 from runs.launch.settings import fail
-from runs.rundir import CHECKPOINT, PLAIN, RunFileError, impurity, load_checkpoint, save_checkpoint
+from runs.rundir.checkpoint import PLAIN, impurity, load_checkpoint, save_checkpoint
+from runs.rundir.errors import RunFileError
+from runs.rundir.names import CHECKPOINT
 
 
 def to_plain(value: Any) -> Any:

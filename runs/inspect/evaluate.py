@@ -20,9 +20,10 @@ import json
 import math
 import statistics
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import torch
 
@@ -34,11 +35,11 @@ from pets_torch.loop import run_episode
 from pets_torch.mpc import PROPAGATIONS, MPCPlanner, PlannerConfig
 from pets_torch.precision import DTYPES
 from runs.argtypes import CleanParser, nonnegative_int, positive_int
-from runs.inspect.run_model import DTYPE_HELP, load_run_model
-from runs.launch.models import keep_xla_to_one_thread, model_entry
+from runs.inspect.run_model import DTYPE_HELP, load_run_model, run_model_name
+from runs.launch.models import model_entry, one_xla_thread, use_cpu_threads
 from runs.launch.presets import Preset
 from runs.launch.settings import fail
-from runs.rundir import CHECKPOINT
+from runs.rundir.names import CHECKPOINT
 
 PLANNER_KEYS = ("optimizer", "population", "particles", "horizon", "iterations", "noise_beta",
                 "init_std_scale", "propagation")
@@ -258,10 +259,7 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
                 raise IsADirectoryError(21, "a directory")
         except OSError as err:
             p.error(f"--out {args.out}: cannot write there ({err.strerror or err})")
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
-    if args.threads == 1:  # an epinet's XLA work on one core too, as a launcher's run
-        keep_xla_to_one_thread()
+    use_cpu_threads(args.threads, one_xla_thread(args.threads, run_model_name(args.run_dir)))
     try:
         results = evaluate(args.run_dir, args.planner, args.episodes, args.seed,
                            trial=args.trial, data_dir=args.data, dtype=args.dtype)

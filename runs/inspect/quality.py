@@ -19,26 +19,22 @@ model setting changed)
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Sequence
 
 import torch
 
 from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.quality import Scores, score
 from runs.argtypes import CleanParser, positive_int, positive_ints
-from runs.inspect.run_model import load_run_model
-from runs.launch.models import keep_xla_to_one_thread
-from runs.rundir import (
-    CHECKPOINT,
-    CONFIG,
-    TRIALS,
-    RunFileError,
-    load_checkpoint,
-    read_config,
-    read_trials,
-)
+from runs.inspect.run_model import load_run_model, run_model_name
+from runs.launch.models import one_xla_thread, use_cpu_threads
+from runs.rundir.checkpoint import load_checkpoint
+from runs.rundir.config import read_config
+from runs.rundir.errors import RunFileError
+from runs.rundir.names import CHECKPOINT, CONFIG, TRIALS
+from runs.rundir.trials import read_trials
 
 
 @dataclass(frozen=True)
@@ -123,8 +119,24 @@ def score_runs(run_dirs: Sequence[Path], trials: Sequence[int], heldout: int,
     return results
 
 
+TABLE_KEY = (
+    "Key: NLLs in nats per transition, lower is better. *MSE*: squared error of the "
+    "index-mean prediction, per output. *NLL*: marginal NLL, -log of the mean over indices of "
+    "p(y | x, index). *NLL, means centred*: the same with every index's mean moved onto the "
+    "index-mean (NLL minus it is what the spread of the means adds). "
+    "*joint random* / *joint dyadic* / *joint consecutive*: joint NLL of tau transitions drawn "
+    "at random, from two anchors' neighbourhoods, or consecutive in one trajectory (Osband et "
+    "al.'s joint log-loss; lower than the marginal NLL where the model knows that its errors "
+    "are shared). *epistemic var* / *aleatoric var*: mean variance of the index means, mean "
+    "predicted variance. *rank corr*: Spearman correlation over inputs of the epistemic "
+    "variance with the index-mean's squared error (1: the spread ranks inputs as the errors "
+    "do).")
+"""What :func:`format_table`'s columns mean, written under it."""
+
+
 def format_table(results: Sequence[ModelScore]) -> str:
-    """A markdown table, one row per scored model (NLLs in nats per transition)."""
+    """A markdown table, one row per scored model (NLLs in nats per transition), and its key
+    (:data:`TABLE_KEY`)."""
     lines = ["| run | model | trial | held out | MSE | NLL | NLL, means centred | joint random | "
              "joint dyadic | joint consecutive | epistemic var | aleatoric var | rank corr |",
              "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: "
@@ -137,7 +149,7 @@ def format_table(results: Sequence[ModelScore]) -> str:
                      f"{s.joint_dyadic:.2f} | "
                      f"{consecutive} | {s.epistemic_var:.3g} | {s.aleatoric_var:.3g} | "
                      f"{s.calibration.rank_correlation:.2f} |")
-    return "\n".join(lines)
+    return "\n".join([*lines, "", TABLE_KEY])
 
 
 def plot_calibration(results: Sequence[ModelScore], path: Path) -> Path:
@@ -202,10 +214,7 @@ def build_parser() -> CleanParser:
 def main(argv: Sequence[str] | None = None) -> list[ModelScore]:
     p = build_parser()
     args = p.parse_args(argv)
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
-    if args.threads == 1:
-        keep_xla_to_one_thread()
+    use_cpu_threads(args.threads, one_xla_thread(args.threads, run_model_name(args.run_dirs[0])))
     try:
         trials = list(args.trials)
         if not trials and not args.final:

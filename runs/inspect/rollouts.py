@@ -22,9 +22,10 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -42,18 +43,14 @@ from pets_torch.rollout_check import (
 )
 from pets_torch.simulator_model import SIMULATED_TASKS, SimulatorModel
 from runs.argtypes import CleanParser, positive_int, positive_ints
-from runs.inspect.run_model import DTYPE_HELP, load_run_model
-from runs.launch.models import keep_xla_to_one_thread
+from runs.inspect.run_model import DTYPE_HELP, load_run_model, run_model_name
+from runs.launch.models import one_xla_thread, use_cpu_threads
 from runs.launch.settings import fail
-from runs.rundir import (
-    CHECKPOINT,
-    CONFIG,
-    TRIALS,
-    RunFileError,
-    load_checkpoint,
-    read_config,
-    read_trials,
-)
+from runs.rundir.checkpoint import load_checkpoint
+from runs.rundir.config import read_config
+from runs.rundir.errors import RunFileError
+from runs.rundir.names import CHECKPOINT, CONFIG, TRIALS
+from runs.rundir.trials import read_trials
 
 REPLAY_TOLERANCE = 1e-3
 """Largest deviation, in stds of the data per dimension, of a replayed observation from the
@@ -246,10 +243,7 @@ def main(argv: Sequence[str] | None = None) -> list[StateCheck]:
     args = p.parse_args(argv)
     if not ((args.run_dir / CHECKPOINT).is_file() and (args.run_dir / CONFIG).is_file()):
         p.error(f"{args.run_dir}: no {CHECKPOINT} and {CONFIG} (not a run directory?)")
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
-    if args.threads == 1:
-        keep_xla_to_one_thread()
+    use_cpu_threads(args.threads, one_xla_thread(args.threads, run_model_name(args.run_dir)))
     try:
         steps = sorted(set(args.steps))
         results = check_run(args.run_dir, args.trial, args.states, args.particles, args.noise,

@@ -18,21 +18,26 @@ from runs.launch.models import model_entry
 from runs.launch.owners import launcher_for
 from runs.launch.presets import make_model
 from runs.launch.settings import RunSettings, resolve
-from runs.rundir import (
-    ARGV,
-    CHECKPOINT,
-    CONFIG,
-    TRIALS,
-    RunFileError,
-    load_checkpoint,
-    read_argv,
-    read_config,
-    read_trials,
-)
+from runs.rundir.checkpoint import load_checkpoint
+from runs.rundir.config import read_config
+from runs.rundir.errors import RunFileError
+from runs.rundir.json_files import read_argv
+from runs.rundir.names import ARGV, CHECKPOINT, CONFIG, TRIALS
+from runs.rundir.trials import read_trials
 
 DTYPE_HELP = ("planning dtype of the model's matmuls: auto = the run's own, float32 where it "
               "was bfloat16 and this device has no bfloat16 hardware (default: %(default)s)")
 """``--dtype``'s help in the tools that replan a run (:func:`load_run_model`'s ``dtype``)."""
+
+
+def run_model_name(run_dir: Path) -> str | None:
+    """The model a run directory's ``config.json`` names, or None where it has none readable
+    (the command's own checks say why, after the threads are set)."""
+    try:
+        model = read_config(run_dir / CONFIG).get("model")
+    except (RunFileError, OSError):
+        return None
+    return model if isinstance(model, str) else None
 
 
 def _fit_sizes(run_dir: Path, trial: int) -> list[int]:

@@ -6,8 +6,8 @@ with trial K's model, the run's fits replayed up to that trial). Rendering durin
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 import imageio.v2 as imageio
 import numpy as np
@@ -19,14 +19,14 @@ from pets_torch.mpc import MPCPlanner
 from pets_torch.precision import DTYPES
 from pets_torch.tasks.task import Task
 from runs.argtypes import CleanParser, finite_float, nonnegative_int, positive_int
-from runs.inspect.run_model import DTYPE_HELP, load_run_model
-from runs.launch.models import keep_xla_to_one_thread
+from runs.inspect.run_model import DTYPE_HELP, load_run_model, run_model_name
+from runs.launch.models import one_xla_thread, use_cpu_threads
 from runs.launch.video_log import (
     frame_fps,
     mp4_writer,
     video_unavailable,
 )
-from runs.rundir import CHECKPOINT
+from runs.rundir.names import CHECKPOINT
 
 
 def downscale(frame: np.ndarray, factor: int) -> np.ndarray:
@@ -133,10 +133,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
         p.error(f"--zoom {args.zoom:g} must be >= 1")
     if not (args.run_dir / CHECKPOINT).is_file():
         p.error(f"{args.run_dir}: no {CHECKPOINT} (not a run directory?)")
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
-    if args.threads == 1:  # an epinet's XLA work on one core too, as a launcher's run
-        keep_xla_to_one_thread()
+    use_cpu_threads(args.threads, one_xla_thread(args.threads, run_model_name(args.run_dir)))
     try:
         out, ret = replay(args.run_dir, args.out, args.trial, args.seed, args.scale, args.stride,
                           args.zoom, args.steps, args.device, args.dtype)

@@ -15,8 +15,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import gymnasium as gym
 import torch

@@ -7,13 +7,16 @@ is checked by the same type wherever it is typed.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from pets_torch.mpc import PROPAGATIONS
 from pets_torch.optimizers import OPTIMIZERS
 from pets_torch.precision import DTYPES
 from pets_torch.tasks import TASKS
+from pets_torch.uncertainty import BONUS_KINDS
+from pets_torch.value import ValueConfig
 from runs.argtypes import (
     CleanParser,
     finite_float,
@@ -146,6 +149,26 @@ _FLAGS: dict[str, dict[str, Any]] = {
         help="add BETA * epistemic uncertainty (JSD over the model's indices) to the "
         "planning reward at every step of every particle; > 0 explores, < 0 is "
         "risk-averse (default: %(default)s, plain PETS)"),
+    "--bonus-kind": dict(
+        default=None, choices=BONUS_KINDS,
+        help="what --epistemic-bonus BETA multiplies: epistemic = the JSD of the model's "
+        "indices, which shrinks with data; variance = the total predictive variance, "
+        "aleatoric plus epistemic (prediction-error curiosity, drawn to irreducible noise); "
+        "needs --epistemic-bonus (default: epistemic)"),
+    "--terminal-value": dict(
+        action="store_true",
+        help="add gamma^H V(s_H) at the end of every plan's horizon, V fitted before each "
+        "trial to TD(lambda) returns of all real transitions (LOOP, TD-MPC), so that a reward "
+        "beyond the horizon steers the plan; evaluation episodes keep it (default: off)"),
+    "--value-discount": dict(
+        type=positive_float, default=None, metavar="GAMMA",
+        help="the terminal value's discount gamma, in (0, 1]; needs --terminal-value "
+        f"(default: {ValueConfig.discount:g})"),
+    "--value-lambda": dict(
+        type=nonnegative_float, default=None, metavar="LAMBDA",
+        help="lambda of the terminal value's TD(lambda) targets, in [0, 1]: 1 = the "
+        "discounted real return, 0 = the one-step bootstrap; needs --terminal-value "
+        f"(default: {ValueConfig.lam:g})"),
     "--eval-every": dict(
         type=nonnegative_int, default=0, metavar="N",
         help="every N trials also run an evaluation episode planned without the bonus, "

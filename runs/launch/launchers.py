@@ -2,8 +2,9 @@
 :data:`pets_torch.tasks.TASKS`, for the launcher modules and the tools that drive them."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from pets_torch.tasks import TASKS
 
@@ -18,7 +19,7 @@ class Launcher:
     """Task names it accepts with ``--env``, with a one-line description each."""
     default_env: str
     """The ``--env`` default."""
-    parser: Callable[["Launcher"], Any] | None = None
+    parser: Callable[[Launcher], Any] | None = None
     """Builds its flags' parser; None: :func:`runs.launch.flags.launcher_parser` (the task launchers)."""
     settings: Callable[..., Any] | None = None
     """``settings(launcher, args, argv)``: a parsed fresh-run command line's
@@ -44,4 +45,4 @@ def _launchers() -> dict[str, Launcher]:
 
 LAUNCHERS: dict[str, Launcher] = _launchers()
 """Launchers by family. Each defaults to the PETS-paper variant where there is one: it is the
-task the published figures (tests/data) were measured on."""
+task the published figures (runs/data) were measured on."""

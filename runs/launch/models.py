@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import torch
 
@@ -123,3 +124,21 @@ def keep_xla_to_one_thread() -> bool:
 def default_threads(name: str) -> int | None:
     """torch threads for model ``name`` when ``--threads`` is not given (None: all cores)."""
     return model_entry(name).default_threads
+
+
+def one_xla_thread(threads_flag: int | None, model: str | None) -> bool:
+    """Whether ``--threads threads_flag`` asks XLA for one thread too: ``--threads 1`` given for
+    a model that computes with JAX (:attr:`ModelEntry.uses_xla`; ``model`` None: not known yet,
+    so as if it did). A model's default thread count leaves XLA's pool as it is."""
+    return threads_flag == 1 and (model is None or model not in MODELS
+                                  or model_entry(model).uses_xla)
+
+
+def use_cpu_threads(threads: int | None, xla_too: bool) -> None:
+    """Give torch ``threads`` intra-op threads (None: leave them) and, with ``xla_too``
+    (:func:`one_xla_thread`), XLA's work one thread (:func:`keep_xla_to_one_thread`): the one
+    place where the launchers and the tools that load a run's model set their threads."""
+    if threads is not None:
+        torch.set_num_threads(threads)
+    if xla_too:
+        keep_xla_to_one_thread()

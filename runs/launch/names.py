@@ -1,7 +1,8 @@
 """Names of runs, from their settings; torch-free, so the record and report tools use them too."""
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from pets_torch.optimizers import PLAIN_CEM, optimizer_name
 

@@ -5,8 +5,9 @@ needs other values overrides them in :data:`TASK_OVERRIDES`. How each value was 
 docs/hybrid.md, docs/reproduction.md and docs/benchmarks.md; when it changed: CHANGELOG.md."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any, Callable
+from typing import Any
 
 from epinet_jax import EpinetConfig  # jax-free: the package loads jax on first use of the rest
 from pets_torch.cem import CEMConfig, with_optimizer
@@ -70,7 +71,7 @@ class Preset:
             return replace(self.epinet, num_bases=bases if bases > 1 else self.ensemble.num_members)
         return config
 
-    def map_models(self, change: Callable[[Any], Any]) -> "Preset":
+    def map_models(self, change: Callable[[Any], Any]) -> Preset:
         """This preset with ``change(config)`` as every registered model's config (a derived
         one, ``None`` here, follows the config it derives from)."""
         fields = {e.preset_field for e in MODELS.values()}

@@ -2,69 +2,46 @@
 resolve the flags (:mod:`runs.launch.settings`), run PETS, write the run directory."""
 from __future__ import annotations
 
-import json
 import sys
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Callable, Sequence
-
-import torch
+from typing import Any
 
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Hooks, Streams, TrialResult, check_resumable, run_pets
-from runs.argtypes import CleanParser
 from runs.launch.flags import launcher_parser
 from runs.launch.launchers import Launcher
-from runs.launch.models import MODELS, default_threads, keep_xla_to_one_thread
+from runs.launch.models import use_cpu_threads
 from runs.launch.owners import launcher_for
 from runs.launch.presets import make_model
-from runs.launch.settings import RunSettings, fail, resolve, resolve_task_and_preset
-from runs.launch.tensorboard_log import TensorBoardLog
+from runs.launch.settings import RunSettings, fail, resolve
+from runs.launch.tensorboard_log import TENSORBOARD_DIR, TensorBoardLog
 from runs.launch.video_log import VideoRecorder, make_video_recorder
-from runs.rundir import (
-    ARGV,
-    CHECKPOINT,
-    CODE_JSON,
-    CONFIG,
-    TRIALS,
-    RunFileError,
-    TrialLog,
-    load_checkpoint,
-    new_run_dir,
-    note_code,
-    plot_learning_curve,
-    read_argv,
-    read_config,
-    read_trials,
-    save_checkpoint,
-    write_config,
-)
-
-# The registry's and the resolver's names too: the sweep, video and bench tools import them here.
-__all__ = ["CHECKPOINT", "MODELS", "CleanParser", "build_parser", "default_threads", "main",
-           "make_model", "resolve_task_and_preset", "resolved_settings", "run", "use_threads"]
+from runs.rundir.atomic import new_run_dir, remove_temporaries, write_files
+from runs.rundir.checkpoint import buffer_size, load_checkpoint, save_checkpoint
+from runs.rundir.config import config_bytes, read_config
+from runs.rundir.errors import RunFileError, RunWriteError
+from runs.rundir.json_files import argv_bytes, read_argv
+from runs.rundir.names import ARGV, CHECKPOINT, CODE_JSON, CONFIG, LEARNING_CURVE, TRIALS
+from runs.rundir.provenance import code_bytes, code_record
+from runs.rundir.trials import TrialLog, plot_learning_curve, read_trials, resumable_trials
 
 
-def build_parser(prog: str, envs: dict[str, str], default_env: str) -> CleanParser:
-    """The launcher flags; ``envs`` maps task names to one-line descriptions."""
-    return launcher_parser(Launcher(prog, envs, default_env))
-
-
-def resolved_settings(prog: str, envs: dict[str, str], default_env: str,
-                      argv: Sequence[str]) -> dict:
-    """``config.json`` as ``argv`` would write it today, without running; bad flags exit 2.
+def resolved_settings(launcher: Launcher, argv: Sequence[str]) -> dict:
+    """``config.json`` as ``launcher``'s ``argv`` would write it today, without running; bad
+    flags exit 2.
 
     The compare tool checks a finished run against this, so a run made under an older preset
     is not mistaken for one made under the current one."""
-    return resolve(Launcher(prog, envs, default_env), argv).config()
+    return resolve(launcher, argv).config()
 
 
-def main(prog: str, envs: dict[str, str], default_env: str, argv: Sequence[str] | None = None,
+def main(launcher: Launcher, argv: Sequence[str] | None = None,
          on_start: Callable[[Path], None] | None = None) -> Path:
-    """Parse flags, run PETS, write the run directory; returns its path.
+    """Parse ``launcher``'s flags, run PETS, write the run directory; returns its path.
 
     ``on_start(run_dir)`` runs once the directory exists (the compare tool tags its runs)."""
-    launcher = Launcher(prog, envs, default_env)
     _check_resume_launcher(launcher, argv)
     return run(resolve(launcher, argv), on_start)
 
@@ -94,7 +71,11 @@ def _check_resume_launcher(launcher: Launcher, argv: Sequence[str] | None) -> No
 def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
         on_trial: Callable[[TrialResult], None] | None = None) -> Path:
     """Run PETS as ``settings`` say, into a fresh run directory or the one it resumes;
-    ``on_trial(result)`` sees each trial once it is logged (the Python API yields them)."""
+    ``on_trial(result)`` sees each trial once it is logged (the Python API yields them).
+
+    A resume writes nothing until every check has passed (checkpoint, model, the rows of
+    ``trials.csv`` against the checkpoint), then writes its files together (:func:`_resume`):
+    one that cannot go on leaves the run directory as it was."""
     use_threads(settings)
     checkpoint = _load_checkpoint(settings) if settings.resume is not None else None
     if checkpoint is not None and int(checkpoint["trial"]) >= settings.preset.trials:
@@ -107,56 +88,50 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
     model = make_model(settings.model, settings.task, settings.preset, streams, settings.device)
     if checkpoint is not None:
         _check_checkpoint_model(settings, model, checkpoint)
-    run_dir = _open_run_dir(settings, checkpoint)
+    run_dir, log = _open_run_dir(settings, checkpoint)
     if on_start is not None:
         on_start(run_dir)
-    _run_trials(settings, run_dir, checkpoint, on_trial, streams, model)
-    plot_learning_curve(run_dir, settings.run_name)
+    _run_trials(settings, run_dir, checkpoint, log, on_trial, streams, model)
+    _plot(settings, run_dir)
     _print_outcome(run_dir)
     return run_dir
 
 
 def use_threads(settings: RunSettings) -> None:
     """Give torch, and a JAX model's XLA where asked, the run's CPU threads."""
-    if settings.threads is not None:
-        torch.set_num_threads(settings.threads)
-    if settings.one_core:
-        keep_xla_to_one_thread()
+    use_cpu_threads(settings.threads, settings.one_core)
 
 
 def _already_finished(settings: RunSettings) -> Path:
     """Say that the run ``settings`` resume has all its trials; its code.json, trials.csv and
-    checkpoint stay as they are."""
-    assert settings.resume is not None  # a checkpoint is only loaded to resume
-    print(f"{settings.launcher.prog}: --resume {settings.resume}: already finished "
+    checkpoint stay as they are. The learning curve is drawn only where it is missing (the run
+    was stopped while drawing it)."""
+    run_dir = settings.resume
+    assert run_dir is not None  # a checkpoint is only loaded to resume
+    print(f"{settings.launcher.prog}: --resume {run_dir}: already finished "
           f"({settings.preset.trials} of {settings.preset.trials} trials); nothing to run "
           f"(--trials N continues it to N trials)", file=sys.stderr)
-    _print_outcome(settings.resume)
-    return settings.resume
+    if not (run_dir / LEARNING_CURVE).exists():
+        _plot(settings, run_dir)
+        remove_temporaries(run_dir)
+    _print_outcome(run_dir)
+    return run_dir
 
 
-def _open_run_dir(settings: RunSettings, checkpoint: dict[str, Any] | None) -> Path:
-    """The run directory, made for a fresh run, with this start noted in its ``code.json``;
-    the planning dtype's fallback is told here, after the checks that end a run in one line."""
-    run_dir = settings.resume if settings.resume is not None else _new_run(settings)
-    planned_before = None
-    if settings.resume is not None:
-        planned_before = read_config(run_dir / CONFIG).get("model_config", {}).get(
-            "planning_dtype")
-        _note_more_trials(settings)
+def _open_run_dir(settings: RunSettings,
+                  checkpoint: dict[str, Any] | None) -> tuple[Path, TrialLog]:
+    """The run directory, made for a fresh run, with this start noted in its ``code.json``, and
+    its trial log; the planning dtype's fallback is told here, after the checks that end a run
+    in one line."""
+    if settings.resume is None:
+        run_dir, log = _new_run(settings)
+    else:
+        run_dir, log = settings.resume, _resume(settings, checkpoint)
     if settings.dtype_fallback:
         print(f"note: planning in float32, not the preset's bfloat16: {settings.device} has no "
               "bfloat16 matmuls in hardware; pass --dtype bfloat16 to plan in bfloat16 anyway "
               "(emulated, many times slower)", file=sys.stderr)
-    try:
-        note_code(run_dir, None if checkpoint is None else int(checkpoint["trial"]),
-                  planning_dtype=settings.model_config.planning_dtype,
-                  planned_before=planned_before)
-    except OSError as err:  # provenance is not worth stopping a run for
-        print(f"note: could not write {run_dir / CODE_JSON} ({err.strerror or err})", file=sys.stderr)
-    except RunFileError as err:  # a damaged code.json: left as it is, the run goes on
-        print(f"note: did not add this resume to {CODE_JSON}: {err}", file=sys.stderr)
-    return run_dir
+    return run_dir, log
 
 
 def _check_checkpoint_model(settings: RunSettings, model: DynamicsModel,
@@ -173,15 +148,23 @@ def _check_checkpoint_model(settings: RunSettings, model: DynamicsModel,
 
 
 def _run_trials(settings: RunSettings, run_dir: Path, checkpoint: dict[str, Any] | None,
-                on_trial: Callable[[TrialResult], None] | None, streams: Streams,
+                log: TrialLog, on_trial: Callable[[TrialResult], None] | None, streams: Streams,
                 model: DynamicsModel) -> None:
     """The PETS loop of ``model`` with its logs, from the start or after ``checkpoint``'s
-    trial; Ctrl-C ends the command with code 130 and the line that resumes it."""
+    trial; Ctrl-C ends the command with code 130 and the line that resumes it, a file that
+    cannot be written with code 2 and that line."""
+    prog = settings.launcher.prog
     after = None if checkpoint is None else checkpoint["trial"]
     bar = _progress(settings, after)
-    tb = TensorBoardLog(run_dir, after, settings.config()) if settings.tensorboard else None
+    # a run started over in its directory drops the steps an earlier start logged
+    purge_after = after if after is not None or settings.resume is None else -1
+    try:
+        tb = (TensorBoardLog(run_dir, purge_after, settings.config()) if settings.tensorboard
+              else None)
+    except OSError as err:
+        fail(prog, f"{run_dir / TENSORBOARD_DIR}: cannot write it ({err.strerror or err})")
     video = make_video_recorder(run_dir, settings.record_video, settings.task)
-    hooks = _hooks(settings, run_dir, TrialLog(run_dir, after), bar, tb, video)
+    hooks = _hooks(settings, run_dir, log, bar, tb, video)
     if on_trial is not None:
         hooks = _also_reporting(hooks, on_trial)
     try:
@@ -191,16 +174,32 @@ def _run_trials(settings: RunSettings, run_dir: Path, checkpoint: dict[str, Any]
                  eval_every=settings.eval_every, resume=checkpoint)
     except KeyboardInterrupt:
         bar.close()
-        print(f"interrupted; finished trials are in {run_dir / 'trials.csv'}; continue with: "
-              f"{settings.launcher.prog} --resume {run_dir}", file=sys.stderr)
-        plot_learning_curve(run_dir, settings.run_name)
-        raise SystemExit(130)
+        print(f"interrupted; finished trials are in {run_dir / TRIALS}; continue with: "
+              f"{as_typed(prog)} --resume {run_dir}", file=sys.stderr)
+        try:
+            plot_learning_curve(run_dir, settings.run_name)
+        except RunFileError:  # the line above says what matters; the plot is redrawn later
+            pass
+        raise SystemExit(130) from None
+    except RunWriteError as err:  # each file is whole: the run is intact up to its checkpoint
+        bar.close()
+        fail(prog, f"{err}; continue the run from its last checkpoint with: {as_typed(prog)} --resume "
+             f"{run_dir}")
     finally:
         if video is not None:
             video.close()  # drops the video of an unfinished trial
         if tb is not None:
             tb.close()
     bar.close()
+
+
+def _plot(settings: RunSettings, run_dir: Path) -> None:
+    """``learning_curve.png`` of the finished run; a file that cannot be written is one line."""
+    try:
+        plot_learning_curve(run_dir, settings.run_name)
+    except RunWriteError as err:
+        fail(settings.launcher.prog, f"{err}; the run's trials are all kept (--resume "
+             f"{run_dir} draws it)")
 
 
 def _also_reporting(hooks: Hooks, on_trial: Callable[[TrialResult], None]) -> Hooks:
@@ -235,43 +234,98 @@ def _print_outcome(run_dir: Path) -> None:
     print(f"results: {run_dir}")
 
 
-def _new_run(settings: RunSettings) -> Path:
-    """A fresh run directory with the command line and the resolved settings in it."""
+def _new_run(settings: RunSettings) -> tuple[Path, TrialLog]:
+    """A fresh run directory with the command line, the resolved settings, the code and an
+    empty trial log in it, written together; its trial log."""
+    out = settings.out
     try:
-        run_dir = new_run_dir(settings.out, settings.run_name)
-        (run_dir / ARGV).write_text(json.dumps(list(settings.argv)))
-        write_config(run_dir, settings.config())
+        run_dir = new_run_dir(out, settings.run_name)
     except OSError as err:  # unwritable, a file in the way, a disk full: one line, not a traceback
         fail(settings.launcher.prog,
-             f"--out {settings.out}: cannot write a run directory there ({err.strerror or err})")
-    return run_dir
-
-
-def _note_more_trials(settings: RunSettings) -> None:
-    """A resumed run continued with ``--trials N`` or ``--dtype D``: its ``config.json`` and
-    ``argv.json`` say N and D, so that a later plain ``--resume`` goes on alike (config first: a
-    plain resume of a run cut between the two writes is refused in one line, and the same
-    flags mend it)."""
-    assert settings.resume is not None
-    run_dir = settings.resume
-    if read_argv(run_dir / ARGV) == list(settings.argv):
-        return
+             f"--out {out}: cannot write a run directory there ({err.strerror or err})")
+    log = TrialLog(run_dir)
+    code = code_record(run_dir, None, planning_dtype=settings.model_config.planning_dtype)
     try:
-        write_config(run_dir, settings.config())
-        (run_dir / ARGV).write_text(json.dumps(list(settings.argv)))
-    except OSError as err:
-        fail(settings.launcher.prog,
-             f"--resume {run_dir}: cannot write its {CONFIG} and {ARGV} ({err.strerror or err})")
+        # argv.json last: a directory that has it has the others, and resumes
+        write_files({run_dir / CONFIG: config_bytes(settings.config()),
+                     run_dir / CODE_JSON: code_bytes(code), log.path: log.contents(),
+                     run_dir / ARGV: argv_bytes(settings.argv)})
+    except RunWriteError as err:
+        try:
+            run_dir.rmdir()  # empty unless a rename failed midway: then it stays, to be seen
+        except OSError:
+            pass
+        fail(settings.launcher.prog, f"--out {out}: cannot write a run directory there "
+             f"({err.path.name}: {err.reason})")
+    return run_dir, log
 
 
-def _load_checkpoint(settings: RunSettings) -> dict[str, Any]:
+def _resume(settings: RunSettings, checkpoint: dict[str, Any] | None) -> TrialLog:
+    """Set the run directory ``settings`` resume up to go on after ``checkpoint``'s trial (None:
+    it has none yet, and starts over), and return its trial log.
+
+    ``trials.csv`` must hold the rows of every trial the checkpoint has, and its rows after
+    that (written after the checkpoint, or cut short by a kill) are dropped, with a line
+    saying so; rows that disagree with it otherwise end the command in one line. Then this
+    resume's files are written together, before any is put in place: ``config.json`` and
+    ``argv.json`` where ``--trials N`` or ``--dtype D`` changed them (config first: a plain
+    resume of a run cut between the two renames is refused in one line, and the same flags mend
+    it), ``code.json`` with this resume added, ``trials.csv`` as kept. A resume that cannot
+    write them (a read-only run directory, a full disk) leaves every file as it was."""
+    run_dir = settings.resume
+    assert run_dir is not None  # only called for a run that resumes
+    prog = settings.launcher.prog
+    after = None if checkpoint is None else int(checkpoint["trial"])
+    try:
+        kept, dropped = resumable_trials(run_dir, after,
+                                         None if checkpoint is None else buffer_size(checkpoint))
+    except RunFileError as err:
+        fail(prog, f"--resume {run_dir}: {err}")
+    log = TrialLog(run_dir, kept)
+    files: dict[Path, bytes] = {}
+    if read_argv(run_dir / ARGV) != list(settings.argv):
+        files[run_dir / CONFIG] = config_bytes(settings.config())
+        files[run_dir / ARGV] = argv_bytes(settings.argv)
+    planned_before = read_config(run_dir / CONFIG).get("model_config", {}).get("planning_dtype")
+    notes = []
+    try:
+        code = code_record(run_dir, after, planning_dtype=settings.model_config.planning_dtype,
+                           planned_before=planned_before)
+        files[run_dir / CODE_JSON] = code_bytes(code)
+    except RunFileError as err:  # a damaged code.json: left as it is, the run goes on
+        notes.append(f"note: did not add this resume to {CODE_JSON}: {err}")
+    files[log.path] = log.contents()
+    try:
+        write_files(files)
+    except RunWriteError as err:
+        unchanged = "" if err.changed else "; nothing was changed"
+        fail(prog, f"--resume {run_dir}: cannot write {err.path.name} ({err.reason}){unchanged}")
+    remove_temporaries(run_dir)
+    if after is None:
+        notes.append(f"note: --resume {run_dir}: no {CHECKPOINT} yet (stopped before trial 0 "
+                     "ended); starting the run over")
+    elif dropped is not None:
+        notes.append(f"note: {dropped}")
+    for line in notes:
+        print(line, file=sys.stderr)
+    return log
+
+
+def _load_checkpoint(settings: RunSettings) -> dict[str, Any] | None:
     """The checkpoint of the run ``settings`` resume, loaded without running anything in it;
-    exit 2 when it holds anything else, is damaged, or this version cannot continue it."""
+    None when it has none yet (killed before trial 0 ended). Exit 2 when it holds anything
+    else, is damaged, or this version cannot continue it."""
     assert settings.resume is not None  # only called for a run that resumes
     path = settings.resume / CHECKPOINT
+    if not path.exists():
+        return None
     try:
         checkpoint = load_checkpoint(path)
         check_resumable(checkpoint)
+        trial = checkpoint["trial"]
+        if type(trial) is not int or trial < 0:  # it says which rows of trials.csv are real
+            raise RunFileError(f"{path}: not a checkpoint (its trial is {trial!r}, not a trial "
+                               "number)")
     except ValueError as err:  # RunFileError names the file itself
         fail(settings.launcher.prog, str(err) if isinstance(err, RunFileError)
              else f"--resume {settings.resume}: {err}")
@@ -305,3 +359,18 @@ def _progress(settings: RunSettings, after_trial: int | None) -> Any:
     if after_trial is not None:
         bar.update(steps * (after_trial + 1))
     return bar
+
+
+def as_typed(prog: str) -> str:
+    """``prog`` (``python -m runs.cartpole``) with ``python`` replaced by the interpreter that
+    runs it, relative to the working directory where it lies below it (``.venv/bin/python``),
+    so that a command printed for the user runs as printed, outside the virtual environment
+    too."""
+    if not prog.startswith("python "):
+        return prog
+    exe = Path(sys.executable)
+    try:
+        shown = str(exe.relative_to(Path.cwd()))
+    except ValueError:
+        shown = str(exe)
+    return shown + prog[len("python"):]

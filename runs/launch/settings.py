@@ -8,18 +8,20 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Any, NoReturn, Sequence
+from typing import Any, NoReturn
 
 from pets_torch.tasks import make_task
 from pets_torch.tasks.task import Task
+from pets_torch.value import ValueConfig
 from runs.launch.flags import launcher_parser
 from runs.launch.launchers import Launcher
 from runs.launch.models import model_entry
 from runs.launch.names import optimizer_of, run_name
 from runs.launch.presets import Preset, elites_for, get_preset, on_device
-from runs.rundir import ARGV, CHECKPOINT, CONFIG, jsonable, read_argv, read_config
+from runs.rundir import ARGV, CONFIG, jsonable, read_argv, read_config
 
 
 @dataclass(frozen=True)
@@ -110,6 +112,8 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
         num_particles=args.particles or planner.num_particles,
         horizon=horizon,
         epistemic_bonus=args.epistemic_bonus,
+        bonus_kind=_bonus_kind(args),
+        terminal_value=_terminal_value(args, planner.terminal_value),
         # a preset's replan interval shrinks to fit a shorter --horizon; an explicit one must fit
         replan_every=args.replan_every or min(planner.replan_every, horizon),
     )
@@ -128,6 +132,35 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
     # optimizer=cem from an iCEM run) gets the preset's CEM, not the chosen one renamed
     return replace(preset, planner=planner, trials=args.trials or preset.trials,
                    cem=preset.optimizer("cem"), icem=preset.optimizer("icem"))
+
+
+def _bonus_kind(args: argparse.Namespace) -> str | None:
+    """``--bonus-kind`` as the planner holds it: None for the default, the epistemic JSD."""
+    if args.bonus_kind is None:
+        return None
+    if not args.epistemic_bonus:
+        raise ValueError(f"--bonus-kind {args.bonus_kind} needs --epistemic-bonus BETA != 0 "
+                         "(without a bonus there is nothing for it to measure)")
+    return None if args.bonus_kind == "epistemic" else args.bonus_kind
+
+
+def _terminal_value(args: argparse.Namespace, preset: ValueConfig | None) -> ValueConfig | None:
+    """The terminal value ``--terminal-value``, ``--value-discount`` and ``--value-lambda`` ask
+    for (over the preset's, if it has one); a value setting without a value is refused."""
+    given = {"discount": args.value_discount, "lam": args.value_lambda}
+    flags = {"discount": "--value-discount", "lam": "--value-lambda"}
+    given = {k: v for k, v in given.items() if v is not None}
+    if not args.terminal_value and preset is None:
+        if given:
+            name = next(iter(given))
+            raise ValueError(f"{flags[name]} {given[name]:g} needs --terminal-value "
+                             "(the planner has no terminal value to discount)")
+        return None
+    if given.get("discount", 0.5) > 1.0:
+        raise ValueError(f"--value-discount {given['discount']:g} is not in (0, 1]")
+    if given.get("lam", 0.0) > 1.0:
+        raise ValueError(f"--value-lambda {given['lam']:g} is not in [0, 1]")
+    return replace(preset or ValueConfig(), **given)
 
 
 def _with_fields(config: Any, values: dict[str, Any]) -> Any:
@@ -214,12 +247,12 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     those of a run started with N), and its ``argv.json`` and ``config.json`` say N once it
     goes on (:func:`runs.launch.runner.run`). ``--dtype D`` (not auto) is the other: the
     trials after the resume plan in D, for a run moved to a CPU that would emulate its dtype
-    many times slower; ``code.json`` notes from which trial on."""
+    many times slower; ``code.json`` notes from which trial on. A run directory without
+    ``checkpoint.pt`` yet (killed before trial 0 ended) is resumed too: it starts over there."""
     run_dir = args.resume
-    paths = [run_dir / ARGV, run_dir / CONFIG, run_dir / CHECKPOINT]
+    paths = [run_dir / ARGV, run_dir / CONFIG]
     if not all(p.is_file() for p in paths):
-        raise ValueError(f"--resume {run_dir}: not a run directory with {ARGV}, {CONFIG} and "
-                         f"{CHECKPOINT}")
+        raise ValueError(f"--resume {run_dir}: not a run directory with {ARGV} and {CONFIG}")
     saved_argv = read_argv(paths[0])  # read as data: a run directory may come from anyone
     saved_args = parser.parse_args(saved_argv)
     if saved_args.resume is not None:

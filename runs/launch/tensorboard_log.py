@@ -6,8 +6,9 @@ One TensorBoard run per run directory, the trial number as the step, so
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from pets_torch.loop import TrialResult
 
@@ -43,8 +44,9 @@ class TensorBoardLog:
 
     ``resume_after=k`` continues a run whose trials up to k are checkpointed: the writer's
     ``purge_step=k + 1`` makes TensorBoard drop the steps after k that an earlier process wrote
-    past its last checkpoint, so a resumed run shows each trial once. ``config`` (the resolved
-    settings) is written as text once, on a fresh run.
+    past its last checkpoint, so a resumed run shows each trial once (``-1``: a run started
+    over, every step dropped). ``config`` (the resolved settings) is written as text once, on
+    a fresh run or one started over.
     """
 
     def __init__(self, run_dir: Path, resume_after: int | None = None,
@@ -54,7 +56,7 @@ class TensorBoardLog:
         self.log_dir = Path(run_dir) / TENSORBOARD_DIR
         purge = None if resume_after is None else resume_after + 1
         self.writer = SummaryWriter(log_dir=str(self.log_dir), purge_step=purge)
-        if config is not None and resume_after is None:
+        if config is not None and (resume_after is None or resume_after < 0):
             text = json.dumps(config, indent=2, default=str)
             # Markdown: indented by four spaces it shows as a code block.
             self.writer.add_text("config", "\n".join("    " + line for line in text.splitlines()), 0)

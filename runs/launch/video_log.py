@@ -17,8 +17,9 @@ import importlib.util
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import imageio.v2 as imageio
 import numpy as np
@@ -64,7 +65,7 @@ def _renders_with(backend: str, timeout_s: float = 60.0) -> bool:
     return out.returncode == 0 and out.stdout.strip() == "rendered"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def gl_backend() -> str | None:
     """The MuJoCo GL backend that renders here: ``MUJOCO_GL`` if set (and working), else the
     first of egl, osmesa that works; None when none does."""

@@ -1,0 +1,80 @@
+"""A run's ``config.json``: reading it under today's names (:func:`upgrade_config`, with the
+tables of settings renamed and added since), writing it, and the settings that say where a run
+ran rather than what it ran."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from runs.rundir.atomic import write_file
+from runs.rundir.errors import RunFileError
+from runs.rundir.json_files import json_bytes, read_json
+from runs.rundir.names import CONFIG
+
+IGNORED_SETTINGS = ("device",)
+"""Keys of ``config.json`` that say where a run ran, not what it ran: a record is replaced by
+a run that differs only in them."""
+
+
+def read_config(path: Path) -> dict[str, Any]:
+    """A run's ``config.json``: a JSON object naming its task and env, in today's names
+    (:func:`upgrade_config`)."""
+    config = upgrade_config(read_json(path, dict))
+    for key in ("task", "env_id"):
+        if not isinstance(config.get(key), str):
+            raise RunFileError(f"{path}: not a run's config (no \"{key}\")")
+    return config
+
+
+RENAMED_MODEL_SETTINGS = {"inference_dtype": "planning_dtype"}
+"""``model_config`` keys of older ``config.json`` files, and today's names of the same settings."""
+ADDED_PLANNER_SETTINGS = {"init_std_scale": 1.0}
+"""``planner.cem`` keys added since ``config.json`` files were first written, and the value
+every run made before had."""
+
+ADDED_PLANNING_SETTINGS = {"bonus_kind": None, "terminal_value": None}
+"""``planner`` keys added since, and the value every run made before had: the bonus measured
+as the epistemic JSD, and no terminal value."""
+
+ADDED_MODEL_SETTINGS = {"ensemble": {"min_logvar_gap": 0.0},
+                        "epinet": {"min_logvar_gap": 0.0, "num_bases": 1}}
+"""``model_config`` keys added since, per model, and the value every run made before had."""
+
+
+def upgrade_config(config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` (a ``config.json``'s contents) with the settings an older file names otherwise
+    under today's names (:data:`RENAMED_MODEL_SETTINGS`), each in its place, and the settings
+    added since at the values it ran with (:data:`ADDED_PLANNER_SETTINGS`,
+    :data:`ADDED_PLANNING_SETTINGS`, :data:`ADDED_MODEL_SETTINGS`); the argument is
+    left as it was. Every reader of a ``config.json`` goes through it, so an old run resumes,
+    is reused and is compared as the settings it ran with."""
+    planner = config.get("planner")
+    if isinstance(planner, dict) and isinstance(planner.get("cem"), dict):
+        cem = planner["cem"]
+        if any(k not in cem for k in ADDED_PLANNER_SETTINGS):
+            config = {**config, "planner": {**planner, "cem": {**ADDED_PLANNER_SETTINGS, **cem}}}
+    planner = config.get("planner")
+    if isinstance(planner, dict) and any(k not in planner for k in ADDED_PLANNING_SETTINGS):
+        config = {**config, "planner": {**ADDED_PLANNING_SETTINGS, **planner}}
+    model = config.get("model_config")
+    if not isinstance(model, dict):
+        return config
+    added = ADDED_MODEL_SETTINGS.get(str(config.get("model")), {})
+    if any(k not in model for k in added):
+        model = {**added, **model}
+        config = {**config, "model_config": model}
+    renames = {old: new for old, new in RENAMED_MODEL_SETTINGS.items()
+               if old in model and new not in model}
+    if not renames:
+        return config
+    return {**config, "model_config": {renames.get(k, k): v for k, v in model.items()}}
+
+
+def config_bytes(config: dict[str, Any]) -> bytes:
+    """The contents of ``config.json`` holding ``config``."""
+    return json_bytes(config, indent=2)
+
+
+def write_config(run_dir: Path, config: dict[str, Any]) -> None:
+    """``config.json``: every resolved setting of the run."""
+    write_file(run_dir / CONFIG, config_bytes(config))
