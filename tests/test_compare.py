@@ -28,8 +28,10 @@ def test_compare_writes_table_and_reuses_only_matching_runs(tmp_path, capsys):
     with (tmp_path / "summary.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert [r["model"] for r in rows] == ["ensemble"] and rows[0]["seeds"] == "1"
-    assert rows[0]["trials_to_170_n"] == "0"  # 10-step episodes cannot reach 170
-    assert rows[0]["eval_trials_to_170_n"] == "0" and rows[0]["best_eval_return_n"] == "1"
+    # 10-step episodes are not scored against cartpole's 170 (a return over 200 steps)
+    assert "note: the target return 170 is for 200-step episodes" in err
+    assert rows[0]["trials_to_inf_n"] == "0" and "trials_to_170_n" not in rows[0]
+    assert rows[0]["eval_trials_to_inf_n"] == "0" and rows[0]["best_eval_return_n"] == "1"
     run_rows = read_trials(next((tmp_path / "runs").iterdir()) / "trials.csv")
     assert float(rows[0]["best_eval_return_mean"]) == pytest.approx(
         float(run_rows[1]["eval_return"]), abs=1e-4)
@@ -68,7 +70,8 @@ def test_an_interrupted_run_is_resumed_in_place(tmp_path, capsys, monkeypatch):
     with pytest.raises(SystemExit):
         _compare(tmp_path / "cut", capsys, "--trials", "3")
     [run] = (tmp_path / "cut" / "runs").iterdir()
-    assert "continue with: python -m runs.cartpole --resume" in capsys.readouterr().err
+    # printed with this interpreter (the venv's), so that it runs as printed
+    assert " -m runs.cartpole --resume" in capsys.readouterr().err.split("continue with: ")[1]
     monkeypatch.setattr(compare, "trial_line", shown)
     err = _compare(tmp_path / "cut", capsys, "--trials", "3")
     assert f"resuming ensemble seed 0 in {run}" in err and "running" not in err

@@ -40,10 +40,10 @@ def test_launcher_runs_each_variant(tmp_path, launcher, env):
     assert [r["trial"] for r in rows] == ["0", "1"]
     assert all(r["return"] not in ("", "nan") for r in rows)
     # --dtype auto without bfloat16 hardware: float32, with a note where the preset asked for
-    # bfloat16 (every fast preset but mountain car's, which plans in float32 anyway)
+    # bfloat16 (every fast preset but mountain car's and its noisy TV's, which plan in float32)
     planned = json.loads((run_dir / "config.json").read_text())["model_config"]["planning_dtype"]
     assert planned == "float32"
-    assert ("note: planning in float32" in proc.stderr) == (env != "mountain_car")
+    assert ("note: planning in float32" in proc.stderr) == (not env.startswith("mountain_car"))
 
 
 def _main(launcher: str):

@@ -92,7 +92,7 @@ def _node_of(nodes: list, run: Path):
     return None
 
 
-@pytest.mark.slow
+@pytest.mark.long  # not slow: it fails to find a run midway on its node (docs/cluster.md)
 def test_a_sweep_survives_the_loss_of_a_worker_node(tmp_path):
     from ray.cluster_utils import Cluster
 

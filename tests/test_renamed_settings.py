@@ -61,12 +61,16 @@ def test_upgrade_config_gives_a_file_from_before_the_init_std_scale_its_value_th
     old = {"task": "pusher", "planner": {"horizon": 25, "cem": {"population": 200, "elites": 20}}}
     kept = json.loads(json.dumps(old))
     new = upgrade_config(old)
-    assert new["planner"] == {"horizon": 25, "cem": {"init_std_scale": 1.0, "population": 200,
-                                                     "elites": 20}}
+    # and the bonus measure and terminal value added since: the JSD, no value
+    assert new["planner"] == {"bonus_kind": None, "terminal_value": None, "horizon": 25,
+                              "cem": {"init_std_scale": 1.0, "population": 200, "elites": 20}}
     assert old == kept and upgrade_config(new) == new
     half = {"planner": {"cem": {"population": 200, "init_std_scale": 0.5}}}
-    assert upgrade_config(half) == half
-    assert upgrade_config({"planner": {"horizon": 25}}) == {"planner": {"horizon": 25}}
+    assert upgrade_config(half)["planner"]["cem"] == half["planner"]["cem"]
+    assert upgrade_config({"planner": {"horizon": 25}}) == {
+        "planner": {"bonus_kind": None, "terminal_value": None, "horizon": 25}}
+    given = {"planner": {"bonus_kind": "variance", "terminal_value": {"discount": 0.9}}}
+    assert upgrade_config(given) == given  # a value a file has is kept
 
 
 def test_a_config_from_before_the_init_std_scale_is_the_same_experiment():
