@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from runs.curate.figures import best_so_far, groups
 from runs.curate.records import Published, Record
@@ -17,7 +18,6 @@ def plot_task(task: str, records: Sequence[Record], fig: Published | None, path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-    from matplotlib.ticker import MaxNLocator
 
     figure, ax = plt.subplots(figsize=(7, 4.5))
     for (_, model, preset), runs in groups(records).items():
@@ -33,21 +33,7 @@ def plot_task(task: str, records: Sequence[Record], fig: Published | None, path:
         for i, (xs, ys) in enumerate(longer):  # past the shortest run a mean would jump
             ax.plot(xs[n - 1:], ys[n - 1:], ":", color=line.get_color(), alpha=0.7,
                     label=f"{model} ({preset}), single seeds past trial {x[-1]}" if i == 0 else None)
-    if fig is not None:
-        ax.axhline(fig.ret, color="black", ls="--", lw=1,
-                   label=f"published: {fig.ret:g} in {fig.trials} trials")
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlabel("trial")
-    ax.set_ylabel("best return so far (MPC trials)")
-    ax.set_title(f"{task}: mean and min-max over seeds")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0, fontsize=8)
-    if records:
-        figure.text(0.01, 0.01, provenance_line(records), fontsize=7, color="0.3")
-    figure.tight_layout(rect=(0, 0.04, 1, 1))
-    figure.savefig(path, dpi=100, bbox_inches="tight")
-    plt.close(figure)
-    return path
+    return _finish(figure, ax, fig, list(records), f"{task}: mean and min-max over seeds", path)
 
 
 def provenance_line(records: Sequence[Record]) -> str:
@@ -74,7 +60,6 @@ def plot_headline(task: str, rows: Mapping[str, Sequence[Record]], trials: int,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-    from matplotlib.ticker import MaxNLocator
 
     from runs.curate.stats import MIN_RUNS, curve_band
 
@@ -91,18 +76,30 @@ def plot_headline(task: str, rows: Mapping[str, Sequence[Record]], trials: int,
         line, = ax.plot(x, mean, label=f"{model}: mean of {len(curves)} seeds")
         ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2,
                         label=f"{model}: {band} over seeds")
+    ax.set_xlim(1, trials)
+    return _finish(figure, ax, fig, everyone,
+                   f"{task}: today's defaults, best return so far over seeds", path)
+
+
+def _finish(figure: Any, ax: Any, fig: Published | None, records: Sequence[Record], title: str,
+            path: Path) -> Path:
+    """The report's figures alike: the published figure as a dashed line, integer trials, the
+    legend beside the axes, the records' dates, commits and CPUs under them; saved to
+    ``path``."""
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+
     if fig is not None:
         ax.axhline(fig.ret, color="black", ls="--", lw=1,
                    label=f"published: {fig.ret:g} in {fig.trials} trials")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlim(1, trials)
     ax.set_xlabel("trial")
-    ax.set_ylabel("best return so far")
-    ax.set_title(f"{task}: today's defaults, best return so far over seeds")
+    ax.set_ylabel("best return so far (MPC trials)")
+    ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0, fontsize=9)
-    if everyone:
-        figure.text(0.01, 0.01, provenance_line(everyone), fontsize=7, color="0.3")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0, fontsize=8)
+    if records:
+        figure.text(0.01, 0.01, provenance_line(records), fontsize=7, color="0.3")
     figure.tight_layout(rect=(0, 0.04, 1, 1))
     figure.savefig(path, dpi=100, bbox_inches="tight")
     plt.close(figure)
