@@ -423,7 +423,7 @@ def test_readme_summary_replaces_only_what_lies_between_the_markers(records, tmp
     head, tail = "# Project\n\nIntro text.\n\n", "\n\n## Later\n\nKept as is.\n"
     readme.write_text(f"{head}{START}\nold numbers 1 2 3\n{END}{tail}")
     report.main(["--records", str(records), "--out", str(tmp_path / "docs" / "results.md"),
-                 "--readme", str(readme)])
+                 "--readme", str(readme), "--verdict", str(tmp_path / "hybrid.md")])
     text = readme.read_text()
     assert text.startswith(head + START + "\n") and text.endswith(END + tail)
     block = text[len(head) + len(START): -len(END + tail)]
@@ -433,7 +433,7 @@ def test_readme_summary_replaces_only_what_lies_between_the_markers(records, tmp
     assert "[docs/results.md](docs/results.md)" in block
     assert "results summary updated" in capsys.readouterr().out
     report.main(["--records", str(records), "--out", str(tmp_path / "docs" / "results.md"),
-                 "--readme", str(readme)])
+                 "--readme", str(readme), "--verdict", str(tmp_path / "hybrid.md")])
     assert readme.read_text() == text  # a second report changes nothing
 
 
@@ -442,7 +442,7 @@ def test_readme_without_markers_is_left_untouched(records, tmp_path, capsys):
     readme.write_text("# Project\n\nNo summary here.\n")
     before = readme.read_bytes()
     report.main(["--records", str(records), "--out", str(tmp_path / "results.md"),
-                 "--readme", str(readme)])
+                 "--readme", str(readme), "--verdict", str(tmp_path / "hybrid.md")])
     assert readme.read_bytes() == before
     lines = capsys.readouterr().out.splitlines()
     assert sum("markers; left untouched" in l for l in lines) == 1
@@ -481,7 +481,8 @@ def test_a_malformed_record_is_one_line_naming_its_file(records, tmp_path, capsy
         broken.write_text(content)
     out = tmp_path / "r.md"
     err = usage_error(report.main, ["--records", str(records), "--out", str(out),
-                                    "--readme", str(tmp_path / "README.md")], capsys)
+                                    "--readme", str(tmp_path / "README.md"),
+                                    "--verdict", str(tmp_path / "hybrid.md")], capsys)
     assert err == f"python -m runs.report: error: {broken}: {message}"
     assert not out.exists()
 
