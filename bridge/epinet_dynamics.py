@@ -143,11 +143,12 @@ class EpinetDynamics:
         return self._draw_index(num_candidates * num_particles, generator)
 
     def _draw_index(self, num: int, generator: torch.Generator) -> Tensor:
-        """``num`` indices ``z ~ N(0, I)``, ``[num, index_dim]`` float32 on ``device``, drawn on
-        ``generator``'s device: the one place the torch side draws them (planning particles,
-        the uncertainty measures and the bonus alike), so one ``--seed`` gives one stream."""
-        z = torch.randn(num, self.index_dim, generator=generator, device=generator.device)
-        return z.to(self.device)
+        """``num`` indices of the network's distribution (:attr:`epinet_jax.Epinet.index`),
+        ``[num, index_dim]`` float32 on ``device``: standard normals drawn on ``generator``'s
+        device and mapped by the distribution, for planning particles, the uncertainty
+        measures and the bonus alike, so one ``--seed`` gives one stream."""
+        eps = torch.randn(num, self.index_dim, generator=generator, device=generator.device)
+        return self._net.index.from_standard(eps).to(self.device)
 
     def group(self, index: Tensor) -> tuple[None, Tensor]:
         """Any row order is as fast for the epinet: ``(None, index)``."""

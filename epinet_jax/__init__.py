@@ -15,7 +15,8 @@ from typing import TYPE_CHECKING, Any
 from epinet_jax.config import EpinetConfig
 
 _JAX_NAMES: dict[str, tuple[str, ...]] = {
-    "network": ("Epinet", "EpinetState", "Params", "upgrade_params", "with_base_dtype"),
+    "network": ("Epinet", "EpinetState", "IndexDistribution", "Params", "upgrade_params",
+                "with_base_dtype"),
     "predict": ("predict", "predict_base", "predict_many", "predict_with_many"),
     "train": ("FitResult", "fit", "fit_normaliser", "init_opt_state", "loss_fn",
               "make_optimizer", "target_scale", "train_step", "weight_decay"),
@@ -23,7 +24,14 @@ _JAX_NAMES: dict[str, tuple[str, ...]] = {
 """The jax-dependent exports by the submodule defining them."""
 
 if TYPE_CHECKING:  # for type checkers and editors; at run time __getattr__ loads them
-    from epinet_jax.network import Epinet, EpinetState, Params, upgrade_params, with_base_dtype
+    from epinet_jax.network import (
+        Epinet,
+        EpinetState,
+        IndexDistribution,
+        Params,
+        upgrade_params,
+        with_base_dtype,
+    )
     from epinet_jax.predict import predict, predict_base, predict_many, predict_with_many
     from epinet_jax.train import (
         FitResult,

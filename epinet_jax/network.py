@@ -15,7 +15,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import haiku as hk
 import jax
@@ -187,6 +187,32 @@ def _transforms(in_dim: int, out_dim: int, config: EpinetConfig):
 
 
 @dataclass(frozen=True)
+class IndexDistribution:
+    """The reference distribution of the epistemic index, ``z ~ N(loc, scale^2 I_dim)`` (the
+    paper's P_Z): its one definition. Training draws it on a JAX key (:meth:`sample`); the
+    bridge draws standard normals on the planner's torch generator and maps them through
+    :meth:`from_standard`, so one ``--seed`` drives the planning draws and both frameworks
+    sample this one distribution."""
+
+    dim: int
+    """Size of one index vector (``config.index_dim``)."""
+    loc: float = 0.0
+    """Mean of every coordinate."""
+    scale: float = 1.0
+    """Standard deviation of every coordinate."""
+
+    def from_standard(self, eps: Any) -> Any:
+        """``eps [..., dim]`` of N(0, 1) draws, of any array library -> indices of this
+        distribution, the same array type and dtype (at ``loc`` 0 and ``scale`` 1, ``eps``
+        itself, bit for bit)."""
+        return self.loc + self.scale * eps
+
+    def sample(self, key: jax.Array, num: int, dtype: jnp.dtype = jnp.float32) -> jax.Array:
+        """``num`` indices drawn from ``key``, ``[num, dim]`` in ``dtype``."""
+        return self.from_standard(jax.random.normal(key, (num, self.dim), dtype))
+
+
+@dataclass(frozen=True)
 class Epinet:
     """Network spec (hashable, so it is the static argument of the jitted functions).
 
@@ -199,6 +225,11 @@ class Epinet:
     """Target size (mean and log-variance each)."""
     config: EpinetConfig
     """Architecture and training settings."""
+
+    @property
+    def index(self) -> IndexDistribution:
+        """The epistemic index's distribution, which training and planning both draw."""
+        return IndexDistribution(self.config.index_dim)
 
     @property
     def feature_dim(self) -> int:
@@ -218,10 +249,9 @@ class Epinet:
                 + jax.nn.softplus(own["raw_logvar_gap"]), own["min_logvar"])
 
     def sample_index(self, key: jax.Array, num: int, dtype: jnp.dtype = jnp.float32) -> jax.Array:
-        """``num`` epistemic indices ``z ~ N(0, I_index_dim)`` drawn from ``key``,
-        ``[num, index_dim]`` in ``dtype``: the one place the JAX side draws them (the indexer
-        beside the network, as in ``enn``)."""
-        return jax.random.normal(key, (num, self.config.index_dim), dtype)
+        """``num`` epistemic indices drawn from ``key`` (:attr:`index`), ``[num, index_dim]``
+        in ``dtype``."""
+        return self.index.sample(key, num, dtype)
 
     def init(self, key: jax.Array) -> tuple[Params, EpinetState]:
         """Fresh ``(params, state)``; the prior weights drawn here never change afterwards."""

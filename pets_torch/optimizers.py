@@ -1,4 +1,5 @@
-"""Which optimiser a CEM config is, read from its iCEM fields alone.
+"""Which optimiser a CEM config is, read from its iCEM fields alone, and how many elites a
+population keeps.
 
 Torch-free, so that the tools reading saved ``config.json`` files (records, reports) name a
 run's optimiser by the same rule as :attr:`pets_torch.cem.CEMConfig.optimizer` without loading
@@ -23,3 +24,13 @@ def optimizer_name(noise_beta: float, population_decay: float, keep_elites: floa
     given = {"noise_beta": noise_beta, "population_decay": population_decay,
              "keep_elites": keep_elites, "execute_best": bool(execute_best)}
     return "cem" if given == PLAIN_CEM else "icem"
+
+
+POPULATION_PER_ELITE = 10
+"""CEM candidates per elite in every preset (the paper's 400 and 40); a population set on the
+command line keeps the share (:func:`elites_for`)."""
+
+
+def elites_for(population: int) -> int:
+    """The elites of a CEM population of ``population`` candidates, at least one."""
+    return max(1, population // POPULATION_PER_ELITE)

@@ -1,5 +1,7 @@
 """The launcher: one-line errors with exit code 2, run directories, and same-seed determinism."""
 import json
+import os
+import platform
 import subprocess
 import sys
 from pathlib import Path
@@ -96,7 +98,8 @@ def test_run_writes_outputs_and_same_seed_gives_same_returns(tmp_path):
         config = json.loads((run_dir / "config.json").read_text())
         assert config["model_config"]["planning_dtype"] == "float32"
         code = json.loads((run_dir / "code.json").read_text())
-        cpu = code.pop("cpu")
+        cpu, host, pid = code.pop("cpu"), code.pop("host"), code.pop("pid")
+        assert host == platform.node() and isinstance(pid, int) and pid != os.getpid()
         assert code == {"commit": head, "dirty": dirty, "resumed": [], "planning_dtype": "float32"}
         if cpu_name is not None:  # "AMD EPYC (family 25 model 17, AVX512-BF16)": the name first
             assert cpu.split(" (")[0] == cpu_name

@@ -72,6 +72,22 @@ def test_indices_are_drawn_by_the_network_and_training_uses_them(tiny):
     np.testing.assert_allclose(float(loss), float(expected), rtol=1e-5)
 
 
+def test_the_index_distribution_is_defined_once_and_maps_any_array_library(tiny):
+    """Training's draws are the distribution's on a JAX key; the bridge maps its torch normals
+    through the same object: at N(0, I) they pass unchanged, bit for bit."""
+    net, _, _ = tiny
+    assert net.index == epinet_jax.IndexDistribution(TINY.index_dim)
+    key = jax.random.PRNGKey(0)
+    assert np.array_equal(np.asarray(net.sample_index(key, 3)),
+                          np.asarray(jax.random.normal(key, (3, TINY.index_dim))))
+    eps = np.array([[-1.5, 0.0, 0.25, 2.0]], np.float32)
+    assert net.index.from_standard(eps).tobytes() == eps.tobytes()
+    shifted = epinet_jax.IndexDistribution(4, loc=1.0, scale=0.5)
+    np.testing.assert_array_equal(shifted.from_standard(eps), [[0.25, 1.0, 1.125, 2.0]])
+    np.testing.assert_array_equal(np.asarray(shifted.sample(key, 3)),
+                                  1.0 + 0.5 * np.asarray(jax.random.normal(key, (3, 4))))
+
+
 def test_index_term_vanishes_at_zero_and_logvar_is_index_free(tiny):
     net, params, state = tiny
     x = jax.random.normal(jax.random.PRNGKey(1), (6, 3))

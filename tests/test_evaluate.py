@@ -134,6 +134,11 @@ def test_table_and_json(run_dir, tmp_path, capsys):
     (["--planner", "horizon=0"], "horizon=0 must be >= 1"),
     (["--planner", "optimizer=mppi"], "optimizer=mppi is not one of cem, icem"),
     (["--planner", "noise_beta=-1"], "noise_beta=-1 is not a number >= 0"),
+    # the run plans with CEM: a noise exponent would make it iCEM unasked, as the launchers refuse
+    (["--planner", "noise_beta=1"],
+     "--planner 'noise_beta=1': noise_beta=1 needs optimizer=icem (got optimizer=cem, which "
+     "samples white noise)"),
+    (["--planner", "optimizer=cem,noise_beta=2"], "noise_beta=2 needs optimizer=icem"),
     (["--planner", "init_std_scale=0"], "init_std_scale=0 is not a number > 0"),
     (["--planner", "members=0"], "members=0 must be in 1..5"),
     (["--planner", "propagation=ts2"], "propagation=ts2 is not one of ts1, tsinf, expectation"),

@@ -79,20 +79,20 @@ def _midway(out: Path) -> Path | None:
 
 
 def _node_of(nodes: list, run: Path):
-    """The node whose worker has ``run``'s files open (its TensorBoard events file, all run
-    long), or None."""
+    """The node whose worker runs ``run``: the process that ``code.json`` names for its start
+    (or latest resume) is below that node's raylet. None while code.json is being replaced."""
+    try:
+        code = json.loads((run / "code.json").read_text())
+    except (OSError, ValueError):
+        return None
+    pid = (code["resumed"][-1] if code["resumed"] else code)["pid"]
     for node in nodes:
-        for pid in _descendants(node.all_processes["raylet"][0].process.pid):
-            try:
-                fds = [os.readlink(fd) for fd in Path(f"/proc/{pid}/fd").iterdir()]
-            except OSError:  # gone, or a descriptor closed meanwhile
-                continue
-            if any(fd.startswith(f"{run}/") for fd in fds):
-                return node
+        if pid in _descendants(node.all_processes["raylet"][0].process.pid):
+            return node
     return None
 
 
-@pytest.mark.long  # not slow: it fails to find a run midway on its node (docs/cluster.md)
+@pytest.mark.slow
 def test_a_sweep_survives_the_loss_of_a_worker_node(tmp_path):
     from ray.cluster_utils import Cluster
 

@@ -19,6 +19,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from pets_torch.optimizers import elites_for
 from runs.argtypes import CleanParser
 from runs.launch.names import config_run_name
 from runs.rundir.atomic import write_file
@@ -140,7 +141,7 @@ def other_changes(old: dict[str, Any], new: dict[str, Any]) -> list[tuple[str, A
 def _derived_elites(flat: dict[str, Any], elites: Any) -> bool:
     """Whether ``elites`` is what ``--population`` sets beside the population of ``flat``."""
     population = flat.get("planner.cem.population")
-    return isinstance(population, int) and elites == max(1, population // 10)
+    return isinstance(population, int) and elites == elites_for(population)
 
 
 def config_changes(old: dict[str, Any], new: dict[str, Any]) -> str:

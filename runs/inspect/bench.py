@@ -53,6 +53,7 @@ from pets_torch.tasks import TASKS, make_task
 from pets_torch.tasks.task import Task
 from runs.argtypes import CleanParser, finite_float, nonnegative_int, positive_int, widths
 from runs.launch.models import MODELS, default_threads, model_entry
+from runs.launch.overrides import PlannerOverrides, override_planner
 from runs.launch.presets import PRESET_NAMES, Preset, get_preset, make_model, on_device
 
 
@@ -290,14 +291,11 @@ class Overrides:
 
 def apply_overrides(preset: Preset, o: Overrides) -> Preset:
     """``preset`` resized by ``o``; every iteration runs (``min_variance = 0``)."""
-    cem = preset.optimizer(o.optimizer or preset.default_optimizer)
-    if o.population is not None:
-        cem = replace(cem, population=o.population, elites=max(1, o.population // 10))
-    cem = replace(cem, iterations=o.iterations or cem.iterations, min_variance=0.0)
-    planner = replace(preset.planner, cem=cem, replan_every=1,
-                      horizon=o.horizon or preset.planner.horizon,
-                      num_particles=o.particles or preset.planner.num_particles,
-                      propagation=o.propagation or preset.planner.propagation)
+    planner = override_planner(preset.planner, preset, PlannerOverrides(
+        optimizer=o.optimizer or preset.default_optimizer, population=o.population,
+        iterations=o.iterations, particles=o.particles, horizon=o.horizon,
+        propagation=o.propagation, replan_every=1))
+    planner = replace(planner, cem=replace(planner.cem, min_variance=0.0))
     ens, epi = preset.ensemble, preset.epinet
     if o.hidden is not None:
         decays = (ens.weight_decays[0],) * len(o.hidden) + (ens.weight_decays[-1],)

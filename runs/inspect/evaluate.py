@@ -21,7 +21,7 @@ import math
 import statistics
 import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +37,7 @@ from pets_torch.precision import DTYPES
 from runs.argtypes import CleanParser, nonnegative_int, positive_int
 from runs.inspect.run_model import DTYPE_HELP, load_run_model, run_model_name
 from runs.launch.models import model_entry, one_xla_thread, use_cpu_threads
+from runs.launch.overrides import PlannerOverrides, override_planner
 from runs.launch.presets import Preset
 from runs.launch.settings import fail
 from runs.rundir.names import CHECKPOINT
@@ -104,12 +105,9 @@ def planner_variant(base: PlannerConfig, text: str, preset: Preset) -> PlannerCo
     """``base`` with ``text``'s ``key=value,...`` (keys from :data:`PLANNER_KEYS`; ``members``
     is left to :func:`model_variant`); ValueError with one line naming the bad key or value."""
     values = _variant_values(text)
-    cem = base.cem
-    if "optimizer" in values:
-        if values["optimizer"] not in OPTIMIZERS:
-            raise ValueError(f"--planner '{text}': optimizer={values['optimizer']} is not one of "
-                             f"{', '.join(OPTIMIZERS)}")
-        cem = preset.optimizer(values["optimizer"])
+    if "optimizer" in values and values["optimizer"] not in OPTIMIZERS:
+        raise ValueError(f"--planner '{text}': optimizer={values['optimizer']} is not one of "
+                         f"{', '.join(OPTIMIZERS)}")
     sizes: dict[str, int] = {}
     for key in ("population", "particles", "horizon", "iterations"):
         if key in values:
@@ -119,23 +117,26 @@ def planner_variant(base: PlannerConfig, text: str, preset: Preset) -> PlannerCo
                 raise ValueError(f"--planner '{text}': {key}={values[key]} is not an integer") from None
             if sizes[key] < 1:
                 raise ValueError(f"--planner '{text}': {key}={values[key]} must be >= 1")
-    if "noise_beta" in values:
-        cem = replace(cem, noise_beta=_float_value(text, values, "noise_beta", positive=False))
-    if "init_std_scale" in values:
-        cem = replace(cem, init_std_scale=_float_value(text, values, "init_std_scale",
-                                                        positive=True))
-    if "population" in sizes:
-        cem = replace(cem, population=sizes["population"], elites=max(1, sizes["population"] // 10))
-    if "iterations" in sizes:
-        cem = replace(cem, iterations=sizes["iterations"])
-    propagation = values.get("propagation", base.propagation)
-    if propagation not in PROPAGATIONS:
-        raise ValueError(f"--planner '{text}': propagation={propagation} is not one of "
+    if values.get("propagation", base.propagation) not in PROPAGATIONS:
+        raise ValueError(f"--planner '{text}': propagation={values['propagation']} is not one of "
                          f"{', '.join(PROPAGATIONS)}")
-    horizon = sizes.get("horizon", base.horizon)
-    return replace(base, cem=cem, num_particles=sizes.get("particles", base.num_particles),
-                   propagation=propagation, horizon=horizon,
-                   replan_every=min(base.replan_every, horizon))
+    overrides = PlannerOverrides(
+        optimizer=values.get("optimizer"),
+        noise_beta=(_float_value(text, values, "noise_beta", positive=False)
+                    if "noise_beta" in values else None),
+        init_std_scale=(_float_value(text, values, "init_std_scale", positive=True)
+                        if "init_std_scale" in values else None),
+        propagation=values.get("propagation"), **sizes)
+    try:
+        return override_planner(base, preset, overrides, spell=_as_item)
+    except ValueError as err:
+        raise ValueError(f"--planner '{text}': {err}") from None
+
+
+def _as_item(key: str, value: object) -> str:
+    """A ``--planner`` variant's spelling of one override (:data:`runs.launch.overrides.Spell`):
+    ``noise_beta=1``."""
+    return f"{key}={value:g}" if isinstance(value, float) else f"{key}={value}"
 
 
 def model_variant(model: DynamicsModel, text: str) -> DynamicsModel:

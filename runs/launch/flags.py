@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from pets_torch.mpc import PROPAGATIONS
-from pets_torch.optimizers import OPTIMIZERS
+from pets_torch.optimizers import OPTIMIZERS, POPULATION_PER_ELITE
 from pets_torch.precision import DTYPES
 from pets_torch.tasks import TASKS
 from pets_torch.uncertainty import BONUS_KINDS
@@ -28,7 +28,7 @@ from runs.argtypes import (
 )
 from runs.launch.launchers import Launcher
 from runs.launch.models import MODELS
-from runs.launch.presets import POPULATION_PER_ELITE, PRESET_NAMES, Preset, get_preset
+from runs.launch.presets import PRESET_NAMES, Preset, get_preset
 
 
 def model_name(text: str) -> str:

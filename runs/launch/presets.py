@@ -15,6 +15,7 @@ from pets_torch.dynamics import DynamicsModel
 from pets_torch.ensemble import EnsembleConfig
 from pets_torch.loop import Streams
 from pets_torch.mpc import PlannerConfig
+from pets_torch.optimizers import elites_for
 from pets_torch.precision import planning_dtype
 from pets_torch.tasks import TASKS
 from pets_torch.tasks.task import Task
@@ -111,16 +112,6 @@ _CARTPOLE_FAST = Preset(
     trials=15,
     icem=FAST_ICEM,
 )
-
-
-POPULATION_PER_ELITE = 10
-"""CEM candidates per elite in every preset (the paper's 400 and 40); ``--population`` keeps
-the share (:func:`elites_for`)."""
-
-
-def elites_for(population: int) -> int:
-    """The elites of a CEM population of ``population`` candidates, at least one."""
-    return max(1, population // POPULATION_PER_ELITE)
 
 
 def _paper(hidden: tuple[int, ...], decays: tuple[float, ...], lr: float, horizon: int,

@@ -20,7 +20,8 @@ from runs.launch.flags import launcher_parser
 from runs.launch.launchers import Launcher
 from runs.launch.models import model_entry
 from runs.launch.names import optimizer_of, run_name
-from runs.launch.presets import Preset, elites_for, get_preset, on_device
+from runs.launch.overrides import PlannerOverrides, override_planner
+from runs.launch.presets import Preset, get_preset, on_device
 from runs.rundir import ARGV, CONFIG, jsonable, read_argv, read_config
 
 
@@ -93,30 +94,14 @@ class RunSettings:
 
 def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
     """Apply command-line overrides to a preset."""
-    optimizer = args.optimizer or preset.default_optimizer
-    planner, cem = preset.planner, preset.optimizer(optimizer)
-    if args.noise_beta is not None:
-        if optimizer != "icem":
-            raise ValueError(f"--noise-beta {args.noise_beta:g} needs --optimizer icem "
-                             f"(got --optimizer {optimizer}, which samples white noise)")
-        cem = replace(cem, noise_beta=args.noise_beta)
-    if args.init_std_scale is not None:
-        cem = replace(cem, init_std_scale=args.init_std_scale)
-    if args.population is not None:
-        cem = replace(cem, population=args.population, elites=elites_for(args.population))
-    horizon = args.horizon or planner.horizon
-    planner = replace(
-        planner,
-        cem=cem,
-        propagation=args.propagation or planner.propagation,
-        num_particles=args.particles or planner.num_particles,
-        horizon=horizon,
-        epistemic_bonus=args.epistemic_bonus,
-        bonus_kind=_bonus_kind(args),
-        terminal_value=_terminal_value(args, planner.terminal_value),
-        # a preset's replan interval shrinks to fit a shorter --horizon; an explicit one must fit
-        replan_every=args.replan_every or min(planner.replan_every, horizon),
-    )
+    overrides = PlannerOverrides(
+        optimizer=args.optimizer or preset.default_optimizer, noise_beta=args.noise_beta,
+        init_std_scale=args.init_std_scale, population=args.population,
+        particles=args.particles, horizon=args.horizon, propagation=args.propagation,
+        replan_every=args.replan_every)
+    planner = replace(override_planner(preset.planner, preset, overrides),
+                      epistemic_bonus=args.epistemic_bonus, bonus_kind=_bonus_kind(args),
+                      terminal_value=_terminal_value(args, preset.planner.terminal_value))
     given = {"epochs": args.epochs, "max_train_steps": args.max_train_steps,
              "index_dim": args.index_dim, "prior_scale": args.prior_scale,
              "epinet_hidden": args.epinet_hidden, "num_bases": args.bases}

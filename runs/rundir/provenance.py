@@ -1,7 +1,8 @@
-"""A run's ``code.json``: the commit, work-tree state and CPU of its start and of each resume,
-and how to read them off the checkout and the machine."""
+"""A run's ``code.json``: the commit, work-tree state, CPU, host and process id of its start
+and of each resume, and how to read them off the checkout and the machine."""
 from __future__ import annotations
 
+import os
 import platform
 import subprocess
 from pathlib import Path
@@ -27,17 +28,20 @@ def code_record(run_dir: Path, after_trial: int | None, repo: Path = REPO, *,
     RunFileError (one line) for a code.json that is not one."""
     sha, dirty = git_commit(repo, exclude=repo / RECORDS)
     path = run_dir / CODE_JSON
+    # host and process: on a cluster, which node's logs to read; a test finds the run's node
     entry: dict[str, Any] = {"after_trial": after_trial, "commit": sha, "dirty": dirty,
-                             "cpu": cpu_model()}
+                             "cpu": cpu_model(), "host": platform.node() or None,
+                             "pid": os.getpid()}
     if planning_dtype is not None:
         entry["planning_dtype"] = planning_dtype
     if after_trial is None or not path.is_file():
-        code: dict[str, Any] = {"commit": sha, "dirty": dirty, "resumed": [], "cpu": entry["cpu"]}
+        code: dict[str, Any] = {"commit": sha, "dirty": dirty, "resumed": [], "cpu": entry["cpu"],
+                                "host": entry["host"], "pid": entry["pid"]}
         if after_trial is None:
             if planning_dtype is not None:
                 code["planning_dtype"] = planning_dtype
         else:  # a run from before code.json: its start is unknown
-            code["commit"] = code["dirty"] = code["cpu"] = None
+            code["commit"] = code["dirty"] = code["cpu"] = code["host"] = code["pid"] = None
             if planned_before is not None:
                 code["planning_dtype"] = planned_before
             code["resumed"].append(entry)

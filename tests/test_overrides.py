@@ -1,0 +1,71 @@
+"""The one override resolver that the launchers, runs.bench and runs.evaluate share: its rules
+on fixed presets, and the same planner from each command's spelling of one override."""
+import argparse
+from dataclasses import replace
+
+import pytest
+
+from pets_torch.optimizers import elites_for
+from runs.inspect import bench, evaluate
+from runs.launch.flags import launcher_parser
+from runs.launch.launchers import LAUNCHERS
+from runs.launch.overrides import PlannerOverrides, as_flag, override_planner
+from runs.launch.presets import get_preset
+from runs.launch.settings import resolve_preset
+
+FAST = get_preset("cartpole", "fast")  # iCEM, population 100 (10 elites), horizon 25, replan 1
+CAR = get_preset("mountain_car", "fast")  # replans every 5 steps of a 30-step horizon
+
+
+def test_population_keeps_a_tenth_as_elites():
+    assert [elites_for(n) for n in (5, 9, 10, 99, 350, 400)] == [1, 1, 1, 9, 35, 40]
+    planner = override_planner(FAST.planner, FAST, PlannerOverrides(population=350))
+    assert (planner.cem.population, planner.cem.elites) == (350, 35)
+
+
+def test_optimizer_is_the_presets_then_the_other_fields():
+    planner = override_planner(FAST.planner, FAST, PlannerOverrides(optimizer="cem", population=40))
+    assert planner.cem.optimizer == "cem" and planner.cem.noise_beta == 0.0
+    assert (planner.cem.population, planner.cem.elites) == (40, 4)
+    assert planner.cem.iterations == FAST.optimizer("cem").iterations
+    icem = override_planner(planner, FAST, PlannerOverrides(optimizer="icem", noise_beta=1.5))
+    assert icem.cem == replace(FAST.optimizer("icem"), noise_beta=1.5)
+
+
+def test_a_shorter_horizon_shrinks_the_replan_interval_and_an_explicit_one_must_fit():
+    assert CAR.planner.replan_every == 5
+    assert override_planner(CAR.planner, CAR, PlannerOverrides(horizon=3)).replan_every == 3
+    assert override_planner(CAR.planner, CAR, PlannerOverrides(horizon=10)).replan_every == 5
+    assert override_planner(CAR.planner, CAR, PlannerOverrides(replan_every=2)).replan_every == 2
+    with pytest.raises(ValueError, match=r"replan_every=9 must be in \[1, horizon=8\]"):
+        override_planner(CAR.planner, CAR, PlannerOverrides(horizon=8, replan_every=9))
+
+
+def test_noise_beta_without_icem_is_refused_in_each_commands_spelling():
+    cem = override_planner(FAST.planner, FAST, PlannerOverrides(optimizer="cem"))
+    with pytest.raises(ValueError) as flag:
+        override_planner(cem, FAST, PlannerOverrides(noise_beta=1.0))
+    assert str(flag.value) == ("--noise-beta 1 needs --optimizer icem (got --optimizer cem, "
+                               "which samples white noise)")
+    assert as_flag("population", 400) == "--population 400"
+    with pytest.raises(ValueError, match="noise_beta=0.5 needs optimizer=icem"):
+        evaluate.planner_variant(cem, "noise_beta=0.5", FAST)
+
+
+def test_the_launcher_the_bench_and_evaluate_make_one_planner_of_one_override():
+    """``--population 300 --particles 10 --horizon 12`` to a launcher, to the bench and as an
+    evaluate variant: one CEM (300 candidates, 30 elites) and one planner shape everywhere."""
+    parser = launcher_parser(LAUNCHERS["cartpole"])
+    args = parser.parse_args(["--population", "300", "--particles", "10", "--horizon", "12"])
+    assert isinstance(args, argparse.Namespace)
+    launched = resolve_preset(args, FAST).planner
+    benched = bench.apply_overrides(FAST, bench.Overrides(population=300, particles=10,
+                                                          horizon=12)).planner
+    variant = evaluate.planner_variant(FAST.planner, "population=300,particles=10,horizon=12", FAST)
+    for planner in (launched, benched, variant):
+        assert (planner.cem.population, planner.cem.elites) == (300, 30)
+        assert (planner.num_particles, planner.horizon) == (10, 12)
+        assert planner.cem.optimizer == "icem"
+    # the bench alone replans every step and runs every iteration (no early stop)
+    assert benched.replan_every == 1 and benched.cem.min_variance == 0.0
+    assert launched.cem == variant.cem and launched.replan_every == variant.replan_every
