@@ -231,14 +231,16 @@ def test_trials_continues_a_finished_run_as_if_it_had_started_with_them(tmp_path
     assert again.returncode == 0 and "already finished (3 of 3 trials)" in again.stderr
 
 
-def test_a_run_of_another_launchers_task_names_the_launcher_that_resumes_it(tmp_path):
+@pytest.mark.parametrize("launcher", ["pusher", "custom"])
+def test_a_run_of_another_launchers_task_names_the_launcher_that_resumes_it(tmp_path, launcher):
+    """runs.custom too: its parser would otherwise refuse the run's saved ``--env cartpole``."""
     run_dir = _fake_run_dir(tmp_path, {})  # a cartpole run
-    proc = subprocess.run([sys.executable, "-m", "runs.pusher", "--resume", str(run_dir)],
+    proc = subprocess.run([sys.executable, "-m", f"runs.{launcher}", "--resume", str(run_dir)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.splitlines() == [
-        f"python -m runs.pusher: error: --resume {run_dir}: a run of cartpole, which "
-        f"python -m runs.pusher does not run; continue it with python -m runs.cartpole "
+        f"python -m runs.{launcher}: error: --resume {run_dir}: a run of cartpole, which "
+        f"python -m runs.{launcher} does not run; continue it with python -m runs.cartpole "
         f"--resume {run_dir}"]
 
 

@@ -174,6 +174,20 @@ def test_command_line_sets_value_and_kind() -> None:
                                         ["--epistemic-bonus", "2"]).config()
 
 
+def test_a_value_run_is_named_value_and_tagged_by_its_own_settings_only() -> None:
+    """The directory says ``-value``; a record tags only the value settings that differ from
+    ``--terminal-value``'s defaults, not the whole value config against a planner without one."""
+    from runs.curate.record import record_name
+
+    plain = resolve(LAUNCHERS["mountain_car"], ["--terminal-value", "--epistemic-bonus", "1",
+                                                "--eval-every", "3"])
+    assert plain.run_name == "mountain_car-ensemble-tsinf-bonus1-fast-value-s0"
+    assert record_name(plain.config()) == "mountain_car-ensemble-tsinf-bonus1-fast-value-eval3-s0"
+    shorter = resolve(LAUNCHERS["mountain_car"], ["--terminal-value", "--value-lambda", "0.5",
+                                                  "--seed", "2"])
+    assert record_name(shorter.config()) == "mountain_car-ensemble-tsinf-fast-value-lam0.5-s2"
+
+
 def test_config_of_a_run_from_before_the_options_reads_the_same() -> None:
     """Off, both settings are null, so a config.json written before they existed (no such keys)
     is the same settings and such a run resumes."""
@@ -208,3 +222,29 @@ def test_run_with_value_resumes_as_it_would_have_gone_on() -> None:
     assert [r.ret for r in whole] == [r.ret for r in first + rest]
     assert [r.eval_return for r in whole] == [r.eval_return for r in first + rest]
     assert all(r.value_mse is not None and r.region_share is not None for r in whole[1:])
+
+
+def test_the_tools_plan_with_the_checkpoints_value(tmp_path) -> None:
+    """runs.evaluate plans a value run with the value its checkpoint holds (before, the planner
+    refused to plan without one); a replayed trial's model has no value to go with it: one line."""
+    from runs.inspect import evaluate
+    from runs.inspect.run_model import load_run_model, load_run_value
+    from runs.launch import runner
+    from runs.rundir import load_checkpoint
+
+    run_dir = runner.main(LAUNCHERS["mountain_car"], [
+        "--terminal-value", "--epistemic-bonus", "1", "--trials", "1", "--episode-length", "15",
+        "--population", "20", "--particles", "5", "--horizon", "5", "--epochs", "1",
+        "--threads", "1", "--no-progress", "--no-tensorboard", "--out", str(tmp_path)])
+    settings, _ = load_run_model(run_dir)
+    value = load_run_value(run_dir, settings)
+    assert value is not None and value.fitted
+    saved = TerminalValue(settings.task, settings.preset.planner.terminal_value, torch.Generator())
+    saved.set_state(load_checkpoint(run_dir / "checkpoint.pt")["value"])
+    obs = torch.tensor([[-0.5, 0.0], [0.3, 0.05]])
+    assert torch.equal(value(obs), saved(obs)) and bool(value(obs).abs().sum() > 0)
+    [own] = evaluate.evaluate(run_dir, [], 1, seed=0)
+    assert len(own.returns) == 1 and own.planner.terminal_value is not None
+    with pytest.raises(ValueError, match=r"--trial 1: .* plans with a terminal value, which its "
+                                         r"checkpoint keeps only as fitted after its last trial"):
+        evaluate.evaluate(run_dir, [], 1, seed=0, trial=1)

@@ -127,7 +127,7 @@ def test_mountain_car_needs_pygame(name: str) -> None:
     try:
         import pygame  # noqa: F401
     except ImportError:
-        assert reason is not None and "pip install pygame" in reason
+        assert reason is not None and 'pip install -e ".[video]"' in reason
     else:
         assert reason is None
 

@@ -39,7 +39,8 @@ def todays_config(task: str, model: str, seed: int, flags: tuple[str, ...] = ()
 
 def named_flags(config: dict[str, Any]) -> tuple[str, ...]:
     """The flags that give a run the parts of its name beyond task, model, preset and seed
-    (:func:`runs.launch.names.run_name`): its optimiser, propagation and bonus."""
+    (:func:`runs.launch.names.run_name`): its optimiser, propagation, bonus and terminal
+    value (whose own settings then count against ``--terminal-value``'s defaults)."""
     from runs.launch.names import optimizer_of
 
     planner = config.get("planner") or {}
@@ -48,6 +49,8 @@ def named_flags(config: dict[str, Any]) -> tuple[str, ...]:
         flags += ["--propagation", str(planner["propagation"])]
     if planner.get("epistemic_bonus"):
         flags += ["--epistemic-bonus", f"{planner['epistemic_bonus']:g}"]
+    if planner.get("terminal_value") is not None:
+        flags.append("--terminal-value")
     return tuple(flags)
 
 

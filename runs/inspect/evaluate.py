@@ -35,7 +35,7 @@ from pets_torch.loop import run_episode
 from pets_torch.mpc import PROPAGATIONS, MPCPlanner, PlannerConfig
 from pets_torch.precision import DTYPES
 from runs.argtypes import CleanParser, nonnegative_int, positive_int
-from runs.inspect.run_model import DTYPE_HELP, load_run_model, run_model_name
+from runs.inspect.run_model import DTYPE_HELP, load_run_model, load_run_value, run_model_name
 from runs.launch.models import model_entry, one_xla_thread, use_cpu_threads
 from runs.launch.overrides import PlannerOverrides, override_planner
 from runs.launch.presets import Preset
@@ -166,6 +166,7 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
     in ``dtype`` (:func:`~runs.checkpoint.load_run_model`)."""
     settings, model = load_run_model(run_dir, trial, device, data_dir, dtype)
     task, device = settings.task, device or settings.device
+    value = load_run_value(run_dir, settings, device, trial, data_dir)
     planners = [("run", settings.preset.planner, model)]
     for text in variants:
         planner = planner_variant(settings.preset.planner, text, settings.preset)
@@ -183,7 +184,8 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
         for i in range(episodes):
             # each episode's planning noise as its own, so a variant's episode i and the run's
             # start alike: the same reset, the same planning seed
-            mpc = MPCPlanner(task, model, config, torch.Generator(device).manual_seed(seed + i), device)
+            mpc = MPCPlanner(task, model, config, torch.Generator(device).manual_seed(seed + i),
+                             device, value)
             env.reset(seed=seed + i)  # seeds the env's generator; run_episode's reset draws from it
             ret, step_s = run_episode(env, mpc.act, ReplayBuffer(task.obs_dim, task.act_dim),
                                       task.episode_length)

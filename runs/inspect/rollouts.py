@@ -43,7 +43,7 @@ from pets_torch.rollout_check import (
 )
 from pets_torch.simulator_model import SIMULATED_TASKS, SimulatorModel
 from runs.argtypes import CleanParser, positive_int, positive_ints
-from runs.inspect.run_model import DTYPE_HELP, load_run_model, run_model_name
+from runs.inspect.run_model import DTYPE_HELP, load_run_model, load_run_value, run_model_name
 from runs.launch.models import one_xla_thread, use_cpu_threads
 from runs.launch.settings import fail
 from runs.rundir.checkpoint import load_checkpoint
@@ -104,6 +104,7 @@ def check_run(run_dir: Path, trial: int, states: int, particles: int | None = No
     lo, hi = episode_rows(run_dir, trial)
     settings, model = load_run_model(run_dir, trial=trial, dtype=dtype)
     task, device, planner_config = settings.task, settings.device, settings.preset.planner
+    value = load_run_value(run_dir, settings, device, trial)  # a value run: one line, refused
     buffer = ReplayBuffer.from_state(load_checkpoint(run_dir / CHECKPOINT, "cpu")["buffer"])
     obs, act, _ = buffer.tensors()
     scale = data_scale(obs[:lo])  # what the trial's model was fitted on
@@ -114,7 +115,7 @@ def check_run(run_dir: Path, trial: int, states: int, particles: int | None = No
         for i, k in enumerate(picks):
             o = obs[lo + k]
             gen = torch.Generator(device).manual_seed(seed + i)
-            planner = MPCPlanner(task, model, planner_config, gen, device)
+            planner = MPCPlanner(task, model, planner_config, gen, device, value)
             planner.act(o.numpy())
             assert planner.last_plan is not None and planner.last_plan.elites is not None
             elites = planner.last_plan.elites

@@ -14,6 +14,7 @@ from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Streams, check_resumable
 from pets_torch.precision import planning_dtype
+from pets_torch.value import TerminalValue
 from runs.launch.models import model_entry
 from runs.launch.owners import launcher_for
 from runs.launch.presets import make_model
@@ -144,6 +145,32 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
     for n in sizes:
         model.fit(*model_data(task, obs[:n], act[:n], next_obs[:n]), streams.train)
     return settings, model
+
+
+def load_run_value(run_dir: Path, settings: RunSettings, device: str | None = None,
+                   trial: int | None = None, data_dir: Path | None = None
+                   ) -> TerminalValue | None:
+    """The terminal value V the run's planner adds at the horizon's end, as its checkpoint
+    holds it (fitted before the trial after its last), on ``device``; None for a run without
+    one. ValueError (one line) for a value run with ``trial`` or ``data_dir``: the checkpoint
+    keeps only its last V, and replaying the model's fits does not make the V of another."""
+    config = settings.preset.planner.terminal_value
+    if config is None:
+        return None
+    if trial is not None or data_dir is not None:
+        given = f"--trial {trial}" if trial is not None else f"--data {data_dir}"
+        raise ValueError(f"{given}: {run_dir} plans with a terminal value, which its checkpoint "
+                         "keeps only as fitted after its last trial; leave it out to use the "
+                         "checkpoint's model and value")
+    device = device or settings.device
+    # the parameters are the checkpoint's: the generator of their initial draw does not matter
+    value = TerminalValue(settings.task, config, torch.Generator(device), device)
+    state = _checkpoint(run_dir, device).get("value")
+    if state is None:
+        raise RunFileError(f"{run_dir / CHECKPOINT}: holds no terminal value, which the run "
+                           "plans with")
+    value.set_state(state)
+    return value
 
 
 def _checkpoint(run_dir: Path, device: str) -> dict[str, Any]:

@@ -19,7 +19,7 @@ from pets_torch.mpc import MPCPlanner
 from pets_torch.precision import DTYPES
 from pets_torch.tasks.task import Task
 from runs.argtypes import CleanParser, finite_float, nonnegative_int, positive_int
-from runs.inspect.run_model import DTYPE_HELP, load_run_model, run_model_name
+from runs.inspect.run_model import DTYPE_HELP, load_run_model, load_run_value, run_model_name
 from runs.launch.models import one_xla_thread, use_cpu_threads
 from runs.launch.video_log import (
     frame_fps,
@@ -93,7 +93,8 @@ def replay(run_dir: Path, out: Path, trial: int | None = None, seed: int | None 
     seed = settings.seed if seed is None else seed
     device = device or settings.device
     planner = MPCPlanner(task, model, settings.preset.planner,
-                         torch.Generator(device).manual_seed(seed), device)
+                         torch.Generator(device).manual_seed(seed), device,
+                         load_run_value(run_dir, settings, device, trial))
     frames, fps, ret = render_episode(task, planner.act, seed, steps or task.episode_length,
                                       lambda f: downscale(center_crop(f, zoom), scale))
     return save_frames(frames[::stride], out, fps / stride), ret

@@ -14,12 +14,13 @@ def optimizer_of(cem: Mapping[str, Any]) -> str:
 
 
 def run_name(task: str, model: str, propagation: str, optimizer: str, bonus: float, preset: str,
-             seed: int) -> str:
-    """``<task>-<model>-<propagation>[-icem][-bonusB]-<preset>-s<seed>``: a run directory's
-    name, and its record's."""
+             seed: int, value: bool = False) -> str:
+    """``<task>-<model>-<propagation>[-icem][-bonusB]-<preset>[-value]-s<seed>``: a run
+    directory's name, and its record's; ``value``: the planner adds a terminal value
+    (``--terminal-value``)."""
     opt = "" if optimizer == "cem" else f"-{optimizer}"
     extra = f"-bonus{bonus:g}" if bonus else ""
-    return f"{task}-{model}-{propagation}{opt}{extra}-{preset}-s{seed}"
+    return f"{task}-{model}-{propagation}{opt}{extra}-{preset}{'-value' if value else ''}-s{seed}"
 
 
 def config_run_name(config: Mapping[str, Any]) -> str:
@@ -28,4 +29,4 @@ def config_run_name(config: Mapping[str, Any]) -> str:
     return run_name(config["task"], config["model"], planner.get("propagation", "tsinf"),
                     optimizer_of(planner.get("cem") or {}),
                     float(planner.get("epistemic_bonus") or 0.0), config["preset"],
-                    int(config["seed"]))
+                    int(config["seed"]), value=planner.get("terminal_value") is not None)

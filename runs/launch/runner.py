@@ -10,10 +10,8 @@ from typing import Any
 
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Hooks, Streams, TrialResult, check_resumable, run_pets
-from runs.launch.flags import launcher_parser
 from runs.launch.launchers import Launcher
 from runs.launch.models import use_cpu_threads
-from runs.launch.owners import launcher_for
 from runs.launch.presets import make_model
 from runs.launch.settings import RunSettings, fail, resolve
 from runs.launch.tensorboard_log import TENSORBOARD_DIR, TensorBoardLog
@@ -42,30 +40,7 @@ def main(launcher: Launcher, argv: Sequence[str] | None = None,
     """Parse ``launcher``'s flags, run PETS, write the run directory; returns its path.
 
     ``on_start(run_dir)`` runs once the directory exists (the compare tool tags its runs)."""
-    _check_resume_launcher(launcher, argv)
     return run(resolve(launcher, argv), on_start)
-
-
-def _check_resume_launcher(launcher: Launcher, argv: Sequence[str] | None) -> None:
-    """Exit 2 naming the right command when ``--resume`` is given a run of a task this
-    launcher does not run: resolving its flags here would only report a setting that
-    differs, and suggest a fresh run."""
-    given = list(sys.argv[1:] if argv is None else argv)
-    args = launcher_parser(launcher).parse_args(given)  # a bad flag: its one line, as resolve's
-    if args.resume is None:
-        return
-    try:
-        task = read_config(args.resume / CONFIG)["task"]
-    except RunFileError:
-        return  # resolve reports what is wrong with the directory
-    if task in launcher.envs:
-        return
-    try:
-        owner = launcher_for(task).prog
-    except ValueError as err:
-        fail(launcher.prog, f"--resume {args.resume}: {err}")
-    fail(launcher.prog, f"--resume {args.resume}: a run of {task}, which {launcher.prog} does "
-         f"not run; continue it with {owner} --resume {args.resume}")
 
 
 def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,

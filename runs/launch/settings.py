@@ -77,7 +77,8 @@ class RunSettings:
         """The run directory's name (:func:`runs.launch.names.run_name`)."""
         planner = self.preset.planner
         return run_name(self.task.name, self.model, planner.propagation, planner.cem.optimizer,
-                        planner.epistemic_bonus, self.preset_name, self.seed)
+                        planner.epistemic_bonus, self.preset_name, self.seed,
+                        value=planner.terminal_value is not None)
 
     def config(self) -> dict[str, Any]:
         """Every resolved setting that shapes the results: what ``config.json`` holds, as JSON
@@ -223,6 +224,22 @@ def _without_flag(argv: Sequence[str], flag: str) -> list[str]:
     return out
 
 
+def _check_owner(launcher: Launcher, run_dir: Path, saved: dict[str, Any]) -> None:
+    """ValueError naming the right command when ``run_dir`` is a run of a task ``launcher``
+    does not run: its saved flags would only fail this launcher's parser, or a setting that
+    differs would suggest a fresh run."""
+    from runs.launch.owners import launcher_for  # owners knows every launcher, runs.custom's too
+
+    task = saved.get("task")
+    try:
+        owner = launcher_for(str(task))
+    except ValueError as err:
+        raise ValueError(f"--resume {run_dir}: {err}") from None
+    if owner.prog != launcher.prog:
+        raise ValueError(f"--resume {run_dir}: a run of {task}, which {launcher.prog} does not "
+                         f"run; continue it with {owner.prog} --resume {run_dir}")
+
+
 def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
              args: argparse.Namespace) -> RunSettings:
     """The settings of ``--resume RUN_DIR``: its saved flags, resolved today, which must give
@@ -238,11 +255,12 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     paths = [run_dir / ARGV, run_dir / CONFIG]
     if not all(p.is_file() for p in paths):
         raise ValueError(f"--resume {run_dir}: not a run directory with {ARGV} and {CONFIG}")
+    saved = read_config(paths[1])
+    _check_owner(launcher, run_dir, saved)
     saved_argv = read_argv(paths[0])  # read as data: a run directory may come from anyone
     saved_args = parser.parse_args(saved_argv)
     if saved_args.resume is not None:
         raise ValueError(f"--resume {run_dir}: its {ARGV} is itself a --resume")
-    saved = read_config(paths[1])
     if args.dtype != "auto":
         saved_args.dtype = args.dtype
         saved_argv = [*_without_flag(saved_argv, "--dtype"), "--dtype", args.dtype]

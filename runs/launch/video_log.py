@@ -105,7 +105,8 @@ def video_unavailable(task: Task) -> str | None:
         use_gl(backend)
         return None
     if importlib.util.find_spec("pygame") is None:
-        return f"video off: {task.env_id} draws its frames with pygame; install it (pip install pygame)"
+        return (f"video off: {task.env_id} draws its frames with pygame; install it "
+                '(pip install -e ".[video]", or pip install pygame)')
     return None
 
 
