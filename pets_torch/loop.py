@@ -263,9 +263,19 @@ def _random_trial(run: _Run) -> TrialResult:
     # the env's seeded RNG, so the whole run is a function of the seed.
     t0 = time.perf_counter()
     ret, _ = run.episode(0, random_policy)
-    result = TrialResult(0, len(run.buffer), ret, None, None, 0.0, None, time.perf_counter() - t0)
+    result = TrialResult(0, len(run.buffer), ret, None, None, 0.0, None, time.perf_counter() - t0,
+                         region_share=_region_share(run, 0))
     run.finish(result)
     return result
+
+
+def _region_share(run: _Run, start: int) -> float | None:
+    """Share of the steps from buffer row ``start`` on taken from a state in the task's
+    region (``Task.region_fn``); None for a task without one."""
+    if run.task.region_fn is None:
+        return None
+    visited = run.task.region_fn(run.buffer.tensors(start, device=run.device)[0])
+    return float(visited.float().mean())
 
 
 def _restore(run: _Run, state: dict[str, Any]) -> int:
@@ -297,10 +307,7 @@ def _mpc_trial(run: _Run, planner: MPCPlanner, trial: int, uncertainty_indices: 
     episode_s = time.perf_counter() - t0
     new_inputs, new_targets = model_data(run.task, *run.buffer.tensors(start, device=run.device))
     scores = measure(run.model, new_inputs, new_targets, uncertainty_indices, run.streams.measure)
-    share = None
-    if run.task.region_fn is not None:
-        visited = run.task.region_fn(run.buffer.tensors(start, device=run.device)[0])
-        share = float(visited.float().mean())
+    share = _region_share(run, start)
     eval_ret = run.evaluation.episode(trial) if run.evaluation is not None else None
     result = TrialResult(trial, len(run.buffer), ret, report.train_loss, report.holdout_mse,
                          report.seconds, 1000 * float(np.mean(times)), episode_s,

@@ -83,3 +83,29 @@ def test_model_sees_the_car_and_predicts_the_next_frame() -> None:
 def test_band_edges(position: float, inside: bool) -> None:
     obs = torch.tensor([[position, 0.0, 0.0]], dtype=torch.float64)
     assert in_tv_band(obs).tolist() == [inside]
+
+
+def test_trials_csv_holds_the_share_of_steps_in_the_band(tmp_path) -> None:
+    """The launcher's trial log has ``region_share``: the share of each trial's steps whose
+    state is in the band, as counted from the run's own transitions; blank on a task without
+    a region (and ``value_mse`` blank without a terminal value)."""
+    from pets_torch.buffer import ReplayBuffer
+    from runs.launch import runner
+    from runs.launch.launchers import LAUNCHERS
+    from runs.rundir import load_checkpoint, read_trials
+
+    tiny = ["--trials", "1", "--episode-length", "40", "--population", "20", "--particles", "5",
+            "--horizon", "5", "--epochs", "1", "--threads", "1", "--no-progress",
+            "--no-tensorboard", "--out", str(tmp_path)]
+    run = runner.main(LAUNCHERS["mountain_car"], ["--env", "mountain_car_tv", *tiny])
+    rows = read_trials(run / "trials.csv")
+    obs, _, _ = ReplayBuffer.from_state(load_checkpoint(run / "checkpoint.pt")["buffer"]).tensors()
+    start = 0
+    for row in rows:
+        end = int(row["env_steps"])
+        share = float(in_tv_band(obs[start:end]).to(torch.float64).mean())
+        assert float(row["region_share"]) == pytest.approx(share, abs=1e-4), row["trial"]
+        assert row["value_mse"] == ""
+        start = end
+    plain = runner.main(LAUNCHERS["mountain_car"], tiny)
+    assert {r["region_share"] for r in read_trials(plain / "trials.csv")} == {""}

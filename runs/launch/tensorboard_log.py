@@ -25,6 +25,8 @@ SCALARS: dict[str, Callable[[TrialResult], float | None]] = {
     "uncertainty/aleatoric": lambda r: r.aleatoric,
     "model/logvar_bound_gap": lambda r: r.bound_gap,
     "model/share_at_logvar_bound": lambda r: r.at_bound,
+    "value/fit_mse": lambda r: r.value_mse,
+    "exploration/region_share": lambda r: r.region_share,
     "time/plan_ms_per_step": lambda r: r.plan_ms_per_step,
     "time/train_s": lambda r: r.train_s,
     "time/episode_s": lambda r: r.episode_s,

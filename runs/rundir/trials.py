@@ -19,8 +19,10 @@ if TYPE_CHECKING:
 
 TRIAL_COLUMNS = ("trial", "env_steps", "return", "model_loss", "holdout_mse", "train_s",
                  "plan_ms_per_step", "episode_s", "wall_s", "aleatoric", "epistemic",
-                 "heldout_nll", "eval_return", "bound_gap", "at_bound")
-"""The columns of :data:`runs.rundir.names.TRIALS`, in order."""
+                 "heldout_nll", "eval_return", "bound_gap", "at_bound", "value_mse",
+                 "region_share")
+"""The columns of :data:`runs.rundir.names.TRIALS`, in order; a file written before the last
+ones existed is read, and resumed, with them blank."""
 
 
 class TrialLog:
@@ -58,6 +60,7 @@ class TrialLog:
             "aleatoric": fmt(r.aleatoric), "epistemic": fmt(r.epistemic),
             "heldout_nll": fmt(r.heldout_nll), "eval_return": fmt(r.eval_return, 8),
             "bound_gap": fmt(r.bound_gap), "at_bound": fmt(r.at_bound, 4),
+            "value_mse": fmt(r.value_mse), "region_share": fmt(r.region_share, 4),
         }
         write_file(self.path, self.contents([*self.rows, row]))
         self.rows.append(row)
