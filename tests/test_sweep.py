@@ -154,7 +154,8 @@ def test_failing_run_is_reported_and_the_others_finish(tmp_path):
 @pytest.mark.parametrize("flags, message", [
     (["--seeds", "0,x"], "--seeds: 'x' is not an integer"),
     (["--seeds", ","], "--seeds: ',' lists nothing"),
-    (["--envs", "pong"], "--envs: 'pong' is not one of cartpole, halfcheetah,"),
+    (["--envs", "pong"], "--envs: 'pong' is not one of cartpole, custom, halfcheetah,"),
+    (["--envs", "custom"], "python -m runs.custom: error: --env-id is required"),
     (["--models", "mlp"], "--models: model 'mlp' is not one of ensemble,"),
     (["--models", "ensemble,ensemble"], "--models lists 'ensemble' twice"),
     (["--epistemic-bonus", "nan"], "--epistemic-bonus: 'nan' must be finite"),
@@ -269,3 +270,22 @@ def test_the_workers_keep_xla_to_the_runs_cpus():
         "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false",
         "OMP_NUM_THREADS": "2"}
     assert ray_runs.worker_env(1, 0.5)["XLA_PYTHON_CLIENT_PREALLOCATE"] == "false"
+
+
+def test_a_sweep_runs_a_custom_env_as_runs_custom_does(tmp_path):
+    """``--envs custom`` with the env and reward after ``--``: the run is planned for
+    runs.custom's launcher and the Ray task's body (called here without Ray) runs it into the
+    run directory runs.custom itself writes, with the same trials."""
+    custom = ["--env-id", "Pendulum-v1", "--reward", "runs.examples.pendulum:pendulum_reward"]
+    s = sweep.parse_settings(["--envs", "custom", "--seeds", "0", "--trials", "1", "--", *custom,
+                              *TINY])
+    [spec] = sweep.plan_runs(s)
+    assert (spec.launcher, spec.settings["task"]) == ("custom", "custom_pendulum_v1")
+    run = Path(ray_runs.execute_run(spec, str(tmp_path / "runs"), 1))
+    assert run.name == "custom_pendulum_v1-ensemble-tsinf-fast-s0"
+    ref = subprocess.run([sys.executable, "-m", "runs.custom", *custom, *TINY, "--trials", "1",
+                          "--threads", "1", "--no-progress", "--out", str(tmp_path / "ref")],
+                         capture_output=True, text=True, timeout=300)
+    assert ref.returncode == 0, ref.stderr
+    assert _results(read_trials(run / "trials.csv")) == _results(
+        read_trials(tmp_path / "ref" / run.name / "trials.csv"))

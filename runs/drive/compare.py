@@ -35,7 +35,7 @@ from runs.drive.summary import plot_curves, summary_values, write_tables
 from runs.launch import runner
 from runs.launch.flags import add_flag, model_name
 from runs.launch.models import MODELS
-from runs.launch.owners import launcher_for
+from runs.launch.owners import ENV_NAMES, launcher_for
 from runs.launch.settings import RunSettings, fail, resolve
 from runs.rundir.config import IGNORED_SETTINGS
 
@@ -69,8 +69,9 @@ class PlannedRun:
 def build_parser() -> CleanParser:
     """The comparison's flags; those it passes to the runs are typed as the launchers type them."""
     p = CleanParser(prog="python -m runs.compare", description=__doc__.split("\n\n")[0])
-    p.add_argument("--env", default="cartpole", choices=tuple(TASKS),
-                   help="task name (default: %(default)s)")
+    p.add_argument("--env", default="cartpole", choices=ENV_NAMES,
+                   help="task name, or custom (then --env-id ID --reward M:F after --; "
+                   "default: %(default)s)")
     p.add_argument("--models", type=csv_of(model_name), default=["ensemble"],
                    help=f"comma-separated, from: {', '.join(MODELS)} (default: ensemble)")
     p.add_argument("--seeds", type=csv_of(nonnegative_int), default=["0", "1", "2"],

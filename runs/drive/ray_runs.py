@@ -14,8 +14,8 @@ import torch
 
 from runs.drive.reuse import canonical_argv, launch_argv, tagged_runs, tagger, trial_rows
 from runs.launch import runner
-from runs.launch.launchers import LAUNCHERS
 from runs.launch.models import XLA_ONE_THREAD
+from runs.launch.owners import ALL_LAUNCHERS
 from runs.rundir.names import COMPARE_ARGV, TRIALS
 
 MAX_RETRIES = 2
@@ -32,7 +32,7 @@ class RunSpec:
     bonus: str
     seed: str
     launcher: str
-    """Key of ``runs.launch.launchers.LAUNCHERS`` that accepts ``env``."""
+    """Key of :data:`runs.launch.owners.ALL_LAUNCHERS` that accepts ``env``."""
     argv: tuple[str, ...]
     """The launcher command line (:func:`runs.drive.plan.run_argv`, written to
     ``compare_argv.json``); ``--out`` and ``--no-progress`` are added only when the run is
@@ -87,7 +87,7 @@ def execute_run(spec: RunSpec, runs_dir: str, threads: int) -> str:
     returns the run directory. Raises ``RunFailed`` with a one-line reason."""
     # A Ray worker is reused across tasks and may keep another task's thread count.
     torch.set_num_threads(threads)
-    l = LAUNCHERS[spec.launcher]
+    l = ALL_LAUNCHERS[spec.launcher]
     runs = Path(runs_dir)
     # Looked for here, not in the driver, so Ray's rerun after a lost worker resumes too.
     argv = launch_argv(runs, spec.argv, spec.settings, spec.label)

@@ -45,16 +45,16 @@ from runs.drive.ray_runs import RayOptions, RunSpec, RunState, format_table, run
 from runs.drive.reuse import find_finished_run
 from runs.launch import runner
 from runs.launch.flags import add_flag, model_name
-from runs.launch.launchers import LAUNCHERS
 from runs.launch.models import MODELS
-from runs.launch.owners import launcher_for
+from runs.launch.owners import ENV_NAMES, launcher_for, launcher_key
 
 SWEEP_RECORD = "sweep.json"
 """``--out/sweep.json``: the sweep's own command line, rewritten at every start; its mtime is
 the start time the table's running/queued split is measured against (the same clock as the
 run directories' files, even when the driver runs on another machine)."""
-TASK_NAMES = tuple(sorted(env for launcher in LAUNCHERS.values() for env in launcher.envs))
-"""What ``--envs`` takes: the tasks of every launcher."""
+TASK_NAMES = tuple(sorted(ENV_NAMES))
+"""What ``--envs`` takes: the tasks of every launcher, and ``custom`` (``runs.custom``'s env,
+named after ``--`` by ``--env-id`` and ``--reward``)."""
 
 
 @dataclass(frozen=True)
@@ -165,7 +165,7 @@ def plan_runs(s: SweepSettings) -> list[RunSpec]:
     specs = []
     for env in s.envs:
         l = launcher_for(env)
-        name = next(k for k, launcher in LAUNCHERS.items() if launcher is l)
+        name = launcher_key(l)
         for model, bonus, seed in itertools.product(s.models, s.bonuses, s.seeds):
             trials = s.trials or preset_trials(l, env, model, s.preset, s.extra)
             # the runs' threads are Ray's CPUs, so compare's --threads C reuses them

@@ -8,12 +8,26 @@ from pets_torch.tasks.custom import CUSTOM_PREFIX
 from runs.launch.custom import LAUNCHER as CUSTOM_LAUNCHER
 from runs.launch.launchers import LAUNCHERS, Launcher
 
+ALL_LAUNCHERS: dict[str, Launcher] = {**LAUNCHERS, "custom": CUSTOM_LAUNCHER}
+"""Every launcher by its key: the task families' and ``runs.custom``'s, whose one ``--env``
+value, ``custom``, stands for the env that ``--env-id`` names."""
+
+ENV_NAMES = tuple(env for launcher in ALL_LAUNCHERS.values() for env in launcher.envs)
+"""What the drivers' ``--env``/``--envs`` take: every launcher's ``--env`` values, ``custom``
+among them (its env and reward then come after ``--``, as ``--env-id ID --reward M:F``)."""
+
 
 def launcher_for(task: str) -> Launcher:
-    """The launcher whose ``--env`` accepts ``task``; ValueError listing the tasks otherwise."""
-    for launcher in LAUNCHERS.values():
+    """The launcher whose ``--env`` accepts ``task`` (or that ran a run of task ``task``);
+    ValueError listing the tasks otherwise."""
+    for launcher in ALL_LAUNCHERS.values():
         if task in launcher.envs:
             return launcher
     if task.startswith(CUSTOM_PREFIX):  # a custom env's run (python -m runs.custom)
         return CUSTOM_LAUNCHER
     raise ValueError(f"task '{task}' is not one of {', '.join(TASKS)}")
+
+
+def launcher_key(launcher: Launcher) -> str:
+    """``launcher``'s key in :data:`ALL_LAUNCHERS` (what a Ray task is given to find it)."""
+    return next(k for k, l in ALL_LAUNCHERS.items() if l is launcher)
