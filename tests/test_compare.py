@@ -217,3 +217,16 @@ def test_the_target_is_not_scored_on_episodes_of_another_length(capsys):
     assert capsys.readouterr().err == (
         "note: the target return 170 is for 200-step episodes; these are 50 steps, so no run "
         "is scored against it (give --target R)\n")
+
+
+def test_compare_runs_a_custom_env_without_a_target_column(tmp_path, capsys):
+    """``--env custom``: runs.custom's run; no target (give --target R), so no reach columns."""
+    compare.main(["--env", "custom", "--models", "ensemble", "--seeds", "0", "--trials", "1",
+                  "--threads", "1", "--out", str(tmp_path), "--", "--env-id", "Pendulum-v1",
+                  "--reward", "runs.examples.pendulum:pendulum_reward", *TINY])
+    table = capsys.readouterr().out
+    assert "| model | seeds | best_return | final_return | wall_s |" in table
+    assert "trials_to" not in table
+    [run] = (tmp_path / "runs").iterdir()
+    assert run.name == "custom_pendulum_v1-ensemble-tsinf-fast-s0"
+    assert [r["trial"] for r in read_trials(run / "trials.csv")] == ["0", "1"]

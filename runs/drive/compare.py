@@ -113,10 +113,12 @@ def task_target(env: str, planned: Sequence[PlannedRun]) -> float:
     """The task's target return (:data:`TARGETS`), or infinity (no run reaches it) with a
     note where the runs' episodes are not the task's length: a return over other episodes is
     not comparable with it."""
-    target = TARGETS.get(env, float("inf"))
+    target = TARGETS.get(env, float("inf"))  # none for a custom env: give --target R
+    if target == float("inf"):
+        return target
     length = planned[0].settings.task.episode_length if planned else None
     task_length = make_task(env).episode_length
-    if target != float("inf") and length is not None and length != task_length:
+    if length is not None and length != task_length:
         print(f"note: the target return {target:g} is for {task_length}-step episodes; these "
               f"are {length} steps, so no run is scored against it (give --target R)",
               file=sys.stderr)

@@ -4,6 +4,7 @@ min-max over seeds. torch-free: it reads ``trials.csv`` only."""
 from __future__ import annotations
 
 import csv
+import math
 import statistics
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,12 +58,15 @@ def summary_values(model: str, runs: list[Path], target: float) -> Summary:
         wall.append(float(rows[-1]["wall_s"]))
         train.append(sum(float(r["train_s"]) for r in mpc))
         plan.append(statistics.mean(float(r["plan_ms_per_step"]) for r in mpc))
+    # no target (a custom env without --target): no columns of reaching it
+    reaching = math.isfinite(target)
     return Summary(model, len(runs), target, {
         "best_return": best, "final_return": final,
-        f"trials_to_{target:g}": reach, f"wall_s_to_{target:g}": reach_s,
+        **({f"trials_to_{target:g}": reach, f"wall_s_to_{target:g}": reach_s} if reaching else {}),
         "wall_s": wall, "train_s": train, "plan_ms_per_step": plan,
         # evaluation episodes (``--eval-every``): planned without the epistemic bonus
-        "best_eval_return": best_eval, f"eval_trials_to_{target:g}": eval_reach,
+        "best_eval_return": best_eval,
+        **({f"eval_trials_to_{target:g}": eval_reach} if reaching else {}),
     })
 
 
