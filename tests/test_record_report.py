@@ -6,6 +6,7 @@ import csv
 import json
 import math
 import os
+import platform
 import subprocess
 import sys
 from datetime import datetime, timezone
@@ -19,7 +20,7 @@ from runs.curate.records import load_published, load_record, load_records, prese
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.presets import get_preset
 from runs.launch.runner import resolved_settings
-from runs.rundir import TRIAL_COLUMNS, write_config
+from runs.rundir import TRIAL_COLUMNS, differences, write_config
 from usage import usage_error
 
 REPO = Path(__file__).resolve().parent.parent
@@ -197,7 +198,7 @@ def test_a_rerun_planned_otherwise_keeps_the_old_record_unless_told(tmp_path, gi
     replaced = record.record_run(new, dest, repo=git_repo, name=kept.name, replace=True)
     assert replaced == kept
     assert json.loads((kept / "run.json").read_text())["source"] == str(new.resolve())
-    assert record.setting_changes(json.loads((old / "config.json").read_text()),
+    assert differences.setting_changes(json.loads((old / "config.json").read_text()),
                                json.loads((new / "config.json").read_text())) == "population 200 -> 400"
 
 
@@ -226,7 +227,7 @@ def test_a_run_trained_otherwise_keeps_the_old_record_but_another_device_does_no
                          extra_argv=("--epochs", "3"))
     config = json.loads((elsewhere / "config.json").read_text())
     (elsewhere / "config.json").write_text(json.dumps({**config, "device": "cuda"}))
-    assert record.config_changes(json.loads((longer / "config.json").read_text()),
+    assert differences.config_changes(json.loads((longer / "config.json").read_text()),
                                  json.loads((elsewhere / "config.json").read_text())) == ""
     assert record.record_run(elsewhere, dest, repo=git_repo) == kept
     assert json.loads((kept / "run.json").read_text())["source"] == str(elsewhere.resolve())
@@ -236,8 +237,8 @@ def test_config_changes_name_a_setting_one_config_lacks():
     old = {"task": "cartpole", "model_config": {"epochs": 5}, "planner": {"horizon": 25}}
     new = {"task": "cartpole", "model_config": {"epochs": 5, "hidden": [200, 200]},
            "planner": {"horizon": 30}}
-    assert record.config_changes(old, new) == "horizon 25 -> 30, hidden absent -> 200,200"
-    assert record.distinct_name("mine-s0", new, old) == "mine-h30-hidden200,200-s0"
+    assert differences.config_changes(old, new) == "horizon 25 -> 30, hidden absent -> 200,200"
+    assert differences.distinct_name("mine-s0", new, old) == "mine-h30-hidden200,200-s0"
 
 
 def test_threads_null_when_not_given_with_the_default_named(tmp_path):
@@ -452,10 +453,10 @@ def test_readme_without_markers_is_left_untouched(records, tmp_path, capsys):
 def test_a_distinct_name_tags_the_settings_that_differ():
     old = {"planner": {"horizon": 25, "cem": {"population": 200, "noise_beta": 0.0}}}
     new = {"planner": {"horizon": 30, "cem": {"population": 200, "noise_beta": 2.0}}}
-    assert record.distinct_name("pusher-ensemble-tsinf-fast-s1", new, old) == (
+    assert differences.distinct_name("pusher-ensemble-tsinf-fast-s1", new, old) == (
         "pusher-ensemble-tsinf-fast-h30-beta2-s1")
-    assert record.distinct_name("mine", new, old) == "mine-h30-beta2"
-    assert record.distinct_name("mine", new, new) == "mine"
+    assert differences.distinct_name("mine", new, old) == "mine-h30-beta2"
+    assert differences.distinct_name("mine", new, new) == "mine"
 
 
 def test_report_without_records_exits_2_with_one_line(tmp_path, capsys):
@@ -528,7 +529,7 @@ def test_the_commit_is_the_code_that_ran_the_run(tmp_path, git_repo):
     rundir.note_code(run, None, repo=git_repo)  # as the launcher does at the start
     start = json.loads((run / rundir.CODE_JSON).read_text())
     assert start == {"commit": _head(git_repo), "dirty": False, "resumed": [],
-                     "cpu": record.cpu_model()}
+                     "cpu": record.cpu_model(), "host": platform.node(), "pid": os.getpid()}
     (git_repo / "code.py").write_text("x = 3\n")  # the code changes, then the run is resumed
     git = ["git", "-C", str(git_repo), "-c", "user.name=t", "-c", "user.email=t@example.com"]
     subprocess.run([*git, "commit", "-qam", "two"], check=True)
@@ -596,10 +597,10 @@ def test_an_epinet_at_another_prior_scale_is_kept_apart_from_the_presets(tmp_pat
     other = fake_run(runs, "cartpole-epinet-tsinf-fast-s0-2", EPINET, model="epinet",
                      extra_argv=("--prior-scale", "0.3"))
     configs = [json.loads((r / "config.json").read_text()) for r in (ens, today, other)]
-    assert "prior" not in record.planner_settings(configs[0])
-    assert record.planner_settings(configs[1])["prior"] == "1"
+    assert "prior" not in differences.planner_settings(configs[0])
+    assert differences.planner_settings(configs[1])["prior"] == "1"
     assert [preset_drift(c) for c in configs] == ["", "", "prior 0.3"]
-    assert record.distinct_name("cartpole-epinet-tsinf-fast-s0", configs[2], configs[1]) == (
+    assert differences.distinct_name("cartpole-epinet-tsinf-fast-s0", configs[2], configs[1]) == (
         "cartpole-epinet-tsinf-fast-prior0.3-s0")
     for run in (ens, today):
         record.record_run(run, dest, repo=git_repo)

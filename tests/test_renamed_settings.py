@@ -13,13 +13,19 @@ import pytest
 
 from bridge import EpinetDynamics
 from epinet_jax import EpinetConfig
-from runs.curate import record
 from runs.curate.records import preset_drift
 from runs.inspect.run_model import state_arrays
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.settings import resolve
-from runs.rundir import load_checkpoint, read_config, read_trials, save_checkpoint, upgrade_config
+from runs.rundir import (
+    differences,
+    load_checkpoint,
+    read_config,
+    read_trials,
+    save_checkpoint,
+    upgrade_config,
+)
 
 LAUNCHER = LAUNCHERS["cartpole"]
 # CEM: before init_std_scale existed every run planned at scale 1, and cartpole's iCEM plans at 0.5
@@ -79,12 +85,12 @@ def test_a_config_from_before_the_init_std_scale_is_the_same_experiment():
     old = json.loads(json.dumps(new))
     del old["planner"]["cem"]["init_std_scale"]
     name = "cartpole-ensemble-tsinf-fast-s0"
-    assert record.distinct_name(name, old, new) == name
-    assert record.config_changes(old, new) == "" and preset_drift(old) == ""
+    assert differences.distinct_name(name, old, new) == name
+    assert differences.config_changes(old, new) == "" and preset_drift(old) == ""
     half = runner.resolved_settings(LAUNCHER,
                                     ["--optimizer", "cem", "--init-std-scale", "0.5",
                                      "--dtype", "bfloat16"])
-    assert record.distinct_name(name, half, old) == "cartpole-ensemble-tsinf-fast-std0.5-s0"
+    assert differences.distinct_name(name, half, old) == "cartpole-ensemble-tsinf-fast-std0.5-s0"
     assert preset_drift(half) == "std scale 0.5"
 
 
@@ -100,13 +106,13 @@ def test_a_config_from_before_the_bound_floor_and_the_bases_is_the_same_experime
         del old["model_config"][key]
     assert upgrade_config(old)["model_config"] == new["model_config"]
     name = f"cartpole-{model}-tsinf-fast-s0"
-    assert record.distinct_name(name, old, new) == name
-    assert record.config_changes(old, new) == "" and preset_drift(old) == ""
+    assert differences.distinct_name(name, old, new) == name
+    assert differences.config_changes(old, new) == "" and preset_drift(old) == ""
     if model == "epinet":
         three = runner.resolved_settings(LAUNCHER,
                                          ["--model", model, "--bases", "3", "--particles", "21"])
         assert three["model_config"]["num_bases"] == 3
-        assert record.distinct_name(name, three, old).endswith("-bases3-s0")
+        assert differences.distinct_name(name, three, old).endswith("-bases3-s0")
 
 
 def test_read_config_gives_an_old_file_in_todays_names(tmp_path):
@@ -123,14 +129,14 @@ def test_an_old_and_a_new_config_of_one_run_are_the_same_experiment():
     old = {**new, "model_config": _renamed_back(new["model_config"])}
     assert "inference_dtype" in old["model_config"] and "planning_dtype" not in old["model_config"]
     name = "cartpole-epinet-tsinf-fast-s0"
-    assert record.distinct_name(name, old, new) == name
-    assert record.distinct_name(name, new, old) == name
-    assert record.config_changes(old, new) == "" and record.config_changes(new, old) == ""
-    assert record.planner_settings(old)["dtype"] == "bfloat16"
+    assert differences.distinct_name(name, old, new) == name
+    assert differences.distinct_name(name, new, old) == name
+    assert differences.config_changes(old, new) == "" and differences.config_changes(new, old) == ""
+    assert differences.planner_settings(old)["dtype"] == "bfloat16"
     assert preset_drift(old) == preset_drift(new) == ""
     # the old name still tells another dtype apart
     f32 = {**old, "model_config": {**old["model_config"], "inference_dtype": "float32"}}
-    assert record.distinct_name(name, f32, new) == "cartpole-epinet-tsinf-fast-float32-s0"
+    assert differences.distinct_name(name, f32, new) == "cartpole-epinet-tsinf-fast-float32-s0"
 
 
 def test_an_epinet_checkpoint_with_the_old_config_key_loads():

@@ -6,9 +6,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from runs.curate.record import config_changes
 from runs.curate.records import Record
 from runs.curate.today import todays_config, without_aside
+from runs.rundir.differences import config_changes
 
 HEADLINE_TRIALS = {"cartpole": 15, "pusher": 100, "reacher3d": 30, "halfcheetah": 30}
 """The trial count each task's headline is read at: the published figure's for cartpole (15)

@@ -7,9 +7,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from runs.curate.record import DEFAULT_DEST, RecordError, RunMeta, planner_settings
+from runs.curate.record import DEFAULT_DEST, RecordError, RunMeta
 from runs.launch.names import optimizer_of
 from runs.rundir.config import upgrade_config
+from runs.rundir.differences import planner_settings
 from runs.rundir.errors import RunFileError
 from runs.rundir.json_files import jsonable, read_json
 from runs.rundir.names import CONFIG, RUN_JSON, TRIALS
@@ -98,7 +99,7 @@ def load_published(path: Path = PUBLISHED) -> dict[str, Published]:
 
 
 def preset_drift(config: dict) -> str:
-    """The planner settings (:data:`runs.curate.record.PLANNER_SETTINGS`, and the model's planning
+    """The planner settings (:data:`runs.rundir.differences.PLANNER_SETTINGS`, and the model's planning
     dtype) in which a record's ``config.json`` differs from today's preset of the same name
     and optimiser, as ``population 200, particles 10``; empty when they agree (or the
     task has no preset today). Command-line overrides count as differences too: the tables
