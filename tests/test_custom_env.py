@@ -265,7 +265,7 @@ def test_launcher_run_resume_and_evaluate(tmp_path, capsys):
         env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stderr
     (run_dir,) = out.iterdir()
-    assert run_dir.name == "custom_pendulum_v1-ensemble-tsinf-fast-s0"
+    assert run_dir.name == "custom_pendulum_v1-ensemble-tsinf-fast-pop10-h3-ep1-s0"
     for name in ("argv.json", "config.json", "code.json", "trials.csv", "checkpoint.pt",
                  "learning_curve.png"):
         assert (run_dir / name).is_file(), name

@@ -249,3 +249,19 @@ def test_epinets_are_the_tasks_epinet_with_the_ensembles_count_of_bases():
 def test_epinets_need_particles_in_multiples_of_their_bases(capsys):
     line = _exit_line(capsys, CARTPOLE, ["--model", "epinets", "--particles", "6"])
     assert "num_particles=6 must be a multiple of num_bases=5" in line
+
+
+@pytest.mark.parametrize("argv, name", [
+    ([], "cartpole-ensemble-tsinf-icem-fast-s0"),
+    (["--trials", "2", "--seed", "3"], "cartpole-ensemble-tsinf-icem-fast-s3"),
+    (["--population", "20", "--horizon", "5", "--episode-length", "10", "--epochs", "1"],
+     "cartpole-ensemble-tsinf-icem-fast-pop20-h5-len10-ep1-s0"),
+    (["--optimizer", "cem", "--population", "400"], "cartpole-ensemble-tsinf-fast-pop400-s0"),
+    (["--model", "epinet", "--prior-scale", "2"], "cartpole-epinet-tsinf-icem-fast-prior2-s0"),
+    (["--epistemic-bonus", "1", "--eval-every", "3"],
+     "cartpole-ensemble-tsinf-icem-bonus1-fast-eval3-s0"),
+])
+def test_a_run_is_named_by_every_override_but_its_trials(argv, name):
+    """A quick try and the run of the preset get names of their own (not ``...-s0-2``): a tag
+    for each setting the command line changed, as a record's name has them."""
+    assert resolve(LAUNCHERS["cartpole"], argv).run_name == name

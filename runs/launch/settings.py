@@ -23,6 +23,7 @@ from runs.launch.names import optimizer_of, run_name
 from runs.launch.overrides import PlannerOverrides, override_planner
 from runs.launch.presets import Preset, get_preset, on_device
 from runs.rundir import ARGV, CONFIG, jsonable, read_argv, read_config
+from runs.rundir.differences import distinct_name
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,11 @@ class RunSettings:
     """``--threads 1`` given for a model that computes with JAX: its XLA work stays on one
     thread too (:func:`runs.launch.models.keep_xla_to_one_thread`); the model's default thread count
     leaves XLA's pool as it is."""
+    preset_before: Preset | None = None
+    """The task's preset before the command line's overrides; the run's name tags each setting
+    in which the run differs from it (:attr:`run_name`). None: the name tags nothing."""
+    episode_length_before: int | None = None
+    """The task's episode length before ``--episode-length``."""
 
     @property
     def model_config(self) -> Any:
@@ -74,11 +80,36 @@ class RunSettings:
 
     @property
     def run_name(self) -> str:
-        """The run directory's name (:func:`runs.launch.names.run_name`)."""
+        """The run directory's name (:func:`runs.launch.names.run_name`), with a tag before the
+        seed for every setting the command line changed from the preset
+        (:func:`runs.rundir.differences.distinct_name`, as a record's name has them):
+        ``cartpole-ensemble-tsinf-icem-fast-pop20-h5-len10-s0``. The device, the trial count
+        and the planning dtype, which ``--dtype auto`` picks by machine, are not tagged."""
         planner = self.preset.planner
-        return run_name(self.task.name, self.model, planner.propagation, planner.cem.optimizer,
+        name = run_name(self.task.name, self.model, planner.propagation, planner.cem.optimizer,
                         planner.epistemic_bonus, self.preset_name, self.seed,
                         value=planner.terminal_value is not None)
+        plain = self._named_only()
+        if plain is None:
+            return name
+        return distinct_name(name, _untagged(self.config()), _untagged(plain.config()))
+
+    def _named_only(self) -> RunSettings | None:
+        """These settings with only what :func:`runs.launch.names.run_name` says kept from the
+        command line (optimiser, propagation, bonus, terminal value), every other setting at
+        :attr:`preset_before`'s value; None where that preset is unknown."""
+        base = self.preset_before
+        if base is None:
+            return None
+        mine = self.preset.planner
+        value = (None if mine.terminal_value is None
+                 else base.planner.terminal_value or ValueConfig())
+        planner = replace(base.planner, cem=base.optimizer(mine.cem.optimizer),
+                          propagation=mine.propagation, epistemic_bonus=mine.epistemic_bonus,
+                          terminal_value=value)
+        length = self.episode_length_before or self.task.episode_length
+        return replace(self, preset=replace(base, planner=planner), eval_every=0,
+                       task=replace(self.task, episode_length=length))
 
     def config(self) -> dict[str, Any]:
         """Every resolved setting that shapes the results: what ``config.json`` holds, as JSON
@@ -91,6 +122,14 @@ class RunSettings:
             "model_config": self.model_config,
         }
         return json.loads(json.dumps(jsonable(settings)))
+
+
+def _untagged(config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` without what a run's name does not tag: its device, its trial count (which
+    ``--resume --trials N`` changes afterwards) and its planning dtype."""
+    model = {k: v for k, v in config.get("model_config", {}).items() if k != "planning_dtype"}
+    return {**{k: v for k, v in config.items() if k not in ("device", "trials")},
+            "model_config": model}
 
 
 def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
@@ -177,19 +216,20 @@ def from_args(launcher: Launcher, args: argparse.Namespace, argv: Sequence[str],
 
         if not torch.cuda.is_available():
             raise ValueError("--device cuda: no CUDA device is available here; use --device cpu")
-    task, preset = resolve_task_and_preset(args, base)
+    before = base if base is not None else (make_task(args.env), get_preset(args.env, args.preset))
+    task, preset = resolve_task_and_preset(args, before)
     entry = model_entry(args.model)
     entry.check(preset.model_config(args.model), preset.planner)
     threads = args.threads if args.threads is not None else entry.default_threads
-    asked = (base[1] if base is not None else get_preset(args.env, args.preset)
-             ).model_config(args.model).planning_dtype
+    asked = before[1].model_config(args.model).planning_dtype
     fallback = args.dtype == "auto" and asked != preset.model_config(args.model).planning_dtype
     return RunSettings(launcher=launcher, task=task, model=args.model, preset_name=args.preset,
                        preset=preset, seed=args.seed, device=args.device, threads=threads,
                        eval_every=args.eval_every, out=args.out, progress=not args.no_progress,
                        argv=tuple(argv), record_video=args.record_video,
                        tensorboard=not args.no_tensorboard, dtype_fallback=fallback,
-                       one_core=args.threads == 1 and entry.uses_xla)
+                       one_core=args.threads == 1 and entry.uses_xla, preset_before=before[1],
+                       episode_length_before=before[0].episode_length)
 
 
 def first_difference(saved: Any, today: Any, key: str = "") -> str | None:
