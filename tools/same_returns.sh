@@ -7,7 +7,8 @@
 # PY (default: this tree's .venv/bin/python) runs both checkouts.
 set -euo pipefail
 [ $# -eq 3 ] || { echo "usage: tools/same_returns.sh OLD_CHECKOUT NEW_CHECKOUT OUT_DIR" >&2; exit 2; }
-PY=${PY:-$(realpath "$(dirname "$0")/../.venv/bin/python")}
+# not realpath: the venv's python is a symlink to the base interpreter, which lacks the packages
+PY=${PY:-$(cd "$(dirname "$0")/.." && pwd)/.venv/bin/python}
 old=$(realpath "$1") new=$(realpath "$2") out=$(realpath -m "$3")
 mkdir -p "$out"
 for tree in "$old" "$new"; do
@@ -20,13 +21,25 @@ for tree in "$old" "$new"; do
   done
 done
 "$PY" - "$out/$(basename "$old")" "$out/$(basename "$new")" <<'PY'
-import csv, sys
+import csv, json, sys
 from pathlib import Path
 TIMES = {"train_s", "plan_ms_per_step", "episode_s", "wall_s"}
 old, new = (Path(p) for p in sys.argv[1:])
+
+def runs(root):
+    """The runs under ``root`` by (task, model): a change may rename their directories."""
+    found = {}
+    for d in root.iterdir():
+        config = json.loads((d / "config.json").read_text())
+        found[config["task"], config["model"]] = d
+    return found
+
+before, after = runs(old), runs(new)
 bad = 0
-for run in sorted(d.name for d in old.iterdir()):
-    rows = [list(csv.DictReader((root / run / "trials.csv").open())) for root in (old, new)]
+for key in sorted(before):
+    run = "-".join(key)
+    # the columns of the older file: a change may add columns, never alter one
+    rows = [list(csv.DictReader((found[key] / "trials.csv").open())) for found in (before, after)]
     diff = [(i, k) for i, (a, b) in enumerate(zip(*rows)) for k in a if k not in TIMES and a[k] != b[k]]
     same = len(rows[0]) == len(rows[1]) and not diff
     bad += not same
