@@ -12,6 +12,7 @@ from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Hooks, Streams, TrialResult, check_resumable, run_pets
 from runs.launch.launchers import Launcher
 from runs.launch.models import use_cpu_threads
+from runs.launch.owners import check_resume_owner
 from runs.launch.presets import make_model
 from runs.launch.settings import RunSettings, fail, resolve
 from runs.launch.tensorboard_log import TENSORBOARD_DIR, TensorBoardLog
@@ -40,6 +41,7 @@ def main(launcher: Launcher, argv: Sequence[str] | None = None,
     """Parse ``launcher``'s flags, run PETS, write the run directory; returns its path.
 
     ``on_start(run_dir)`` runs once the directory exists (the compare tool tags its runs)."""
+    check_resume_owner(launcher, argv)
     return run(resolve(launcher, argv), on_start)
 
 

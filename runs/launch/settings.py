@@ -264,22 +264,6 @@ def _without_flag(argv: Sequence[str], flag: str) -> list[str]:
     return out
 
 
-def _check_owner(launcher: Launcher, run_dir: Path, saved: dict[str, Any]) -> None:
-    """ValueError naming the right command when ``run_dir`` is a run of a task ``launcher``
-    does not run: its saved flags would only fail this launcher's parser, or a setting that
-    differs would suggest a fresh run."""
-    from runs.launch.owners import launcher_for  # owners knows every launcher, runs.custom's too
-
-    task = saved.get("task")
-    try:
-        owner = launcher_for(str(task))
-    except ValueError as err:
-        raise ValueError(f"--resume {run_dir}: {err}") from None
-    if owner.prog != launcher.prog:
-        raise ValueError(f"--resume {run_dir}: a run of {task}, which {launcher.prog} does not "
-                         f"run; continue it with {owner.prog} --resume {run_dir}")
-
-
 def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
              args: argparse.Namespace) -> RunSettings:
     """The settings of ``--resume RUN_DIR``: its saved flags, resolved today, which must give
@@ -296,7 +280,6 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     if not all(p.is_file() for p in paths):
         raise ValueError(f"--resume {run_dir}: not a run directory with {ARGV} and {CONFIG}")
     saved = read_config(paths[1])
-    _check_owner(launcher, run_dir, saved)
     saved_argv = read_argv(paths[0])  # read as data: a run directory may come from anyone
     saved_args = parser.parse_args(saved_argv)
     if saved_args.resume is not None:
