@@ -166,7 +166,8 @@ def test_bad_refits_are_one_line_and_exit_2(run_dir, tmp_path, capsys):
     err = usage_error(evaluate.main, [str(run_dir), "--data", str(tmp_path)], capsys)
     assert f"--data {tmp_path}: no checkpoint.pt and config.json" in err
     err = usage_error(evaluate.main, [str(run_dir), "--trial", "3"], capsys)
-    assert "--trial 3:" in err and "ends at trial 1, so --trial must be in 1..2" in err
+    assert "--trial 3:" in err and ("has trials 0-1, and trial T's model is fitted on the "
+                                    "trials before T, so T is one of 1..2") in err
     assert "--trial" in usage_error(evaluate.main, [str(run_dir), "--trial", "0"], capsys)
 
 

@@ -47,8 +47,9 @@ def _fit_sizes(run_dir: Path, trial: int) -> list[int]:
     steps = {int(row["trial"]): int(row["env_steps"]) for row in read_trials(run_dir / TRIALS)}
     if not all(t in steps for t in range(trial)):
         last = max(steps, default=-1)
-        raise ValueError(f"--trial {trial}: the trials.csv of {run_dir} ends at trial {last}, so "
-                         f"--trial must be in 1..{last + 1}")
+        raise ValueError(f"--trial {trial}: {run_dir} has trials 0-{last}, and trial T's model is "
+                         f"fitted on the trials before T, so T is one of 1..{last + 1} "
+                         f"({last + 1}: the model fitted after its last trial)")
     return [steps[t] for t in range(trial)]
 
 
