@@ -151,7 +151,10 @@ def test_the_trace_names_every_step(tmp_path, monkeypatch):
 
 # --- trials.csv against the checkpoint ---------------------------------------------------------
 
-HEADER = ",".join(TRIAL_COLUMNS)
+OLD_COLUMNS = TRIAL_COLUMNS[:TRIAL_COLUMNS.index("at_bound") + 1]
+"""The columns of a trial log written before ``value_mse`` and ``region_share``: a resume
+reads it as it is."""
+HEADER = ",".join(OLD_COLUMNS)
 ROWS = ["0,10,-0.038143614,,,0,,0.001302,0.23,,,,,,",
         "1,20,0.10736509,-0.859239,,0.2054,36.21,0.3651,0.84,0.45445,0.275249,1.51035,,10.4741,0",
         "2,30,0.16569296,-2.65977,,0.2571,26.23,0.2652,1.41,0.446467,0.122249,-1.75827,,10.4492,0.025"]
@@ -163,7 +166,7 @@ def _log(tmp_path: Path, text: str) -> Path:
 
 
 def _rows(n: int) -> list[dict[str, str]]:
-    return [dict(zip(TRIAL_COLUMNS, r.split(","))) for r in ROWS[:n]]
+    return [dict(zip(OLD_COLUMNS, r.split(","))) for r in ROWS[:n]]
 
 
 def test_rows_after_the_checkpoint_are_dropped_with_a_line(tmp_path):
@@ -219,13 +222,14 @@ def test_a_missing_trial_log_is_refused(tmp_path):
 
 
 def test_an_older_log_with_fewer_columns_is_kept_as_it_was(tmp_path):
-    old = TRIAL_COLUMNS[:-2]  # before bound_gap and at_bound
+    old = OLD_COLUMNS[:-2]  # before bound_gap and at_bound
     rows = [",".join(r.split(",")[:-2]) for r in ROWS[:2]]
     run = _log(tmp_path, "\r\n".join([",".join(old), *rows]) + "\r\n")
     kept, dropped = resumable_trials(run, 1, 20)
     assert dropped is None and [list(r) for r in kept] == [list(old)] * 2
     log = rundir.TrialLog(run, kept)
-    assert log.contents().decode().splitlines()[2] == rows[1] + ",,"
+    # blank: bound_gap, at_bound, value_mse, region_share
+    assert log.contents().decode().splitlines()[2] == rows[1] + ",,,,"
 
 
 # --- a resume that cannot go on ----------------------------------------------------------------
