@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -62,7 +63,19 @@ def test_scalars_and_steps_read_back_exactly(tmp_path: Path) -> None:
     log.close()
     got = _read(tmp_path)
     assert got == FOUR_TRIALS
-    assert set(got) == set(SCALARS)
+    # no trial here has a terminal value or a task region: those two tags are not written
+    assert set(got) == set(SCALARS) - {"value/fit_mse", "exploration/region_share"}
+
+
+def test_the_value_fit_and_the_region_share_are_written_where_a_trial_has_them(tmp_path: Path
+                                                                              ) -> None:
+    log = TensorBoardLog(tmp_path)
+    log(replace(_trial(0), region_share=0.125))
+    log(replace(_trial(1), value_mse=2.5, region_share=0.375))
+    log.close()
+    got = _read(tmp_path)
+    assert got["exploration/region_share"] == [(0, 0.125), (1, 0.375)]
+    assert got["value/fit_mse"] == [(1, 2.5)]
 
 
 def test_each_trial_is_visible_before_close(tmp_path: Path) -> None:

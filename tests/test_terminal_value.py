@@ -181,7 +181,7 @@ def test_a_value_run_is_named_value_and_tagged_by_its_own_settings_only() -> Non
 
     plain = resolve(LAUNCHERS["mountain_car"], ["--terminal-value", "--epistemic-bonus", "1",
                                                 "--eval-every", "3"])
-    assert plain.run_name == "mountain_car-ensemble-tsinf-bonus1-fast-value-s0"
+    assert plain.run_name == "mountain_car-ensemble-tsinf-bonus1-fast-value-eval3-s0"
     assert record_name(plain.config()) == "mountain_car-ensemble-tsinf-bonus1-fast-value-eval3-s0"
     shorter = resolve(LAUNCHERS["mountain_car"], ["--terminal-value", "--value-lambda", "0.5",
                                                   "--seed", "2"])
