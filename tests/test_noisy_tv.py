@@ -90,6 +90,7 @@ def test_trials_csv_holds_the_share_of_steps_in_the_band(tmp_path) -> None:
     state is in the band, as counted from the run's own transitions; blank on a task without
     a region (and ``value_mse`` blank without a terminal value)."""
     from pets_torch.buffer import ReplayBuffer
+    from runs.drive import summary
     from runs.launch import runner
     from runs.launch.launchers import LAUNCHERS
     from runs.rundir import load_checkpoint, read_trials
@@ -109,3 +110,9 @@ def test_trials_csv_holds_the_share_of_steps_in_the_band(tmp_path) -> None:
         start = end
     plain = runner.main(LAUNCHERS["mountain_car"], tiny)
     assert {r["region_share"] for r in read_trials(plain / "trials.csv")} == {""}
+    # compare's table: the percent of the MPC trials' steps in the band, for the TV task only
+    mpc = int(rows[-1]["env_steps"]) - int(rows[0]["env_steps"])
+    in_band = int(in_tv_band(obs[int(rows[0]["env_steps"]):]).sum())
+    [pct] = summary.summary_values("ensemble", [run], float("inf")).metrics["region_pct"]
+    assert pct == pytest.approx(100 * in_band / mpc, abs=0.01)
+    assert "region_pct" not in summary.summary_values("ensemble", [plain], 0.0).metrics

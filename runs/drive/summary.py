@@ -38,10 +38,13 @@ def summarise(model: str, runs: list[Path], target: float) -> dict[str, str]:
 def summary_values(model: str, runs: list[Path], target: float) -> Summary:
     """One table row: best/final return, trials and wall time to target, costs."""
     best, final, reach, reach_s, wall, train, plan = [], [], [], [], [], [], []
-    best_eval, eval_reach = [], []
+    best_eval, eval_reach, region = [], [], []
     for run in runs:
         rows = read_trials(run / TRIALS)
         mpc = rows[1:]
+        share = _region_pct(rows)
+        if share is not None:
+            region.append(share)
         rets = [float(r["return"]) for r in mpc]
         best.append(max(rets))
         final.append(rets[-1])
@@ -67,7 +70,23 @@ def summary_values(model: str, runs: list[Path], target: float) -> Summary:
         # evaluation episodes (``--eval-every``): planned without the epistemic bonus
         "best_eval_return": best_eval,
         **({f"eval_trials_to_{target:g}": eval_reach} if reaching else {}),
+        # a task with a marked region (the noisy TV's band): the share of MPC steps there
+        **({"region_pct": region} if region else {}),
     })
+
+
+def _region_pct(rows: list[dict[str, str]]) -> float | None:
+    """Percent of a run's MPC steps (trials 1 on) taken in its task's region, from each
+    trial's ``region_share`` and its steps (``env_steps`` differences); None where the log has
+    no share (a task without a region, or a log from before the column)."""
+    steps = in_region = 0.0
+    for before, row in zip(rows, rows[1:]):
+        if not row.get("region_share"):
+            return None
+        n = int(row["env_steps"]) - int(before["env_steps"])
+        steps += n
+        in_region += n * float(row["region_share"])
+    return 100 * in_region / steps if steps else None
 
 
 STATS = ("mean", "std", "min", "max", "n")
