@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from types import FrameType
 from typing import Any
+from unittest.mock import patch
 
 FLOORS = {"rundir": 0, "argtypes": 0, "launch": 1, "inspect": 2, "drive": 2, "curate": 3}
 """Floor of each part of ``runs`` (the commands, ``runs/<command>.py``, are above all)."""
@@ -71,15 +72,14 @@ def walk(argv: Sequence[str]) -> Walk:
         if module.startswith("runs.") and (not stays or stays[-1] != module):
             stays.append(module)
 
-    saved, runner.run_pets = runner.run_pets, arrive  # type: ignore[attr-defined]
-    sys.setprofile(profile)
-    try:
-        runner.main(LAUNCHERS["cartpole"], list(argv))
-    except _Arrived:
-        pass
-    finally:
-        sys.setprofile(None)
-        runner.run_pets = saved  # type: ignore[attr-defined]
+    with patch.object(runner, "run_pets", arrive):
+        sys.setprofile(profile)
+        try:
+            runner.main(LAUNCHERS["cartpole"], list(argv))
+        except _Arrived:
+            pass
+        finally:
+            sys.setprofile(None)
     # the command module itself calls the runner: its stay comes first
     return Walk(("runs.cartpole", *stays))
 
