@@ -38,7 +38,11 @@ def planner_settings(config: dict[str, Any]) -> dict[str, str]:
     and, where it has a ``model_config``, of :data:`MODEL_SETTINGS`, the values as text
     (``200``, ``1.3``, ``bfloat16``); an older file's settings under today's names
     (:func:`runs.rundir.upgrade_config`)."""
-    config = upgrade_config(config)
+    return _planner_settings(upgrade_config(config))
+
+
+def _planner_settings(config: dict[str, Any]) -> dict[str, str]:
+    """:func:`planner_settings` of a config already under today's names."""
     planner = config.get("planner") or {}
     found = {}
     for section, key, label in PLANNER_SETTINGS:
@@ -97,8 +101,12 @@ def other_changes(old: dict[str, Any], new: dict[str, Any]) -> list[tuple[str, A
     :func:`setting_changes` (which labels the planner's and model's it knows) and
     :data:`IGNORED_SETTINGS`; a key one of them lacks has the value ``absent``. CEM's elites,
     a tenth of the population, are not counted apart from the population."""
-    a, b = (_flat({k: v for k, v in upgrade_config(c).items() if k not in IGNORED_SETTINGS})
-            for c in (old, new))
+    return _other_changes(upgrade_config(old), upgrade_config(new))
+
+
+def _other_changes(old: dict[str, Any], new: dict[str, Any]) -> list[tuple[str, Any, Any]]:
+    """:func:`other_changes` of two configs already under today's names."""
+    a, b = (_flat({k: v for k, v in c.items() if k not in IGNORED_SETTINGS}) for c in (old, new))
     found = []
     for key in dict.fromkeys([*a, *b]):
         x, y = a.get(key, _ABSENT), b.get(key, _ABSENT)
@@ -131,10 +139,11 @@ def distinct_name(name: str, config: dict[str, Any], other: dict[str, Any]) -> s
     ``reacher3d-ensemble-tsinf-fast-s0`` at population 400 against 200 gives
     ``reacher3d-ensemble-tsinf-fast-pop400-s0``, at 30 trials against 100
     ``reacher3d-ensemble-tsinf-fast-t30-s0``."""
-    mine, theirs = planner_settings(config), planner_settings(other)
+    config, other = upgrade_config(config), upgrade_config(other)
+    mine, theirs = _planner_settings(config), _planner_settings(other)
     tags = "-".join([f"{NAME_TAGS[k]}{v}" for k, v in mine.items() if theirs.get(k) != v]
                     + [f"{OTHER_TAGS.get(leaf, leaf.replace('_', ''))}{_text(value)}"
-                       for key, _, value in other_changes(other, config)
+                       for key, _, value in _other_changes(other, config)
                        if value is not _ABSENT
                        for leaf in (key.rpartition(".")[2],)]).replace("/", "_")
     stem, dash, seed = name.rpartition("-")
