@@ -1,0 +1,72 @@
+"""Exploring and evaluation returns per trial of the records of one task, by model and seed:
+docs/exploration.md's mountain-car figure.
+
+``python -m tools.plot_exploration docs/results/mountain_car --out docs/mountain_car_value.png``
+draws, per model, each seed's exploring return (line) and evaluation return (planned without
+the bonus; markers) by trial, from the records' ``trials.csv``; ``--match TEXT`` keeps the
+records whose name holds TEXT.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def read(record: Path) -> tuple[str, int, list[tuple[int, float, float | None]]]:
+    """``(model, seed, [(trial, return, eval return or None)])`` of a record's MPC trials."""
+    config = json.loads((record / "config.json").read_text())
+    with (record / "trials.csv").open() as f:
+        rows = [(int(r["trial"]), float(r["return"]),
+                 float(r["eval_return"]) if r.get("eval_return") else None)
+                for r in csv.DictReader(f) if r["trial"] != "0"]
+    return str(config["model"]), int(config["seed"]), rows
+
+
+def plot(records: Sequence[Path], out: Path, title: str) -> Path:
+    """The figure of ``records`` (one panel per model) written to ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = sorted(read(r) for r in records)
+    models = sorted({m for m, _, _ in runs})
+    fig, axes = plt.subplots(1, len(models), figsize=(6 * len(models), 4), sharey=True,
+                             squeeze=False)
+    for ax, model in zip(axes[0], models):
+        for i, (_, seed, rows) in enumerate(r for r in runs if r[0] == model):
+            color = f"C{i}"
+            ax.plot([t for t, _, _ in rows], [r for _, r, _ in rows], color=color, lw=1,
+                    alpha=0.6, label=f"seed {seed}, exploring")
+            evals = [(t, e) for t, _, e in rows if e is not None]
+            ax.plot([t for t, _ in evals], [e for _, e in evals], "o-", color=color, lw=2,
+                    label=f"seed {seed}, evaluation")
+        ax.axhline(0, color="grey", lw=0.5)
+        ax.set(title=model, xlabel="trial", ylabel="return (above 0: the goal)")
+    axes[0][-1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> Path:
+    p = argparse.ArgumentParser(prog="python -m tools.plot_exploration", description=__doc__)
+    p.add_argument("records", type=Path, help="a folder of records (docs/results/<task>)")
+    p.add_argument("--out", type=Path, required=True, help="the PNG to write")
+    p.add_argument("--match", default="", help="only records whose name holds this text")
+    p.add_argument("--title", default="", help="the figure's title (say date, commit, CPU)")
+    args = p.parse_args(argv)
+    records = sorted(d for d in args.records.iterdir()
+                     if (d / "trials.csv").is_file() and args.match in d.name)
+    if not records:
+        p.error(f"{args.records}: no record whose name holds '{args.match}'")
+    return plot(records, args.out, args.title)
+
+
+if __name__ == "__main__":
+    print(main())
