@@ -294,7 +294,7 @@ def test_records_a_real_run(tmp_path):
     record.main([str(run), "--dest", str(tmp_path / "records")])
     # the record's name says every setting the command line changed but the trial count
     name = "cartpole-ensemble-tsinf-icem-fast-pop20-h5-len10-ep1-s0"
-    assert run.name == "cartpole-ensemble-tsinf-icem-fast-s0"
+    assert run.name == name  # the run directory's name has the same tags
     target = tmp_path / "records" / "cartpole" / name
     assert sorted(p.name for p in target.iterdir()) == [
         "config.json", "learning_curve.png", "run.json", "trials.csv"]
