@@ -30,8 +30,9 @@ def test_compare_writes_table_and_reuses_only_matching_runs(tmp_path, capsys):
     assert [r["model"] for r in rows] == ["ensemble"] and rows[0]["seeds"] == "1"
     # 10-step episodes are not scored against cartpole's 170 (a return over 200 steps)
     assert "note: the target return 170 is for 200-step episodes" in err
-    assert rows[0]["trials_to_inf_n"] == "0" and "trials_to_170_n" not in rows[0]
-    assert rows[0]["eval_trials_to_inf_n"] == "0" and rows[0]["best_eval_return_n"] == "1"
+    # no target: no columns of reaching one
+    assert not any(k.startswith(("trials_to", "eval_trials_to", "wall_s_to")) for k in rows[0])
+    assert rows[0]["best_eval_return_n"] == "1"
     run_rows = read_trials(next((tmp_path / "runs").iterdir()) / "trials.csv")
     assert float(rows[0]["best_eval_return_mean"]) == pytest.approx(
         float(run_rows[1]["eval_return"]), abs=1e-4)
