@@ -8,14 +8,12 @@ from pathlib import Path
 from typing import cast
 
 from runs.launch.custom import LAUNCHER, PROG, CustomRunSettings
-from runs.launch.owners import check_resume_owner
 from runs.launch.settings import resolve
 
 
 def run(argv: Sequence[str] | None = None) -> Path:
     """Parse the flags, check the env and functions, run PETS, write the run directory; returns
     its path. Bad input: one line on stderr and exit code 2, before any trial."""
-    check_resume_owner(LAUNCHER, argv)
     settings = cast(CustomRunSettings, resolve(LAUNCHER, argv))  # LAUNCHER's settings= builds one
     if settings.resume is None:
         for line in settings.probe_warnings:

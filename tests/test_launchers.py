@@ -79,13 +79,11 @@ _XLA_PROBE = """
 import json, os, sys
 from runs.launch import runner
 from runs.launch.launchers import Launcher
-import runs.launch.presets as presets
 seen = {}
-real = presets.make_model
 def spy(name, *args):  # the env as the model is built, then stop: the flags are the point
     seen["flags"], seen["jax"] = os.environ.get("XLA_FLAGS"), "jax" in sys.modules
     raise SystemExit(0)
-runner.make_model = spy
+runner.build_model = spy
 try:
     runner.main(Launcher("python -m runs.cartpole", {"cartpole": ""}, "cartpole"), sys.argv[1:])
 finally:

@@ -5,10 +5,15 @@ flags (default: a tiny fresh run into a temporary directory), records every call
 ``runs`` module until the runner calls ``pets_torch.loop.run_pets``, and prints the walk:
 
 - a *stay* is a stretch of consecutive calls inside one module (a room);
-- a *return* is a stay in a room the walk had already left;
+- a *return* is a stay in a room the walk had already left: been in before, and no call in
+  it on the stack (a caller going on after its callee is not a return; the settings asking the
+  presets for something again, after the presets had answered an earlier question, is);
 - a *climb* is a step to a room on a higher floor of ``runs``'s layering (``rundir`` and
   ``argtypes`` 0, ``launch`` 1, ``inspect`` and ``drive`` 2, ``curate`` 3, the commands 9;
-  tests/test_layering.py), i.e. back up to a caller's floor to be sent down again.
+  tests/test_layering.py) that no caller on the stack is in: control went back up to a caller,
+  which sent it into another room of the upper floor (the runner writing the run directory
+  between two calls into the settings). A caller going on with its own work after a call
+  down (the settings after argparse has called ``runs.argtypes``) is a return, not a climb.
 
 Nothing is timed; the walk is the same on every machine.
 """
@@ -37,18 +42,15 @@ class Walk:
     """The rooms of a walk in order, one per stay."""
 
     stays: tuple[str, ...]
+    returns: tuple[str, ...] = ()
+    """The room of each return, in order."""
+    climbs: tuple[tuple[str, str], ...] = ()
+    """Each climb as (the room left, the upper room entered)."""
 
     @property
     def rooms(self) -> int:
         return len(set(self.stays))
 
-    @property
-    def returns(self) -> int:
-        return len(self.stays) - self.rooms
-
-    @property
-    def climbs(self) -> list[tuple[str, str]]:
-        return [(a, b) for a, b in zip(self.stays, self.stays[1:]) if floor(b) > floor(a)]
 
 
 class _Arrived(Exception):
@@ -63,14 +65,27 @@ def walk(argv: Sequence[str]) -> Walk:
     def arrive(*args: Any, **kwargs: Any) -> None:
         raise _Arrived
 
-    stays: list[str] = []
+    stays: list[str] = ["runs.cartpole"]  # the command module calls the runner: it comes first
+    climbs: list[tuple[str, str]] = []
+    returns: list[str] = []
+    stack: list[str] = []  # the module of each Python frame entered since tracing began
 
     def profile(frame: FrameType, event: str, arg: Any) -> None:
+        if event == "return":
+            if stack:
+                stack.pop()
+            return
         if event != "call":
             return
         module = frame.f_globals.get("__name__", "")
-        if module.startswith("runs.") and (not stays or stays[-1] != module):
+        if module.startswith("runs.") and stays[-1] != module:
+            if module not in stack:
+                if floor(module) > floor(stays[-1]):
+                    climbs.append((stays[-1], module))
+                if module in stays:
+                    returns.append(module)
             stays.append(module)
+        stack.append(module)
 
     with patch.object(runner, "run_pets", arrive):
         sys.setprofile(profile)
@@ -80,17 +95,18 @@ def walk(argv: Sequence[str]) -> Walk:
             pass
         finally:
             sys.setprofile(None)
-    # the command module itself calls the runner: its stay comes first
-    return Walk(("runs.cartpole", *stays))
+    return Walk(tuple(stays), tuple(returns), tuple(climbs))
 
 
 def main(argv: Sequence[str] | None = None) -> Walk:
     flags = list(sys.argv[1:] if argv is None else argv)
     with tempfile.TemporaryDirectory() as out:
         w = walk(flags or ["--trials", "1", "--no-progress", "--no-tensorboard", "--out", out])
-    print(f"{len(w.stays)} stays in {w.rooms} rooms, {w.returns} returns to a room already "
+    print(f"{len(w.stays)} stays in {w.rooms} rooms, {len(w.returns)} returns to a room already "
           f"left, {len(w.climbs)} climbs back up")
     print(" -> ".join(m.removeprefix("runs.") for m in w.stays))
+    for room in sorted(set(w.returns)):
+        print(f"returns to {room}: {w.returns.count(room)}")
     for a, b in w.climbs:
         print(f"climb: {a} (floor {floor(a)}) -> {b} (floor {floor(b)})")
     return w

@@ -26,11 +26,11 @@ from pets_torch.tasks.custom import copying_factory, custom_task, probe
 from pets_torch.tasks.task import RewardFn, TerminationFn
 from runs.argtypes import CleanParser
 from runs.launch.flags import launcher_parser
-from runs.launch.launchers import Launcher
+from runs.launch.launchers import CUSTOM_PROG, Launcher
 from runs.launch.presets import derived_preset
 from runs.launch.settings import RunSettings, from_args
 
-PROG = "python -m runs.custom"
+PROG = CUSTOM_PROG
 
 UNNAMED = "<"
 """How an ``--env-id``, ``--reward`` or ``--termination`` value the API wrote for an object

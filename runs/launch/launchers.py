@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pets_torch.tasks import TASKS
+from pets_torch.tasks.custom import CUSTOM_PREFIX
 
 
 @dataclass(frozen=True)
@@ -24,6 +25,10 @@ class Launcher:
     settings: Callable[..., Any] | None = None
     """``settings(launcher, args, argv)``: a parsed fresh-run command line's
     :class:`runs.launch.settings.RunSettings`; None: :func:`runs.launch.settings.from_args`."""
+
+
+CUSTOM_PROG = "python -m runs.custom"
+"""The command that runs an env of one's own (:mod:`runs.launch.custom`)."""
 
 
 def _launchers() -> dict[str, Launcher]:
@@ -46,3 +51,13 @@ def _launchers() -> dict[str, Launcher]:
 LAUNCHERS: dict[str, Launcher] = _launchers()
 """Launchers by family. Each defaults to the PETS-paper variant where there is one: it is the
 task the published figures (runs/data) were measured on."""
+
+
+def prog_for(task: str) -> str:
+    """The command that runs task ``task`` (and continues its runs): its family's launcher, or
+    :data:`CUSTOM_PROG` for a custom env's; ValueError listing the tasks otherwise."""
+    if task in TASKS:
+        return LAUNCHERS[TASKS[task].family].prog
+    if task.startswith(CUSTOM_PREFIX):
+        return CUSTOM_PROG
+    raise ValueError(f"task '{task}' is not one of {', '.join(TASKS)}")

@@ -105,6 +105,13 @@ def model_entry(name: str) -> ModelEntry:
         raise ValueError(f"model '{name}' is not one of {', '.join(MODELS)}") from None
 
 
+def build_model(name: str, task: Task, config: Any, streams: Streams,
+                device: str) -> DynamicsModel:
+    """The dynamics model ``name`` sized for ``task``, built from its ``config`` (the run's
+    :attr:`runs.launch.settings.RunSettings.model_config`)."""
+    return model_entry(name).factory(task, config, streams, device)
+
+
 XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false"
 """The XLA flag that runs XLA:CPU's work on the calling thread instead of its own pool."""
 

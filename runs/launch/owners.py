@@ -3,18 +3,10 @@ or, for an env of one's own, ``python -m runs.custom``'s; what ``--resume`` and 
 rebuild a run ask."""
 from __future__ import annotations
 
-import sys
-from collections.abc import Sequence
-
 from pets_torch.tasks import TASKS
 from pets_torch.tasks.custom import CUSTOM_PREFIX
 from runs.launch.custom import LAUNCHER as CUSTOM_LAUNCHER
-from runs.launch.flags import launcher_parser
 from runs.launch.launchers import LAUNCHERS, Launcher
-from runs.launch.settings import fail
-from runs.rundir.config import read_config
-from runs.rundir.errors import RunFileError
-from runs.rundir.names import CONFIG
 
 ALL_LAUNCHERS: dict[str, Launcher] = {**LAUNCHERS, "custom": CUSTOM_LAUNCHER}
 """Every launcher by its key: the task families' and ``runs.custom``'s, whose one ``--env``
@@ -39,24 +31,3 @@ def launcher_for(task: str) -> Launcher:
 def launcher_key(launcher: Launcher) -> str:
     """``launcher``'s key in :data:`ALL_LAUNCHERS` (what a Ray task is given to find it)."""
     return next(k for k, l in ALL_LAUNCHERS.items() if l is launcher)
-
-
-def check_resume_owner(launcher: Launcher, argv: Sequence[str] | None) -> None:
-    """Exit 2 naming the right command when ``--resume`` is given ``launcher`` a run of a task
-    it does not run: resolving the run's saved flags here would only fail this launcher's
-    parser or report a setting that differs. Called by the commands before they resolve."""
-    given = list(sys.argv[1:] if argv is None else argv)
-    args = (launcher.parser or launcher_parser)(launcher).parse_args(given)  # a bad flag: one line
-    if args.resume is None:
-        return
-    try:
-        task = str(read_config(args.resume / CONFIG)["task"])
-    except (RunFileError, KeyError, TypeError):
-        return  # resolve reports what is wrong with the directory
-    try:
-        owner = launcher_for(task)
-    except ValueError as err:
-        fail(launcher.prog, f"--resume {args.resume}: {err}")
-    if owner.prog != launcher.prog:
-        fail(launcher.prog, f"--resume {args.resume}: a run of {task}, which {launcher.prog} "
-             f"does not run; continue it with {owner.prog} --resume {args.resume}")

@@ -19,9 +19,12 @@ from pets_torch.optimizers import elites_for
 from pets_torch.precision import planning_dtype
 from pets_torch.tasks import TASKS
 from pets_torch.tasks.task import Task
-from runs.launch.models import MODELS, model_entry
+from runs.launch.models import MODELS, build_model, model_entry
 
 PRESET_NAMES = ("fast", "paper")
+
+_MODEL_FIELDS = {name: entry.preset_field for name, entry in MODELS.items()}
+"""The :class:`Preset` field of each registered model, read from the registry once."""
 
 
 @dataclass(frozen=True)
@@ -61,7 +64,9 @@ class Preset:
 
     def model_config(self, model: str) -> Any:
         """The config of registered model ``model`` (:data:`runs.launch.models.MODELS`)."""
-        return self._field_config(model_entry(model).preset_field)
+        if model not in _MODEL_FIELDS:
+            model_entry(model)  # the registry's error, naming the models
+        return self._field_config(_MODEL_FIELDS[model])
 
     def _field_config(self, field: str) -> Any:
         config = getattr(self, field)
@@ -75,8 +80,7 @@ class Preset:
     def map_models(self, change: Callable[[Any], Any]) -> Preset:
         """This preset with ``change(config)`` as every registered model's config (a derived
         one, ``None`` here, follows the config it derives from)."""
-        fields = {e.preset_field for e in MODELS.values()}
-        return replace(self, **{f: change(getattr(self, f)) for f in fields
+        return replace(self, **{f: change(getattr(self, f)) for f in set(_MODEL_FIELDS.values())
                                 if getattr(self, f) is not None})
 
 
@@ -271,4 +275,4 @@ def derived_preset(obs_dim: int, act_dim: int, name: str) -> tuple[Preset, str]:
 
 def make_model(name: str, task: Task, preset: Preset, streams: Streams, device: str) -> DynamicsModel:
     """The dynamics model ``name`` sized for ``task``, with its config from ``preset``."""
-    return model_entry(name).factory(task, preset.model_config(name), streams, device)
+    return build_model(name, task, preset.model_config(name), streams, device)

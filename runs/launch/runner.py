@@ -11,9 +11,7 @@ from typing import Any
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Hooks, Streams, TrialResult, check_resumable, run_pets
 from runs.launch.launchers import Launcher
-from runs.launch.models import use_cpu_threads
-from runs.launch.owners import check_resume_owner
-from runs.launch.presets import make_model
+from runs.launch.models import build_model, use_cpu_threads
 from runs.launch.settings import RunSettings, fail, resolve
 from runs.launch.tensorboard_log import TENSORBOARD_DIR, TensorBoardLog
 from runs.launch.video_log import VideoRecorder, make_video_recorder
@@ -41,7 +39,6 @@ def main(launcher: Launcher, argv: Sequence[str] | None = None,
     """Parse ``launcher``'s flags, run PETS, write the run directory; returns its path.
 
     ``on_start(run_dir)`` runs once the directory exists (the compare tool tags its runs)."""
-    check_resume_owner(launcher, argv)
     return run(resolve(launcher, argv), on_start)
 
 
@@ -54,6 +51,10 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
     ``trials.csv`` against the checkpoint), then writes its files together (:func:`_resume`):
     one that cannot go on leaves the run directory as it was."""
     use_threads(settings)
+    # the model before the run directory: every call into launch/ comes before rundir/'s
+    streams = Streams.from_seed(settings.seed, settings.device)
+    model = build_model(settings.model, settings.task, settings.model_config, streams,
+                        settings.device)
     checkpoint = _load_checkpoint(settings) if settings.resume is not None else None
     if checkpoint is not None and int(checkpoint["trial"]) >= settings.preset.trials:
         done = int(checkpoint["trial"])
@@ -61,8 +62,6 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
             fail(settings.launcher.prog, f"--trials {settings.preset.trials}: {settings.resume} "
                  f"has {done} finished trials; pass more to continue it")
         return _already_finished(settings)
-    streams = Streams.from_seed(settings.seed, settings.device)
-    model = make_model(settings.model, settings.task, settings.preset, streams, settings.device)
     if checkpoint is not None:
         _check_checkpoint_model(settings, model, checkpoint)
     run_dir, log = _open_run_dir(settings, checkpoint)
@@ -215,6 +214,7 @@ def _new_run(settings: RunSettings) -> tuple[Path, TrialLog]:
     """A fresh run directory with the command line, the resolved settings, the code and an
     empty trial log in it, written together; its trial log."""
     out = settings.out
+    config = settings.config()  # the settings' part first: then the run directory's
     try:
         run_dir = new_run_dir(out, settings.run_name)
     except OSError as err:  # unwritable, a file in the way, a disk full: one line, not a traceback
@@ -224,7 +224,7 @@ def _new_run(settings: RunSettings) -> tuple[Path, TrialLog]:
     code = code_record(run_dir, None, planning_dtype=settings.model_config.planning_dtype)
     try:
         # argv.json last: a directory that has it has the others, and resumes
-        write_files({run_dir / CONFIG: config_bytes(settings.config()),
+        write_files({run_dir / CONFIG: config_bytes(config),
                      run_dir / CODE_JSON: code_bytes(code), log.path: log.contents(),
                      run_dir / ARGV: argv_bytes(settings.argv)})
     except RunWriteError as err:
@@ -252,6 +252,7 @@ def _resume(settings: RunSettings, checkpoint: dict[str, Any] | None) -> TrialLo
     run_dir = settings.resume
     assert run_dir is not None  # only called for a run that resumes
     prog = settings.launcher.prog
+    config = settings.config()  # the settings' part first: then the run directory's
     after = None if checkpoint is None else int(checkpoint["trial"])
     try:
         kept, dropped = resumable_trials(run_dir, after,
@@ -261,7 +262,7 @@ def _resume(settings: RunSettings, checkpoint: dict[str, Any] | None) -> TrialLo
     log = TrialLog(run_dir, kept)
     files: dict[Path, bytes] = {}
     if read_argv(run_dir / ARGV) != list(settings.argv):
-        files[run_dir / CONFIG] = config_bytes(settings.config())
+        files[run_dir / CONFIG] = config_bytes(config)
         files[run_dir / ARGV] = argv_bytes(settings.argv)
     planned_before = read_config(run_dir / CONFIG).get("model_config", {}).get("planning_dtype")
     notes = []

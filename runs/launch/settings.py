@@ -6,10 +6,12 @@ each run they plan (so a bad combination fails before the first run, not after t
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -17,7 +19,7 @@ from pets_torch.tasks import make_task
 from pets_torch.tasks.task import Task
 from pets_torch.value import ValueConfig
 from runs.launch.flags import launcher_parser
-from runs.launch.launchers import Launcher
+from runs.launch.launchers import Launcher, prog_for
 from runs.launch.models import model_entry
 from runs.launch.names import optimizer_of, run_name
 from runs.launch.overrides import PlannerOverrides, override_planner
@@ -73,12 +75,16 @@ class RunSettings:
     episode_length_before: int | None = None
     """The task's episode length before ``--episode-length``."""
 
-    @property
+    # The derived values below are computed once per settings object (a frozen dataclass keeps
+    # them in its __dict__; ``replace`` makes a new object that computes its own), so that the
+    # runner, once it has them, does not go back to the presets between run-directory steps.
+
+    @cached_property
     def model_config(self) -> Any:
         """The model's config from the preset."""
         return self.preset.model_config(self.model)
 
-    @property
+    @cached_property
     def run_name(self) -> str:
         """The run directory's name (:func:`runs.launch.names.run_name`), with a tag before the
         seed for every setting the command line changed from the preset
@@ -113,7 +119,12 @@ class RunSettings:
 
     def config(self) -> dict[str, Any]:
         """Every resolved setting that shapes the results: what ``config.json`` holds, as JSON
-        reads it back (lists, not tuples), so it compares equal to a saved one."""
+        reads it back (lists, not tuples), so it compares equal to a saved one. A copy: the
+        caller may change it."""
+        return copy.deepcopy(self._config)
+
+    @cached_property
+    def _config(self) -> dict[str, Any]:
         settings = {
             "task": self.task.name, "env_id": self.task.env_id, "model": self.model,
             "preset": self.preset_name, "seed": self.seed, "device": self.device,
@@ -280,6 +291,7 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     if not all(p.is_file() for p in paths):
         raise ValueError(f"--resume {run_dir}: not a run directory with {ARGV} and {CONFIG}")
     saved = read_config(paths[1])
+    _check_owner(launcher, run_dir, saved.get("task"))
     saved_argv = read_argv(paths[0])  # read as data: a run directory may come from anyone
     saved_args = parser.parse_args(saved_argv)
     if saved_args.resume is not None:
@@ -314,6 +326,21 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     return replace(settings, resume=run_dir, progress=settings.progress and not args.no_progress)
 
 
+def _check_owner(launcher: Launcher, run_dir: Path, task: Any) -> None:
+    """ValueError naming the right command when ``--resume`` gives ``launcher`` a run of a task
+    it does not run: resolving the run's saved flags would only fail this launcher's parser or
+    report a setting that differs. A config without a task is left to the checks after."""
+    if not isinstance(task, str):
+        return
+    try:
+        owner = prog_for(task)
+    except ValueError as err:
+        raise ValueError(f"--resume {run_dir}: {err}") from None
+    if owner != launcher.prog:
+        raise ValueError(f"--resume {run_dir}: a run of {task}, which {launcher.prog} does not "
+                         f"run; continue it with {owner} --resume {run_dir}")
+
+
 def resolve(launcher: Launcher, argv: Sequence[str] | None = None) -> RunSettings:
     """Parse and check a launcher command line (``sys.argv[1:]`` when None). Anything wrong
     exits with one line on stderr and code 2, before the run starts."""
@@ -321,11 +348,13 @@ def resolve(launcher: Launcher, argv: Sequence[str] | None = None) -> RunSetting
     given = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(given)
     try:
-        if args.resume is not None:
-            return _resumed(launcher, parser, args)
-        return (launcher.settings or from_args)(launcher, args, given)
+        settings = (_resumed(launcher, parser, args) if args.resume is not None
+                    else (launcher.settings or from_args)(launcher, args, given))
     except ValueError as err:  # configs validate themselves; report as a CLI error
         fail(parser.prog, str(err))
+    # computed now, so that the runner has every setting before it writes the run directory
+    settings.model_config, settings.run_name, settings._config  # noqa: B018
+    return settings
 
 
 def fail(prog: str, message: str) -> NoReturn:

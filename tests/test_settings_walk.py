@@ -1,0 +1,26 @@
+"""The walk a launcher's settings make through runs/ before the loop (tools/settings_walk.py):
+down the layers, without going back to a room they had finished with more than a few times."""
+from __future__ import annotations
+
+from tools.settings_walk import Walk, floor, main
+
+
+def test_floors_follow_the_layering():
+    assert [floor(m) for m in ("runs.rundir.atomic", "runs.argtypes", "runs.launch.settings",
+                               "runs.inspect.bench", "runs.curate.record", "runs.cartpole")] == \
+        [0, 0, 1, 2, 3, 9]
+
+
+def test_a_run_s_settings_walk_down_without_climbing_back(capsys):
+    w = main([])  # a tiny cartpole run, stopped where the runner calls the PETS loop
+    assert isinstance(w, Walk)
+    assert w.stays[:3] == ("runs.cartpole", "runs.launch.runner", "runs.launch.settings")
+    assert w.climbs == ()
+    # 19 when this was written (from 37): a new return means the runner or the settings went
+    # back for something they could have taken the first time
+    assert len(w.returns) <= 19, w.returns
+    # every run-directory step comes after every step of the settings
+    last_settings = max(i for i, m in enumerate(w.stays) if m == "runs.launch.settings")
+    first_rundir = min(i for i, m in enumerate(w.stays) if m.startswith("runs.rundir.atomic"))
+    assert last_settings < first_rundir
+    assert "0 climbs back up" in capsys.readouterr().out
