@@ -15,14 +15,12 @@ from runs.launch.models import build_model, use_cpu_threads
 from runs.launch.settings import RunSettings, fail, resolve
 from runs.launch.tensorboard_log import TENSORBOARD_DIR, TensorBoardLog
 from runs.launch.video_log import VideoRecorder, make_video_recorder
-from runs.rundir.atomic import new_run_dir, remove_temporaries, write_files
+from runs.rundir.atomic import remove_temporaries
 from runs.rundir.checkpoint import buffer_size, load_checkpoint, save_checkpoint
-from runs.rundir.config import config_bytes, read_config
 from runs.rundir.errors import RunFileError, RunWriteError
-from runs.rundir.json_files import argv_bytes, read_argv
-from runs.rundir.names import ARGV, CHECKPOINT, CODE_JSON, CONFIG, LEARNING_CURVE, TRIALS
-from runs.rundir.provenance import code_bytes, code_record
-from runs.rundir.trials import TrialLog, plot_learning_curve, read_trials, resumable_trials
+from runs.rundir.names import CHECKPOINT, LEARNING_CURVE, TRIALS
+from runs.rundir.starts import continue_run, start_run
+from runs.rundir.trials import TrialLog, plot_learning_curve, read_trials
 
 
 def resolved_settings(launcher: Launcher, argv: Sequence[str]) -> dict:
@@ -214,76 +212,40 @@ def _new_run(settings: RunSettings) -> tuple[Path, TrialLog]:
     """A fresh run directory with the command line, the resolved settings, the code and an
     empty trial log in it, written together; its trial log."""
     out = settings.out
-    config = settings.config()  # the settings' part first: then the run directory's
     try:
-        run_dir = new_run_dir(out, settings.run_name)
+        return start_run(out, settings.run_name, settings.config(), settings.argv,
+                         settings.model_config.planning_dtype)
+    except RunWriteError as err:
+        fail(settings.launcher.prog, f"--out {out}: cannot write a run directory there "
+             f"({err.path.name}: {err.reason})")
     except OSError as err:  # unwritable, a file in the way, a disk full: one line, not a traceback
         fail(settings.launcher.prog,
              f"--out {out}: cannot write a run directory there ({err.strerror or err})")
-    log = TrialLog(run_dir)
-    code = code_record(run_dir, None, planning_dtype=settings.model_config.planning_dtype)
-    try:
-        # argv.json last: a directory that has it has the others, and resumes
-        write_files({run_dir / CONFIG: config_bytes(config),
-                     run_dir / CODE_JSON: code_bytes(code), log.path: log.contents(),
-                     run_dir / ARGV: argv_bytes(settings.argv)})
-    except RunWriteError as err:
-        try:
-            run_dir.rmdir()  # empty unless a rename failed midway: then it stays, to be seen
-        except OSError:
-            pass
-        fail(settings.launcher.prog, f"--out {out}: cannot write a run directory there "
-             f"({err.path.name}: {err.reason})")
-    return run_dir, log
 
 
 def _resume(settings: RunSettings, checkpoint: dict[str, Any] | None) -> TrialLog:
     """Set the run directory ``settings`` resume up to go on after ``checkpoint``'s trial (None:
-    it has none yet, and starts over), and return its trial log.
-
-    ``trials.csv`` must hold the rows of every trial the checkpoint has, and its rows after
-    that (written after the checkpoint, or cut short by a kill) are dropped, with a line
-    saying so; rows that disagree with it otherwise end the command in one line. Then this
-    resume's files are written together, before any is put in place: ``config.json`` and
-    ``argv.json`` where ``--trials N`` or ``--dtype D`` changed them (config first: a plain
-    resume of a run cut between the two renames is refused in one line, and the same flags mend
-    it), ``code.json`` with this resume added, ``trials.csv`` as kept. A resume that cannot
-    write them (a read-only run directory, a full disk) leaves every file as it was."""
+    it has none yet, and starts over), and return its trial log
+    (:func:`runs.rundir.starts.continue_run`): rows of ``trials.csv`` that disagree with the
+    checkpoint, or files that cannot be written, end the command in one line, and a resume that
+    cannot write its files leaves every file as it was."""
     run_dir = settings.resume
     assert run_dir is not None  # only called for a run that resumes
     prog = settings.launcher.prog
-    config = settings.config()  # the settings' part first: then the run directory's
     after = None if checkpoint is None else int(checkpoint["trial"])
     try:
-        kept, dropped = resumable_trials(run_dir, after,
-                                         None if checkpoint is None else buffer_size(checkpoint))
-    except RunFileError as err:
-        fail(prog, f"--resume {run_dir}: {err}")
-    log = TrialLog(run_dir, kept)
-    files: dict[Path, bytes] = {}
-    if read_argv(run_dir / ARGV) != list(settings.argv):
-        files[run_dir / CONFIG] = config_bytes(config)
-        files[run_dir / ARGV] = argv_bytes(settings.argv)
-    planned_before = read_config(run_dir / CONFIG).get("model_config", {}).get("planning_dtype")
-    notes = []
-    try:
-        code = code_record(run_dir, after, planning_dtype=settings.model_config.planning_dtype,
-                           planned_before=planned_before)
-        files[run_dir / CODE_JSON] = code_bytes(code)
-    except RunFileError as err:  # a damaged code.json: left as it is, the run goes on
-        notes.append(f"note: did not add this resume to {CODE_JSON}: {err}")
-    files[log.path] = log.contents()
-    try:
-        write_files(files)
+        log, notes = continue_run(run_dir, after,
+                                  None if checkpoint is None else buffer_size(checkpoint),
+                                  settings.config(), settings.argv,
+                                  settings.model_config.planning_dtype)
     except RunWriteError as err:
         unchanged = "" if err.changed else "; nothing was changed"
         fail(prog, f"--resume {run_dir}: cannot write {err.path.name} ({err.reason}){unchanged}")
-    remove_temporaries(run_dir)
+    except RunFileError as err:
+        fail(prog, f"--resume {run_dir}: {err}")
     if after is None:
         notes.append(f"note: --resume {run_dir}: no {CHECKPOINT} yet (stopped before trial 0 "
                      "ended); starting the run over")
-    elif dropped is not None:
-        notes.append(f"note: {dropped}")
     for line in notes:
         print(line, file=sys.stderr)
     return log

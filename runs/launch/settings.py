@@ -229,11 +229,11 @@ def from_args(launcher: Launcher, args: argparse.Namespace, argv: Sequence[str],
             raise ValueError("--device cuda: no CUDA device is available here; use --device cpu")
     before = base if base is not None else (make_task(args.env), get_preset(args.env, args.preset))
     task, preset = resolve_task_and_preset(args, before)
+    config, asked = preset.model_config(args.model), before[1].model_config(args.model)
     entry = model_entry(args.model)
-    entry.check(preset.model_config(args.model), preset.planner)
+    entry.check(config, preset.planner)
     threads = args.threads if args.threads is not None else entry.default_threads
-    asked = before[1].model_config(args.model).planning_dtype
-    fallback = args.dtype == "auto" and asked != preset.model_config(args.model).planning_dtype
+    fallback = args.dtype == "auto" and asked.planning_dtype != config.planning_dtype
     return RunSettings(launcher=launcher, task=task, model=args.model, preset_name=args.preset,
                        preset=preset, seed=args.seed, device=args.device, threads=threads,
                        eval_every=args.eval_every, out=args.out, progress=not args.no_progress,

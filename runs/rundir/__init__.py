@@ -36,6 +36,8 @@ The modules, one concern each; every name is re-exported here:
   ``learning_curve.png``;
 - :mod:`runs.rundir.checkpoint`: ``checkpoint.pt``, saved and loaded without running code;
 - :mod:`runs.rundir.provenance`: ``code.json``, the commit and the CPU;
+- :mod:`runs.rundir.starts`: the files a fresh run starts with and those a resume rewrites
+  (:func:`start_run`, :func:`continue_run`);
 - :mod:`runs.rundir.published`: the published PETS figures (``runs/data/published_pets.json``).
 """
 from __future__ import annotations
@@ -89,6 +91,7 @@ from runs.rundir.provenance import (
     resume_changes,
 )
 from runs.rundir.published import PUBLISHED, read_published
+from runs.rundir.starts import continue_run, start_run
 from runs.rundir.trials import (
     TRIAL_COLUMNS,
     TrialLog,
@@ -103,10 +106,12 @@ __all__ = [
     "COMPARE_ARGV", "CONFIG", "CONVERT", "IGNORED_SETTINGS", "LEARNING_CURVE", "PLAIN",
     "PUBLISHED", "RECORDS", "RENAMED_MODEL_SETTINGS", "REPO", "RUN_JSON", "TRIALS",
     "TRIAL_COLUMNS", "WRITE_FAULT", "WRITE_TRACE", "RunFileError", "RunWriteError", "TrialLog",
-    "argv_bytes", "buffer_size", "code_bytes", "code_record", "config_bytes", "cpu_model",
+    "argv_bytes", "buffer_size", "code_bytes", "code_record", "config_bytes", "continue_run",
+    "cpu_model",
     "git_commit", "impurity", "json_bytes", "jsonable", "load_checkpoint", "new_run_dir",
     "note_code", "plot_learning_curve", "read_argv", "read_config", "read_json",
     "read_published", "read_trial_table", "read_trials", "remove_temporaries",
-    "resumable_trials", "resume_changes", "save_checkpoint", "upgrade_config", "write_config",
+    "resumable_trials", "resume_changes", "save_checkpoint", "start_run", "upgrade_config",
+    "write_config",
     "write_file", "write_files",
 ]
