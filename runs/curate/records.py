@@ -78,8 +78,13 @@ class Record:
             parts.append(self.optimizer)
         if self.propagation not in (None, "tsinf"):
             parts.append(self.propagation)
+        planner = self.config.get("planner") or {}
         if self.bonus:
-            parts.append(f"β={self.bonus:g}")
+            # the bonus's measure, where it is not the epistemic JSD: another experiment
+            kind = planner.get("bonus_kind")
+            parts.append(f"β={self.bonus:g}" + (f" on the {kind}" if kind else ""))
+        if planner.get("terminal_value"):
+            parts.append("terminal value")
         if self.drift:
             parts.append(self.drift)
         return ", ".join(parts)

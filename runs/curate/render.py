@@ -26,6 +26,9 @@ from runs.curate.record import Machine, RunMeta
 from runs.curate.records import Published, Record
 from runs.curate.scores import Headline
 from runs.curate.verdict import hybrid_section
+from runs.drive.summary import region_pct
+from runs.rundir.names import TRIALS
+from runs.rundir.trials import read_trials
 
 MARKERS = ("<!-- results-summary:start -->", "<!-- results-summary:end -->")
 """The README lines between which the results summary goes."""
@@ -138,6 +141,7 @@ def _task_section(task: str, runs: Sequence[Record], fig: Published | None, plot
     if plot is not None:
         lines += [f"![{task}: best return so far per trial]({rel(plot, out.parent)})", ""]
     lines += _runs_table(runs, fig, out)
+    lines += _region_table(runs)
     if fig is not None:
         lines += _projection_table(runs, fig)
     lines += ["", "Provenance:", ""]
@@ -158,6 +162,35 @@ def _runs_table(runs: Sequence[Record], fig: Published | None, out: Path) -> lis
     return table(("run", "model", "preset", "seed", "best return (trial)", "published",
                   *(f"return at trial {n}" for n in AT_TRIALS), "trials run",
                   "published trials", "wall time"), rows)
+
+
+def _region_table(runs: Sequence[Record]) -> list[str]:
+    """Per model, the percent of MPC steps spent in the task's marked region (the noisy TV's
+    band; ``region_share`` of trials.csv) over all trials and in the last; nothing where no
+    record has it."""
+    by_label: dict[str, list[tuple[int, float, float]]] = {}
+    for r in runs:
+        rows = read_trials(r.path / TRIALS)
+        share = region_pct(rows)
+        if share is None or len(rows) < 2:
+            continue
+        by_label.setdefault(r.label, []).append(
+            (r.seed, share, region_pct(rows[-2:]) or 0.0))
+    if not by_label:
+        return []
+    lines = ["", "Steps in the task's marked region (percent of MPC steps; `region_share` "
+             "in trials.csv):", ""]
+    rows_out = [(label, f"{len(v)} ({', '.join(str(s) for s, _, _ in v)})",
+                 _mean_span([a for _, a, _ in v]), _mean_span([b for _, _, b in v]))
+                for label, v in by_label.items()]
+    return lines + table(("model", "seeds", "all MPC trials, mean (min–max)",
+                          "last trial, mean (min–max)"), rows_out)
+
+
+def _mean_span(values: Sequence[float]) -> str:
+    if len(values) == 1:
+        return f"{values[0]:.1f}"
+    return f"{statistics.mean(values):.1f} ({min(values):.1f}{DASH}{max(values):.1f})"
 
 
 def _projection_table(runs: Sequence[Record], fig: Published) -> list[str]:

@@ -42,7 +42,7 @@ def summary_values(model: str, runs: list[Path], target: float) -> Summary:
     for run in runs:
         rows = read_trials(run / TRIALS)
         mpc = rows[1:]
-        share = _region_pct(rows)
+        share = region_pct(rows)
         if share is not None:
             region.append(share)
         rets = [float(r["return"]) for r in mpc]
@@ -75,7 +75,7 @@ def summary_values(model: str, runs: list[Path], target: float) -> Summary:
     })
 
 
-def _region_pct(rows: list[dict[str, str]]) -> float | None:
+def region_pct(rows: list[dict[str, str]]) -> float | None:
     """Percent of a run's MPC steps (trials 1 on) taken in its task's region, from each
     trial's ``region_share`` and its steps (``env_steps`` differences); None where the log has
     no share (a task without a region, or a log from before the column)."""
