@@ -16,9 +16,9 @@ def test_a_run_s_settings_walk_down_without_climbing_back(capsys):
     assert isinstance(w, Walk)
     assert w.stays[:3] == ("runs.cartpole", "runs.launch.runner", "runs.launch.settings")
     assert w.climbs == ()
-    # 13 when this was written (from 37): a new return means the runner or the settings went
+    # 11 when this was written (from 37): a new return means the runner or the settings went
     # back for something they could have taken the first time
-    assert len(w.returns) <= 13, w.returns
+    assert len(w.returns) <= 11, w.returns
     # every run-directory step comes after every step of the settings
     last_settings = max(i for i, m in enumerate(w.stays) if m == "runs.launch.settings")
     first_rundir = min(i for i, m in enumerate(w.stays) if m.startswith("runs.rundir.atomic"))

@@ -145,8 +145,9 @@ def _untagged(config: dict[str, Any]) -> dict[str, Any]:
 
 def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
     """Apply command-line overrides to a preset."""
+    # no --optimizer keeps the planner's (which is the preset's optimiser of its name)
     overrides = PlannerOverrides(
-        optimizer=args.optimizer or preset.default_optimizer, noise_beta=args.noise_beta,
+        optimizer=args.optimizer, noise_beta=args.noise_beta,
         init_std_scale=args.init_std_scale, population=args.population,
         particles=args.particles, horizon=args.horizon, propagation=args.propagation,
         replan_every=args.replan_every)
