@@ -81,6 +81,16 @@ def test_launchers_are_the_task_registry_grouped_by_family():
         launcher_for("pong")
 
 
+def test_the_command_that_continues_a_run_of_each_task():
+    from runs.launch.launchers import prog_for
+
+    assert prog_for("inverted_pendulum") == "python -m runs.cartpole"
+    assert prog_for("pusher_gym") == "python -m runs.pusher"
+    assert prog_for("custom_pendulum_v1") == "python -m runs.custom"
+    with pytest.raises(ValueError, match="task 'pong' is not one of"):
+        prog_for("pong")
+
+
 def test_resolve_gives_the_chosen_models_config_and_threads():
     for model in MODELS:
         s = resolve(CARTPOLE, ["--model", model, "--epochs", "3", "--index-dim", "4"])
