@@ -8,11 +8,12 @@ records whose name holds TEXT.
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 from collections.abc import Sequence
 from pathlib import Path
+
+from tools.record_figures import finish, parse
 
 
 def read(record: Path) -> tuple[str, int, list[tuple[int, float, float | None]]]:
@@ -46,26 +47,13 @@ def plot(records: Sequence[Path], out: Path, title: str) -> Path:
                     label=f"seed {seed}, evaluation")
         ax.axhline(0, color="grey", lw=0.5)
         ax.set(title=model, xlabel="trial", ylabel="return (above 0: the goal)")
-    axes[0][-1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8)
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return out
+    return finish(fig, axes[0][-1], out, title)
 
 
 def main(argv: Sequence[str] | None = None) -> Path:
-    p = argparse.ArgumentParser(prog="python -m tools.plot_exploration", description=__doc__)
-    p.add_argument("records", type=Path, help="a folder of records (docs/results/<task>)")
-    p.add_argument("--out", type=Path, required=True, help="the PNG to write")
-    p.add_argument("--match", default="", help="only records whose name holds this text")
-    p.add_argument("--title", default="", help="the figure's title (say date, commit, CPU)")
-    args = p.parse_args(argv)
-    records = sorted(d for d in args.records.iterdir()
-                     if (d / "trials.csv").is_file() and args.match in d.name)
-    if not records:
-        p.error(f"{args.records}: no record whose name holds '{args.match}'")
-    return plot(records, args.out, args.title)
+    _, records, out, title = parse("python -m tools.plot_exploration", __doc__,
+                                   "a folder of records (docs/results/<task>)", argv)
+    return plot(records, out, title)
 
 
 if __name__ == "__main__":

@@ -8,12 +8,13 @@ first episode spent there, and below it how many seeds reached the goal in each 
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import statistics
 from collections.abc import Sequence
 from pathlib import Path
+
+from tools.record_figures import finish, parse
 
 
 def reward_of(config: dict) -> str:
@@ -75,27 +76,14 @@ def plot(records: Sequence[Path], out: Path, title: str) -> Path:
         top.set(title=model, ylabel="steps in the TV's band (%)")
         bottom.set(xlabel="trial", ylabel="seeds at the goal (return > 0)")
         bottom.yaxis.set_major_locator(MaxNLocator(integer=True))
-    axes[0][-1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8)
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return out
+    return finish(fig, axes[0][-1], out, title)
 
 
 def main(argv: Sequence[str] | None = None) -> Path:
-    p = argparse.ArgumentParser(prog="python -m tools.plot_noisy_tv", description=__doc__)
-    p.add_argument("records", type=Path, help="a folder of records (docs/results/mountain_car_tv)")
-    p.add_argument("--out", type=Path, required=True, help="the PNG to write")
-    p.add_argument("--match", default="", help="only records whose name holds this text")
-    p.add_argument("--title", default="", help="the figure's title (say date, commit, CPU)")
-    args = p.parse_args(argv)
-    records = sorted(d for d in args.records.iterdir()
-                     if (d / "trials.csv").is_file() and args.match in d.name)
-    if not records:
-        p.error(f"{args.records}: no record whose name holds '{args.match}'")
+    p, records, out, title = parse("python -m tools.plot_noisy_tv", __doc__,
+                                   "a folder of records (docs/results/mountain_car_tv)", argv)
     try:
-        return plot(records, args.out, args.title)
+        return plot(records, out, title)
     except ValueError as err:
         p.error(str(err))
 
