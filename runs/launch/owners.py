@@ -3,10 +3,8 @@ or, for an env of one's own, ``python -m runs.custom``'s; what ``--resume`` and 
 rebuild a run ask."""
 from __future__ import annotations
 
-from pets_torch.tasks import TASKS
-from pets_torch.tasks.custom import CUSTOM_PREFIX
 from runs.launch.custom import LAUNCHER as CUSTOM_LAUNCHER
-from runs.launch.launchers import LAUNCHERS, Launcher
+from runs.launch.launchers import LAUNCHERS, Launcher, prog_for
 
 ALL_LAUNCHERS: dict[str, Launcher] = {**LAUNCHERS, "custom": CUSTOM_LAUNCHER}
 """Every launcher by its key: the task families' and ``runs.custom``'s, whose one ``--env``
@@ -20,12 +18,10 @@ among them (its env and reward then come after ``--``, as ``--env-id ID --reward
 def launcher_for(task: str) -> Launcher:
     """The launcher whose ``--env`` accepts ``task`` (or that ran a run of task ``task``);
     ValueError listing the tasks otherwise."""
-    for launcher in ALL_LAUNCHERS.values():
-        if task in launcher.envs:
-            return launcher
-    if task.startswith(CUSTOM_PREFIX):  # a custom env's run (python -m runs.custom)
+    if task in CUSTOM_LAUNCHER.envs:  # the drivers' ``--env custom``
         return CUSTOM_LAUNCHER
-    raise ValueError(f"task '{task}' is not one of {', '.join(TASKS)}")
+    prog = prog_for(task)  # the one task-to-command map; it raises for an unknown task
+    return next(launcher for launcher in ALL_LAUNCHERS.values() if launcher.prog == prog)
 
 
 def launcher_key(launcher: Launcher) -> str:
