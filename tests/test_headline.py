@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 import pytest
-from rliable import library as rly
 from rliable import metrics
 
 from runs.curate import headline, record, report, scores, stats
@@ -24,45 +23,40 @@ def fewer_replications(monkeypatch):
     monkeypatch.setattr(stats, "POI_REPS", 200)
 
 
-def _rliable_mean_ci(values: list[float]) -> tuple[float, float]:
-    """rliable's own 95% interval of the mean, drawn as runs.curate.stats draws it."""
-    state = np.random.get_state()
-    np.random.seed(stats.SEED)
-    try:
-        _, ci = rly.get_interval_estimates({"x": np.asarray(values).reshape(-1, 1)},
-                                           lambda s: np.array([s.mean()]), reps=stats.REPS)
-    finally:
-        np.random.set_state(state)
-    return float(ci["x"][0, 0]), float(ci["x"][1, 0])
+def _t_ci(values: list[float]) -> tuple[float, float]:
+    """The Student-t 95% interval of the mean, by SciPy's own routine."""
+    from scipy import stats as sps
+
+    lo, hi = sps.t.interval(0.95, len(values) - 1, loc=np.mean(values), scale=sps.sem(values))
+    return float(lo), float(hi)
 
 
-def test_the_mean_interval_is_rliables_on_fixed_numbers():
+def test_the_mean_interval_is_scipys_t_interval_on_fixed_numbers():
     values = [179.7, 180.1, 179.9, 180.5, 178.2]
     e = stats.mean_interval(values)
     assert e.point == pytest.approx(179.68) and e.n == 5
-    assert (e.lo, e.hi) == pytest.approx(_rliable_mean_ci(values))
-    assert min(values) <= e.lo < e.point < e.hi <= max(values)
+    assert (e.lo, e.hi) == pytest.approx(_t_ci(values))
 
 
 def test_an_interval_is_the_same_each_time_and_leaves_numpys_draws_alone():
     np.random.seed(123)
     expected = np.random.rand()
     np.random.seed(123)
-    a = stats.mean_interval([1.0, 2.0, 4.0, 8.0])
+    a = stats.aggregate({"a": [0.0, 1.0, 2.0], "b": [1.0, 2.0, 4.0]})
     assert np.random.rand() == expected  # the global generator's state came back
-    assert stats.mean_interval([1.0, 2.0, 4.0, 8.0]) == a
+    assert stats.aggregate({"a": [0.0, 1.0, 2.0], "b": [1.0, 2.0, 4.0]}) == a
 
 
-def test_fewer_than_three_runs_get_no_interval():
-    assert stats.mean_interval([1.0, 3.0]) == stats.Estimate(2.0, None, None, 2)
-    assert stats.mean_interval([1.0, 3.0]).text() == "2.0"
+def test_one_run_gets_no_interval():
+    assert stats.mean_interval([2.0]) == stats.Estimate(2.0, None, None, 1)
+    assert stats.mean_interval([2.0]).text() == "2.0"
     assert stats.Estimate(2.0, 1.0, 3.25, 3).text() == "2.0 [1.0, 3.2]"
 
 
 def test_the_paired_difference_uses_only_common_seeds():
     e = stats.paired_difference({0: 5.0, 1: 7.0, 2: 9.0, 3: 100.0}, {0: 4.0, 1: 5.0, 2: 6.0})
     assert e.point == pytest.approx(2.0) and e.n == 3  # differences 1, 2, 3; seed 3 unpaired
-    assert (e.lo, e.hi) == pytest.approx(_rliable_mean_ci([1.0, 2.0, 3.0]))
+    assert (e.lo, e.hi) == pytest.approx(_t_ci([1.0, 2.0, 3.0]))
     with pytest.raises(ValueError, match="no seed in common"):
         stats.paired_difference({0: 1.0}, {1: 1.0})
 
@@ -96,7 +90,15 @@ def test_verdict_words_from_the_interval_and_the_margin(lo, hi, word):
 
 
 def test_a_verdict_without_an_interval_is_inconclusive_with_its_n():
-    assert scores.verdict(stats.Estimate(5.0, None, None, 2), 1.0) == "inconclusive (n = 2)"
+    assert scores.verdict(stats.Estimate(5.0, None, None, 1), 1.0) == "inconclusive (n = 1)"
+
+
+def test_a_reading_precision_widens_the_interval_before_the_verdict():
+    inside = stats.Estimate(0.0, -0.5, 0.5, 3)
+    assert scores.verdict(inside, margin=1.0) == "level"
+    assert scores.verdict(inside, margin=1.0, slack=0.6) == "inconclusive"
+    assert scores.verdict(stats.Estimate(3.0, 2.0, 4.0, 3), 1.0, slack=0.9) == "ahead"
+    assert scores.verdict(stats.Estimate(3.0, 2.0, 4.0, 3), 1.0, slack=1.1) == "inconclusive"
 
 
 # The pooling rule -----------------------------------------------------------------------------
@@ -134,7 +136,7 @@ def test_a_short_or_second_record_of_a_seed_never_moves_the_headline(headline_re
                                                                       tmp_path, git_repo):
     first, md = _report(headline_records, tmp_path)
     rows = _headline_rows(md)
-    assert rows[1].startswith("| cartpole | epinet | 171.0 [170.0, 172.0] |")
+    assert rows[1].startswith("| cartpole | epinet | 171.0 [168.5, 173.5] |")  # ± t(0.975, 2) / √3
     assert "| 3 (0, 1, 2) | 15 | 180 in 15 trials |" in rows[1]
     # what a new user did: a 2-trial run of seed 0 at the default preset, recorded
     short = fake_run(tmp_path / "more", "cartpole-epinet-short", [-5.0, 20.0, 30.0],
@@ -168,7 +170,7 @@ def test_the_report_says_what_it_changed(headline_records, tmp_path, git_repo):
     kept = json.loads((headline_records / "headline.json").read_text())
     assert kept["cartpole/epinet"]["records"][-1] == "cartpole-epinet-tsinf-icem-fast-s3"
     (line,) = second.changes
-    assert line.startswith("headline cartpole/epinet: best 171.0 [170.0, 172.0] -> 171.5 [")
+    assert line.startswith("headline cartpole/epinet: best 171.0 [168.5, 173.5] -> 171.5 [169.4, 173.6]")
     assert line.endswith("records added: cartpole-epinet-tsinf-icem-fast-s3")
 
 

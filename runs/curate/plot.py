@@ -72,7 +72,7 @@ def plot_headline(task: str, rows: Mapping[str, Sequence[Record]], trials: int,
         everyone += runs
         mean, lo, hi = curve_band(np.array(curves))
         x = np.arange(1, trials + 1)
-        band = "95% interval" if len(curves) >= MIN_RUNS else "min-max"
+        band = "95% t-interval" if len(curves) >= MIN_RUNS else "min-max"
         line, = ax.plot(x, mean, label=f"{model}: mean of {len(curves)} seeds")
         ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2,
                         label=f"{model}: {band} over seeds")

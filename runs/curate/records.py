@@ -27,6 +27,9 @@ class Published:
     tolerance: float
     """How far below ``ret`` a reproduction may land and still count."""
     source: str
+    precision: float = 0.0
+    """How exactly ``ret`` was read (± this many return units): a verdict against the figure
+    widens its interval by this much on both sides."""
 
     @property
     def target(self) -> float:
@@ -99,7 +102,7 @@ def load_published(path: Path = PUBLISHED) -> dict[str, Published]:
     """The published figures by task."""
     data = read_published(path)
     return {task: Published(float(v["return"]), int(v["trials"]), float(v["tolerance"]),
-                            str(v.get("source", "")))
+                            str(v.get("source", "")), float(v.get("precision", 0.0)))
             for task, v in data.items() if not task.startswith("_")}
 
 
@@ -147,6 +150,13 @@ def load_record(path: Path) -> Record:
                           f"{err})") from None
     try:
         rows = read_trials(path / TRIALS)
+    except RunFileError as err:
+        raise RecordError(str(err)) from None
+    if not rows or int(rows[-1]["trial"]) != meta.trials:
+        held = f"trials 0-{rows[-1]['trial']}" if rows else "no trial"
+        raise RecordError(f"{path / TRIALS}: holds {held}, but {RUN_JSON} says "
+                          f"{meta.trials} MPC trials")
+    try:
         planner = config.get("planner") or {}
         return Record(
             path=path, task=config["task"], model=config["model"], preset=config["preset"],
@@ -182,7 +192,26 @@ def load_records(root: Path = DEFAULT_DEST) -> list[Record]:
     records = [load_record(run) for task in sorted(root.iterdir()) if task.is_dir()
                for run in sorted(task.iterdir())
                if run.is_dir() and not run.name.startswith(".")]  # ".x.tmp": a record being made
+    check_distinct_seeds(records)
     return sorted(records, key=lambda r: (r.task, r.label, r.preset, r.seed, r.name))
+
+
+def check_distinct_seeds(records: Sequence[Record]) -> None:
+    """``RecordError`` naming both records where two of one task with different seeds hold
+    the same returns (one's sequence equal to, or the start of, the other's): a trial log
+    copied under another seed's name, which would count one run twice. Different seeds draw
+    different random-action rollouts, so their trial-0 returns already differ."""
+    by_task: dict[str, list[Record]] = {}
+    for r in records:
+        by_task.setdefault(r.task, []).append(r)
+    for runs in by_task.values():
+        for i, a in enumerate(runs):
+            for b in runs[i + 1:]:
+                n = min(len(a.returns), len(b.returns))
+                if a.seed != b.seed and n >= 1 and a.returns[:n] == b.returns[:n]:
+                    raise RecordError(
+                        f"{b.path / TRIALS}: its returns are those of {a.path / TRIALS} "
+                        f"(seed {a.seed}), but it says seed {b.seed}")
 
 
 def trials_column(record: Record, column: str) -> list[str]:

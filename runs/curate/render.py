@@ -57,7 +57,7 @@ def render_report(records: Sequence[Record], published: dict[str, Published],
     maps tasks to their plot files."""
     lines = ["# Results", "", _INTRO]
     if selection is not None and headline is not None:
-        lines += ["", "## Headline: today's defaults", "", method_note(), ""]
+        lines += ["", "## Headline: today's defaults", "", method_note(headline), ""]
         lines += headline_table(headline)
         lines += ["", "Paired differences (same seeds):", ""] + differences_table(headline)
         lines += ["", *aggregate_lines(headline)]

@@ -13,13 +13,14 @@ from runs.curate.figures import best_within
 from runs.curate.headline import HEADLINE_MODELS, HEADLINE_TRIALS, Selection
 from runs.curate.records import Published, Record
 from runs.curate.stats import (
-    MIN_RUNS,
+    MIN_AGGREGATE_RUNS,
     Aggregate,
     Estimate,
     aggregate,
     mean_interval,
     paired_difference,
     probability_of_improvement,
+    seeds_to_decide,
 )
 
 LAST = 10
@@ -49,19 +50,21 @@ def random_return(records: Sequence[Record]) -> float:
     return statistics.mean(r.returns[r.trial.index(0)] for r in records if 0 in r.trial)
 
 
-def verdict(diff: Estimate, margin: float) -> str:
+def verdict(diff: Estimate, margin: float, slack: float = 0.0) -> str:
     """``ahead``, ``behind`` or ``level`` where the interval of ``diff`` (this minus the
-    reference) lies wholly above ``margin``, below ``-margin`` or within ``±margin``;
-    ``inconclusive`` where it straddles a margin, and ``inconclusive (n = k)`` where there are
-    too few runs for an interval."""
+    reference), widened by ``slack`` on both sides (the reference's reading precision), lies
+    wholly above ``margin``, below ``-margin`` or within ``±margin``; ``inconclusive`` where
+    it straddles a margin, and ``inconclusive (n = k)`` where there are too few runs for an
+    interval."""
     if not diff.has_interval:
         return f"inconclusive (n = {diff.n})"
     assert diff.lo is not None and diff.hi is not None
-    if diff.lo > margin:
+    lo, hi = diff.lo - slack, diff.hi + slack
+    if lo > margin:
         return "ahead"
-    if diff.hi < -margin:
+    if hi < -margin:
         return "behind"
-    if -margin <= diff.lo and diff.hi <= margin:
+    if -margin <= lo and hi <= margin:
         return "level"
     return "inconclusive"
 
@@ -84,6 +87,11 @@ class Row:
     diff: Estimate | None
     """This row's statistic minus the reference's (paired by seed against the baseline)."""
     word: str
+    margin: float = 0.0
+    """The ± margin of *level* the verdict used (:data:`LEVEL_SHARE` of the reference)."""
+    seeds_needed: int | None = None
+    """For an undecided verdict: the seeds the observed per-seed spread would need for an
+    interval that decides at :attr:`margin`; None where decided, or where no count would."""
 
     @property
     def seeds(self) -> tuple[int, ...]:
@@ -106,6 +114,16 @@ class Difference:
     seeds: tuple[int, ...]
     best: Estimate
     last: Estimate
+    margin_best: float = 0.0
+    """±:data:`LEVEL_SHARE` of the ensemble's mean best return over these seeds."""
+    margin_last: float = 0.0
+    """The same of its last-:data:`LAST` mean."""
+    seeds_best: int | None = None
+    """Seeds the observed spread of the best-return differences would need to decide at
+    :attr:`margin_best` (:func:`runs.curate.stats.seeds_to_decide`); None once decided, or
+    where no count would."""
+    seeds_last: int | None = None
+    """The same for the last-:data:`LAST` differences."""
 
 
 @dataclass(frozen=True)
@@ -115,7 +133,7 @@ class Headline:
     rows: tuple[Row, ...]
     differences: tuple[Difference, ...]
     aggregates: dict[str, Aggregate]
-    """By model: published-normalised best returns over the tasks with :data:`MIN_RUNS` seeds
+    """By model: published-normalised best returns over the tasks with :data:`MIN_AGGREGATE_RUNS` seeds
     of both models."""
     improvement: Estimate | None
     """P(epinet > ensemble) on those tasks' normalised scores; None without such a task."""
@@ -139,38 +157,59 @@ def headline(selection: Selection, published: Mapping[str, Published]) -> Headli
             recs = selection.rows[task, model]
             best = mean_interval([best_at(r, trials) for r in recs]) if recs else None
             last = mean_interval([last_mean(r, trials) for r in recs]) if recs else None
-            diff, against, word = None, "", "no runs"
+            diff, against, word, margin, needed = None, "", "no runs", 0.0, None
             if model == BASELINE and fig is not None and best is not None:
-                against = "published"
+                against, margin = "published", LEVEL_SHARE * abs(fig.ret)
                 diff = _shifted(best, fig.ret)
-                word = verdict(diff, LEVEL_SHARE * abs(fig.ret))
+                word = verdict(diff, margin, fig.precision)
+                needed = _needed(word, [best_at(r, trials) - fig.ret for r in recs], margin,
+                                 fig.precision)
             elif model != BASELINE and recs and set(base) & set(by_seed[task, model]):
                 against = BASELINE
-                diff = paired_difference(by_seed[task, model], base)
-                ref = statistics.mean(base[s] for s in set(base) & set(by_seed[task, model]))
-                word = verdict(diff, LEVEL_SHARE * abs(ref))
+                mine = by_seed[task, model]
+                common = sorted(set(base) & set(mine))
+                diff = paired_difference(mine, base)
+                margin = LEVEL_SHARE * abs(statistics.mean(base[s] for s in common))
+                word = verdict(diff, margin)
+                needed = _needed(word, [mine[s] - base[s] for s in common], margin)
             elif recs:
                 word = "no reference"
-            rows.append(Row(task, model, trials, recs, best, last, fig, against, diff, word))
+            rows.append(Row(task, model, trials, recs, best, last, fig, against, diff, word,
+                            margin, needed))
         common = sorted(set(base) & set(by_seed[task, HYBRID]))
         if common:
             lasts = {m: {r.seed: last_mean(r, trials) for r in selection.rows[task, m]}
                      for m in HEADLINE_MODELS}
-            diffs.append(Difference(task, tuple(common),
-                                    paired_difference(by_seed[task, HYBRID], base),
-                                    paired_difference(lasts[HYBRID], lasts[BASELINE])))
+            d_best = [by_seed[task, HYBRID][s] - base[s] for s in common]
+            d_last = [lasts[HYBRID][s] - lasts[BASELINE][s] for s in common]
+            m_best = LEVEL_SHARE * abs(statistics.mean(base[s] for s in common))
+            m_last = LEVEL_SHARE * abs(statistics.mean(lasts[BASELINE][s] for s in common))
+            e_best = paired_difference(by_seed[task, HYBRID], base)
+            e_last = paired_difference(lasts[HYBRID], lasts[BASELINE])
+            diffs.append(Difference(
+                task, tuple(common), e_best, e_last, m_best, m_last,
+                _needed(verdict(e_best, m_best), d_best, m_best),
+                _needed(verdict(e_last, m_last), d_last, m_last)))
     random = {t: random_return([r for m in HEADLINE_MODELS for r in selection.rows[t, m]])
               for t in {t for t, _ in selection.rows}
               if any(selection.rows[t, m] for m in HEADLINE_MODELS)}
     normalised = {
         m: {t: [(v - random[t]) / (published[t].ret - random[t]) for v in by_seed[t, m].values()]
             for t in sorted(random) if t in published
-            and all(len(by_seed[t, k]) >= MIN_RUNS for k in HEADLINE_MODELS)}
+            and all(len(by_seed[t, k]) >= MIN_AGGREGATE_RUNS for k in HEADLINE_MODELS)}
         for m in HEADLINE_MODELS}
     aggregates = {m: aggregate(s) for m, s in normalised.items() if s}
     improvement = (probability_of_improvement(normalised[HYBRID], normalised[BASELINE])
                    if normalised[HYBRID] else None)
     return Headline(tuple(rows), tuple(diffs), aggregates, improvement, random)
+
+
+def _needed(word: str, per_seed: Sequence[float], margin: float,
+            slack: float = 0.0) -> int | None:
+    """:func:`seeds_to_decide` for an undecided ``word``; None for a decided one."""
+    if not word.startswith("inconclusive"):
+        return None
+    return seeds_to_decide(per_seed, margin, slack)
 
 
 def _shifted(e: Estimate, by: float) -> Estimate:

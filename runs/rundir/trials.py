@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -70,7 +71,9 @@ _INT_COLUMNS = ("trial", "env_steps")
 
 
 def _row_problem(header: Sequence[str], fields: Sequence[str], trial: int) -> str | None:
-    """Why ``fields`` is not the row of ``trial`` under ``header``, or None."""
+    """Why ``fields`` is not the row of ``trial`` under ``header``, or None: a row cut short
+    or run on, a cell that is not a number, a return that is missing or not finite, or another
+    trial's number."""
     if len(fields) != len(header):
         return f"{len(fields)} fields where the header has {len(header)}"
     for name, value in zip(header, fields):
@@ -81,6 +84,12 @@ def _row_problem(header: Sequence[str], fields: Sequence[str], trial: int) -> st
                 float(value)
         except ValueError:
             return f"{name} is {value[:20]!r}, not a number"
+    if "return" in header:
+        ret = fields[list(header).index("return")]
+        if not ret:
+            return "no return"
+        if not math.isfinite(float(ret)):
+            return f"return is {ret}, not a finite number"
     got = fields[list(header).index("trial")]
     return None if int(got) == trial else f"trial {got}"
 
@@ -144,16 +153,46 @@ def resumable_trials(run_dir: Path, after: int | None,
 
 
 def read_trials(path: Path) -> list[dict[str, str]]:
-    """Rows of a ``trials.csv``."""
-    return read_trial_table(path)[1]
+    """The rows of a ``trials.csv``, checked as data from outside: every reader (the report,
+    a resume, compare, quality, the plots) reads a trial log through this.
+    :class:`RunFileError`, one line naming the file and the line at fault, where the file is
+    not a trial log (no ``trial`` or ``return`` column, an unknown or repeated column), or a
+    row is not trial 0, 1, 2, ... in turn (a trial number repeated or missing), is cut short
+    or runs on, holds a cell that is not a number, or has a return that is missing or not
+    finite."""
+    header, rows = read_trial_table(path)
+    return rows if header else []
 
 
 def read_trial_table(path: Path) -> tuple[list[str], list[dict[str, str]]]:
-    """The header (empty for an empty file) and the rows of a ``trials.csv``."""
-    with path.open(newline="") as f:
-        reader = csv.DictReader(f)
-        rows = list(reader)
-        return list(reader.fieldnames or ()), rows
+    """The header (empty for an empty file) and the checked rows of a ``trials.csv``
+    (:func:`read_trials` says what is checked)."""
+    try:
+        text = path.read_bytes().decode()
+    except FileNotFoundError:
+        raise RunFileError(f"{path}: missing") from None
+    except OSError as err:
+        raise RunFileError(f"{path}: cannot read it ({err.strerror or err})") from None
+    except UnicodeDecodeError:
+        raise RunFileError(f"{path}: not a trial log (not UTF-8 text)") from None
+    lines = list(csv.reader(io.StringIO(text)))
+    if not lines:
+        return [], []
+    header, body = lines[0], lines[1:]
+    unknown = [c for c in header if c not in TRIAL_COLUMNS]
+    if (unknown or len(set(header)) != len(header) or "trial" not in header
+            or "return" not in header):
+        raise RunFileError(f"{path}: not a trial log (its header is {','.join(header)[:80]})")
+    if text and not text.endswith("\n"):
+        raise RunFileError(f"{path}: line {len(lines)} is cut short (no newline at its end)")
+    rows: list[dict[str, str]] = []
+    for trial, fields in enumerate(body):
+        problem = _row_problem(header, fields, trial)
+        if problem is not None:
+            raise RunFileError(f"{path}: line {trial + 2} is not the row of trial {trial} "
+                               f"({problem})")
+        rows.append(dict(zip(header, fields)))
+    return header, rows
 
 
 def plot_learning_curve(run_dir: Path, title: str) -> Path:
