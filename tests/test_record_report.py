@@ -145,7 +145,7 @@ def test_recording_again_replaces_the_record_and_keeps_cut_off_flags(tmp_path, g
                                 for c in TRIAL_COLUMNS])
     (run / "learning_curve.png").unlink()
     assert record.record_run(run, dest, restarted=True, repo=git_repo) == target
-    assert json.loads((target / "run.json").read_text())["source"] == str(run.resolve())
+    assert json.loads((target / "run.json").read_text())["source"] == run.name
 
     meta = json.loads((target / "run.json").read_text())
     assert meta["trials"] == 2 and meta["wall_s"] == _wall(2)
@@ -182,7 +182,7 @@ def test_a_rerun_planned_otherwise_keeps_the_old_record_unless_told(tmp_path, gi
                        match=r"population 200 -> 400.*--name reacher3d-ensemble-tsinf-fast-pop200-"
                              r"pop400-s0,"):
         record.record_run(new, dest, repo=git_repo, name=kept.name)
-    assert json.loads((kept / "run.json").read_text())["source"] == str(old.resolve())
+    assert json.loads((kept / "run.json").read_text())["source"] == old.name
 
     assert "--replace" in usage_error(record.main, [str(new), "--dest", str(dest), "--name",
                                                     kept.name], capsys)
@@ -197,7 +197,7 @@ def test_a_rerun_planned_otherwise_keeps_the_old_record_unless_told(tmp_path, gi
 
     replaced = record.record_run(new, dest, repo=git_repo, name=kept.name, replace=True)
     assert replaced == kept
-    assert json.loads((kept / "run.json").read_text())["source"] == str(new.resolve())
+    assert json.loads((kept / "run.json").read_text())["source"] == new.name
     assert differences.setting_changes(json.loads((old / "config.json").read_text()),
                                json.loads((new / "config.json").read_text())) == "population 200 -> 400"
 
@@ -221,7 +221,7 @@ def test_a_run_trained_otherwise_keeps_the_old_record_but_another_device_does_no
         f"{kept} records a run of other settings (episode_length 200 -> 10, trials 2 -> 1, "
         "epochs 3 -> 1); keep both with --name cartpole-ensemble-tsinf-fast-ep3-len10-t1-ep1-s0, "
         "or pass --replace")
-    assert json.loads((kept / "run.json").read_text())["source"] == str(longer.resolve())
+    assert json.loads((kept / "run.json").read_text())["source"] == longer.name
 
     elsewhere = fake_run(tmp_path, "elsewhere", [0.0, 11.0, 21.0], planned=2,
                          extra_argv=("--epochs", "3"))
@@ -230,7 +230,7 @@ def test_a_run_trained_otherwise_keeps_the_old_record_but_another_device_does_no
     assert differences.config_changes(json.loads((longer / "config.json").read_text()),
                                  json.loads((elsewhere / "config.json").read_text())) == ""
     assert record.record_run(elsewhere, dest, repo=git_repo) == kept
-    assert json.loads((kept / "run.json").read_text())["source"] == str(elsewhere.resolve())
+    assert json.loads((kept / "run.json").read_text())["source"] == elsewhere.name
 
 
 def test_config_changes_name_a_setting_one_config_lacks():
@@ -673,7 +673,53 @@ def test_a_record_names_a_run_inside_the_repository_relative_to_it(tmp_path):
     (repo / "results").mkdir(parents=True)
     inside, outside = repo / "results" / "run-s0", tmp_path / "elsewhere" / "run-s0"
     assert record.source_of(inside, repo) == "results/run-s0"
-    assert record.source_of(outside, repo) == str(outside.resolve())
+    # outside it: no folder of the machine, from the last results folder on, else the name
+    assert record.source_of(outside, repo) == "run-s0"
+    snapshot = tmp_path / "snap" / "results" / "old" / "results" / "cmp" / "run-s1"
+    assert record.source_of(snapshot, repo) == "results/cmp/run-s1"
+
+
+def test_run_json_names_its_run_relative_to_the_repository(git_repo, tmp_path):
+    dest = tmp_path / "records"
+    inside = fake_run(git_repo / "results" / "cmp", "cartpole-ensemble-tsinf-fast-s0", [-5.0, 40.0])
+    target = record.record_run(inside, dest, repo=git_repo)
+    assert json.loads((target / "run.json").read_text())["source"] == (
+        "results/cmp/cartpole-ensemble-tsinf-fast-s0")
+    outside = fake_run(tmp_path / "scratch" / "results" / "tv", "cartpole-epinet-tsinf-fast-s1",
+                       [-5.0, 30.0], model="epinet", seed=1)
+    target = record.record_run(outside, dest, repo=git_repo)
+    assert json.loads((target / "run.json").read_text())["source"] == (
+        "results/tv/cartpole-epinet-tsinf-fast-s1")
+
+
+MACHINE_PREFIXES = ("/work", "/home", "/tmp")
+"""Where the machines that made the records keep their folders: no record names one."""
+
+
+def _strings(value):
+    """Every string in a JSON value, its keys included."""
+    if isinstance(value, str):
+        yield value
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            yield k
+            yield from _strings(v)
+    elif isinstance(value, list):
+        for v in value:
+            yield from _strings(v)
+
+
+def test_no_record_names_a_folder_of_the_machine_that_made_it():
+    runs = sorted((REPO / rundir.RECORDS).rglob(rundir.RUN_JSON))
+    assert runs
+    absolute = [f"{p.relative_to(REPO)}: {json.loads(p.read_text())['source']}" for p in runs
+                if Path(json.loads(p.read_text())["source"]).is_absolute()]
+    assert not absolute, absolute
+    machine = [f"{p.relative_to(REPO)}: {text}"
+               for p in sorted((REPO / rundir.RECORDS).rglob("*.json"))
+               for text in _strings(json.loads(p.read_text()))
+               if text.startswith(MACHINE_PREFIXES)]
+    assert not machine, machine
 
 
 

@@ -8,21 +8,20 @@ records whose name holds TEXT.
 """
 from __future__ import annotations
 
-import csv
 import json
 from collections.abc import Sequence
 from pathlib import Path
 
+from runs.rundir.trials import read_trials
 from tools.record_figures import finish, parse
 
 
 def read(record: Path) -> tuple[str, int, list[tuple[int, float, float | None]]]:
     """``(model, seed, [(trial, return, eval return or None)])`` of a record's MPC trials."""
     config = json.loads((record / "config.json").read_text())
-    with (record / "trials.csv").open() as f:
-        rows = [(int(r["trial"]), float(r["return"]),
-                 float(r["eval_return"]) if r.get("eval_return") else None)
-                for r in csv.DictReader(f) if r["trial"] != "0"]
+    rows = [(int(r["trial"]), float(r["return"]),
+             float(r["eval_return"]) if r.get("eval_return") else None)
+            for r in read_trials(record / "trials.csv") if r["trial"] != "0"]
     return str(config["model"]), int(config["seed"]), rows
 
 

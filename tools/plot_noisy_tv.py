@@ -8,12 +8,12 @@ first episode spent there, and below it how many seeds reached the goal in each 
 """
 from __future__ import annotations
 
-import csv
 import json
 import statistics
 from collections.abc import Sequence
 from pathlib import Path
 
+from runs.rundir.trials import read_trials
 from tools.record_figures import finish, parse
 
 
@@ -31,8 +31,7 @@ def read(record: Path) -> tuple[str, str, int, list[float], list[float]]:
     """``(model, reward, seed, shares, returns)`` of a record: ``shares[t]`` the percent of
     trial t's steps in the band (trial 0, random actions, first), ``returns[t]`` its return."""
     config = json.loads((record / "config.json").read_text())
-    with (record / "trials.csv").open() as f:
-        rows = list(csv.DictReader(f))
+    rows = read_trials(record / "trials.csv")
     if not rows or not all(r.get("region_share") for r in rows):
         raise ValueError(f"{record / 'trials.csv'}: no region_share in every row (a task "
                          "without a marked region, or a log from before the column)")

@@ -34,6 +34,9 @@ DEFAULT_DEST = RECORDS
 COPIED = (CONFIG, TRIALS, LEARNING_CURVE)
 """The files a record copies from its run directory."""
 NEEDED_COLUMNS = ("trial", "return", "wall_s")
+RESULTS_FOLDER = "results"
+"""The folder the launchers write runs under by default (``--out``): a record's ``source``
+outside the repository keeps the path from the last one on (:func:`source_of`)."""
 
 
 class RecordError(ValueError):
@@ -57,7 +60,10 @@ class RunMeta:
     run: str
     task: str
     source: str
-    """The run directory recorded, as an absolute path."""
+    """The run directory recorded, without the folders of the machine that made it
+    (:func:`source_of`): relative to the repository root when the run lies inside it
+    (``results/repro/cartpole-ensemble-tsinf-fast-s0``), else from its last ``results``
+    folder on, else the run directory's name."""
     commit: str | None
     """The code that ran the run, from its ``code.json`` (written by the launcher at the start);
     for a run without one, the recording checkout's HEAD."""
@@ -143,7 +149,10 @@ def read_run_dir(run_dir: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
     config = upgrade_config(_read_json(config_path))
     if not isinstance(config.get("task"), str):
         raise RecordError(f"{config_path}: no \"task\"")
-    columns, rows = read_trial_table(trials_path)
+    try:
+        columns, rows = read_trial_table(trials_path)
+    except RunFileError as err:
+        raise RecordError(str(err)) from None
     missing = [c for c in NEEDED_COLUMNS if c not in columns]
     if missing:
         raise RecordError(f"{trials_path}: no column {', '.join(missing)}")
@@ -217,13 +226,18 @@ def _utc(timestamp: float | None = None) -> str:
 
 
 def source_of(run_dir: Path, repo: Path) -> str:
-    """Where a record's run lived: relative to ``repo`` when inside it (a record should not
-    name the machine's folders), else absolute."""
+    """Where a record's run lived, as ``run.json``'s ``source`` says it: relative to ``repo``
+    when inside it, else from the last folder named ``results`` on (``/scratch/x/results/cmp/
+    run-s0`` gives ``results/cmp/run-s0``), else the run directory's name. A record should not
+    name the folders of the machine that made it."""
     path = run_dir.resolve()
     try:
-        return str(path.relative_to(repo.resolve()))
+        return path.relative_to(repo.resolve()).as_posix()
     except ValueError:
-        return str(path)
+        pass
+    parts = path.parts
+    last = max((i for i, part in enumerate(parts) if part == RESULTS_FOLDER), default=None)
+    return "/".join(parts[last:]) if last is not None else path.name
 
 
 def record_name(config: dict[str, Any]) -> str:

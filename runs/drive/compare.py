@@ -5,7 +5,8 @@ and min-max) and ``learning_curves.png`` (mean and min-max band over seeds per m
 ``--out``, by default ``results/compare-<env>-<hash of the resolved settings>``. Each (model,
 bonus, seed) run lives in ``--out/runs``: a finished run with the same settings is reused, an
 interrupted one resumed from its checkpoint. The launchers' flags (``--population``,
-``--horizon``, ...) go to every run.
+``--horizon``, ...) go to every run, but those it sets for each run itself
+(:data:`runs.drive.plan.OWNED_FLAGS`), which it refuses after ``--``.
 """
 from __future__ import annotations
 
@@ -28,6 +29,8 @@ from runs.drive.plan import (
     given_flags,
     model_label,
     preset_trials,
+    refuse_owned_flags,
+    repeated_value,
     run_argv,
 )
 from runs.drive.reuse import find_finished_run, launch_argv, tagger
@@ -162,6 +165,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     given = list(sys.argv[1:] if argv is None else argv)
     p = build_parser()
     args = p.parse_args(given)
+    for flag, values in (("--models", args.models), ("--seeds", args.seeds),
+                         ("--epistemic-bonus", args.epistemic_bonus)):
+        dup = repeated_value(values)
+        if dup is not None:
+            p.error(f"{flag} lists '{dup}' twice")
+    refuse_owned_flags(p, args.extra, "the comparison")
     out = args.out
     planned = plan_runs(args, Path("results") if out is None else out / "runs")
     if out is None:  # named from the settings just resolved; resolved again to run under it

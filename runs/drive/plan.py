@@ -4,16 +4,66 @@ equals the one built today, so every tool must build the same one for the same r
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Any
 
 from runs.launch.flags import add_flag, flag_keywords
 
-OWNED_FLAGS = ("--env", "--model", "--seed", "--epistemic-bonus", "--eval-every", "--preset",
-               "--trials", "--out", "--threads", "--resume", "--no-progress")
-"""Launcher flags that compare and sweep set themselves, from flags of their own; the others
-they take as the launchers define them and pass to every run (:func:`add_launcher_flags`);
-after ``--`` they are refused, as they would silently override the tool's own."""
+OWNED_FLAGS: dict[str, str] = {
+    "--env": "use --env",
+    "--model": "use --models",
+    "--seed": "use --seeds",
+    "--epistemic-bonus": "use --epistemic-bonus",
+    "--eval-every": "use --eval-every",
+    "--preset": "use --preset",
+    "--trials": "use --trials",
+    "--out": "use --out (the runs go in OUT/runs)",
+    "--threads": "use --threads",
+    "--resume": "run the same command again: it resumes its interrupted runs itself",
+    "--no-progress": "leave it out: the runs never show a progress bar",
+}
+"""Launcher flags that compare and sweep set themselves for every run, each with what to give
+the tool instead (a tool whose own option has another name says so where it refuses them,
+:func:`refuse_owned_flags`). The others they take as the launchers define them and pass to
+every run (:func:`add_launcher_flags`); after ``--`` these are refused, as they would silently
+override the tool's own: the launcher keeps the last value of a flag given twice."""
+
+
+def owned_flag(token: str) -> str | None:
+    """The flag of :data:`OWNED_FLAGS` that the launcher command-line token ``token`` sets, or
+    None: the flag itself, ``--flag=value``, or an abbreviation that the launchers' argparse
+    expands to it (``--se`` for ``--seed``: a prefix of that flag alone among the flags every
+    launcher takes). A prefix of several flags is left to the launcher, which refuses it as
+    ambiguous."""
+    name = token.split("=", 1)[0]
+    if not name.startswith("--") or name == "--":
+        return None
+    flags = ("--env", *flag_keywords())  # --env's choices are the launcher's, its name is not
+    if name in flags:
+        return name if name in OWNED_FLAGS else None
+    matches = [flag for flag in flags if flag.startswith(name)]
+    return matches[0] if len(matches) == 1 and matches[0] in OWNED_FLAGS else None
+
+
+def refuse_owned_flags(parser: argparse.ArgumentParser, tokens: Sequence[str], tool: str,
+                       instead: Mapping[str, str] | None = None) -> None:
+    """Exit 2 with one line (``parser.error``) at the first of ``tokens`` (the launcher flags
+    after ``--``) that sets a flag of :data:`OWNED_FLAGS`, naming it and what to give ``tool``
+    (``the comparison``) instead: :data:`OWNED_FLAGS`' hint, or ``instead``'s for the flags
+    whose option the tool names otherwise."""
+    hints = {**OWNED_FLAGS, **(instead or {})}
+    for token in tokens:
+        flag = owned_flag(token)
+        if flag is None:
+            continue
+        name = token.split("=", 1)[0]
+        what = "is" if name == flag else f"abbreviates {flag}, which is"
+        parser.error(f"'{name}' after -- {what} set by {tool} for every run; {hints[flag]}")
+
+
+def repeated_value(values: Sequence[str]) -> str | None:
+    """The first value that ``values`` (a comma-separated option, as typed) lists twice."""
+    return next((v for v in values if values.count(v) > 1), None)
 
 
 def model_label(model: str, bonus: str, bonuses: Sequence[str]) -> str:
@@ -60,7 +110,8 @@ def _verbatim(check: Callable[[str], Any]) -> Callable[[str], str]:
     return parse
 
 
-def add_launcher_flags(parser: argparse.ArgumentParser, owned: Sequence[str]) -> tuple[str, ...]:
+def add_launcher_flags(parser: argparse.ArgumentParser,
+                       owned: Collection[str]) -> tuple[str, ...]:
     """Add every launcher flag but ``owned`` to ``parser`` as the launchers define it
     (:mod:`runs.launch.flags`: the same type, choices and help), its value kept as typed; returns
     their names, for :func:`given_flags`."""

@@ -9,7 +9,9 @@ import statistics
 from dataclasses import dataclass
 from pathlib import Path
 
-from runs.rundir.names import TRIALS
+from runs.rundir.errors import RunFileError
+from runs.rundir.json_files import read_json
+from runs.rundir.names import CONFIG, TRIALS
 from runs.rundir.trials import read_trials
 
 
@@ -19,10 +21,13 @@ class Summary:
 
     model: str
     seeds: int
+    """Distinct seeds among the runs (:func:`run_seed`): two runs of one seed count once."""
     target: float
     """The return counted as reached."""
     metrics: dict[str, list[float]]
     """Values by metric, one per run that has one (``trials_to_*``: the runs that reached)."""
+    runs: int
+    """The runs, of which ``trials_to_*``'s ``reached`` counts those that reached."""
 
     def cells(self) -> dict[str, str]:
         """The row of ``summary.md``: model, seeds, then each metric's mean (min–max)."""
@@ -63,7 +68,7 @@ def summary_values(model: str, runs: list[Path], target: float) -> Summary:
         plan.append(statistics.mean(float(r["plan_ms_per_step"]) for r in mpc))
     # no target (a custom env without --target): no columns of reaching it
     reaching = math.isfinite(target)
-    return Summary(model, len(runs), target, {
+    return Summary(model, len({run_seed(run) for run in runs}), target, {
         "best_return": best, "final_return": final,
         **({f"trials_to_{target:g}": reach, f"wall_s_to_{target:g}": reach_s} if reaching else {}),
         "wall_s": wall, "train_s": train, "plan_ms_per_step": plan,
@@ -72,7 +77,17 @@ def summary_values(model: str, runs: list[Path], target: float) -> Summary:
         **({f"eval_trials_to_{target:g}": eval_reach} if reaching else {}),
         # a task with a marked region (the noisy TV's band): the share of MPC steps there
         **({"region_pct": region} if region else {}),
-    })
+    }, len(runs))
+
+
+def run_seed(run: Path) -> int | str:
+    """The seed in ``run``'s ``config.json``; where it has none, the resolved directory, so
+    such a run counts as a seed of its own."""
+    try:
+        seed = read_json(run / CONFIG).get("seed")
+    except RunFileError:
+        seed = None
+    return seed if isinstance(seed, int) else str(run.resolve())
 
 
 def region_pct(rows: list[dict[str, str]]) -> float | None:
@@ -122,7 +137,7 @@ def _cell(row: Summary, metric: str) -> str:
     values = row.metrics[metric]
     if metric.startswith("trials_to_") or (metric.startswith("eval_trials_to_")
                                            and row.metrics["best_eval_return"]):
-        return f"{spread(values)}, {len(values)}/{row.seeds} reached"
+        return f"{spread(values)}, {len(values)}/{row.runs} reached"
     return spread(values)
 
 

@@ -4,10 +4,11 @@ a cluster.
 Each run writes the run directory its launcher writes, under ``--out/runs``, tagged with
 ``compare_argv.json`` as ``runs.compare`` tags its runs, so compare and the results tools read
 the sweep's runs unchanged. The launchers' flags (``--population``, ``--horizon``, ...) go to
-every run, as its own or after ``--``. Restarting a killed sweep with the same command skips the
-finished runs and resumes the others from their ``checkpoint.pt``; a run that fails is reported
-and the others go on. At the end, each task gets compare's table and learning curves of its
-finished runs in ``--out/<task>/``.
+every run, as its own or after ``--``, but those it sets for each run itself
+(:data:`runs.drive.plan.OWNED_FLAGS`), which it refuses after ``--``. Restarting a killed
+sweep with the same command skips the finished runs and resumes the others from their
+``checkpoint.pt``; a run that fails is reported and the others go on. At the end, each task
+gets compare's table and learning curves of its finished runs in ``--out/<task>/``.
 """
 from __future__ import annotations
 
@@ -39,6 +40,8 @@ from runs.drive.plan import (
     given_flags,
     model_label,
     preset_trials,
+    refuse_owned_flags,
+    repeated_value,
     run_argv,
 )
 from runs.drive.ray_runs import RayOptions, RunSpec, RunState, format_table, run_on_ray
@@ -55,6 +58,10 @@ run directories' files, even when the driver runs on another machine)."""
 TASK_NAMES = tuple(sorted(ENV_NAMES))
 """What ``--envs`` takes: the tasks of every launcher, and ``custom`` (``runs.custom``'s env,
 named after ``--`` by ``--env-id`` and ``--reward``)."""
+SWEEP_OPTIONS = {"--env": "use --envs",
+                 "--threads": "use --cpus-per-run (also each run's torch threads)"}
+"""What to give the sweep instead of the launcher flags of :data:`runs.drive.plan.OWNED_FLAGS`
+that its own options set under another name."""
 
 
 @dataclass(frozen=True)
@@ -106,7 +113,8 @@ def build_parser() -> CleanParser:
                         "bonus, seed) as one Ray task, on this machine or a Ray cluster; a "
                         "restart skips finished runs and resumes the others.")
     p.add_argument("--envs", type=csv_of(one_of(TASK_NAMES)), default=["cartpole"],
-                   help="comma-separated task names, from any launcher (default: cartpole)")
+                   help=f"comma-separated, from: {', '.join(TASK_NAMES)}; custom is runs.custom's "
+                   "env (then --env-id ID --reward M:F after --) (default: cartpole)")
     p.add_argument("--models", type=csv_of(model_name), default=["ensemble"],
                    help=f"comma-separated, from: {', '.join(MODELS)} (default: ensemble)")
     p.add_argument("--epistemic-bonus", type=csv_of(finite_float), default=["0"], metavar="BETAS",
@@ -140,12 +148,10 @@ def parse_settings(argv: Sequence[str] | None) -> SweepSettings:
     a = p.parse_args(argv)
     for flag, values in (("--envs", a.envs), ("--models", a.models),
                          ("--epistemic-bonus", a.epistemic_bonus), ("--seeds", a.seeds)):
-        dup = next((v for v in values if values.count(v) > 1), None)
+        dup = repeated_value(values)
         if dup is not None:
             p.error(f"{flag} lists '{dup}' twice")
-    for tok in a.extra:
-        if tok.split("=")[0] in OWNED_FLAGS:
-            p.error(f"'{tok.split('=')[0]}' after -- is set by the sweep; use the sweep's own flags")
+    refuse_owned_flags(p, a.extra, "the sweep", SWEEP_OPTIONS)
     extra = [*given_flags(a, a.launcher_flags), *a.extra]
     cuda = flag_value(extra, "--device") == "cuda"
     if a.gpus_per_run > 0 and not cuda:
