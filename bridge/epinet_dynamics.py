@@ -154,6 +154,13 @@ class EpinetDynamics:
         """Any row order is as fast for the epinet: ``(None, index)``."""
         return None, index
 
+    def index_groups(self, index: Tensor, num_candidates: int,
+                     num_particles: int) -> tuple[Tensor, int]:
+        """Each particle its own group, ``p`` for particle ``c * P + p`` ``[N]``, and ``P``: the
+        index ``z`` is continuous, so no two particles carry the same one."""
+        particle = torch.arange(num_particles, device=index.device)
+        return particle.repeat(num_candidates), num_particles
+
     def predict(self, inputs: Tensor, index: Tensor) -> tuple[Tensor, Tensor]:
         """``inputs [N, in]`` float32, ``index [N, index_dim]`` -> ``(mean, logvar)`` ``[N, out]``."""
         self._check_index(inputs, index)

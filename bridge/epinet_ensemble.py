@@ -98,6 +98,13 @@ class EpinetEnsemble:
         counts = torch.bincount(index.bases, minlength=self.num_bases).tolist()
         return order, BasesIndex(index.bases[order], index.z[order], tuple(counts))
 
+    def index_groups(self, index: BasesIndex, num_candidates: int,
+                     num_particles: int) -> tuple[Tensor, int]:
+        """The particles' bases ``[N]`` (candidate-major, as drawn), and ``B``: the bases play
+        the ensemble's members, and a group's mean return averages its ``P / B`` draws of ``z``
+        (no two particles share a ``z``)."""
+        return index.bases, self.num_bases
+
     def predict(self, inputs: Tensor, index: BasesIndex) -> tuple[Tensor, Tensor]:
         """``inputs [N, in]``, ``index`` -> ``(mean, logvar)`` ``[N, out]``: row n from base
         ``index.bases[n]`` at ``index.z[n]``."""

@@ -64,7 +64,7 @@ class EpinetConfig:
     min_logvar_gap: float = 0.0
     """Least distance kept between the bounds, ``max = min + min_logvar_gap + softplus(gap)``:
     with 0 the bound penalty can close the gap on an output until its log-variance is one
-    constant for every input (docs/hybrid.md, "A floor under the bound gap")."""
+    constant for every input (docs/reproduction.md, "What the joint-NLL gap is made of")."""
 
     num_bases: int = 1
     """Independent epinets, each its own base network, epinet and prior, fitted on its own

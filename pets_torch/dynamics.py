@@ -62,6 +62,16 @@ class DynamicsModel(Protocol):
         particles once per plan under TS-infinity, so :meth:`predict` needs no per-step gather."""
         ...
 
+    def index_groups(self, index: Any, num_candidates: int,
+                     num_particles: int) -> tuple[Tensor, int]:
+        """Which particles of a candidate carry the same epistemic index, for a plan score over
+        indices (``PlannerConfig.index_spread_weight``): ``index`` as :meth:`sample_index` drew
+        it for ``num_candidates`` C of ``num_particles`` P each -> ``(group [C * P], G)``, each particle's
+        group in ``0..G-1`` in the drawn (candidate-major) order, every group holding ``P / G``
+        particles of every candidate. An ensemble's groups are its members; an index that no two
+        particles share (the epinet's continuous ``z``) makes each particle its own group."""
+        ...
+
     def predict(self, inputs: Tensor, index: Any) -> tuple[Tensor, Tensor]:
         """``inputs [N, in]`` with per-particle index -> ``(mean, logvar)``, each ``[N, out]``."""
         ...

@@ -273,6 +273,12 @@ class ProbabilisticEnsemble(nn.Module):
             return None, index
         return index.order, EnsembleIndex(index.members[index.order], self.num_members)
 
+    def index_groups(self, index: EnsembleIndex, num_candidates: int,
+                     num_particles: int) -> tuple[Tensor, int]:
+        """The particles' members ``[N]`` (candidate-major, as drawn), and ``B``: the particles
+        of a member share its network for the whole plan under TS-infinity."""
+        return index.members, self.num_members
+
     def predict(self, inputs: Tensor, index: EnsembleIndex) -> tuple[Tensor, Tensor]:
         """``inputs [N, in]``, member per row -> ``(mean, logvar)`` each ``[N, out]``."""
         rows = inputs if index.order is None else inputs[index.order]

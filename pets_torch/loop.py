@@ -171,8 +171,9 @@ def check_resumable(state: dict[str, Any]) -> None:
 
 
 class _EvalEpisodes:
-    """The ``eval_every`` episodes: planned without the epistemic bonus, in an env of their
-    own, from a stream of their own; their transitions are not kept."""
+    """The ``eval_every`` episodes: planned without the epistemic bonus (but with the index
+    spread of ``index_spread_in`` ``eval``), in an env of their own, from a stream of their
+    own; their transitions are not kept."""
 
     def __init__(self, task: Task, model: DynamicsModel, planner_config: PlannerConfig,
                  streams: Streams, device: torch.device | str, every: int,
@@ -340,15 +341,21 @@ def run_pets(
     after the model, before each MPC episode, and both planners (the evaluation's too) add it at
     the horizon's end. ``hooks`` see each step and trial and receive a checkpoint after
     every trial; passing one back as ``resume`` continues after its trial with the same results
-    as an uninterrupted run (on CPU). Returns the trials run by this call.
+    as an uninterrupted run (on CPU). The training episodes plan with
+    :meth:`PlannerConfig.for_training` (the index spread only where it is for all episodes).
+    Returns the trials run by this call.
     """
+    if planner_config.index_spread_in == "eval" and not eval_every:
+        raise ValueError("index_spread_in 'eval' plans the evaluation episodes only, and "
+                         "eval_every=0 runs none")
     run = _open(task, model, planner_config, streams, device, hooks, eval_every)
     try:
         if resume is None:
             results, first = [_random_trial(run)], 1
         else:
             results, first = [], _restore(run, resume)
-        planner = MPCPlanner(task, model, planner_config, streams.plan, device, run.value)
+        planner = MPCPlanner(task, model, planner_config.for_training(), streams.plan, device,
+                             run.value)
         for trial in range(first, num_trials + 1):
             results.append(_mpc_trial(run, planner, trial, uncertainty_indices))
     finally:

@@ -1,8 +1,10 @@
 """Model-predictive control: CEM over action sequences scored by trajectory sampling."""
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 import torch
@@ -15,6 +17,9 @@ from pets_torch.uncertainty import BONUS_KINDS, bonus_measure
 from pets_torch.value import ValueConfig
 
 PROPAGATIONS = ("ts1", "tsinf", "expectation")
+SPREAD_EPISODES = ("all", "eval")
+"""Values of :attr:`PlannerConfig.index_spread_in`: which of a run's episodes the spread
+weight plans."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +54,15 @@ class PlannerConfig:
     replan_every: int = 1
     """Run CEM every this many steps and execute that many actions of each plan in between
     (1 is PETS; larger values trade control quality for speed on long, slow tasks)."""
+    index_spread_weight: float = 0.0
+    """kappa: scores a plan by ``mean_i R_i + kappa * std_i R_i`` over the epistemic indices
+    instead of the mean over particles, ``R_i`` the mean return of the particles that carry
+    index ``i`` (:func:`index_spread_score`, :meth:`DynamicsModel.index_groups`; docs/design.md
+    section 11.5); < 0 is pessimistic (risk-averse), > 0 optimistic (an upper confidence
+    bound), 0 is PETS's score. TS-infinity only: it keeps each particle's index for the plan."""
+    index_spread_in: str = "all"
+    """Which episodes of a run plan with ``index_spread_weight``: ``all``, or ``eval`` (only
+    the evaluation episodes, ``eval_every``; the training episodes plan with PETS's score)."""
 
     def __post_init__(self) -> None:
         if self.propagation not in PROPAGATIONS:
@@ -62,6 +76,23 @@ class PlannerConfig:
                 raise ValueError(f"bonus kind '{self.bonus_kind}' is not one of {', '.join(BONUS_KINDS)}")
             if not self.epistemic_bonus:
                 raise ValueError(f"bonus kind '{self.bonus_kind}' needs a bonus beta != 0")
+        if self.index_spread_weight and self.propagation != "tsinf":
+            raise ValueError(f"index_spread_weight={self.index_spread_weight:g} needs propagation "
+                             f"tsinf, which keeps a particle's index for the plan (got "
+                             f"{self.propagation})")
+        if self.index_spread_in not in SPREAD_EPISODES:
+            raise ValueError(f"index_spread_in '{self.index_spread_in}' is not one of "
+                             f"{', '.join(SPREAD_EPISODES)}")
+        if self.index_spread_in != "all" and not self.index_spread_weight:
+            raise ValueError(f"index_spread_in '{self.index_spread_in}' needs an "
+                             "index_spread_weight != 0")
+
+    def for_training(self) -> PlannerConfig:
+        """The settings a run's training episodes plan with: these, but PETS's score where the
+        index spread is for the evaluation episodes only (``index_spread_in`` ``eval``)."""
+        if self.index_spread_in == "all":
+            return self
+        return replace(self, index_spread_weight=0.0, index_spread_in="all")
 
 
 def rollout_returns(
@@ -77,6 +108,7 @@ def rollout_returns(
     bonus_kind: str | None = None,
     terminal_value: Callable[[Tensor], Tensor] | None = None,
     value_discount: float = 1.0,
+    by_index: bool = False,
 ) -> Tensor:
     """Sum of predicted rewards per particle: ``obs [o]``, ``actions [C, H, a]`` -> ``[C, P]``.
 
@@ -91,14 +123,51 @@ def rollout_returns(
     Under TS-inf the particles are put once, for the whole plan, in the row order the model
     evaluates fastest (:meth:`DynamicsModel.group`: member-major for the ensemble), so no step
     gathers or scatters rows; the returns are put back in candidate-major order at the end.
+    With ``by_index`` (TS-inf only) the result is instead the mean return of the particles that
+    carry each index, ``[C, G]`` float64: ``[c, g]`` averages candidate ``c``'s ``P / G``
+    particles of index group ``g`` (:meth:`DynamicsModel.index_groups`).
     """
+    if by_index and propagation != "tsinf":
+        raise ValueError(f"returns by index need propagation tsinf (got {propagation})")
+    total, drawn = _particle_returns(task, model, obs, actions, num_particles, propagation,
+                                     generator, epistemic_bonus, bonus_indices, bonus_kind,
+                                     terminal_value, value_discount)
+    c = actions.shape[0]
+    p = total.shape[0] // c
+    if not by_index:
+        return total.view(c, p)
+    group, g = model.index_groups(drawn, c, p)
+    row = torch.arange(c, device=total.device).repeat_interleave(p) * g + group.to(total.device)
+    # summed in float64: a sum of float32 returns cannot overflow there, so a group's mean is
+    # finite exactly when all its particles' returns are
+    sums = torch.zeros(c * g, dtype=torch.float64, device=total.device)
+    return sums.index_add_(0, row, total.double()).div_(p // g).view(c, g)
+
+
+def _particle_returns(
+    task: Task,
+    model: DynamicsModel,
+    obs: Tensor,
+    actions: Tensor,
+    num_particles: int,
+    propagation: str,
+    generator: torch.Generator,
+    epistemic_bonus: float,
+    bonus_indices: int,
+    bonus_kind: str | None,
+    terminal_value: Callable[[Tensor], Tensor] | None,
+    value_discount: float,
+) -> tuple[Tensor, Any]:
+    """:func:`rollout_returns` of every particle, ``[C * P]`` in candidate-major order, and the
+    index drawn for them under TS-inf (None under TS1 and ``expectation``)."""
     c, h, _ = actions.shape
     p = 1 if propagation == "expectation" else num_particles
     n = c * p
     candidate = torch.arange(c, device=actions.device).repeat_interleave(p)  # [N]
-    index, order = None, None
+    index, order, drawn = None, None, None
     if propagation == "tsinf":
-        order, index = model.group(model.sample_index(c, p, generator))
+        drawn = model.sample_index(c, p, generator)
+        order, index = model.group(drawn)
         if order is not None:
             candidate = candidate[order]
     acts = actions.transpose(0, 1)[:, candidate]  # [H, N, a]: one contiguous block per step
@@ -140,7 +209,19 @@ def rollout_returns(
         total += tail if alive is None else torch.where(alive, tail, torch.zeros_like(tail))
     if order is not None:  # back to candidate-major order
         total = torch.empty_like(total).index_copy_(0, order, total)
-    return total.view(c, p)
+    return total, drawn
+
+
+def index_spread_score(index_returns: Tensor, weight: float) -> Tensor:
+    """A plan's score over its epistemic indices: ``index_returns [C, G]`` (``R_i``, the mean
+    return of the particles carrying index ``i``: :func:`rollout_returns` ``by_index``) ->
+    ``[C]`` float64, ``mean_i R_i + weight * std_i R_i``, the population std over the G indices
+    (0 for one index). A candidate with a non-finite ``R_i`` (a diverged particle) scores
+    ``-inf``, the worst, as the planner's mean counts it."""
+    r = index_returns.double()
+    score = r.mean(dim=-1) + weight * r.std(dim=-1, unbiased=False)
+    finite = torch.isfinite(r).all(dim=-1)
+    return torch.where(finite, score, torch.full_like(score, -math.inf))
 
 
 class MPCPlanner:
@@ -175,12 +256,15 @@ class MPCPlanner:
         """What the last CEM run returned (its final elites included); None before the first."""
 
     def cost(self, obs: Tensor, actions: Tensor) -> Tensor:
-        """Mean negative predicted return over particles: ``actions [C, H, a]`` -> ``[C]``.
+        """Mean negative predicted return over particles: ``actions [C, H, a]`` -> ``[C]``;
+        with ``index_spread_weight`` kappa, the negative :func:`index_spread_score` instead.
 
         A particle whose return is not finite (NaN, +inf or -inf: a diverged rollout) costs the
         worst, +inf, before the mean, so one such particle makes its candidate the worst rather
         than the best (a +inf return) or missing (NaN). The mean is taken in float64 so that
         large finite costs cannot overflow into an infinite mean."""
+        if self.config.index_spread_weight:
+            return self._spread_cost(obs, actions)
         returns = rollout_returns(
             self.task, self.model, obs, actions, self.config.num_particles,
             self.config.propagation, self.generator, self.config.epistemic_bonus,
@@ -189,6 +273,17 @@ class MPCPlanner:
         )
         costs = worst_if_not_finite(-returns)
         return costs.double().mean(dim=1).to(returns.dtype)
+
+    def _spread_cost(self, obs: Tensor, actions: Tensor) -> Tensor:
+        """:meth:`cost` with ``index_spread_weight``: the particles' returns by index
+        (TS-infinity), scored by :func:`index_spread_score`, negated."""
+        c = self.config
+        returns = rollout_returns(
+            self.task, self.model, obs, actions, c.num_particles, c.propagation, self.generator,
+            c.epistemic_bonus, c.bonus_indices, c.bonus_kind, self.value,
+            c.terminal_value.discount if c.terminal_value is not None else 1.0, by_index=True)
+        score = index_spread_score(returns, c.index_spread_weight)
+        return worst_if_not_finite(-score).to(obs.dtype)
 
     @torch.inference_mode()
     def act(self, obs: np.ndarray) -> np.ndarray:

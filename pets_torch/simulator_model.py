@@ -229,6 +229,11 @@ class SimulatorModel:
         """Any row order is as fast."""
         return None, index
 
+    def index_groups(self, index: Any, num_candidates: int, num_particles: int
+                     ) -> tuple[Tensor, int]:
+        """One group of every particle ``[C * P]`` (zeros), 1: no index tells them apart."""
+        return torch.zeros(num_candidates * num_particles, dtype=torch.long), 1
+
     def fit(self, inputs: Tensor, targets: Tensor, generator: torch.Generator) -> FitReport:
         """Nothing to learn; reports zero loss and no epochs."""
         start = time.perf_counter()

@@ -13,6 +13,11 @@ its last transition (``d_i``: the task's termination; a truncated episode bootst
 gives the discounted real return (bootstrapped only at a truncation), lambda = 0 the one-step
 target. V is the value of the policies that collected the data, not of the planner that will
 use it.
+
+The planner queries V at the learned model's predicted end states, which can lie far from the
+data, and maximises over them: an MLP extrapolates without bound there, and the plan chases it.
+So V is kept in range (docs/design.md section 11.4): its input is clamped per dimension to the
+range of the states it was fitted on, its output clipped to the range of its last targets.
 """
 from __future__ import annotations
 
@@ -89,7 +94,11 @@ class TerminalValue:
     """``V(s)``: an MLP on standardised observations whose output is scaled back to the
     returns' units, fitted by :meth:`fit` to TD(lambda) targets of the buffer. Zero until first
     fitted; each fit goes on from the last one's parameters. ``generator`` draws the initial
-    parameters (uniform in +-1/sqrt(fan_in), as torch's default, but from the run's stream)."""
+    parameters (uniform in +-1/sqrt(fan_in), as torch's default, but from the run's stream).
+
+    Bounded by its data (docs/design.md section 11.4): the observation is clamped to the
+    per-dimension range of the states of the last fit (:attr:`obs_low`, :attr:`obs_high`), and
+    the output clipped to the range of that fit's last targets (:attr:`low`, :attr:`high`)."""
 
     def __init__(self, task: Task, config: ValueConfig, generator: torch.Generator,
                  device: torch.device | str = "cpu") -> None:
@@ -109,14 +118,20 @@ class TerminalValue:
         self.inputs = Normalizer(task.obs_dim, self.device)
         self.scale = torch.ones((), device=self.device)  # std of the last round's targets
         self.offset = torch.zeros((), device=self.device)  # their mean
+        # obs_low, obs_high [o]: the range of the last fit's states, where inputs are clamped;
+        # low, high []: the range of its last targets, where outputs are clipped. Unbounded
+        # until the first fit sets them.
+        self.obs_low, self.obs_high, self.low, self.high = unbounded(task.obs_dim, self.device)
         self.fitted = False
 
     def __call__(self, obs: Tensor) -> Tensor:
-        """``V(obs [N, o])`` -> ``[N]`` in the returns' units, in ``obs``'s dtype."""
+        """``V(obs [N, o])`` -> ``[N]`` in the returns' units, in ``obs``'s dtype: the MLP at
+        ``obs`` clamped to the fitted states' range, clipped to the targets' range."""
         if not self.fitted:
             return obs.new_zeros(obs.shape[0])
-        x = self.inputs(obs.float())
-        return (self.net(x)[:, 0] * self.scale + self.offset).to(obs.dtype)
+        x = self.inputs(obs.float().clamp(self.obs_low, self.obs_high))
+        v = self.net(x)[:, 0] * self.scale + self.offset
+        return v.clamp(self.low, self.high).to(obs.dtype)
 
     def targets(self, obs: Tensor, act: Tensor, next_obs: Tensor) -> Tensor:
         """The TD(lambda) targets ``[M]`` of the transitions ``obs [M, o]``, ``act [M, a]``,
@@ -133,15 +148,18 @@ class TerminalValue:
 
     def fit(self, obs: Tensor, act: Tensor, next_obs: Tensor, generator: torch.Generator) -> float:
         """Fitted-value rounds on every transition so far (buffer order); returns the last
-        round's mean squared error in target units squared."""
+        round's mean squared error in target units squared. Sets V's bounds: the states'
+        range from ``obs``, the output's from each round's targets."""
         c = self.config
         self.inputs.fit(obs.float())
+        self.obs_low, self.obs_high = obs.float().amin(dim=0), obs.float().amax(dim=0)
         x = self.inputs(obs.float())
         optim = torch.optim.Adam(self.net.parameters(), lr=c.lr)
         loss = torch.zeros(())
         for _ in range(c.rounds):
             g = self.targets(obs, act, next_obs).float()
             self.offset, self.scale = g.mean(), g.std(unbiased=False).clamp_min(1e-6)
+            self.low, self.high = g.min(), g.max()
             self.fitted = True
             z = (g - self.offset) / self.scale
             for _ in range(c.steps_per_round):
@@ -157,11 +175,28 @@ class TerminalValue:
         """Everything :meth:`set_state` needs (for a checkpoint)."""
         return {"net": {k: v.detach().cpu().clone() for k, v in self.net.state_dict().items()},
                 "inputs": self.inputs.state_dict(), "scale": self.scale.cpu(),
-                "offset": self.offset.cpu(), "fitted": self.fitted}
+                "offset": self.offset.cpu(), "fitted": self.fitted,
+                **{name: getattr(self, name).cpu().clone() for name in BOUNDS}}
 
     def set_state(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`get_state`."""
+        """Restore :meth:`get_state`. A state saved before V had bounds restores V unbounded,
+        the value that run planned with; its next :meth:`fit` sets them."""
         self.net.load_state_dict(state["net"])
         self.inputs.load_state_dict({k: v.to(self.device) for k, v in state["inputs"].items()})
         self.scale, self.offset = state["scale"].to(self.device), state["offset"].to(self.device)
+        for name, none in zip(BOUNDS, unbounded(self.task.obs_dim, self.device)):
+            saved = state.get(name)
+            setattr(self, name, none if saved is None else saved.to(self.device).clone())
         self.fitted = bool(state["fitted"])
+
+
+BOUNDS = ("obs_low", "obs_high", "low", "high")
+"""The :class:`TerminalValue` attributes that bound it, as its checkpoint state names them."""
+
+
+def unbounded(obs_dim: int, device: torch.device) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """The bounds of a value not fitted yet, in :data:`BOUNDS`' order: ``-inf, +inf`` for the
+    states ``[obs_dim]`` each, then for the output ``[]`` each."""
+    inf = torch.inf
+    return (torch.full((obs_dim,), -inf, device=device), torch.full((obs_dim,), inf, device=device),
+            torch.full((), -inf, device=device), torch.full((), inf, device=device))

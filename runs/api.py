@@ -7,8 +7,9 @@ trial's :class:`~pets_torch.loop.TrialResult` as it ends. It resolves exactly th
 ``out`` writes the launchers' run directory, which ``python -m runs.custom --resume``,
 ``runs.evaluate``, ``runs.video``, ``runs.record`` and TensorBoard read. A run directory rebuilds
 its env and functions by name: give an env id (or an instance made by ``gymnasium.make``) and
-functions defined at the top level of an importable module; others run the same, and the
-tools that rebuild the run refuse it in one line.
+functions defined at the top level of an importable module. With ``out``, an env or function
+without such a name (a lambda, a local function, one defined in ``__main__``) is refused before
+the first trial, since those tools could not rebuild its run; without ``out`` it runs.
 """
 from __future__ import annotations
 
@@ -38,7 +39,8 @@ from runs.launch.custom import (
 from runs.launch.presets import make_model
 
 PLANNER_KEYS = ("propagation", "optimizer", "noise_beta", "init_std_scale", "population",
-                "particles", "horizon", "replan_every", "epistemic_bonus")
+                "particles", "horizon", "replan_every", "epistemic_bonus", "index_spread_weight",
+                "index_spread_in")
 """What ``planner`` may set; each is the launchers' flag of that name (``--replan-every``...)."""
 TRAINING_KEYS = ("epochs", "max_train_steps", "index_dim", "prior_scale", "epinet_hidden",
                  "bases")
@@ -260,10 +262,14 @@ def run(env: str | gym.Env, reward_fn: RewardFn, *, model: str = "ensemble",
     the launchers' flags of the same names.
 
     Raises ValueError (one line) before any trial for an env that cannot be made or planned in,
-    bad settings, or functions that raise or return the wrong shape, dtype or device on a probe
-    batch; warns (one line each) where they disagree with the env's own reward or
+    bad settings, an env or function a run directory could not name again (with ``out``:
+    :func:`unnamed_errors`), or functions that raise or return the wrong shape, dtype or device
+    on a probe batch; warns (one line each) where they disagree with the env's own reward or
     ``terminated`` on random transitions. Returns the not yet started :class:`PetsRun`."""
     source = _env_source(env, reward_fn, termination_fn, env_kwargs)
+    unnamed = unnamed_errors(source) if out is not None else []
+    if unnamed:  # before the probe and the run directory: nothing is run or written
+        raise ValueError(unnamed[0])
     argv = [*_source_flags(source), "--model", model, "--preset", preset, "--seed", str(seed),
             "--device", device, "--dtype", dtype, "--eval-every", str(eval_every)]
     if not progress:
@@ -281,19 +287,20 @@ def run(env: str | gym.Env, reward_fn: RewardFn, *, model: str = "ensemble",
     settings = custom_settings(LAUNCHER, args, argv, source)
     for line in settings.probe_warnings:
         warnings.warn(line, stacklevel=2)
-    if out is not None:
-        for line in unnamed_warnings(source):
-            warnings.warn(line, stacklevel=2)
     return PetsRun(settings, write=out is not None)
 
 
-def unnamed_warnings(source: EnvSource) -> list[str]:
-    """One line per env or function of ``source`` that its run directory cannot name again (a
-    lambda, a closure, a function of ``__main__``): the run goes on, but ``--resume``,
-    ``runs.evaluate`` and ``runs.video`` will refuse it, so it is said before the first trial."""
+def unnamed_errors(source: EnvSource) -> list[str]:
+    """One line per env or function of ``source`` that a run directory could not name again (a
+    lambda, a local function, a function of ``__main__``), saying how to name it: ``--resume``,
+    ``runs.evaluate`` and ``runs.video`` rebuild a run from those names, so :func:`run` with
+    ``out`` refuses such a run before its first trial."""
+    fixes = {"env": "register the env with gymnasium and pass its id",
+             "reward_fn": "define it at the top level of a module and import it from there "
+                          "(the run directory then names it module:function)"}
     named = (("env", source.env_id), ("reward_fn", source.reward),
              ("termination_fn", source.termination))
-    return [f"{what} {name} has no importable name: this run goes on, but --resume, "
-            "runs.evaluate and runs.video cannot rebuild it from its run directory; define it "
-            "in a module and import it from there (docs/extending.md)"
+    return [f"{what} {name} has no importable name, so runs.evaluate, runs.video and "
+            f"runs.custom --resume could not rebuild the run from its directory: "
+            f"{fixes.get(what, fixes['reward_fn'])}, or pass out=None to run without one"
             for what, name in named if name is not None and name.startswith(UNNAMED)]

@@ -1,17 +1,76 @@
 """The argparse pieces every command shares, torch-free: a parser whose errors are one line
-and exit code 2, and checked types whose errors name the bad value."""
+and exit code 2, checked types whose errors name the bad value, and the check that an ``--out``
+can be written (:func:`require_writable`)."""
 from __future__ import annotations
 
 import argparse
+import sys
+import tempfile
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
+
+MODULE_PREFIX = "python -m runs."
+"""How the documented commands begin; setup.cfg installs each as the console script
+``pets-<name>`` too (``_`` written ``-``)."""
+
+
+def command_name(prog: str) -> str:
+    """``prog`` as the user typed the command: ``pets-cartpole`` for ``python -m
+    runs.cartpole`` when this process is that console script, else ``prog`` itself."""
+    if not prog.startswith(MODULE_PREFIX):
+        return prog
+    script = "pets-" + prog[len(MODULE_PREFIX):].replace("_", "-")
+    return script if Path(sys.argv[0]).name == script else prog
 
 
 class CleanParser(argparse.ArgumentParser):
-    """argparse whose errors are one line on stderr and exit code 2 (no usage dump)."""
+    """argparse whose errors are one line on stderr and exit code 2 (no usage dump); its help,
+    usage and errors name the console script where that is how the command was run
+    (:func:`command_name`)."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{command_name(self.prog)}: error: {message}\n")
+
+    def format_usage(self) -> str:
+        self.prog = command_name(self.prog)
+        return super().format_usage()
+
+    def format_help(self) -> str:
+        self.prog = command_name(self.prog)
+        return super().format_help()
+
+
+def cannot_write(path: Path, kind: str = "file") -> str | None:
+    """Why ``path`` cannot be written as ``kind``, ``"file"`` (a file written there) or
+    ``"dir"`` (a directory made there where missing, and files written into it), or None where
+    it can: what every command that takes ``--out`` asks before any work. Nothing is left
+    behind (a temporary file in the nearest existing folder is made and removed at once)."""
+    try:
+        if kind == "file" and path.is_dir():
+            return "it is a directory"
+        if kind == "dir" and path.exists() and not path.is_dir():
+            return "a file of that name is in the way"
+        folder = (path if kind == "dir" else path.parent).absolute()
+        while not folder.exists() and folder != folder.parent:
+            folder = folder.parent
+        if not folder.is_dir():
+            return f"{folder} is not a directory"
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as err:
+        return str(err.strerror or err)
+    return None
+
+
+def require_writable(parser: argparse.ArgumentParser, flag: str, path: Path | None,
+                     kind: str = "file") -> None:
+    """Exit as ``parser``'s errors do, in one line naming ``flag path`` and why, unless
+    ``path`` can be written as ``kind`` (:func:`cannot_write`) or is None (not asked for):
+    the check every command that takes ``--out`` makes right after parsing, before any work."""
+    reason = None if path is None else cannot_write(path, kind)
+    if reason is not None:
+        parser.error(f"{flag} {path}: cannot write there ({reason})")
 
 
 def _at_least(cast: Callable[[str], float], minimum: float, kind: str) -> Callable[[str], Any]:

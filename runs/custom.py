@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import cast
 
+from runs.argtypes import command_name
 from runs.launch.custom import LAUNCHER, PROG, CustomRunSettings
 from runs.launch.settings import resolve
 
@@ -17,10 +18,10 @@ def run(argv: Sequence[str] | None = None) -> Path:
     settings = cast(CustomRunSettings, resolve(LAUNCHER, argv))  # LAUNCHER's settings= builds one
     if settings.resume is None:
         for line in settings.probe_warnings:
-            print(f"{PROG}: warning: {line}", file=sys.stderr)
+            print(f"{command_name(PROG)}: warning: {line}", file=sys.stderr)
     from runs.launch import runner  # after the checks: their errors come before the heavier imports
 
-    return runner.run(settings)
+    return runner.run(settings, note_unfinished=True)
 
 
 def main(argv: Sequence[str] | None = None) -> None:

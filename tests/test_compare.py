@@ -229,5 +229,5 @@ def test_compare_runs_a_custom_env_without_a_target_column(tmp_path, capsys):
     assert "| model | seeds | best_return | final_return | wall_s |" in table
     assert "trials_to" not in table
     [run] = (tmp_path / "runs").iterdir()
-    assert run.name == "custom_pendulum_v1-ensemble-tsinf-fast-pop20-h4-ep1-s0"
+    assert run.name == "custom_pendulum_v1-ensemble-tsinf-fast-pop20-h4-len10-ep1-s0"
     assert [r["trial"] for r in read_trials(run / "trials.csv")] == ["0", "1"]

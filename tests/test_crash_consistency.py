@@ -11,6 +11,7 @@ kills tiny runs of both models at their write steps, resumes each, and holds ``t
 import errno
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -461,11 +462,10 @@ def test_a_run_whose_write_fails_stops_in_one_line_and_resumes(tmp_path, referen
     if name == "learning_curve.png":
         tail = f"the run's trials are all kept (--resume {run} draws it)"
     else:
-        # printed with the interpreter that ran it, so that it runs as printed
-        exe = sys.executable if not Path(sys.executable).is_relative_to(Path.cwd()) else str(
-            Path(sys.executable).relative_to(Path.cwd()))
-        tail = (f"continue the run from its last checkpoint with: {exe} -m runs.cartpole "
-                f"--resume {run}")
+        # printed with the interpreter that ran it, both paths absolute: it runs as printed
+        tail = (f"continue the run from its last checkpoint with: "
+                f"{shlex.quote(os.path.abspath(sys.executable))} -m runs.cartpole "
+                f"--resume {shlex.quote(str(run))}")
     assert failed.stderr.splitlines() == [
         f"{PROG}: error: {run / name}: cannot write it ({reason}); {tail}"]
     assert _tmp_files(run) == []

@@ -22,7 +22,7 @@ from pets_torch.tasks.custom import task_name
 from runs import api
 from runs import custom as custom_command
 from runs.examples.pendulum import pendulum_reward
-from runs.inspect import evaluate
+from runs.inspect import evaluate, video
 from runs.launch import custom
 from runs.launch.flags import launcher_parser
 from runs.launch.launchers import LAUNCHERS
@@ -265,7 +265,8 @@ def test_launcher_run_resume_and_evaluate(tmp_path, capsys):
         env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stderr
     (run_dir,) = out.iterdir()
-    assert run_dir.name == "custom_pendulum_v1-ensemble-tsinf-fast-pop10-h3-ep1-s0"
+    # --episode-length 10 is tagged, as for a registered task
+    assert run_dir.name == "custom_pendulum_v1-ensemble-tsinf-fast-pop10-h3-len10-ep1-s0"
     for name in ("argv.json", "config.json", "code.json", "trials.csv", "checkpoint.pt",
                  "learning_curve.png"):
         assert (run_dir / name).is_file(), name
@@ -298,24 +299,33 @@ def test_launcher_run_resume_and_evaluate(tmp_path, capsys):
     assert len(result.returns) == 1 and -10 * 17 < result.returns[0] < 0  # 10 steps, >= -16.3 each
 
 
-def test_unnamed_function_runs_but_cannot_be_rebuilt(tmp_path, capsys):
-    """A lambda runs through the API; the run directory it leaves says in one line why
-    ``--resume`` and ``runs.evaluate`` cannot rebuild it."""
-    run = api.run("Pendulum-v1", lambda o, a, n: pendulum_reward(o, a, n), out=tmp_path,
-                  **{**TINY_API, "trials": 1})
+def test_a_run_directory_naming_an_unimportable_reward_is_refused_in_the_tools_own_name(
+        tmp_path, capsys):
+    """A run directory whose reward has no importable name (as ``api.run`` wrote one before
+    it refused them): ``--resume``, ``runs.evaluate`` and ``runs.video`` each say in one line
+    why they cannot rebuild it, each under its own name."""
+    run = api.run("Pendulum-v1", pendulum_reward, out=tmp_path, **{**TINY_API, "trials": 1})
     assert [r.trial for r in run] == [0, 1]
+    unnamed = "<lambda of test_custom_env>"
+    argv = json.loads((run.run_dir / "argv.json").read_text())
+    argv[argv.index("--reward") + 1] = unnamed
+    (run.run_dir / "argv.json").write_text(json.dumps(argv))
     config = json.loads((run.run_dir / "config.json").read_text())
-    assert config["reward"] == "<lambda of test_custom_env>"
+    (run.run_dir / "config.json").write_text(json.dumps({**config, "reward": unnamed}))
     capsys.readouterr()
-    line = _cli_error(capsys, ["--resume", str(run.run_dir)])
-    assert line.endswith("--reward <lambda of test_custom_env>: the run was given a Python "
-                         "function without an importable name (a lambda, a closure or one "
-                         "defined in __main__), so it cannot be rebuilt from its run directory; "
-                         "name it as module:function")
-    with pytest.raises(SystemExit) as exit_info:
-        evaluate.main([str(run.run_dir), "--episodes", "1"])
-    assert exit_info.value.code == 2
-    assert "cannot be rebuilt from its run directory" in _one_line(capsys.readouterr().err)
+    why = (f"--reward {unnamed}: the run was given a Python function without an importable "
+           "name (a lambda, a closure or one defined in __main__), so it cannot be rebuilt "
+           "from its run directory; name it as module:function")
+    assert _cli_error(capsys, ["--resume", str(run.run_dir)]) == (
+        f"python -m runs.custom: error: {why}")
+    for tool, argv in [(evaluate, [str(run.run_dir), "--episodes", "1"]),
+                       (video, [str(run.run_dir), "--out", str(tmp_path / "episode.gif")])]:
+        with pytest.raises(SystemExit) as exit_info:
+            tool.main(argv)
+        assert exit_info.value.code == 2
+        name = tool.__name__.rsplit(".", 1)[1]
+        assert _one_line(capsys.readouterr().err) == f"python -m runs.{name}: error: {why}"
+    assert not (tmp_path / "episode.gif").exists()
 
 
 def test_env_instance_is_copied_and_named_by_its_id(tmp_path):
@@ -399,10 +409,14 @@ def test_pendulum_swings_up_and_holds(model):
     assert sum(returns[-3:]) / 3 >= -250, returns
 
 
+def _usage_python_blocks() -> list[str]:
+    guide = (Path(__file__).resolve().parent.parent / "docs" / "usage.md").read_text()
+    return [part.split("```", 1)[0] for part in guide.split("```python\n")[1:]]
+
+
 def test_the_usage_guides_example_reward_is_the_shipped_one():
-    readme = (Path(__file__).resolve().parent.parent / "docs" / "usage.md").read_text()
-    block = readme.split("```python\n", 1)[1].split("```", 1)[0]
-    source = block[block.index("def pendulum_reward"):].split("\n\n", 1)[0]
+    module, script = _usage_python_blocks()[:2]
+    source = module[module.index("def pendulum_reward"):].split("\n\n", 1)[0]
     scope: dict = {"torch": torch}
     exec(source, scope)  # the guide's own text, so the example cannot drift from the module
     gen = torch.Generator().manual_seed(0)
@@ -410,24 +424,47 @@ def test_the_usage_guides_example_reward_is_the_shipped_one():
     obs = torch.stack([th.cos(), th.sin(), torch.randn(500, generator=gen) * 4], 1)
     act = torch.randn(500, 1, generator=gen) * 3
     assert torch.equal(scope["pendulum_reward"](obs, act, obs), pendulum_reward(obs, act, obs))
-    assert 'api.run("Pendulum-v1", pendulum_reward, model="epinet"' in block
+    assert 'api.run("Pendulum-v1", pendulum_reward, model="epinet"' in script
 
 
-def test_a_reward_no_tool_can_import_again_is_warned_of_before_the_first_trial(tmp_path):
-    """The usage guide's reward defined in a script (``__main__``) runs, but the run directory
-    cannot name it again: the API says so when the run is made, not when a tool refuses it."""
+def test_the_usage_guides_example_names_its_reward_for_the_tools(tmp_path, monkeypatch):
+    """The guide's reward module, saved as it says (``my_rewards.py`` beside the script), gives
+    the script a reward its run directory names ``my_rewards:pendulum_reward``: accepted with
+    ``out``, and importable again by the tools typed in that folder."""
+    module, script = _usage_python_blocks()[:2]
+    (tmp_path / "my_rewards.py").write_text(module)
+    assert script.startswith("from my_rewards import pendulum_reward\n")
+    monkeypatch.syspath_prepend(str(tmp_path))  # the script's folder, as python puts it first
+    from my_rewards import pendulum_reward as theirs
+
+    run = api.run("Pendulum-v1", theirs, out=tmp_path / "results", **TINY_API)
+    assert run.settings.config()["reward"] == "my_rewards:pendulum_reward"
+    assert custom.load_function("my_rewards:pendulum_reward", "--reward") is theirs
+
+
+def test_a_reward_no_tool_can_import_again_is_refused_before_the_first_trial(tmp_path):
+    """The usage guide's reward defined in a script (``__main__``), a lambda or a local
+    function: a run directory could not name it again, so ``api.run`` with ``out`` refuses it,
+    saying how to name it, before anything is written; without ``out`` it runs."""
     def local_reward(obs, act, next_obs):  # a closure: no module:function names it
         return pendulum_reward(obs, act, next_obs)
 
-    with pytest.warns(UserWarning) as caught:
-        run = api.run("Pendulum-v1", local_reward, out=tmp_path, **TINY_API)
-    lines = [str(w.message) for w in caught if "no importable name" in str(w.message)]
-    assert lines == [
-        "reward_fn <local_reward of test_custom_env> has no importable name: this run goes on, "
-        "but --resume, runs.evaluate and runs.video cannot rebuild it from its run directory; "
-        "define it in a module and import it from there (docs/extending.md)"]
-    assert not any(tmp_path.iterdir())  # said before anything ran
+    def script_reward(obs, act, next_obs):
+        return pendulum_reward(obs, act, next_obs)
+
+    script_reward.__module__ = "__main__"  # as a script run with python defines it
+    for fn, name in [(local_reward, "<local_reward of test_custom_env>"),
+                     (script_reward, "<script_reward of __main__>"),
+                     (lambda o, a, n: pendulum_reward(o, a, n), "<lambda of test_custom_env>")]:
+        with pytest.raises(ValueError) as refused:
+            api.run("Pendulum-v1", fn, out=tmp_path / "out", **TINY_API)
+        assert str(refused.value) == (
+            f"reward_fn {name} has no importable name, so runs.evaluate, runs.video and "
+            "runs.custom --resume could not rebuild the run from its directory: define it at "
+            "the top level of a module and import it from there (the run directory then names "
+            "it module:function), or pass out=None to run without one")
+    assert not (tmp_path / "out").exists()  # refused before anything was written
+    assert api.run("Pendulum-v1", local_reward, **TINY_API).run_dir is None  # no out: it runs
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         api.run("Pendulum-v1", pendulum_reward, out=tmp_path, **TINY_API)  # named: no warning
-    del run

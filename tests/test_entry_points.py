@@ -5,7 +5,17 @@ from __future__ import annotations
 import configparser
 import importlib
 import inspect
+import shutil
+import subprocess
+import sys
 from pathlib import Path
+
+import pytest
+
+from runs.curate import report
+from runs.launch.flags import launcher_parser
+from runs.launch.launchers import LAUNCHERS
+from runs.launch.settings import fail
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,3 +47,31 @@ def test_each_target_imports_and_runs_without_arguments() -> None:
         assert not required, f"{script}: {target} needs {required}"
         # the wrapper calls sys.exit(fn()): None is 0, an int its status, anything else exit 1
         assert sig.return_annotation in (None, int), f"{script}: {target} -> {sig.return_annotation}"
+
+
+def test_a_console_script_names_itself_in_its_usage_and_errors(monkeypatch, capsys) -> None:
+    """Run as ``pets-report``, the command says ``pets-report``, not ``python -m runs.report``;
+    run as a module, the module form."""
+    monkeypatch.setattr("sys.argv", [str(ROOT / ".venv" / "bin" / "pets-report"), "--bogus"])
+    with pytest.raises(SystemExit):
+        report.main(["--bogus"])
+    assert capsys.readouterr().err == "pets-report: error: unrecognized arguments: --bogus\n"
+    monkeypatch.setattr("sys.argv", ["/usr/bin/pets-cartpole"])
+    assert launcher_parser(LAUNCHERS["cartpole"]).format_usage().startswith(
+        "usage: pets-cartpole [-h]")
+    with pytest.raises(SystemExit):
+        fail("python -m runs.cartpole", "--trials 0: must be >= 1")
+    assert capsys.readouterr().err == "pets-cartpole: error: --trials 0: must be >= 1\n"
+    monkeypatch.setattr("sys.argv", [str(ROOT / "runs" / "cartpole.py")])  # python -m
+    assert launcher_parser(LAUNCHERS["cartpole"]).format_usage().startswith(
+        "usage: python -m runs.cartpole [-h]")
+
+
+def test_an_installed_console_script_says_its_own_name() -> None:
+    script = Path(sys.executable).parent / "pets-record"
+    if not script.is_file() and shutil.which("pets-record") is None:
+        pytest.skip("the console scripts are not installed beside this interpreter")
+    proc = subprocess.run([str(script if script.is_file() else "pets-record"), "--bogus"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("pets-record: error: ")

@@ -151,9 +151,10 @@ def test_bad_variants_are_one_line_and_exit_2(run_dir, capsys, flags, message):
     assert message in usage_error(evaluate.main, [str(run_dir), *flags], capsys)
 
 
-@pytest.mark.parametrize("where", ["missing/x.json", "."])
+@pytest.mark.parametrize("where", ["a_file/x.json", "."])
 def test_an_unwritable_out_stops_before_the_episodes(run_dir, tmp_path, capsys, monkeypatch, where):
     monkeypatch.setattr(evaluate, "evaluate", lambda *a: pytest.fail("episodes ran"))
+    (tmp_path / "a_file").write_text("")  # nothing can be made below a file
     err = usage_error(evaluate.main, [str(run_dir), "--out", str(tmp_path / where)], capsys)
     assert f"--out {tmp_path / where}: cannot write there" in err
 

@@ -147,7 +147,7 @@ def test_a_short_or_second_record_of_a_seed_never_moves_the_headline(headline_re
                      model="epinet", seed=0, planned=15, extra_argv=TODAY)
     record.record_run(again, headline_records, repo=git_repo, name="cartpole-epinet-x-s0")
     # and a run at another population
-    other = fake_run(tmp_path / "more", "cartpole-epinet-pop", [-5.0] + [199.0] * 15,
+    other = fake_run(tmp_path / "more", "cartpole-epinet-pop", [-6.0] + [199.0] * 15,
                      model="epinet", seed=3, planned=15, extra_argv=(*TODAY, "--population", "50"))
     record.record_run(other, headline_records, repo=git_repo)
     second, md = _report(headline_records, tmp_path)
@@ -170,7 +170,8 @@ def test_the_report_says_what_it_changed(headline_records, tmp_path, git_repo):
     kept = json.loads((headline_records / "headline.json").read_text())
     assert kept["cartpole/epinet"]["records"][-1] == "cartpole-epinet-tsinf-icem-fast-s3"
     (line,) = second.changes
-    assert line.startswith("headline cartpole/epinet: best 171.0 [168.5, 173.5] -> 171.5 [169.4, 173.6]")
+    assert line.startswith(
+        "headline cartpole/epinet: best 171.0 [168.5, 173.5] -> 171.5 [169.4, 173.6]")
     assert line.endswith("records added: cartpole-epinet-tsinf-icem-fast-s3")
 
 

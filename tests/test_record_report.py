@@ -141,8 +141,8 @@ def test_recording_again_replaces_the_record_and_keeps_cut_off_flags(tmp_path, g
 
     # The run went on: one more trial, and (as while running) no up-to-date plot.
     with (run / "trials.csv").open("a", newline="") as f:
-        csv.writer(f).writerow([{"trial": 2, "return": 99.0, "wall_s": _wall(2)}.get(c, "")
-                                for c in TRIAL_COLUMNS])
+        row = {"trial": 2, "env_steps": 600, "return": 99.0, "wall_s": _wall(2)}
+        csv.writer(f).writerow([row.get(c, "") for c in TRIAL_COLUMNS])
     (run / "learning_curve.png").unlink()
     assert record.record_run(run, dest, restarted=True, repo=git_repo) == target
     assert json.loads((target / "run.json").read_text())["source"] == run.name
@@ -265,7 +265,7 @@ def test_bad_run_dir_exits_2_with_one_line(tmp_path):
 @pytest.mark.parametrize("breakage, message", [
     ("no_trials", "not a run directory (no trials.csv)"),
     ("header_only", "no finished trial yet"),
-    ("bad_number", "line 3: trial, return or wall_s is not a number"),
+    ("bad_number", "line 3 is not the row of trial 1 (return is"),
 ])
 def test_unusable_run_dirs_are_refused_before_anything_is_written(tmp_path, capsys, breakage, message):
     good = fake_run(tmp_path, "good", [0.0, 1.0])
@@ -650,7 +650,8 @@ def test_runs_on_other_cpus_are_compared_apart(tmp_path, git_repo):
     runs, dest = tmp_path / "results", tmp_path / "records"
     made = [fake_run(runs, "cartpole-ensemble-tsinf-fast-s0", S1),
             fake_run(runs, "cartpole-epinet-tsinf-fast-s0", EPINET, model="epinet"),
-            fake_run(runs, "cartpole-epinet-tsinf-fast-s1", EPINET, model="epinet", seed=1)]
+            fake_run(runs, "cartpole-epinet-tsinf-fast-s1", [EPINET[0] - 1.0, *EPINET[1:]],
+                     model="epinet", seed=1)]  # another seed: another random rollout
     for run in made:
         record.record_run(run, dest, repo=git_repo)
     recs = load_records(dest)

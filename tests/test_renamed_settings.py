@@ -67,15 +67,18 @@ def test_upgrade_config_gives_a_file_from_before_the_init_std_scale_its_value_th
     old = {"task": "pusher", "planner": {"horizon": 25, "cem": {"population": 200, "elites": 20}}}
     kept = json.loads(json.dumps(old))
     new = upgrade_config(old)
-    # and the bonus measure and terminal value added since: the JSD, no value
-    assert new["planner"] == {"bonus_kind": None, "terminal_value": None, "horizon": 25,
+    # and the bonus measure, terminal value and index spread added since: the JSD, no value,
+    # PETS's mean over particles
+    spread = {"index_spread_weight": 0.0, "index_spread_in": "all"}
+    assert new["planner"] == {"bonus_kind": None, "terminal_value": None, **spread, "horizon": 25,
                               "cem": {"init_std_scale": 1.0, "population": 200, "elites": 20}}
     assert old == kept and upgrade_config(new) == new
     half = {"planner": {"cem": {"population": 200, "init_std_scale": 0.5}}}
     assert upgrade_config(half)["planner"]["cem"] == half["planner"]["cem"]
     assert upgrade_config({"planner": {"horizon": 25}}) == {
-        "planner": {"bonus_kind": None, "terminal_value": None, "horizon": 25}}
-    given = {"planner": {"bonus_kind": "variance", "terminal_value": {"discount": 0.9}}}
+        "planner": {"bonus_kind": None, "terminal_value": None, **spread, "horizon": 25}}
+    given = {"planner": {"bonus_kind": "variance", "terminal_value": {"discount": 0.9},
+                         "index_spread_weight": -1.0, "index_spread_in": "eval"}}
     assert upgrade_config(given) == given  # a value a file has is kept
 
 

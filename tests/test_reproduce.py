@@ -24,7 +24,7 @@ def _fake_run(tmp_path, returns):
     lines = [",".join(TRIAL_COLUMNS)]
     for t, ret in enumerate(returns):
         row = dict.fromkeys(TRIAL_COLUMNS, "")
-        row.update(trial=str(t), **{"return": str(ret)})
+        row.update(trial=str(t), env_steps=str(200 * (t + 1)), **{"return": str(ret)})
         lines.append(",".join(row[c] for c in TRIAL_COLUMNS))
     (tmp_path / "trials.csv").write_text("\n".join(lines) + "\n")
     return tmp_path

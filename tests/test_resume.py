@@ -1,6 +1,7 @@
 """--resume: a run killed midway continues to the same results as an uninterrupted run (CPU)."""
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -199,6 +200,14 @@ def test_resuming_a_finished_run_says_so_and_changes_nothing(tmp_path):
     assert {name: ((run_dir / name).read_bytes(), (run_dir / name).stat().st_mtime_ns)
             for name in kept} == kept
     assert json.loads(kept["code.json"][0])["resumed"] == []
+    # the last row cut after its return: refused in one line, not called finished
+    rows = kept["trials.csv"][0].decode().splitlines(keepends=True)
+    (run_dir / "trials.csv").write_text("".join([*rows[:-1], ",".join(rows[-1].split(",")[:3]) + "\n"]))
+    cut = subprocess.run([*CMD, "--resume", str(run_dir)], capture_output=True, text=True,
+                         timeout=300)
+    assert cut.returncode == 2 and cut.stderr.splitlines() == [
+        f"python -m runs.cartpole: error: {run_dir / 'trials.csv'}: line 4 is not the row of "
+        "trial 2 (3 fields where the header has 17)"]
 
 
 @pytest.mark.slow
@@ -272,6 +281,37 @@ def test_ctrl_c_names_the_command_that_continues_the_run(tmp_path, monkeypatch, 
     assert rest == f"-m runs.cartpole --resume {run_dir}"
 
 
+def test_the_printed_resume_command_runs_as_printed_from_any_directory(tmp_path, monkeypatch,
+                                                                       capsys):
+    """A run started with a relative ``--out`` that holds a space: the command printed on
+    Ctrl-C names the interpreter and the run directory by absolute, shell-quoted paths, and
+    continues the run when pasted into a shell in another directory."""
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    from runs.launch.settings import resolve
+
+    monkeypatch.setattr(runner, "run_pets", interrupted)
+    (tmp_path / "project").mkdir()
+    monkeypatch.chdir(tmp_path / "project")
+    flags = ["--trials", "1", *TINY[2:], "--no-tensorboard", "--out", "my runs"]
+    with pytest.raises(SystemExit) as stopped:
+        runner.run(resolve(LAUNCHERS["cartpole"], flags))
+    assert stopped.value.code == 130
+    [run_dir] = (tmp_path / "project" / "my runs").iterdir()
+    command = capsys.readouterr().err.splitlines()[-1].split("; continue with: ")[1]
+    assert shlex.split(command) == [os.path.abspath(sys.executable), "-m", "runs.cartpole",
+                                    "--resume", str(run_dir)]
+    assert f"--resume '{run_dir}'" in command  # quoted: the space stays inside the path
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    resumed = subprocess.run(command, shell=True, cwd=elsewhere, capture_output=True, text=True,
+                             timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert [r["trial"] for r in read_trials(run_dir / "trials.csv")] == ["0", "1"]
+    assert list(elsewhere.iterdir()) == []
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("model", ["ensemble", "epinet"])
 def test_dtype_on_resume_plans_the_later_trials_in_it_and_says_from_when(tmp_path, model):
@@ -314,3 +354,30 @@ def test_resume_changes_of_an_old_code_record():
         {"after_trial": 3}, {"after_trial": 11, "planning_dtype": "float32"},
         {"after_trial": 14, "planning_dtype": "float32"}]}
     assert rundir.resume_changes(code, "planning_dtype") == ["float32 after trial 11"]
+
+
+def test_a_second_start_of_the_same_settings_names_the_unfinished_run(tmp_path, monkeypatch,
+                                                                       capsys):
+    """``make run`` typed again: before the fresh start beside it, one line names the
+    unfinished run of the same settings and the command that continues it; a start of other
+    settings says nothing."""
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "run_pets", interrupted)
+    flags = [*TINY, "--no-tensorboard", "--out", str(tmp_path)]
+    for argv in (flags, flags, [*flags, "--seed", "8"]):
+        with pytest.raises(SystemExit):
+            runner.main(LAUNCHERS["cartpole"], argv)
+    first, second, other = sorted(tmp_path.iterdir(), key=lambda p: p.stat().st_mtime_ns)
+    assert second.name == f"{first.name}-2" and other.name.endswith("-s8")
+    err = capsys.readouterr().err.splitlines()
+    notes = [line for line in err if line.startswith("note: ") and "unfinished" in line]
+    assert notes == [
+        f"note: {first} holds an unfinished run of these settings (0 of 3 trials); a new one "
+        f"starts beside it; to continue that one instead: "
+        f"{runner.resume_command('python -m runs.cartpole', first)}"]
+    stops = [i for i, line in enumerate(err) if line.startswith("interrupted")]
+    assert stops[0] < err.index(notes[0]) < stops[1]  # said before the second start began
+    assert runner.resume_command("python -m runs.cartpole", first).endswith(
+        f" -m runs.cartpole --resume {first}")

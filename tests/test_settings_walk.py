@@ -24,3 +24,13 @@ def test_a_run_s_settings_walk_down_without_climbing_back(capsys):
     first_rundir = min(i for i, m in enumerate(w.stays) if m.startswith("runs.rundir.atomic"))
     assert last_settings < first_rundir
     assert "0 climbs back up" in capsys.readouterr().out
+
+
+def test_the_walk_leaves_no_run_directory_behind(tmp_path, monkeypatch, capsys):
+    """With flags of one's own (``--out`` among them) too: the run directory the runner makes
+    before the loop goes into a temporary folder."""
+    monkeypatch.chdir(tmp_path)
+    main(["--trials", "1", "--no-progress", "--no-tensorboard", "--seed", "3"])
+    main(["--trials", "1", "--no-progress", "--no-tensorboard", "--out", "mine"])
+    assert list(tmp_path.iterdir()) == []
+    assert "0 climbs back up" in capsys.readouterr().out

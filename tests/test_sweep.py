@@ -282,7 +282,7 @@ def test_a_sweep_runs_a_custom_env_as_runs_custom_does(tmp_path):
     [spec] = sweep.plan_runs(s)
     assert (spec.launcher, spec.settings["task"]) == ("custom", "custom_pendulum_v1")
     run = Path(ray_runs.execute_run(spec, str(tmp_path / "runs"), 1))
-    assert run.name == "custom_pendulum_v1-ensemble-tsinf-fast-pop20-h5-s0"
+    assert run.name == "custom_pendulum_v1-ensemble-tsinf-fast-pop20-h5-len10-s0"
     ref = subprocess.run([sys.executable, "-m", "runs.custom", *custom, *TINY, "--trials", "1",
                           "--threads", "1", "--no-progress", "--out", str(tmp_path / "ref")],
                          capture_output=True, text=True, timeout=300)

@@ -248,3 +248,115 @@ def test_the_tools_plan_with_the_checkpoints_value(tmp_path) -> None:
     with pytest.raises(ValueError, match=r"--trial 1: .* plans with a terminal value, which its "
                                          r"checkpoint keeps only as fitted after its last trial"):
         evaluate.evaluate(run_dir, [], 1, seed=0, trial=1)
+
+
+def _random_episode(task: Any, seed: int) -> tuple[Tensor, Tensor, Tensor]:
+    """One episode of uniform random actions (``run_pets``'s trial 0): ``obs, act, next_obs``."""
+    saved: dict[str, Any] = {}
+    model = _small_ensemble(task)
+    run_pets(task, model, PlannerConfig(num_particles=5), 0, Streams.from_seed(seed),
+             hooks=Hooks(save_checkpoint=lambda state: saved.update(state)))
+    buffer = saved["buffer"]
+    return buffer["obs"], buffer["act"], buffer["next_obs"]
+
+
+def test_no_predicted_return_leaves_the_value_s_bounds() -> None:
+    """After a fit on one random episode of mountain car, every predicted return, from states far
+    outside the data and over random action sequences, lies within ``H r_max + max(0, gamma^H
+    max target)`` and ``H r_min + min(0, gamma^H min target)`` (r: the per-step reward, 100 at
+    the goal, -0.1 a^2 for |a| <= 1; a particle that reaches the goal gets no value after it).
+    An unbounded MLP extrapolates beyond both (docs/design.md section 11.4)."""
+    task = replace(make_task("mountain_car"), episode_length=200)
+    obs, act, next_obs = _random_episode(task, seed=1)
+    model = ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim,
+                                  EnsembleConfig(hidden=(32, 32), weight_decays=(0.0,) * 3,
+                                                 epochs=5),
+                                  torch.Generator().manual_seed(0))
+    from pets_torch.buffer import model_data
+
+    model.fit(*model_data(task, obs, act, next_obs), torch.Generator().manual_seed(1))
+    config = ValueConfig(rounds=2, steps_per_round=200)
+    value = TerminalValue(task, config, torch.Generator().manual_seed(2))
+    seen: list[Tensor] = []
+    targets = value.targets
+
+    def recorded(*transitions: Tensor) -> Tensor:  # the targets each round trains on
+        seen.append(targets(*transitions))
+        return seen[-1]
+
+    value.targets = recorded  # type: ignore[method-assign, assignment]
+    value.fit(obs, act, next_obs, torch.Generator().manual_seed(3))
+    low, high = float(seen[-1].min()), float(seen[-1].max())
+    g = torch.Generator().manual_seed(4)
+    far = torch.cat([torch.rand(30, 2, generator=g) * 2e3 - 1e3,  # far outside the data
+                     torch.tensor([[1e6, 0.0], [-1e6, 0.0], [0.0, 1e6], [0.0, -1e6],
+                                   [1e6, 1e6], [-1e6, -1e6], [1e6, -1e6], [-1e6, 1e6]])])
+    with torch.no_grad():
+        values = value(far)
+    assert float(values.max()) <= high + 1e-4 and float(values.min()) >= low - 1e-4
+    h = 30
+    tail = config.discount ** h
+    upper, lower = h * 100.0 + max(0.0, tail * high), h * -0.1 + min(0.0, tail * low)
+    for start in [*far[::4], obs[0], obs[-1]]:
+        actions = torch.rand(64, h, 1, generator=g) * 2 - 1
+        with torch.no_grad():
+            returns = rollout_returns(task, model, start, actions, 5, "tsinf", g,
+                                      terminal_value=value, value_discount=config.discount)
+        finite = returns[torch.isfinite(returns)]
+        assert float(finite.max()) <= upper + 1e-3, (start.tolist(), float(finite.max()), upper)
+        assert float(finite.min()) >= lower - 1e-3, (start.tolist(), float(finite.min()), lower)
+
+
+def _first_mpc_actions(bonus: float) -> Tensor:
+    """The actions of trial 1 of a tiny mountain car run with the terminal value and bonus."""
+    task = replace(make_task("mountain_car"), episode_length=50)
+    streams = Streams.from_seed(0)
+    model = ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim,
+                                  EnsembleConfig(hidden=(32, 32), weight_decays=(0.0,) * 3,
+                                                 epochs=5),
+                                  streams.init)
+    planner = PlannerConfig(horizon=10, num_particles=5,
+                            cem=CEMConfig(population=20, elites=4, iterations=3),
+                            epistemic_bonus=bonus, terminal_value=ValueConfig())
+    saved: dict[str, Any] = {}
+    run_pets(task, model, planner, 1, streams,
+             hooks=Hooks(save_checkpoint=lambda state: saved.update(state)))
+    return saved["buffer"]["act"][task.episode_length:]
+
+
+def test_the_bonus_still_steers_a_plan_with_the_value() -> None:
+    """With the value unbounded, the planner's returns on mountain car reached 3e7 after one
+    random episode of 50 steps, and a float32 return could not hold a bonus of order 1: bonus
+    0 and 1 planned the same first MPC trial. Bounded, the bonus changes its actions."""
+    plain, bonus = _first_mpc_actions(0.0), _first_mpc_actions(1.0)
+    assert plain.shape == bonus.shape == (50, 1)
+    assert not torch.equal(plain, bonus)
+
+
+def test_the_bounds_are_in_the_checkpoint_and_an_old_one_loads_unbounded() -> None:
+    task = make_task("mountain_car")
+    config = ValueConfig(rounds=1, steps_per_round=20, hidden=(8,))
+    value = TerminalValue(task, config, torch.Generator().manual_seed(0))
+    chain = _mountain_car_chain()
+    value.fit(*chain, torch.Generator().manual_seed(1))
+    state = value.get_state()
+    assert state["obs_low"].tolist() == [-0.5, 0.0] and state["obs_high"].tolist() == [-0.25, 0.0625]
+    # one round: its targets are those of the unfitted V (zero)
+    first = TerminalValue(task, config, torch.Generator()).targets(*chain)
+    assert (float(state["low"]), float(state["high"])) == (float(first.min()), float(first.max()))
+    copy = TerminalValue(task, config, torch.Generator().manual_seed(5))
+    copy.set_state(state)
+    far = torch.tensor([[100.0, 100.0], [-100.0, -100.0]])
+    with torch.no_grad():
+        assert torch.equal(copy(far), value(far))
+        assert float(value(far).max()) <= float(state["high"])
+        assert float(value(far).min()) >= float(state["low"])
+    old = TerminalValue(task, config, torch.Generator().manual_seed(5))
+    old.set_state({k: v for k, v in state.items()
+                   if k not in ("obs_low", "obs_high", "low", "high")})
+    assert old.obs_low.isinf().all() and old.obs_high.isinf().all()
+    assert float(old.low) == -float("inf") and float(old.high) == float("inf")
+    # unbounded, as that run planned: the MLP itself, with no clamp or clip
+    with torch.no_grad():
+        raw = old.net(old.inputs(far))[:, 0] * old.scale + old.offset
+        assert torch.equal(old(far), raw)

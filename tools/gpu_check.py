@@ -282,8 +282,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the parts asked for; 0 when every bridge check was clean and nothing failed."""
+    from runs.argtypes import require_writable
+
     p = build_parser()
     args = p.parse_args(argv)
+    require_writable(p, "--out", args.out)  # the default too, before an hour of checks
     import torch
 
     from runs.inspect import bench

@@ -1,8 +1,9 @@
 """The walk a run's settings make through ``runs/`` before the PETS loop starts.
 
 ``python -m tools.settings_walk [LAUNCHER FLAGS]`` runs ``python -m runs.cartpole`` with the
-flags (default: a tiny fresh run into a temporary directory), records every call into a
-``runs`` module until the runner calls ``pets_torch.loop.run_pets``, and prints the walk:
+flags (default: a tiny fresh run), into a temporary directory whatever ``--out`` says, records
+every call into a ``runs`` module until the runner calls ``pets_torch.loop.run_pets``, and
+prints the walk:
 
 - a *stay* is a stretch of consecutive calls inside one module (a room);
 - a *return* is a stay in a room the walk had already left: been in before, and no call in
@@ -101,7 +102,10 @@ def walk(argv: Sequence[str]) -> Walk:
 def main(argv: Sequence[str] | None = None) -> Walk:
     flags = list(sys.argv[1:] if argv is None else argv)
     with tempfile.TemporaryDirectory() as out:
-        w = walk(flags or ["--trials", "1", "--no-progress", "--no-tensorboard", "--out", out])
+        # the run directory, made before the loop is reached, goes into the temporary folder
+        # (a later --out wins): the walk leaves nothing behind
+        w = walk([*(flags or ["--trials", "1", "--no-progress", "--no-tensorboard"]),
+                  "--out", out])
     print(f"{len(w.stays)} stays in {w.rooms} rooms, {len(w.returns)} returns to a room already "
           f"left, {len(w.climbs)} climbs back up")
     print(" -> ".join(m.removeprefix("runs.") for m in w.stays))

@@ -1,6 +1,10 @@
 """``python -m runs.report``: ``docs/results.md``, a plot per task and the README's results
 summary, all from the records ``python -m runs.record`` keeps under ``docs/results``.
 
+A report of other records (``--records DIR``) or into another file (``--out FILE``) writes only
+that file and, beside it, its plots and ``headline.json``: the README and docs/hybrid.md are
+written from them only when asked (``--update-front-page``, ``--readme``, ``--verdict``).
+
 Every number comes from a record (or the published figures in runs/data), none by hand.
 """
 from __future__ import annotations
@@ -10,7 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from runs.argtypes import CleanParser
+from runs.argtypes import CleanParser, require_writable
 from runs.curate.headline import HEADLINE_TRIALS, select
 from runs.curate.headline_md import (
     HEADLINE_JSON,
@@ -32,6 +36,12 @@ from runs.rundir.published import PUBLISHED
 
 VERDICT_MARKERS = ("<!-- verdict:start -->", "<!-- verdict:end -->")
 """The lines of the verdict page (docs/hybrid.md) between which the headline's tables go."""
+DEFAULT_OUT = Path("docs") / "results.md"
+"""The repository's report."""
+FRONT_PAGE = Path("README.md")
+"""The README, whose results summary the repository's report fills."""
+VERDICT_PAGE = Path("docs") / "hybrid.md"
+"""The verdict page, whose tables the repository's report fills."""
 
 
 @dataclass(frozen=True)
@@ -46,13 +56,16 @@ class Written:
     verdict_updated: bool = False
 
 
-def write_report(records_root: Path = DEFAULT_DEST, out: Path = Path("docs") / "results.md",
+def write_report(records_root: Path = DEFAULT_DEST, out: Path = DEFAULT_OUT,
                  readme: Path | None = Path("README.md"),
-                 published_path: Path = PUBLISHED, verdict_page: Path | None = None) -> Written:
-    """Write the report, one plot per task (``records_root/<task>.png``: the headline's two
-    models where the task has a headline, else every record), ``records_root/headline.json``
+                 published_path: Path = PUBLISHED, verdict_page: Path | None = None,
+                 figures: Path | None = None) -> Written:
+    """Write the report, one plot per task (``figures/<task>.png``: the headline's two
+    models where the task has a headline, else every record), ``figures/headline.json``
     and, where the README and ``verdict_page`` have their markers, the headline there;
-    ``RecordError`` if there is no record to report."""
+    ``figures`` defaults to ``records_root``. ``RecordError`` if there is no record to
+    report."""
+    figures = records_root if figures is None else figures
     records = load_records(records_root)
     if not records:
         raise RecordError(f"{records_root}: no records (make them with python -m runs.record)")
@@ -60,17 +73,18 @@ def write_report(records_root: Path = DEFAULT_DEST, out: Path = Path("docs") / "
     selection = select(records)
     top = headline(selection, published)
     tasks = sorted({r.task for r in records})
+    out.parent.mkdir(parents=True, exist_ok=True)
+    figures.mkdir(parents=True, exist_ok=True)
     plots = {}
     for t in tasks:
-        path = records_root / f"{t}.png"
+        path = figures / f"{t}.png"
         if t in HEADLINE_TRIALS:
             rows = {m: rs for (task, m), rs in selection.rows.items() if task == t}
             plots[t] = plot_headline(t, rows, HEADLINE_TRIALS[t], published.get(t), path)
         else:
             plots[t] = plot_task(t, [r for r in records if r.task == t], published.get(t), path)
-    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(render_report(records, published, plots, out, selection, top))
-    kept = records_root / HEADLINE_JSON
+    kept = figures / HEADLINE_JSON
     old = json.loads(kept.read_text()) if kept.is_file() else None
     new = headline_record(top)
     kept.write_text(json.dumps(new, indent=1) + "\n")
@@ -80,7 +94,7 @@ def write_report(records_root: Path = DEFAULT_DEST, out: Path = Path("docs") / "
         updated = _fill(readme, MARKERS, block)
     verdict_updated = False
     if verdict_page is not None and verdict_page.is_file():
-        block = "\n".join([method_note(), "", *headline_table(top), "",
+        block = "\n".join([method_note(top), "", *headline_table(top), "",
                            "Paired differences, epinet minus ensemble (same seeds):", "",
                            *differences_table(top), "", *aggregate_lines(top), "",
                            "Cost per trial on the same CPU (means over the headline records' "
@@ -104,29 +118,59 @@ def main(argv: Sequence[str] | None = None) -> None:
     p = CleanParser(prog="python -m runs.report", description=__doc__.split("\n\n")[0])
     p.add_argument("--records", type=Path, default=DEFAULT_DEST,
                    help="the records, one folder per task (default: %(default)s)")
-    p.add_argument("--out", type=Path, default=Path("docs") / "results.md",
-                   help="the report (default: %(default)s)")
-    p.add_argument("--readme", type=Path, default=Path("README.md"),
-                   help="file whose results-summary markers get the summary (default: %(default)s)")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                   help="the report; with other records or another report than the "
+                   "repository's, the plots and headline.json go beside it (default: %(default)s)")
+    p.add_argument("--readme", type=Path, default=None,
+                   help="file whose results-summary markers get the summary (default: "
+                   f"{FRONT_PAGE} for the repository's own records and report, or with "
+                   "--update-front-page; else none)")
     p.add_argument("--published", type=Path, default=PUBLISHED,
                    help="published figures by task (default: runs/data/published_pets.json)")
-    p.add_argument("--verdict", type=Path, default=Path("docs") / "hybrid.md",
+    p.add_argument("--verdict", type=Path, default=None,
                    help=f"file whose {VERDICT_MARKERS[0]} markers get the headline's tables "
-                        "(default: %(default)s)")
+                        f"(default: {VERDICT_PAGE} when the README is written by default; else "
+                        "none)")
+    p.add_argument("--update-front-page", action="store_true",
+                   help=f"write {FRONT_PAGE}'s summary and {VERDICT_PAGE}'s tables from records "
+                   f"other than {DEFAULT_DEST} or into another report too (default: only "
+                   "from the repository's own)")
     args = p.parse_args(argv)
+    # the repository's own report writes its front page; a report of other records, or into
+    # another file, writes only beside --out unless told otherwise
+    home = _same(args.records, DEFAULT_DEST) and _same(args.out, DEFAULT_OUT)
+    front = home or args.update_front_page
+    readme = args.readme if args.readme is not None else FRONT_PAGE if front else None
+    verdict = args.verdict if args.verdict is not None else VERDICT_PAGE if front else None
+    figures = args.records if home else args.out.parent
+    require_writable(p, "--out", args.out)
+    require_writable(p, "--records" if home else "--out", figures, "dir")
+    for flag, page in (("--readme", readme), ("--verdict", verdict)):
+        if page is not None and page.is_file():
+            require_writable(p, flag, page)
     try:
-        written = write_report(args.records, args.out, args.readme, args.published, args.verdict)
+        written = write_report(args.records, args.out, readme, args.published, verdict,
+                               figures=figures)
     except (RecordError, OSError, json.JSONDecodeError) as err:
         p.error(str(err).splitlines()[0])
     print(f"report: {written.report}; plots: {', '.join(str(v) for v in written.plots.values())}")
     for line in written.changes:
         print(line)
     if written.verdict_updated:
-        print(f"{args.verdict}: verdict tables updated")
-    if written.readme_updated:
-        print(f"{args.readme}: results summary updated")
-    elif not args.readme.is_file():
-        print(f"{args.readme}: not found; no summary written")
-    else:
-        print(f"{args.readme}: no {MARKERS[0]} ... {MARKERS[1]} markers; left untouched")
+        print(f"{verdict}: verdict tables updated")
+    untouched = [str(page) for page, chosen in ((FRONT_PAGE, readme), (VERDICT_PAGE, verdict))
+                 if chosen is None]
+    if untouched:
+        print(f"{', '.join(untouched)}: left untouched (the records or the report are not the "
+              "repository's own; --update-front-page writes them)")
+    if readme is not None:
+        print(f"{readme}: results summary updated" if written.readme_updated
+              else f"{readme}: not found; no summary written" if not readme.is_file()
+              else f"{readme}: no {MARKERS[0]} ... {MARKERS[1]} markers; left untouched")
+
+
+def _same(path: Path, default: Path) -> bool:
+    """Whether ``path`` is ``default`` (relative to the working directory, as the defaults
+    are)."""
+    return path.resolve() == default.resolve()
 

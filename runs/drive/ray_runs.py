@@ -95,7 +95,7 @@ def execute_run(spec: RunSpec, runs_dir: str, threads: int) -> str:
     tail = _Tail(sys.stderr)
     try:
         with contextlib.redirect_stderr(tail), contextlib.redirect_stdout(io.StringIO()):
-            run_dir = runner.main(l, argv, on_start=tag)
+            run_dir = runner.main(l, argv, on_start=tag, note_unfinished=False)
     except SystemExit as err:  # the launcher's one-line flag errors (exit 2), Ctrl-C (130)
         raise RunFailed(tail.last_line() or f"exit code {err.code}") from None
     except Exception as err:  # noqa: BLE001 - any error of the run is reported, not fatal

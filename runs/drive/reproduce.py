@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from runs.argtypes import CleanParser
+from runs.argtypes import CleanParser, require_writable
 from runs.drive.plan import run_argv
 from runs.launch import runner
 from runs.launch.flags import add_flag
@@ -52,11 +52,13 @@ def build_parser(figures: dict[str, dict]) -> CleanParser:
 
 def main(argv: Sequence[str] | None = None) -> None:
     figures = published()
-    args = build_parser(figures).parse_args(argv)
+    p = build_parser(figures)
+    args = p.parse_args(argv)
     fig = figures[args.task]
     if args.resume is not None:
         launch = ["--resume", str(args.resume)]
     else:
+        require_writable(p, "--out", args.out, "dir")  # a resume writes in its run directory
         preset = args.preset or ("paper" if args.device == "cuda" else "fast")
         if args.preset is None and preset == "fast":
             print("note: the fast preset, on a CPU; --preset paper runs the paper's "

@@ -153,7 +153,8 @@ def write_tables(out: Path, rows: list[Summary]) -> None:
             w.writerow([r.model, r.seeds, *(c[s] for c in cells for s in STATS)])
     cols = ["model", "seeds", *metrics]
     lines = [f"Mean over seeds (min{DASH}max); summary.csv has each column's mean, std, min, "
-             f"max and n. Target return: {rows[0].target:g}.", "",
+             "max and n. " + (f"Target return: {rows[0].target:g}."
+                               if math.isfinite(rows[0].target) else "No target return."), "",
              "| " + " | ".join(cols) + " |", "|" + " --- |" * len(cols)]
     lines += ["| " + " | ".join(r.cells().values()) + " |" for r in rows]
     (out / "summary.md").write_text("\n".join(lines) + "\n")

@@ -31,6 +31,7 @@ from runs.argtypes import (
     one_of,
     positive_float,
     positive_int,
+    require_writable,
 )
 from runs.drive import compare, summary
 from runs.drive.plan import (
@@ -158,6 +159,7 @@ def parse_settings(argv: Sequence[str] | None) -> SweepSettings:
         p.error("--gpus-per-run > 0 needs --device cuda (the runs would not use the GPU)")
     if cuda and a.gpus_per_run == 0:
         p.error("'--device cuda' needs --gpus-per-run > 0 (Ray hides GPUs from tasks that reserve none)")
+    require_writable(p, "--out", a.out, "dir")
     return SweepSettings(envs=tuple(a.envs), models=tuple(a.models), bonuses=tuple(a.epistemic_bonus),
                          seeds=tuple(a.seeds), preset=a.preset, trials=a.trials,
                          cpus_per_run=a.cpus_per_run, gpus_per_run=a.gpus_per_run,

@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import math
 import statistics
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,7 +33,7 @@ from pets_torch.ensemble import ProbabilisticEnsemble
 from pets_torch.loop import run_episode
 from pets_torch.mpc import PROPAGATIONS, MPCPlanner, PlannerConfig
 from pets_torch.precision import DTYPES
-from runs.argtypes import CleanParser, nonnegative_int, positive_int
+from runs.argtypes import CleanParser, nonnegative_int, positive_int, require_writable
 from runs.inspect.run_model import DTYPE_HELP, load_run_model, load_run_value, run_model_name
 from runs.launch.models import model_entry, one_xla_thread, use_cpu_threads
 from runs.launch.overrides import PlannerOverrides, override_planner
@@ -245,23 +244,17 @@ def build_parser() -> CleanParser:
     p.add_argument("--threads", type=positive_int, default=None,
                    help="CPU threads for torch; 1 keeps an epinet's XLA work on one thread too")
     p.add_argument("--dtype", default="auto", choices=("auto", *DTYPES), help=DTYPE_HELP)
-    p.add_argument("--out", type=Path, default=None, help="also write the results as JSON here")
+    p.add_argument("--out", type=Path, default=None,
+                   help="also write the results as JSON here")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
     p = build_parser()
     args = p.parse_args(argv)
+    require_writable(p, "--out", args.out)
     if not (args.run_dir / CHECKPOINT).is_file():
         p.error(f"{args.run_dir}: no {CHECKPOINT} (not a run directory?)")
-    if args.out is not None:  # before the episodes, not after them
-        try:
-            with tempfile.TemporaryFile(dir=args.out.resolve().parent):
-                pass
-            if args.out.is_dir():
-                raise IsADirectoryError(21, "a directory")
-        except OSError as err:
-            p.error(f"--out {args.out}: cannot write there ({err.strerror or err})")
     use_cpu_threads(args.threads, one_xla_thread(args.threads, run_model_name(args.run_dir)))
     try:
         results = evaluate(args.run_dir, args.planner, args.episodes, args.seed,
@@ -272,6 +265,7 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
     print(format_table(results))
     if args.out is not None:
         try:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
             args.out.write_text(json.dumps(
                 {"run_dir": str(args.run_dir), "episodes": args.episodes, "seed": args.seed,
                  "trial": args.trial, "data": None if args.data is None else str(args.data),

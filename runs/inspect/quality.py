@@ -27,7 +27,7 @@ import torch
 
 from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.quality import Scores, score
-from runs.argtypes import CleanParser, positive_int, positive_ints
+from runs.argtypes import CleanParser, positive_int, positive_ints, require_writable
 from runs.inspect.run_model import load_run_model, run_model_name
 from runs.launch.models import one_xla_thread, use_cpu_threads
 from runs.rundir.checkpoint import load_checkpoint
@@ -214,6 +214,7 @@ def build_parser() -> CleanParser:
 def main(argv: Sequence[str] | None = None) -> list[ModelScore]:
     p = build_parser()
     args = p.parse_args(argv)
+    require_writable(p, "--out", args.out, "dir")
     use_cpu_threads(args.threads, one_xla_thread(args.threads, run_model_name(args.run_dirs[0])))
     try:
         trials = list(args.trials)

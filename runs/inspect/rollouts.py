@@ -42,7 +42,7 @@ from pets_torch.rollout_check import (
     replayed_state,
 )
 from pets_torch.simulator_model import SIMULATED_TASKS, SimulatorModel
-from runs.argtypes import CleanParser, positive_int, positive_ints
+from runs.argtypes import CleanParser, positive_int, positive_ints, require_writable
 from runs.inspect.run_model import DTYPE_HELP, load_run_model, load_run_value, run_model_name
 from runs.launch.models import one_xla_thread, use_cpu_threads
 from runs.launch.settings import fail
@@ -103,7 +103,9 @@ def check_run(run_dir: Path, trial: int, states: int, particles: int | None = No
                          f"(one of {', '.join(SIMULATED_TASKS)})")
     lo, hi = episode_rows(run_dir, trial)
     settings, model = load_run_model(run_dir, trial=trial, dtype=dtype)
-    task, device, planner_config = settings.task, settings.device, settings.preset.planner
+    # the planner of the run's training episodes, which the trial's were
+    task, device = settings.task, settings.device
+    planner_config = settings.preset.planner.for_training()
     value = load_run_value(run_dir, settings, device, trial)  # a value run: one line, refused
     buffer = ReplayBuffer.from_state(load_checkpoint(run_dir / CHECKPOINT, "cpu")["buffer"])
     obs, act, _ = buffer.tensors()
@@ -242,6 +244,7 @@ def build_parser() -> CleanParser:
 def main(argv: Sequence[str] | None = None) -> list[StateCheck]:
     p = build_parser()
     args = p.parse_args(argv)
+    require_writable(p, "--out", args.out, "dir")
     if not ((args.run_dir / CHECKPOINT).is_file() and (args.run_dir / CONFIG).is_file()):
         p.error(f"{args.run_dir}: no {CHECKPOINT} and {CONFIG} (not a run directory?)")
     use_cpu_threads(args.threads, one_xla_thread(args.threads, run_model_name(args.run_dir)))

@@ -101,7 +101,8 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
     replays the fits with those model settings changed: no longer the run's model, but what it would have been (it
     needs ``trial``; the settings come back changed). ValueError with one line for a
     ``data_dir`` of another task or without a checkpoint, a ``trial`` past the end of the
-    data's run, or ``changes`` without ``trial`` or that the model config cannot take."""
+    data's run, ``changes`` without ``trial`` or that the model config cannot take, or a run
+    whose saved command line does not resolve today (a reward that no longer imports)."""
     config = read_config(run_dir / CONFIG)
     argv = read_argv(run_dir / ARGV)
     if data_dir is not None:
@@ -122,7 +123,8 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
             print(f"note: planning in {dtype}, not the run's {run_dtype(config)}: {device} has "
                   "no bfloat16 matmuls in hardware; pass --dtype bfloat16 to plan in bfloat16 "
                   "anyway (emulated, many times slower)", file=sys.stderr)
-    settings = resolve(launcher_for(config["task"]), [*argv, "--dtype", dtype])  # the last counts
+    # the last --dtype counts; an error is this tool's one line, not the launcher's exit
+    settings = resolve(launcher_for(config["task"]), [*argv, "--dtype", dtype], raising=True)
     if changes:
         if trial is None:
             raise ValueError(f"--set '{changes}' changes the model whose fits are replayed, and "

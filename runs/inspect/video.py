@@ -18,7 +18,13 @@ from pets_torch.loop import run_episode
 from pets_torch.mpc import MPCPlanner
 from pets_torch.precision import DTYPES
 from pets_torch.tasks.task import Task
-from runs.argtypes import CleanParser, finite_float, nonnegative_int, positive_int
+from runs.argtypes import (
+    CleanParser,
+    finite_float,
+    nonnegative_int,
+    positive_int,
+    require_writable,
+)
 from runs.inspect.run_model import DTYPE_HELP, load_run_model, load_run_value, run_model_name
 from runs.launch.models import one_xla_thread, use_cpu_threads
 from runs.launch.video_log import (
@@ -92,7 +98,8 @@ def replay(run_dir: Path, out: Path, trial: int | None = None, seed: int | None 
         raise RuntimeError(reason)
     seed = settings.seed if seed is None else seed
     device = device or settings.device
-    planner = MPCPlanner(task, model, settings.preset.planner,
+    # planned as the run's training episodes were (the index spread only if theirs too)
+    planner = MPCPlanner(task, model, settings.preset.planner.for_training(),
                          torch.Generator(device).manual_seed(seed), device,
                          load_run_value(run_dir, settings, device, trial))
     frames, fps, ret = render_episode(task, planner.act, seed, steps or task.episode_length,
@@ -130,6 +137,7 @@ def main(argv: Sequence[str] | None = None) -> Path:
                    help="CPU threads for torch; 1 keeps an epinet's XLA work on one thread too")
     p.add_argument("--dtype", default="auto", choices=("auto", *DTYPES), help=DTYPE_HELP)
     args = p.parse_args(argv)
+    require_writable(p, "--out", args.out)
     if args.zoom < 1:
         p.error(f"--zoom {args.zoom:g} must be >= 1")
     if not (args.run_dir / CHECKPOINT).is_file():

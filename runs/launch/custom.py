@@ -22,7 +22,7 @@ from typing import Any
 import gymnasium as gym
 import torch
 
-from pets_torch.tasks.custom import copying_factory, custom_task, probe
+from pets_torch.tasks.custom import copying_factory, custom_task, probe, time_limit
 from pets_torch.tasks.task import RewardFn, TerminationFn
 from runs.argtypes import CleanParser
 from runs.launch.flags import launcher_parser
@@ -181,8 +181,11 @@ def custom_settings(launcher: Launcher, args: argparse.Namespace, argv: Sequence
     label = f"--env-id {source.env_id}"
     env = source.env if source.env is not None else make_env(source.env_id, dict(source.env_kwargs))
     try:
+        # the env's own length where it has one: from_args applies --episode-length, and the
+        # run's name tags it (-len10) as a registered task's does
         task = custom_task(env, source.env_id, source.reward_fn, source.termination_fn,
-                           episode_length=args.episode_length, env_kwargs=source.env_kwargs,
+                           episode_length=time_limit(env) or args.episode_length,
+                           env_kwargs=source.env_kwargs,
                            env_factory=None if source.env is None else copying_factory(env),
                            label=label)
     finally:

@@ -11,7 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from pets_torch.mpc import PROPAGATIONS
+from pets_torch.mpc import PROPAGATIONS, SPREAD_EPISODES
 from pets_torch.optimizers import OPTIMIZERS, POPULATION_PER_ELITE
 from pets_torch.precision import DTYPES
 from pets_torch.tasks import TASKS
@@ -169,6 +169,16 @@ _FLAGS: dict[str, dict[str, Any]] = {
         help="lambda of the terminal value's TD(lambda) targets, in [0, 1]: 1 = the "
         "discounted real return, 0 = the one-step bootstrap; needs --terminal-value "
         f"(default: {ValueConfig.lam:g})"),
+    "--index-spread-weight": dict(
+        type=finite_float, default=0.0, metavar="KAPPA",
+        help="score each plan by the mean over the model's epistemic indices of their "
+        "particles' mean return plus KAPPA times the std over the indices: < 0 is "
+        "pessimistic (risk-averse), > 0 optimistic (an upper confidence bound); needs "
+        "tsinf propagation (default: %(default)s, the mean over particles as PETS)"),
+    "--index-spread-in": dict(
+        default=None, choices=SPREAD_EPISODES,
+        help="which episodes plan with --index-spread-weight: all, or eval (only the "
+        "--eval-every evaluation episodes; training plans as PETS) (default: all)"),
     "--eval-every": dict(
         type=nonnegative_int, default=0, metavar="N",
         help="every N trials also run an evaluation episode planned without the bonus, "

@@ -160,7 +160,7 @@ _REACHER_PAPER = _paper((200,) * 4, (2.5e-4, 5e-4, 5e-4, 5e-4, 7.5e-4), 7.5e-4, 
 _PUSHER_PAPER = _paper((200,) * 3, (2.5e-4, 5e-4, 5e-4, 7.5e-4), 1e-3, 25, 500, 100)
 # The pusher's epinet: prior 1 and (50, 50) heads, the settings whose epistemic spread and
 # held-out joint NLL come closest to the ensemble's; the mean's error hardly depends on them,
-# and a smaller prior leaves the indices nearly agreeing off the data (docs/hybrid.md, "The
+# and a smaller prior leaves the indices nearly agreeing off the data (docs/reproduction.md, "The
 # epinet's settings by model quality"; the earlier 0.1 in CHANGELOG.md).
 _PUSHER_FAST = _fast(_PUSHER_PAPER, 30)
 _PUSHER_FAST = replace(_PUSHER_FAST, epinet=replace(_PUSHER_FAST.epinet, prior_scale=1.0,
@@ -168,7 +168,7 @@ _PUSHER_FAST = replace(_PUSHER_FAST, epinet=replace(_PUSHER_FAST.epinet, prior_s
 _CHEETAH_PAPER = _paper((200,) * 4, (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4), 1e-3, 30, 500, 300)
 # Halfcheetah's epinet keeps prior 0.1: there it already spreads as much as the ensemble,
 # while a prior of 1 is more than a 15 x 15 epinet can cancel within the step cap, so its mean
-# is far off and its first trials do not learn to run (docs/hybrid.md, "The epinet's prior on
+# is far off and its first trials do not learn to run (docs/reproduction.md, "The epinet's prior on
 # halfcheetah" and "Halfcheetah: the same scores"). Reacher3d fits as well at 1 and keeps it.
 _CHEETAH_FAST = _with_prior(_fast(_CHEETAH_PAPER, 20), 0.1)
 # Mountain car has no paper column; its model is the cartpole's small one and its horizon the

@@ -2,6 +2,8 @@
 resolve the flags (:mod:`runs.launch.settings`), run PETS, write the run directory."""
 from __future__ import annotations
 
+import os
+import shlex
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import replace
@@ -19,7 +21,7 @@ from runs.rundir.atomic import remove_temporaries
 from runs.rundir.checkpoint import buffer_size, load_checkpoint, save_checkpoint
 from runs.rundir.errors import RunFileError, RunWriteError
 from runs.rundir.names import CHECKPOINT, LEARNING_CURVE, TRIALS
-from runs.rundir.starts import continue_run, start_run
+from runs.rundir.starts import continue_run, start_beside
 from runs.rundir.trials import TrialLog, plot_learning_curve, read_trials
 
 
@@ -33,17 +35,23 @@ def resolved_settings(launcher: Launcher, argv: Sequence[str]) -> dict:
 
 
 def main(launcher: Launcher, argv: Sequence[str] | None = None,
-         on_start: Callable[[Path], None] | None = None) -> Path:
+         on_start: Callable[[Path], None] | None = None, note_unfinished: bool = True) -> Path:
     """Parse ``launcher``'s flags, run PETS, write the run directory; returns its path.
 
-    ``on_start(run_dir)`` runs once the directory exists (the compare tool tags its runs)."""
-    return run(resolve(launcher, argv), on_start)
+    ``on_start(run_dir)`` runs once the directory exists (the compare tool tags its runs);
+    ``note_unfinished``: see :func:`run` (the sweep's workers, which resume runs themselves,
+    turn it off)."""
+    return run(resolve(launcher, argv), on_start, note_unfinished=note_unfinished)
 
 
 def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
-        on_trial: Callable[[TrialResult], None] | None = None) -> Path:
+        on_trial: Callable[[TrialResult], None] | None = None,
+        note_unfinished: bool = False) -> Path:
     """Run PETS as ``settings`` say, into a fresh run directory or the one it resumes;
     ``on_trial(result)`` sees each trial once it is logged (the Python API yields them).
+    ``note_unfinished``: as a fresh run starts, say in one line, before its first trial, which
+    unfinished run of the same settings lies under ``--out``, with the command that continues
+    it (a launcher's command line typed again, ``make run`` twice); the fresh run goes on.
 
     A resume writes nothing until every check has passed (checkpoint, model, the rows of
     ``trials.csv`` against the checkpoint), then writes its files together (:func:`_resume`):
@@ -59,10 +67,10 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
         if done > settings.preset.trials:  # only --trials asks for fewer than the run has
             fail(settings.launcher.prog, f"--trials {settings.preset.trials}: {settings.resume} "
                  f"has {done} finished trials; pass more to continue it")
-        return _already_finished(settings)
+        return _already_finished(settings, done)
     if checkpoint is not None:
         _check_checkpoint_model(settings, model, checkpoint)
-    run_dir, log = _open_run_dir(settings, checkpoint)
+    run_dir, log = _open_run_dir(settings, checkpoint, note_unfinished)
     if on_start is not None:
         on_start(run_dir)
     _run_trials(settings, run_dir, checkpoint, log, on_trial, streams, model)
@@ -71,17 +79,45 @@ def run(settings: RunSettings, on_start: Callable[[Path], None] | None = None,
     return run_dir
 
 
+def _say_unfinished(settings: RunSettings, found: list[tuple[Path, int]]) -> None:
+    """One line on stderr naming the unfinished run of ``settings`` under ``--out`` that is
+    furthest along, of those ``found`` (:func:`runs.rundir.starts.unfinished_runs`), with the
+    command that continues it; nothing where there is none."""
+    if not found:
+        return
+    (run_dir, done), others = found[0], len(found) - 1
+    more = f" (and {others} more)" if others else ""
+    print(f"note: {run_dir} holds an unfinished run of these settings ({done} of "
+          f"{settings.preset.trials} trials){more}; a new one starts beside it; to continue "
+          f"that one instead: {resume_command(settings.launcher.prog, run_dir)}", file=sys.stderr)
+
+
 def use_threads(settings: RunSettings) -> None:
     """Give torch, and a JAX model's XLA where asked, the run's CPU threads."""
     use_cpu_threads(settings.threads, settings.one_core)
 
 
-def _already_finished(settings: RunSettings) -> Path:
+def _check_finished_rows(settings: RunSettings, run_dir: Path, trial: int) -> None:
+    """Exit 2 in one line where a finished run's ``trials.csv`` is damaged (a row cut short, a
+    trial repeated or missing, a return not finite) or lacks rows of the checkpoint's trials,
+    rather than call it finished."""
+    try:
+        rows = read_trials(run_dir / TRIALS)
+    except RunFileError as err:
+        fail(settings.launcher.prog, str(err))
+    if not rows or int(rows[-1]["trial"]) != trial:
+        held = f"trials 0-{rows[-1]['trial']}" if rows else "no trial"
+        fail(settings.launcher.prog, f"{run_dir / TRIALS}: holds {held}, but {CHECKPOINT} is "
+             f"after trial {trial}")
+
+
+def _already_finished(settings: RunSettings, checkpoint_trial: int) -> Path:
     """Say that the run ``settings`` resume has all its trials; its code.json, trials.csv and
     checkpoint stay as they are. The learning curve is drawn only where it is missing (the run
     was stopped while drawing it)."""
     run_dir = settings.resume
     assert run_dir is not None  # a checkpoint is only loaded to resume
+    _check_finished_rows(settings, run_dir, int(checkpoint_trial))
     print(f"{settings.launcher.prog}: --resume {run_dir}: already finished "
           f"({settings.preset.trials} of {settings.preset.trials} trials); nothing to run "
           f"(--trials N continues it to N trials)", file=sys.stderr)
@@ -92,13 +128,16 @@ def _already_finished(settings: RunSettings) -> Path:
     return run_dir
 
 
-def _open_run_dir(settings: RunSettings,
-                  checkpoint: dict[str, Any] | None) -> tuple[Path, TrialLog]:
+def _open_run_dir(settings: RunSettings, checkpoint: dict[str, Any] | None,
+                  note_unfinished: bool = False) -> tuple[Path, TrialLog]:
     """The run directory, made for a fresh run, with this start noted in its ``code.json``, and
     its trial log; the planning dtype's fallback is told here, after the checks that end a run
-    in one line."""
+    in one line, and with ``note_unfinished`` an unfinished run of the same settings beside a
+    fresh one (:func:`run`)."""
     if settings.resume is None:
-        run_dir, log = _new_run(settings)
+        run_dir, log, beside = _new_run(settings)
+        if note_unfinished:
+            _say_unfinished(settings, beside)
     else:
         run_dir, log = settings.resume, _resume(settings, checkpoint)
     if settings.dtype_fallback:
@@ -149,7 +188,7 @@ def _run_trials(settings: RunSettings, run_dir: Path, checkpoint: dict[str, Any]
     except KeyboardInterrupt:
         bar.close()
         print(f"interrupted; finished trials are in {run_dir / TRIALS}; continue with: "
-              f"{as_typed(prog)} --resume {run_dir}", file=sys.stderr)
+              f"{resume_command(prog, run_dir)}", file=sys.stderr)
         try:
             plot_learning_curve(run_dir, settings.run_name)
         except RunFileError:  # the line above says what matters; the plot is redrawn later
@@ -157,8 +196,8 @@ def _run_trials(settings: RunSettings, run_dir: Path, checkpoint: dict[str, Any]
         raise SystemExit(130) from None
     except RunWriteError as err:  # each file is whole: the run is intact up to its checkpoint
         bar.close()
-        fail(prog, f"{err}; continue the run from its last checkpoint with: {as_typed(prog)} --resume "
-             f"{run_dir}")
+        fail(prog, f"{err}; continue the run from its last checkpoint with: "
+             f"{resume_command(prog, run_dir)}")
     finally:
         if video is not None:
             video.close()  # drops the video of an unfinished trial
@@ -208,13 +247,14 @@ def _print_outcome(run_dir: Path) -> None:
     print(f"results: {run_dir}")
 
 
-def _new_run(settings: RunSettings) -> tuple[Path, TrialLog]:
+def _new_run(settings: RunSettings) -> tuple[Path, TrialLog, list[tuple[Path, int]]]:
     """A fresh run directory with the command line, the resolved settings, the code and an
-    empty trial log in it, written together; its trial log."""
+    empty trial log in it, written together; its trial log, and the unfinished runs of the
+    same settings beside it (:func:`runs.rundir.starts.start_beside`)."""
     out = settings.out
     try:
-        return start_run(out, settings.run_name, settings.config(), settings.argv,
-                         settings.model_config.planning_dtype)
+        return start_beside(out, settings.run_name, settings.config(), settings.argv,
+                            settings.model_config.planning_dtype)
     except RunWriteError as err:
         fail(settings.launcher.prog, f"--out {out}: cannot write a run directory there "
              f"({err.path.name}: {err.reason})")
@@ -302,15 +342,16 @@ def _progress(settings: RunSettings, after_trial: int | None) -> Any:
 
 
 def as_typed(prog: str) -> str:
-    """``prog`` (``python -m runs.cartpole``) with ``python`` replaced by the interpreter that
-    runs it, relative to the working directory where it lies below it (``.venv/bin/python``),
-    so that a command printed for the user runs as printed, outside the virtual environment
-    too."""
+    """``prog`` (``python -m runs.cartpole``) with ``python`` replaced by the absolute path of
+    the interpreter that runs it, shell-quoted (``/home/me/pets/.venv/bin/python``), so that a
+    command printed for the user runs as printed, outside the virtual environment and from any
+    directory too."""
     if not prog.startswith("python "):
         return prog
-    exe = Path(sys.executable)
-    try:
-        shown = str(exe.relative_to(Path.cwd()))
-    except ValueError:
-        shown = str(exe)
-    return shown + prog[len("python"):]
+    return shlex.quote(os.path.abspath(sys.executable)) + prog[len("python"):]
+
+
+def resume_command(prog: str, run_dir: Path) -> str:
+    """The command that continues ``run_dir``, runnable as printed from any directory: the
+    interpreter (:func:`as_typed`) and the run directory absolute, each shell-quoted."""
+    return f"{as_typed(prog)} --resume {shlex.quote(str(run_dir.absolute()))}"

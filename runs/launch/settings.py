@@ -18,6 +18,7 @@ from typing import Any, NoReturn
 from pets_torch.tasks import make_task
 from pets_torch.tasks.task import Task
 from pets_torch.value import ValueConfig
+from runs.argtypes import command_name
 from runs.launch.flags import launcher_parser
 from runs.launch.launchers import Launcher, prog_for
 from runs.launch.models import model_entry
@@ -151,9 +152,10 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
         init_std_scale=args.init_std_scale, population=args.population,
         particles=args.particles, horizon=args.horizon, propagation=args.propagation,
         replan_every=args.replan_every)
-    planner = replace(override_planner(preset.planner, preset, overrides),
-                      epistemic_bonus=args.epistemic_bonus, bonus_kind=_bonus_kind(args),
-                      terminal_value=_terminal_value(args, preset.planner.terminal_value))
+    planned = override_planner(preset.planner, preset, overrides)
+    planner = replace(planned, epistemic_bonus=args.epistemic_bonus, bonus_kind=_bonus_kind(args),
+                      terminal_value=_terminal_value(args, preset.planner.terminal_value),
+                      **_index_spread(args, planned.propagation))
     given = {"epochs": args.epochs, "max_train_steps": args.max_train_steps,
              "index_dim": args.index_dim, "prior_scale": args.prior_scale,
              "epinet_hidden": args.epinet_hidden, "num_bases": args.bases}
@@ -179,6 +181,22 @@ def _bonus_kind(args: argparse.Namespace) -> str | None:
         raise ValueError(f"--bonus-kind {args.bonus_kind} needs --epistemic-bonus BETA != 0 "
                          "(without a bonus there is nothing for it to measure)")
     return None if args.bonus_kind == "epistemic" else args.bonus_kind
+
+
+def _index_spread(args: argparse.Namespace, propagation: str) -> dict[str, Any]:
+    """The planner's ``index_spread_weight`` and ``index_spread_in`` from ``--index-spread-weight``
+    and ``--index-spread-in``; a combination that cannot plan is refused in the flags' words."""
+    weight = args.index_spread_weight
+    if weight and propagation != "tsinf":
+        raise ValueError(f"--index-spread-weight {weight:g} needs --propagation tsinf (got "
+                         f"{propagation}): only TS-infinity keeps each particle's index for a plan")
+    if args.index_spread_in == "eval":
+        if not weight:
+            raise ValueError("--index-spread-in eval needs --index-spread-weight KAPPA != 0")
+        if not args.eval_every:
+            raise ValueError("--index-spread-in eval needs --eval-every N (without evaluation "
+                             "episodes nothing plans with the spread)")
+    return {"index_spread_weight": weight, "index_spread_in": args.index_spread_in or "all"}
 
 
 def _terminal_value(args: argparse.Namespace, preset: ValueConfig | None) -> ValueConfig | None:
@@ -342,23 +360,36 @@ def _check_owner(launcher: Launcher, run_dir: Path, task: Any) -> None:
                          f"run; continue it with {owner} --resume {run_dir}")
 
 
-def resolve(launcher: Launcher, argv: Sequence[str] | None = None) -> RunSettings:
+def resolve(launcher: Launcher, argv: Sequence[str] | None = None, *,
+            raising: bool = False) -> RunSettings:
     """Parse and check a launcher command line (``sys.argv[1:]`` when None). Anything wrong
-    exits with one line on stderr and code 2, before the run starts."""
+    exits with one line on stderr and code 2, before the run starts; with ``raising``, it is a
+    ValueError of that line instead, for a tool that rebuilds a run from its directory and
+    says the error as its own (``runs.evaluate``, ``runs.video``)."""
     parser = (launcher.parser or launcher_parser)(launcher)
+    if raising:
+        parser.error = _raise  # type: ignore[method-assign]
     given = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(given)
     try:
         settings = (_resumed(launcher, parser, args) if args.resume is not None
                     else (launcher.settings or from_args)(launcher, args, given))
     except ValueError as err:  # configs validate themselves; report as a CLI error
+        if raising:
+            raise
         fail(parser.prog, str(err))
     # computed now, so that the runner has every setting before it writes the run directory
     settings.model_config, settings.run_name, settings._config  # noqa: B018
     return settings
 
 
+def _raise(message: str) -> NoReturn:
+    """A parser's ``error`` that raises its message (:func:`resolve`'s ``raising``)."""
+    raise ValueError(message)
+
+
 def fail(prog: str, message: str) -> NoReturn:
-    """Stop command ``prog`` as its flag errors do: one line on stderr, exit code 2."""
-    print(f"{prog}: error: {message}", file=sys.stderr)
+    """Stop command ``prog`` as its flag errors do: one line on stderr, exit code 2 (``prog``
+    as the user typed it, :func:`runs.argtypes.command_name`)."""
+    print(f"{command_name(prog)}: error: {message}", file=sys.stderr)
     raise SystemExit(2)

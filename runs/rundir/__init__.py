@@ -91,7 +91,7 @@ from runs.rundir.provenance import (
     resume_changes,
 )
 from runs.rundir.published import PUBLISHED, read_published
-from runs.rundir.starts import continue_run, start_run
+from runs.rundir.starts import continue_run, start_beside, start_run, unfinished_runs
 from runs.rundir.trials import (
     TRIAL_COLUMNS,
     TrialLog,
@@ -111,7 +111,9 @@ __all__ = [
     "git_commit", "impurity", "json_bytes", "jsonable", "load_checkpoint", "new_run_dir",
     "note_code", "plot_learning_curve", "read_argv", "read_config", "read_json",
     "read_published", "read_trial_table", "read_trials", "remove_temporaries",
-    "resumable_trials", "resume_changes", "save_checkpoint", "start_run", "upgrade_config",
+    "resumable_trials", "resume_changes", "save_checkpoint", "start_beside", "start_run",
+    "unfinished_runs",
+    "upgrade_config",
     "write_config",
     "write_file", "write_files",
 ]

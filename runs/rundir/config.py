@@ -32,9 +32,10 @@ ADDED_PLANNER_SETTINGS = {"init_std_scale": 1.0}
 """``planner.cem`` keys added since ``config.json`` files were first written, and the value
 every run made before had."""
 
-ADDED_PLANNING_SETTINGS = {"bonus_kind": None, "terminal_value": None}
+ADDED_PLANNING_SETTINGS = {"bonus_kind": None, "terminal_value": None,
+                           "index_spread_weight": 0.0, "index_spread_in": "all"}
 """``planner`` keys added since, and the value every run made before had: the bonus measured
-as the epistemic JSD, and no terminal value."""
+as the epistemic JSD, no terminal value, and the plan scored by its mean over particles."""
 
 ADDED_MODEL_SETTINGS = {"ensemble": {"min_logvar_gap": 0.0},
                         "epinet": {"min_logvar_gap": 0.0, "num_bases": 1}}

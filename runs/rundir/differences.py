@@ -28,7 +28,8 @@ NAME_TAGS = {"population": "pop", "iterations": "iters", "particles": "p", "hori
              "prior": "prior", "heads": "heads", "bases": "bases", "bound penalty": "bp"}
 """The short tag of each :data:`PLANNER_SETTINGS` label in a suggested record name."""
 OTHER_TAGS = {"trials": "t", "episode_length": "len", "epochs": "ep", "eval_every": "eval",
-              "max_train_steps": "steps"}
+              "max_train_steps": "steps", "index_spread_weight": "spread",
+              "index_spread_in": "spreadin"}
 """The short tag, in a suggested record name, of settings outside :data:`NAME_TAGS` (others:
 their name without underscores)."""
 

@@ -11,9 +11,9 @@ from runs.rundir.atomic import new_run_dir, remove_temporaries, write_files
 from runs.rundir.config import config_bytes, read_config
 from runs.rundir.errors import RunFileError, RunWriteError
 from runs.rundir.json_files import argv_bytes, read_argv
-from runs.rundir.names import ARGV, CODE_JSON, CONFIG
+from runs.rundir.names import ARGV, CODE_JSON, CONFIG, TRIALS
 from runs.rundir.provenance import code_bytes, code_record
-from runs.rundir.trials import TrialLog, resumable_trials
+from runs.rundir.trials import TrialLog, read_trials, resumable_trials
 
 
 def start_run(root: Path, name: str, config: dict[str, Any], argv: Sequence[str],
@@ -75,3 +75,36 @@ def continue_run(run_dir: Path, after: int | None, buffered: int | None,
     if dropped is not None and after is not None:  # starting over drops every row anyway
         notes.append(f"note: {dropped}")
     return log, notes
+
+
+def unfinished_runs(root: Path, name: str, config: dict[str, Any]) -> list[tuple[Path, int]]:
+    """The run directories a fresh start of ``name`` would sit beside (``root/name``,
+    ``root/name-2``... as :func:`runs.rundir.atomic.new_run_dir` names them) whose
+    ``config.json`` is ``config`` and whose ``trials.csv`` ends before its last trial:
+    ``(directory, finished MPC trials)``, the furthest along first. A directory that cannot be
+    read as a run is left out."""
+    if not root.is_dir():
+        return []
+    found = []
+    for path in root.iterdir():
+        suffix = path.name[len(name) + 1:]
+        if not (path.name == name or (path.name.startswith(f"{name}-") and suffix.isdigit())):
+            continue
+        try:
+            if not (path / ARGV).is_file() or read_config(path / CONFIG) != config:
+                continue
+            rows = read_trials(path / TRIALS) if (path / TRIALS).is_file() else []
+        except (RunFileError, OSError):
+            continue
+        if len(rows) < int(config.get("trials", 0)) + 1:  # trial 0 is the random one
+            found.append((path, max(len(rows) - 1, 0)))
+    return sorted(found, key=lambda item: (-item[1], item[0].name))
+
+
+def start_beside(root: Path, name: str, config: dict[str, Any], argv: Sequence[str],
+                 planning_dtype: str | None
+                 ) -> tuple[Path, TrialLog, list[tuple[Path, int]]]:
+    """:func:`start_run`, and the unfinished runs of the same settings the fresh one starts
+    beside (:func:`unfinished_runs`, looked for before it is made)."""
+    beside = unfinished_runs(root, name, config)
+    return (*start_run(root, name, config, argv, planning_dtype), beside)
