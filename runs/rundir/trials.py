@@ -94,6 +94,19 @@ def _row_problem(header: Sequence[str], fields: Sequence[str], trial: int) -> st
     return None if int(got) == trial else f"trial {got}"
 
 
+def _trial_text(path: Path, missing: str) -> str:
+    """The text of the trial log ``path``; :class:`RunFileError` naming it, with ``missing``
+    where it does not exist."""
+    try:
+        return path.read_bytes().decode()
+    except FileNotFoundError:
+        raise RunFileError(f"{path}: {missing}") from None
+    except OSError as err:
+        raise RunFileError(f"{path}: cannot read it ({err.strerror or err})") from None
+    except UnicodeDecodeError:
+        raise RunFileError(f"{path}: not a trial log (not UTF-8 text)") from None
+
+
 def _count(n: int, what: str) -> str:
     return f"{n} {what}" + ("" if n == 1 else "s")
 
@@ -111,14 +124,7 @@ def resumable_trials(run_dir: Path, after: int | None,
     if after is None:
         return [], None
     vouched = f"{CHECKPOINT} is after trial {after}"
-    try:
-        text = path.read_bytes().decode()
-    except FileNotFoundError:
-        raise RunFileError(f"{path}: missing, but {vouched}") from None
-    except OSError as err:
-        raise RunFileError(f"{path}: cannot read it ({err.strerror or err})") from None
-    except UnicodeDecodeError:
-        raise RunFileError(f"{path}: not a trial log (not UTF-8 text)") from None
+    text = _trial_text(path, f"missing, but {vouched}")
     complete = text[: text.rfind("\n") + 1]  # a last line without its newline was cut short
     cut = complete != text
     lines = list(csv.reader(io.StringIO(complete)))
@@ -167,14 +173,7 @@ def read_trials(path: Path) -> list[dict[str, str]]:
 def read_trial_table(path: Path) -> tuple[list[str], list[dict[str, str]]]:
     """The header (empty for an empty file) and the checked rows of a ``trials.csv``
     (:func:`read_trials` says what is checked)."""
-    try:
-        text = path.read_bytes().decode()
-    except FileNotFoundError:
-        raise RunFileError(f"{path}: missing") from None
-    except OSError as err:
-        raise RunFileError(f"{path}: cannot read it ({err.strerror or err})") from None
-    except UnicodeDecodeError:
-        raise RunFileError(f"{path}: not a trial log (not UTF-8 text)") from None
+    text = _trial_text(path, "missing")
     lines = list(csv.reader(io.StringIO(text)))
     if not lines:
         return [], []
