@@ -2,12 +2,13 @@
 
 ``run(env, reward_fn)`` checks everything first (one-line ValueError), then returns a
 :class:`PetsRun`, an iterator that runs PETS trial by trial as it is iterated and yields each
-trial's :class:`~pets_torch.loop.TrialResult` as it ends. It resolves exactly the settings of the
-``python -m runs.custom`` command line it writes to ``argv.json`` (:mod:`runs.custom`), and with
-``out`` writes the launchers' run directory, which ``python -m runs.custom --resume``,
-``runs.evaluate``, ``runs.video``, ``runs.record`` and TensorBoard read. A run directory rebuilds
-its env and functions by name: give an env id (or an instance made by ``gymnasium.make``) and
-functions defined at the top level of an importable module. With ``out``, an env or function
+trial's :class:`~pets_torch.loop.TrialResult` as it ends. It builds the typed flags of
+``python -m runs.custom`` (:class:`runs.launch.custom.CustomFlags`) with no command line in
+between, resolves them as that command does, and with ``out`` writes the launchers' run
+directory, which ``python -m runs.custom --resume``, ``runs.evaluate``, ``runs.video``,
+``runs.record`` and TensorBoard read. A run directory rebuilds its env and functions by name:
+give an env id (or an instance made by ``gymnasium.make``) and functions defined at the top
+level of an importable module. With ``out``, an env or function
 without such a name (a lambda, a local function, one defined in ``__main__``) is refused before
 the first trial, since those tools could not rebuild its run; without ``out`` it runs.
 """
@@ -26,24 +27,20 @@ import gymnasium as gym
 
 from pets_torch.loop import Hooks, Streams, TrialResult, run_pets
 from pets_torch.tasks.task import RewardFn, TerminationFn
-from runs.argtypes import CleanParser
 from runs.launch import runner
 from runs.launch.custom import (
     LAUNCHER,
     UNNAMED,
+    CustomFlags,
     CustomRunSettings,
     EnvSource,
-    custom_parser,
     custom_settings,
 )
 from runs.launch.presets import make_model
 
-PLANNER_KEYS = ("propagation", "optimizer", "noise_beta", "init_std_scale", "population",
-                "particles", "horizon", "replan_every", "epistemic_bonus", "index_spread_weight",
-                "index_spread_in")
+PLANNER_KEYS = CustomFlags.group("planner")
 """What ``planner`` may set; each is the launchers' flag of that name (``--replan-every``...)."""
-TRAINING_KEYS = ("epochs", "max_train_steps", "index_dim", "prior_scale", "epinet_hidden",
-                 "bases")
+TRAINING_KEYS = CustomFlags.group("training")
 """What ``training`` may set, likewise (``epinet_hidden`` a sequence of widths)."""
 
 
@@ -174,27 +171,14 @@ def _env_name(env: gym.Env) -> tuple[str, dict[str, Any]]:
     return f"{UNNAMED}env instance {type(env.unwrapped).__name__}>", {}
 
 
-def _raising_parser() -> CleanParser:
-    """The ``runs.custom`` parser, its errors a ValueError of one line instead of an exit."""
-    parser = custom_parser(LAUNCHER)
-
-    def error(message: str) -> None:
-        raise ValueError(message)
-
-    parser.error = error  # type: ignore[method-assign]
-    return parser
-
-
-def _flag_values(values: Mapping[str, Any] | None, keys: tuple[str, ...], what: str) -> list[str]:
-    """``{"replan_every": 2}`` -> ``["--replan-every", "2"]``; ValueError for other keys."""
-    argv: list[str] = []
-    for key, value in (values or {}).items():
+def _mapping_fields(values: Mapping[str, Any] | None, keys: tuple[str, ...],
+                    what: str) -> dict[str, Any]:
+    """``values`` as :class:`~runs.launch.custom.CustomFlags` fields (a sequence of widths a
+    tuple); ValueError naming a key that is not one of ``keys``."""
+    for key in values or {}:
         if key not in keys:
             raise ValueError(f"{what} key '{key}' is not one of {', '.join(keys)}")
-        if isinstance(value, (list, tuple)):
-            value = ",".join(str(v) for v in value)
-        argv += [f"--{key.replace('_', '-')}", str(value)]
-    return argv
+    return {k: tuple(v) if isinstance(v, (list, tuple)) else v for k, v in (values or {}).items()}
 
 
 def _env_source(env: str | gym.Env, reward_fn: RewardFn, termination_fn: TerminationFn | None,
@@ -221,26 +205,16 @@ def _env_source(env: str | gym.Env, reward_fn: RewardFn, termination_fn: Termina
         env_kwargs=tuple(sorted(kwargs.items())), env=instance)
 
 
-def _source_flags(source: EnvSource) -> list[str]:
-    """The ``runs.custom`` flags that name ``source``'s env and functions."""
-    argv = ["--env-id", source.env_id, "--reward", source.reward]
-    if source.termination is not None:
-        argv += ["--termination", source.termination]
-    if source.env_kwargs:
-        argv += ["--env-kwargs", json.dumps(dict(source.env_kwargs), sort_keys=True)]
-    return argv
-
-
-def _out_flags(out: str | Path | None) -> list[str]:
-    """``--out OUT``, the directory made first (ValueError where it cannot be); none without."""
+def _out_dir(out: str | Path | None) -> Path | None:
+    """``out`` made as a directory (ValueError where it cannot be); None without one."""
     if out is None:
-        return []
+        return None
     try:
         Path(out).mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise ValueError(f"out={out}: cannot make a run directory there "
                          f"({err.strerror or err})") from None
-    return ["--out", str(out)]
+    return Path(out)
 
 
 def run(env: str | gym.Env, reward_fn: RewardFn, *, model: str = "ensemble",
@@ -270,21 +244,17 @@ def run(env: str | gym.Env, reward_fn: RewardFn, *, model: str = "ensemble",
     unnamed = unnamed_errors(source) if out is not None else []
     if unnamed:  # before the probe and the run directory: nothing is run or written
         raise ValueError(unnamed[0])
-    argv = [*_source_flags(source), "--model", model, "--preset", preset, "--seed", str(seed),
-            "--device", device, "--dtype", dtype, "--eval-every", str(eval_every)]
-    if not progress:
-        argv.append("--no-progress")
-    for flag, value in (("--trials", trials), ("--episode-length", episode_length),
-                        ("--threads", threads)):
-        if value is not None:
-            argv += [flag, str(value)]
-    if not tensorboard:
-        argv.append("--no-tensorboard")
-    argv += _flag_values(planner, PLANNER_KEYS, "planner")
-    argv += _flag_values(training, TRAINING_KEYS, "training")
-    argv += _out_flags(out)
-    args = _raising_parser().parse_args(argv)
-    settings = custom_settings(LAUNCHER, args, argv, source)
+    where = _out_dir(out)
+    flags = CustomFlags(
+        env="custom", env_id=source.env_id, reward=source.reward, termination=source.termination,
+        env_kwargs=dict(source.env_kwargs) or None, model=model, preset=preset, seed=seed,
+        device=device, dtype=dtype, eval_every=eval_every, no_progress=not progress,
+        trials=trials, episode_length=episode_length, threads=threads,
+        no_tensorboard=not tensorboard, out=where or Path("results"),
+        **_mapping_fields(planner, PLANNER_KEYS, "planner"),
+        **_mapping_fields(training, TRAINING_KEYS, "training")).checked()
+    # argv.json records the command line that would start the same run
+    settings = custom_settings(LAUNCHER, flags, flags.argv(), source)
     for line in settings.probe_warnings:
         warnings.warn(line, stacklevel=2)
     return PetsRun(settings, write=out is not None)

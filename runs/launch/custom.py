@@ -25,7 +25,7 @@ import torch
 from pets_torch.tasks.custom import copying_factory, custom_task, probe, time_limit
 from pets_torch.tasks.task import RewardFn, TerminationFn
 from runs.argtypes import CleanParser
-from runs.launch.flags import launcher_parser
+from runs.launch.flags import LauncherFlags, add_fields, flag, launcher_parser
 from runs.launch.launchers import CUSTOM_PROG, Launcher
 from runs.launch.presets import derived_preset
 from runs.launch.settings import RunSettings, from_args
@@ -94,6 +94,23 @@ def _json_object(text: str) -> dict[str, Any]:
     return value
 
 
+@dataclass(frozen=True)
+class CustomFlags(LauncherFlags):
+    """``runs.custom``'s command line: every task launcher's flag and the env's."""
+
+    env_id: str | None = flag(metavar="ID")
+    """a gymnasium id (module:Id imports the module that registers it first), with Box
+    observation and action spaces; required unless --resume"""
+    reward: str | None = flag(metavar="MODULE:FUNCTION")
+    """the torch reward reward(obs [N, o], act [N, a], next_obs [N, o]) -> float32 [N], on the
+    inputs' device; required unless --resume"""
+    termination: str | None = flag(metavar="MODULE:FUNCTION")
+    """the torch termination, same arguments -> bool [N] (default: never terminates; the env's
+    TimeLimit ends episodes)"""
+    env_kwargs: dict[str, Any] | None = flag(type=_json_object, metavar="JSON")
+    """keyword arguments for gymnasium.make, a JSON object"""
+
+
 def custom_parser(launcher: Launcher) -> CleanParser:
     """Every task launcher flag (:func:`runs.launch.flags.launcher_parser`) and the env's."""
     p = launcher_parser(launcher)
@@ -101,18 +118,8 @@ def custom_parser(launcher: Launcher) -> CleanParser:
     for action in p._actions:  # --env names registered tasks; the env here is --env-id's
         if "--env" in action.option_strings:
             action.help = argparse.SUPPRESS
-    g = p.add_argument_group("the env and its functions")
-    g.add_argument("--env-id", default=None, metavar="ID",
-                   help="a gymnasium id (module:Id imports the module that registers it first), "
-                   "with Box observation and action spaces; required unless --resume")
-    g.add_argument("--reward", default=None, metavar="MODULE:FUNCTION",
-                   help="the torch reward reward(obs [N, o], act [N, a], next_obs [N, o]) -> "
-                   "float32 [N], on the inputs' device; required unless --resume")
-    g.add_argument("--termination", default=None, metavar="MODULE:FUNCTION",
-                   help="the torch termination, same arguments -> bool [N] (default: never "
-                   "terminates; the env's TimeLimit ends episodes)")
-    g.add_argument("--env-kwargs", type=_json_object, default=None, metavar="JSON",
-                   help="keyword arguments for gymnasium.make, a JSON object")
+    own = [f.name for f in fields(CustomFlags) if f.name not in LauncherFlags.__dataclass_fields__]
+    add_fields(p.add_argument_group("the env and its functions"), CustomFlags, own)
     return p
 
 
@@ -159,9 +166,9 @@ def make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
 def source_from_args(args: argparse.Namespace) -> EnvSource:
     """The env and functions a command line names; ValueError (one line) when a name does not
     import."""
-    for flag, value in (("--env-id", args.env_id), ("--reward", args.reward)):
+    for name, value in (("--env-id", args.env_id), ("--reward", args.reward)):
         if value is None:
-            raise ValueError(f"{flag} is required (or --resume RUN_DIR)")
+            raise ValueError(f"{name} is required (or --resume RUN_DIR)")
     termination = (None if args.termination is None
                    else load_function(args.termination, "--termination"))
     return EnvSource(env_id=args.env_id, reward_fn=load_function(args.reward, "--reward"),
@@ -207,7 +214,7 @@ def custom_settings(launcher: Launcher, args: argparse.Namespace, argv: Sequence
 
 
 LAUNCHER = Launcher(PROG, {"custom": "the env of --env-id"}, "custom", parser=custom_parser,
-                    settings=custom_settings)
+                    settings=custom_settings, flags=CustomFlags)
 """The ``runs.custom`` command line; :func:`runs.launch.owners.launcher_for` returns it for a
 custom task's name, so the tools that re-resolve a run directory rebuild its env."""
 

@@ -23,8 +23,11 @@ class Launcher:
     parser: Callable[[Launcher], Any] | None = None
     """Builds its flags' parser; None: :func:`runs.launch.flags.launcher_parser` (the task launchers)."""
     settings: Callable[..., Any] | None = None
-    """``settings(launcher, args, argv)``: a parsed fresh-run command line's
+    """``settings(launcher, flags, argv)``: a parsed fresh-run command line's
     :class:`runs.launch.settings.RunSettings`; None: :func:`runs.launch.settings.from_args`."""
+    flags: type | None = None
+    """The dataclass its command line parses into; None:
+    :class:`runs.launch.flags.LauncherFlags`."""
 
 
 CUSTOM_PROG = "python -m runs.custom"

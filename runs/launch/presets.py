@@ -68,6 +68,11 @@ class Preset:
             model_entry(model)  # the registry's error, naming the models
         return self._field_config(_MODEL_FIELDS[model])
 
+    def model_field(self, model: str) -> str:
+        """The field of this preset that holds registered model ``model``'s config."""
+        self.model_config(model)  # the registry's error for an unknown model
+        return _MODEL_FIELDS[model]
+
     def _field_config(self, field: str) -> Any:
         config = getattr(self, field)
         if config is None and field == "epinets":

@@ -15,18 +15,21 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any, NoReturn
 
+from pets_torch.mpc import PlannerConfig
 from pets_torch.tasks import make_task
 from pets_torch.tasks.task import Task
 from pets_torch.value import ValueConfig
 from runs.argtypes import command_name
-from runs.launch.flags import launcher_parser
+from runs.launch.flags import LauncherFlags, launcher_parser
 from runs.launch.launchers import Launcher, prog_for
 from runs.launch.models import model_entry
-from runs.launch.names import optimizer_of, run_name
+from runs.launch.names import run_name
 from runs.launch.overrides import PlannerOverrides, override_planner
 from runs.launch.presets import Preset, get_preset, on_device
 from runs.rundir import ARGV, CONFIG, jsonable, read_argv, read_config
+from runs.rundir.config import from_saved
 from runs.rundir.differences import distinct_name
+from runs.rundir.errors import RunFileError
 
 
 @dataclass(frozen=True)
@@ -144,7 +147,7 @@ def _untagged(config: dict[str, Any]) -> dict[str, Any]:
             "model_config": model}
 
 
-def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
+def resolve_preset(args: LauncherFlags, preset: Preset) -> Preset:
     """Apply command-line overrides to a preset."""
     # no --optimizer keeps the planner's (which is the preset's optimiser of its name)
     overrides = PlannerOverrides(
@@ -173,7 +176,7 @@ def resolve_preset(args: argparse.Namespace, preset: Preset) -> Preset:
                    cem=preset.optimizer("cem"), icem=preset.optimizer("icem"))
 
 
-def _bonus_kind(args: argparse.Namespace) -> str | None:
+def _bonus_kind(args: LauncherFlags) -> str | None:
     """``--bonus-kind`` as the planner holds it: None for the default, the epistemic JSD."""
     if args.bonus_kind is None:
         return None
@@ -183,7 +186,7 @@ def _bonus_kind(args: argparse.Namespace) -> str | None:
     return None if args.bonus_kind == "epistemic" else args.bonus_kind
 
 
-def _index_spread(args: argparse.Namespace, propagation: str) -> dict[str, Any]:
+def _index_spread(args: LauncherFlags, propagation: str) -> dict[str, Any]:
     """The planner's ``index_spread_weight`` and ``index_spread_in`` from ``--index-spread-weight``
     and ``--index-spread-in``; a combination that cannot plan is refused in the flags' words."""
     weight = args.index_spread_weight
@@ -199,7 +202,7 @@ def _index_spread(args: argparse.Namespace, propagation: str) -> dict[str, Any]:
     return {"index_spread_weight": weight, "index_spread_in": args.index_spread_in or "all"}
 
 
-def _terminal_value(args: argparse.Namespace, preset: ValueConfig | None) -> ValueConfig | None:
+def _terminal_value(args: LauncherFlags, preset: ValueConfig | None) -> ValueConfig | None:
     """The terminal value ``--terminal-value``, ``--value-discount`` and ``--value-lambda`` ask
     for (over the preset's, if it has one); a value setting without a value is refused."""
     given = {"discount": args.value_discount, "lam": args.value_lambda}
@@ -225,7 +228,7 @@ def _with_fields(config: Any, values: dict[str, Any]) -> Any:
     return replace(config, **{k: v for k, v in values.items() if k in names})
 
 
-def resolve_task_and_preset(args: argparse.Namespace,
+def resolve_task_and_preset(args: LauncherFlags,
                             base: tuple[Task, Preset] | None = None) -> tuple[Task, Preset]:
     """The task and preset a parsed command line asks for, overrides applied; ``base`` gives
     them before the overrides instead of ``--env`` and ``--preset`` (a custom env's)."""
@@ -236,7 +239,7 @@ def resolve_task_and_preset(args: argparse.Namespace,
     return task, resolve_preset(args, preset)
 
 
-def from_args(launcher: Launcher, args: argparse.Namespace, argv: Sequence[str],
+def from_args(launcher: Launcher, args: LauncherFlags, argv: Sequence[str],
               base: tuple[Task, Preset] | None = None) -> RunSettings:
     """The settings of a parsed fresh-run command line ``argv``; ValueError (one line) when
     they cannot run: a bad combination of flags, or no CUDA for ``--device cuda``. ``base``:
@@ -295,16 +298,19 @@ def _without_flag(argv: Sequence[str], flag: str) -> list[str]:
 
 
 def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
-             args: argparse.Namespace) -> RunSettings:
-    """The settings of ``--resume RUN_DIR``: its saved flags, resolved today, which must give
-    its saved ``config.json`` (a preset changed since would otherwise continue the run under
-    other settings than its finished trials had). ``--trials N`` is the one flag taken beside
-    it: the run goes on to N trials (the trial count only ends the loop, so the trials are
-    those of a run started with N), and its ``argv.json`` and ``config.json`` say N once it
-    goes on (:func:`runs.launch.runner.run`). ``--dtype D`` (not auto) is the other: the
-    trials after the resume plan in D, for a run moved to a CPU that would emulate its dtype
-    many times slower; ``code.json`` notes from which trial on. A run directory without
-    ``checkpoint.pt`` yet (killed before trial 0 ended) is resumed too: it starts over there."""
+             args: LauncherFlags) -> RunSettings:
+    """The settings of ``--resume RUN_DIR``: what shapes its results read from its
+    ``config.json`` (the planner, the model's config, the task's episode length, the trial
+    count, the evaluation interval), so that a preset changed since cannot continue the run
+    under other settings than its finished trials had; its ``argv.json`` is the record of what
+    was typed, read for what ``config.json`` does not hold (the threads, the custom env's
+    functions, the logs). ``--trials N`` is one flag taken beside it: the run goes on to N
+    trials (the trial count only ends the loop, so the trials are those of a run started with
+    N), and its ``argv.json`` and ``config.json`` say N once it goes on
+    (:func:`runs.launch.runner.run`). ``--dtype D`` (not auto) is the other: the trials after
+    the resume plan in D, for a run moved to a CPU that would emulate its dtype many times
+    slower; ``code.json`` notes from which trial on. A run directory without ``checkpoint.pt``
+    yet (killed before trial 0 ended) is resumed too: it starts over there."""
     run_dir = args.resume
     paths = [run_dir / ARGV, run_dir / CONFIG]
     if not all(p.is_file() for p in paths):
@@ -312,37 +318,54 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     saved = read_config(paths[1])
     _check_owner(launcher, run_dir, saved.get("task"))
     saved_argv = read_argv(paths[0])  # read as data: a run directory may come from anyone
-    saved_args = parser.parse_args(saved_argv)
+    saved_args = _flags_class(launcher).from_namespace(parser.parse_args(saved_argv))
     if saved_args.resume is not None:
         raise ValueError(f"--resume {run_dir}: its {ARGV} is itself a --resume")
+    dtype = args.dtype if args.dtype != "auto" else _lookup(saved, "model_config.planning_dtype")
     if args.dtype != "auto":
-        saved_args.dtype = args.dtype
         saved_argv = [*_without_flag(saved_argv, "--dtype"), "--dtype", args.dtype]
-        if isinstance(saved.get("model_config"), dict):
-            saved = {**saved, "model_config": {**saved["model_config"],
-                                               "planning_dtype": args.dtype}}
-    elif saved_args.dtype == "auto":
-        # auto depends on the machine: a run goes on in the dtype it started in, here too
-        saved_args.dtype = _lookup(saved, "model_config.planning_dtype") or "float32"
-    if saved_args.optimizer is None:
-        # a preset's default optimiser can change (cartpole's and reacher3d's became iCEM): a
-        # run started on the default goes on with the one it started with
-        cem = _lookup(saved, "planner.cem")
-        saved_args.optimizer = optimizer_of(cem) if isinstance(cem, dict) else None
+    # the flags' own checks and the launcher's (a custom env's functions) run as for a fresh
+    # start; what they resolve to today is then replaced by what the run ran with
+    saved_args = replace(saved_args, dtype=dtype or "float32")
     if args.trials is not None:
-        saved_args.trials = args.trials
+        saved_args = replace(saved_args, trials=args.trials)
         saved_argv = [*_without_flag(saved_argv, "--trials"), "--trials", str(args.trials)]
     settings = (launcher.settings or from_args)(launcher, saved_args, saved_argv)
-    today = settings.config()
+    settings = with_saved_config(settings, saved, run_dir)
     if args.trials is not None:
-        saved = {**saved, "trials": today["trials"]}
-    key = first_difference(saved, today)
-    if key is not None:
-        raise ValueError(
-            f"--resume {run_dir}: its {CONFIG} differs from what its flags resolve to today "
-            f"at '{key}' (saved {json.dumps(_lookup(saved, key))}, today "
-            f"{json.dumps(_lookup(today, key))}); start a fresh run instead")
+        settings = replace(settings, preset=replace(settings.preset, trials=args.trials))
+    if dtype is not None:
+        settings = replace(settings, preset=settings.preset.map_models(
+            lambda config: replace(config, planning_dtype=dtype)))
     return replace(settings, resume=run_dir, progress=settings.progress and not args.no_progress)
+
+
+def with_saved_config(settings: RunSettings, saved: dict[str, Any], run_dir: Path) -> RunSettings:
+    """``settings`` with every setting that shapes a run's results as ``saved`` (a run's
+    ``config.json``, upgraded) holds it: the planner and the model's config rebuilt from it
+    (:func:`runs.rundir.config.from_saved`), its trial count, evaluation interval and episode
+    length. ValueError (one line) for a file this version cannot rebuild. A note names the
+    first setting in which today's presets would differ."""
+    model_type = type(settings.model_config)
+    try:
+        planner = from_saved(PlannerConfig, saved.get("planner"), "planner")
+        model_config = from_saved(model_type, saved.get("model_config"), "model_config")
+    except (RunFileError, TypeError, ValueError) as err:
+        raise ValueError(f"--resume {run_dir}: {err}") from None
+    for key in ("trials", "eval_every", "episode_length"):
+        if type(saved.get(key)) is not int:
+            raise ValueError(f"--resume {run_dir}: its {CONFIG} has no {key} (not a run's)")
+    field = settings.preset.model_field(settings.model)
+    preset = replace(settings.preset, planner=planner, trials=saved["trials"],
+                     **{field: model_config})
+    resumed = replace(settings, preset=preset, eval_every=saved["eval_every"],
+                      task=replace(settings.task, episode_length=saved["episode_length"]))
+    key = first_difference(_untagged(saved), _untagged(settings.config()))
+    if key is not None:
+        print(f"note: --resume {run_dir}: today's presets give another '{key}' (saved "
+              f"{json.dumps(_lookup(saved, key))}, today {json.dumps(_lookup(settings.config(), key))}"
+              f"); the run goes on with its {CONFIG}", file=sys.stderr)
+    return resumed
 
 
 def _check_owner(launcher: Launcher, run_dir: Path, task: Any) -> None:
@@ -370,7 +393,7 @@ def resolve(launcher: Launcher, argv: Sequence[str] | None = None, *,
     if raising:
         parser.error = _raise  # type: ignore[method-assign]
     given = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(given)
+    args = _flags_class(launcher).from_namespace(parser.parse_args(given))
     try:
         settings = (_resumed(launcher, parser, args) if args.resume is not None
                     else (launcher.settings or from_args)(launcher, args, given))
@@ -381,6 +404,11 @@ def resolve(launcher: Launcher, argv: Sequence[str] | None = None, *,
     # computed now, so that the runner has every setting before it writes the run directory
     settings.model_config, settings.run_name, settings._config  # noqa: B018
     return settings
+
+
+def _flags_class(launcher: Launcher) -> type[LauncherFlags]:
+    """The dataclass ``launcher``'s command line parses into."""
+    return launcher.flags or LauncherFlags
 
 
 def _raise(message: str) -> NoReturn:

@@ -3,13 +3,18 @@ tables of settings renamed and added since), writing it, and the settings that s
 ran rather than what it ran."""
 from __future__ import annotations
 
+import dataclasses
+import types
+import typing
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from runs.rundir.atomic import write_file
 from runs.rundir.errors import RunFileError
 from runs.rundir.json_files import json_bytes, read_json
 from runs.rundir.names import CONFIG
+
+T = TypeVar("T")
 
 IGNORED_SETTINGS = ("device",)
 """Keys of ``config.json`` that say where a run ran, not what it ran: a record is replaced by
@@ -79,3 +84,40 @@ def config_bytes(config: dict[str, Any]) -> bytes:
 def write_config(run_dir: Path, config: dict[str, Any]) -> None:
     """``config.json``: every resolved setting of the run."""
     write_file(run_dir / CONFIG, config_bytes(config))
+
+
+def from_saved(cls: type[T], data: Any, key: str = "") -> T:
+    """The dataclass ``cls`` a ``config.json`` section ``data`` holds (``key`` its dotted place,
+    for errors): nested dataclasses rebuilt by their fields' types, JSON lists as tuples,
+    missing keys at the field's default. RunFileError (one line) for a key ``cls`` does not
+    have or a section that is not an object: a setting this version cannot run."""
+    if not isinstance(data, dict):
+        raise RunFileError(f"{CONFIG}: '{key or cls.__name__}' is not an object")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = [k for k in data if k not in names]
+    if unknown:
+        raise RunFileError(f"{CONFIG}: '{_dotted(key, unknown[0])}' is not a setting of this "
+                           f"version's {cls.__name__}")
+    return cls(**{k: _saved_value(hints[k], v, _dotted(key, k)) for k, v in data.items()})
+
+
+def _dotted(key: str, name: str) -> str:
+    return f"{key}.{name}" if key else name
+
+
+def _saved_value(hint: Any, value: Any, key: str) -> Any:
+    """``value`` read back as a field of type ``hint``: a dataclass (or None where the type
+    allows it), a tuple from a list, anything else as JSON gave it."""
+    options = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union,
+                                                                   types.UnionType) else (hint,)
+    if value is None:
+        return None
+    for option in options:
+        if dataclasses.is_dataclass(option):
+            return from_saved(option, value, key)  # type: ignore[arg-type]
+        if typing.get_origin(option) is tuple and isinstance(value, list):
+            (inner, *_) = typing.get_args(option) or (Any,)
+            return tuple(_saved_value(inner, v, key) if isinstance(v, list) else v
+                         for v in value)
+    return value
