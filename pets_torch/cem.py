@@ -17,7 +17,7 @@ import torch
 from torch import Tensor
 
 from pets_torch.optimizers import OPTIMIZERS as OPTIMIZERS  # re-exported: --optimizer's choices
-from pets_torch.optimizers import PLAIN_CEM, optimizer_name
+from pets_torch.optimizers import PLAIN_CEM, elite_count, optimizer_name
 
 
 @dataclass(frozen=True)
@@ -25,9 +25,11 @@ class CEMConfig:
     """CEM hyperparameters (defaults: the PETS paper's), and iCEM's additions."""
 
     population: int = 400
-    """Candidate action sequences per iteration (the first iteration's under iCEM)."""
-    elites: int = 40
-    """Lowest-cost candidates refit each iteration (K)."""
+    """Candidate action sequences N per iteration (the first iteration's under iCEM)."""
+    elite_fraction: float = 0.1
+    """Share of the population refit each iteration: the elites K are
+    ``max(1, floor(elite_fraction * N))`` (:attr:`elites`), so that a population set on its
+    own keeps the share (the paper's 40 of 400)."""
     iterations: int = 5
     """Maximum refits per action."""
     alpha: float = 0.1
@@ -50,8 +52,10 @@ class CEMConfig:
     drawn with: 1 is PETS's ``(high - low) / 4``."""
 
     def __post_init__(self) -> None:
-        if not 0 < self.elites <= self.population:
-            raise ValueError(f"elites={self.elites} must be in [1, population={self.population}]")
+        if self.population < 1:
+            raise ValueError(f"population={self.population} must be >= 1")
+        if not 0 < self.elite_fraction <= 1:
+            raise ValueError(f"elite_fraction={self.elite_fraction} must be in (0, 1]")
         if self.iterations < 1:
             raise ValueError(f"iterations={self.iterations} must be >= 1")
         if self.population_decay < 1.0:
@@ -62,6 +66,13 @@ class CEMConfig:
             raise ValueError(f"noise_beta={self.noise_beta} must be >= 0")
         if not self.init_std_scale > 0:
             raise ValueError(f"init_std_scale={self.init_std_scale} must be > 0")
+
+    @property
+    def elites(self) -> int:
+        """The lowest-cost candidates K refit each iteration: :attr:`elite_fraction` of the
+        first iteration's population, the same K in every iteration (iCEM's shrinking ones keep
+        at least ``2K``; :func:`pets_torch.optimizers.elite_count`)."""
+        return elite_count(self.population, self.elite_fraction)
 
     @property
     def optimizer(self) -> str:

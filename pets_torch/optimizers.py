@@ -1,12 +1,14 @@
-"""Which optimiser a CEM config is, read from its iCEM fields alone, and how many elites a
+"""Which optimiser a CEM config is, read from its iCEM fields alone, and how many elites its
 population keeps.
 
 Torch-free, so that the tools reading saved ``config.json`` files (records, reports) name a
-run's optimiser by the same rule as :attr:`pets_torch.cem.CEMConfig.optimizer` without loading
-torch.
+run's optimiser and count its elites by the same rules as
+:attr:`pets_torch.cem.CEMConfig.optimizer` and :attr:`pets_torch.cem.CEMConfig.elites`
+without loading torch.
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 OPTIMIZERS = ("cem", "icem")
@@ -26,11 +28,10 @@ def optimizer_name(noise_beta: float, population_decay: float, keep_elites: floa
     return "cem" if given == PLAIN_CEM else "icem"
 
 
-POPULATION_PER_ELITE = 10
-"""CEM candidates per elite in every preset (the paper's 400 and 40); a population set on the
-command line keeps the share (:func:`elites_for`)."""
+def elite_count(population: int, elite_fraction: float) -> int:
+    """The elites K of ``population`` candidates N: ``floor(elite_fraction * N)``, at least one.
 
-
-def elites_for(population: int) -> int:
-    """The elites of a CEM population of ``population`` candidates, at least one."""
-    return max(1, population // POPULATION_PER_ELITE)
+    The product is rounded to 9 decimals before the floor, so that a fraction written in
+    decimals keeps the count it says: 0.29 of 100 is 29, where the binary product is
+    28.999999999999996 (and a share ``K / N`` read back from a count gives K again)."""
+    return max(1, math.floor(round(population * elite_fraction, 9)))

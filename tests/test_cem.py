@@ -11,7 +11,7 @@ def test_finds_quadratic_optimum():
     target = torch.tensor([[0.5, -1.0], [1.5, 0.2], [-0.3, 0.9]])
     cost = lambda a: ((a - target) ** 2).sum(dim=(1, 2))  # noqa: E731
     low, high = torch.tensor([-2.0, -2.0]), torch.tensor([2.0, 2.0])
-    cfg = CEMConfig(population=300, elites=30, iterations=30, alpha=0.1, min_variance=1e-6)
+    cfg = CEMConfig(population=300, iterations=30, alpha=0.1, min_variance=1e-6)
     best = cem_optimize(cost, torch.zeros(3, 2), low, high, cfg, torch.Generator().manual_seed(0))
     torch.testing.assert_close(best, target, atol=0.05, rtol=0)
 
@@ -19,7 +19,7 @@ def test_finds_quadratic_optimum():
 def test_optimum_on_the_bound_stays_inside():
     cost = lambda a: -a.sum(dim=(1, 2))  # noqa: E731  best at the upper bound
     low, high = torch.tensor([-1.0]), torch.tensor([1.0])
-    cfg = CEMConfig(population=200, elites=20, iterations=20)
+    cfg = CEMConfig(population=200, iterations=20)
     best = cem_optimize(cost, torch.zeros(4, 1), low, high, cfg, torch.Generator().manual_seed(0))
     assert float(best.max()) <= 1.0 and float(best.min()) > 0.8
 
@@ -31,7 +31,7 @@ def test_nan_costs_are_worst():
         return torch.where(a[:, 0, 0] > 0, torch.full_like(c, float("nan")), c)
 
     low, high = torch.tensor([-1.0]), torch.tensor([1.0])
-    cfg = CEMConfig(population=200, elites=20, iterations=10)
+    cfg = CEMConfig(population=200, iterations=10)
     best = cem_optimize(cost, torch.zeros(1, 1), low, high, cfg, torch.Generator().manual_seed(0))
     assert float(best) <= 0.0
 
@@ -52,7 +52,7 @@ def test_minus_inf_costs_are_worst_too():
         return torch.where(a[:, 0, 0] > 0, torch.full_like(c, float("-inf")), c)
 
     low, high = torch.tensor([-1.0]), torch.tensor([1.0])
-    cfg = CEMConfig(population=200, elites=20, iterations=10)
+    cfg = CEMConfig(population=200, iterations=10)
     best = cem_optimize(cost, torch.zeros(1, 1), low, high, cfg, torch.Generator().manual_seed(0))
     assert float(best) <= 0.0
 
@@ -98,4 +98,4 @@ OPTIMIZER_CASES = [
 @pytest.mark.parametrize("fields, name", OPTIMIZER_CASES)
 def test_a_config_and_its_saved_json_name_the_same_optimizer(fields, name):
     assert CEMConfig(**fields).optimizer == name
-    assert optimizer_of({"population": 200, "elites": 20, **fields}) == name
+    assert optimizer_of({"population": 200, "elite_fraction": 0.1, **fields}) == name

@@ -120,7 +120,7 @@ def test_planner_runs_unchanged_on_the_model(model, propagation):
     task = make_task("cartpole")
     assert (task.model_in_dim, task.model_out_dim) == (IN, OUT)
     cfg = PlannerConfig(horizon=4, num_particles=5, propagation=propagation,
-                        cem=CEMConfig(population=10, elites=3, iterations=2))
+                        cem=CEMConfig(population=10, elite_fraction=0.3, iterations=2))
     planner = MPCPlanner(task, model, cfg, torch.Generator().manual_seed(0))
     a = planner.act(np.zeros(4, dtype=np.float32))
     assert a.shape == (1,) and -3.0 <= float(a[0]) <= 3.0

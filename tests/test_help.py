@@ -28,7 +28,7 @@ def _help(flag: str) -> str:
                          "inverted_pendulum and reacher3d 0.5); paper 1)"),
     ("--optimizer", "(default: the preset's, fast cem (cartpole, inverted_pendulum and "
                     "reacher3d icem); paper cem)"),
-    ("--population", "one elite per 10 of them"),
+    ("--population", "of which the optimiser's elite fraction (0.1) are its elites"),
     ("--replan-every", "(default: the preset's: fast 1 (mountain_car and mountain_car_tv 5); paper 1)"),
     ("--max-train-steps", "(default: the preset's: fast 2500; paper none)"),
     ("--index-dim", "(default: the preset's, 8)"),

@@ -43,8 +43,8 @@ def test_smooth_noise_is_smoother_than_white():
 def test_icem_with_its_fields_off_is_exactly_cem():
     target = torch.tensor([[0.5, -1.0], [1.5, 0.2], [-0.3, 0.9]])
     low, high = torch.tensor([-2.0, -2.0]), torch.tensor([2.0, 2.0])
-    cem = CEMConfig(population=100, elites=10, iterations=4)
-    off = CEMConfig(population=100, elites=10, iterations=4, noise_beta=0.0,
+    cem = CEMConfig(population=100, iterations=4)
+    off = CEMConfig(population=100, iterations=4, noise_beta=0.0,
                     population_decay=1.0, keep_elites=0.0)
     assert off.optimizer == "cem"
     runs = [plan_actions(_quadratic(target), torch.zeros(3, 2), low, high, cfg,
@@ -54,11 +54,11 @@ def test_icem_with_its_fields_off_is_exactly_cem():
 
 
 def test_population_decays_to_twice_the_elites_and_kept_elites_join():
-    cfg = CEMConfig(population=200, elites=20, iterations=5, population_decay=1.3,
+    cfg = CEMConfig(population=200, iterations=5, population_decay=1.3,
                     keep_elites=0.3, noise_beta=2.0, min_variance=0.0)
     assert cfg.optimizer == "icem"
     assert [cfg.population_at(i) for i in range(5)] == [200, 153, 118, 91, 70]
-    assert CEMConfig(population=100, elites=40, population_decay=2.0).population_at(3) == 80
+    assert CEMConfig(population=100, elite_fraction=0.4, population_decay=2.0).population_at(3) == 80
     sizes = []
 
     def cost(a):
@@ -80,7 +80,7 @@ def test_population_decays_to_twice_the_elites_and_kept_elites_join():
 
 def test_execute_best_returns_the_lowest_cost_sequence_seen():
     target = torch.tensor([[0.7], [-0.4]])
-    cfg = with_optimizer(CEMConfig(population=64, elites=8, iterations=3), "icem")
+    cfg = with_optimizer(CEMConfig(population=64, elite_fraction=0.125, iterations=3), "icem")
     cfg = CEMConfig(**{**cfg.__dict__, "execute_best": True})
     seen = []
 
@@ -99,7 +99,7 @@ def test_execute_best_returns_the_lowest_cost_sequence_seen():
 def test_icem_finds_the_optimum_with_fewer_samples():
     target = torch.tensor([[0.5, -1.0], [1.5, 0.2], [-0.3, 0.9]])
     low, high = torch.tensor([-2.0, -2.0]), torch.tensor([2.0, 2.0])
-    cfg = with_optimizer(CEMConfig(population=100, elites=10, iterations=30,
+    cfg = with_optimizer(CEMConfig(population=100, iterations=30,
                                    min_variance=1e-6), "icem")
     out = plan_actions(_quadratic(target), torch.zeros(3, 2), low, high, cfg,
                        torch.Generator().manual_seed(0))
@@ -145,7 +145,7 @@ def _first_samples(beta: float, population: int = 20000, horizon: int = 25) -> t
         seen.append(a.clone())
         return (a**2).sum(dim=(1, 2))
 
-    cfg = CEMConfig(population=population, elites=10, iterations=1, noise_beta=beta)
+    cfg = CEMConfig(population=population, elite_fraction=10 / population, iterations=1, noise_beta=beta)
     plan_actions(cost, torch.zeros(horizon, 1), torch.tensor([-2.0]), torch.tensor([2.0]), cfg,
                  torch.Generator().manual_seed(4))
     return seen[0]
@@ -199,7 +199,7 @@ def test_init_std_scale_narrows_the_first_samples_and_the_freed_steps():
         return (a**2).sum(dim=(1, 2))
 
     low, high = torch.tensor([-2.0]), torch.tensor([2.0])
-    cfg = CEMConfig(population=20000, elites=10, iterations=1, init_std_scale=0.5)
+    cfg = CEMConfig(population=20000, elite_fraction=0.0005, iterations=1, init_std_scale=0.5)
     plan_actions(cost, torch.zeros(5, 1), low, high, cfg, torch.Generator().manual_seed(0))
     assert float(seen[0].std()) == pytest.approx(0.5 * 0.880, rel=0.02)
     assert float(seen[0].abs().max()) <= 1.0

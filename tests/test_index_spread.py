@@ -128,7 +128,7 @@ def test_both_models_plan_with_the_spread_score(name: str) -> None:
     task = make_task("cartpole")
     model = _model(name, task)
     config = PlannerConfig(horizon=H, num_particles=P, index_spread_weight=-1.0,
-                           cem=CEMConfig(population=12, elites=3, iterations=2))
+                           cem=CEMConfig(population=12, elite_fraction=0.25, iterations=2))
     planner = MPCPlanner(task, model, config, torch.Generator().manual_seed(0))
     obs = torch.zeros(task.obs_dim)
     actions = torch.rand(C, H, 1, generator=torch.Generator().manual_seed(1)) * 6 - 3
@@ -184,7 +184,7 @@ def _tiny_run(planner: PlannerConfig, eval_every: int = 1) -> list[Any]:
 def test_eval_only_plans_the_evaluation_episodes_alone_with_the_spread(monkeypatch) -> None:
     """``index_spread_in`` ``eval``: the training trials are PETS's, return for return, and only
     the evaluation episodes' plans take the spread path."""
-    base = PlannerConfig(horizon=H, num_particles=P, cem=CEMConfig(population=12, elites=3,
+    base = PlannerConfig(horizon=H, num_particles=P, cem=CEMConfig(population=12, elite_fraction=0.25,
                                                                    iterations=2))
     plain = _tiny_run(base)
     calls: list[int] = []

@@ -1,11 +1,12 @@
 """The one override resolver that the launchers, runs.bench and runs.evaluate share: its rules
 on fixed presets, and the same planner from each command's spelling of one override."""
 import argparse
+import math
 from dataclasses import replace
 
 import pytest
 
-from pets_torch.optimizers import elites_for
+from pets_torch.tasks import TASKS
 from runs.inspect import bench, evaluate
 from runs.launch.flags import launcher_parser
 from runs.launch.launchers import LAUNCHERS
@@ -17,10 +18,44 @@ FAST = get_preset("cartpole", "fast")  # iCEM, population 100 (10 elites), horiz
 CAR = get_preset("mountain_car", "fast")  # replans every 5 steps of a 30-step horizon
 
 
-def test_population_keeps_a_tenth_as_elites():
-    assert [elites_for(n) for n in (5, 9, 10, 99, 350, 400)] == [1, 1, 1, 9, 35, 40]
+def test_population_keeps_the_optimisers_elite_fraction():
+    counts = [replace(FAST.planner.cem, population=n).elites for n in (5, 9, 10, 99, 350, 400)]
+    assert counts == [1, 1, 1, 9, 35, 40]  # a tenth, rounded down, at least one
     planner = override_planner(FAST.planner, FAST, PlannerOverrides(population=350))
+    assert planner.cem == replace(FAST.planner.cem, population=350)
     assert (planner.cem.population, planner.cem.elites) == (350, 35)
+
+
+# (candidates, elites) of each task's CEM and iCEM in its fast preset, and of both in its paper
+# preset: the counts the presets spelled out before the CEM config held the share.
+PRESET_ELITES = {
+    "cartpole": ((200, 20), (100, 10), (400, 40)),
+    "inverted_pendulum": ((200, 20), (100, 10), (400, 40)),
+    "reacher3d": ((400, 40), (100, 10), (400, 40)),
+    "reacher_gym": ((200, 20), (100, 10), (400, 40)),
+    "pusher": ((200, 20), (100, 10), (500, 50)),
+    "pusher_gym": ((200, 20), (100, 10), (500, 50)),
+    "halfcheetah": ((200, 20), (100, 10), (500, 50)),
+    "halfcheetah_gym": ((200, 20), (100, 10), (500, 50)),
+    "mountain_car": ((100, 10), (100, 10), (400, 40)),
+    "mountain_car_tv": ((100, 10), (100, 10), (400, 40)),
+}
+ICEM_POPULATIONS = {100: [100, 76, 59, 45, 35], 400: [400, 307, 236, 182, 140],
+                    500: [500, 384, 295, 227, 175]}
+"""iCEM's candidates per iteration (decay 1.3) from a first population, never under 2K."""
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_every_preset_keeps_the_elites_it_always_had(task):
+    fast, fast_icem, paper = PRESET_ELITES[task]
+    for name, optimizer, expected in (("fast", "cem", fast), ("fast", "icem", fast_icem),
+                                      ("paper", "cem", paper), ("paper", "icem", paper)):
+        cem = get_preset(task, name).optimizer(optimizer)
+        assert (cem.population, cem.elites) == expected, (name, optimizer)
+        if optimizer == "icem":
+            assert [cem.population_at(i) for i in range(cem.iterations)] == \
+                ICEM_POPULATIONS[cem.population]
+            assert cem.kept_count() == math.ceil(0.3 * cem.elites)
 
 
 def test_optimizer_is_the_presets_then_the_other_fields():

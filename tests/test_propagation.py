@@ -104,7 +104,7 @@ def test_planner_returns_bounded_action_and_shifts_plan():
     task = make_task("cartpole")
     model = ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim,
                                   EnsembleConfig(hidden=(16,), weight_decays=(0.0, 0.0)))
-    cfg = PlannerConfig(horizon=5, num_particles=5, cem=CEMConfig(population=20, elites=4))
+    cfg = PlannerConfig(horizon=5, num_particles=5, cem=CEMConfig(population=20, elite_fraction=0.2))
     planner = MPCPlanner(task, model, cfg, torch.Generator().manual_seed(0))
     a = planner.act(torch.zeros(4).numpy())
     assert a.shape == (1,) and -3 <= float(a[0]) <= 3
@@ -115,7 +115,7 @@ def test_replan_every_executes_the_plan_between_cem_runs():
     task = make_task("cartpole")
     model = ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim,
                                   EnsembleConfig(hidden=(16,), weight_decays=(0.0, 0.0)))
-    cfg = PlannerConfig(horizon=6, num_particles=5, cem=CEMConfig(population=20, elites=4),
+    cfg = PlannerConfig(horizon=6, num_particles=5, cem=CEMConfig(population=20, elite_fraction=0.2),
                         replan_every=3)
     planner = MPCPlanner(task, model, cfg, torch.Generator().manual_seed(0))
     cem_runs = []

@@ -1,7 +1,8 @@
 """A setting renamed or added since a run was made: the run's files still load as they ran.
 
 The models' planning dtype was ``inference_dtype`` in ``config.json``'s ``model_config`` and in
-an epinet checkpoint's ``config``; today it is ``planning_dtype``. The planner's
+an epinet checkpoint's ``config``; today it is ``planning_dtype``. CEM's elites were a count,
+``planner.cem.elites``; today the config holds their share, ``elite_fraction``. The planner's
 ``init_std_scale`` did not exist before; every earlier run sampled at 1 (nor did the models'
 ``min_logvar_gap`` and the epinet's ``num_bases``: 0 and 1). An old run directory
 resumes to the results of an uninterrupted run, an old checkpoint loads, and an old record
@@ -13,6 +14,7 @@ import pytest
 
 from bridge import EpinetDynamics
 from epinet_jax import EpinetConfig
+from pets_torch.cem import CEMConfig
 from runs.curate.records import preset_drift
 from runs.inspect.run_model import state_arrays
 from runs.launch import runner
@@ -37,6 +39,13 @@ TIMING = {"train_s", "plan_ms_per_step", "episode_s", "wall_s"}
 def _renamed_back(fields: dict) -> dict:
     """``fields`` as a file of before the rename held them: ``inference_dtype``, in its place."""
     return {("inference_dtype" if k == "planning_dtype" else k): v for k, v in fields.items()}
+
+
+def _elites_back(cem: dict) -> dict:
+    """``planner.cem`` as a file of before the elite fraction held it: the count, in its place."""
+    count = CEMConfig(**cem).elites
+    return {("elites" if k == "elite_fraction" else k): (count if k == "elite_fraction" else v)
+            for k, v in cem.items()}
 
 
 def test_upgrade_config_renames_the_old_key_in_its_place():
@@ -71,7 +80,8 @@ def test_upgrade_config_gives_a_file_from_before_the_init_std_scale_its_value_th
     # PETS's mean over particles
     spread = {"index_spread_weight": 0.0, "index_spread_in": "all"}
     assert new["planner"] == {"bonus_kind": None, "terminal_value": None, **spread, "horizon": 25,
-                              "cem": {"init_std_scale": 1.0, "population": 200, "elites": 20}}
+                              "cem": {"init_std_scale": 1.0, "population": 200,
+                                      "elite_fraction": 0.1}}
     assert old == kept and upgrade_config(new) == new
     half = {"planner": {"cem": {"population": 200, "init_std_scale": 0.5}}}
     assert upgrade_config(half)["planner"]["cem"] == half["planner"]["cem"]
@@ -80,6 +90,50 @@ def test_upgrade_config_gives_a_file_from_before_the_init_std_scale_its_value_th
     given = {"planner": {"bonus_kind": "variance", "terminal_value": {"discount": 0.9},
                          "index_spread_weight": -1.0, "index_spread_in": "eval"}}
     assert upgrade_config(given) == given  # a value a file has is kept
+
+
+def test_upgrade_config_reads_an_old_elite_count_as_the_share_that_keeps_it():
+    old = {"planner": {"cem": {"population": 200, "elites": 20, "iterations": 5,
+                               "init_std_scale": 0.5}}}
+    new = upgrade_config(old)["planner"]["cem"]
+    assert list(new.items()) == [("population", 200), ("elite_fraction", 0.1), ("iterations", 5),
+                                 ("init_std_scale", 0.5)]  # in its place
+    assert old["planner"]["cem"]["elites"] == 20 and upgrade_config(upgrade_config(old)) == \
+        upgrade_config(old)
+    # Every count the launchers set (a tenth, at least one) reads as the share 0.1 they set
+    # today, any other as the share that gives the count back.
+    for population in range(1, 201):
+        for elites in range(1, population + 1):
+            cem = upgrade_config({"planner": {"cem": {"population": population, "elites": elites,
+                                                      "init_std_scale": 1.0}}})["planner"]["cem"]
+            fraction = cem.pop("elite_fraction")
+            assert "elites" not in cem
+            assert CEMConfig(population=population, elite_fraction=fraction).elites == elites
+            assert (fraction == 0.1) is (elites == max(1, population // 10))
+    # nothing to rename: a today's file, or one whose count is not a run's
+    for cem in ({"population": 20, "elite_fraction": 0.25}, {"population": 20, "elites": "2"},
+                {"population": 0, "elites": 1}, {"elites": 2}):
+        assert upgrade_config({"planner": {"cem": {**cem, "init_std_scale": 1.0}}})[
+            "planner"]["cem"] == {**cem, "init_std_scale": 1.0}
+
+
+def test_a_config_from_before_the_elite_fraction_is_the_same_experiment():
+    for argv in (["--optimizer", "cem"], ["--population", "15"], ["--optimizer", "cem",
+                                                                  "--population", "7"]):
+        new = runner.resolved_settings(LAUNCHER, [*argv, "--dtype", "bfloat16"])
+        old = json.loads(json.dumps(new))
+        old["planner"]["cem"] = _elites_back(old["planner"]["cem"])
+        assert "elite_fraction" not in old["planner"]["cem"]
+        assert upgrade_config(old) == new
+        name = "cartpole-ensemble-tsinf-fast-s0"
+        assert differences.distinct_name(name, old, new) == name
+        assert differences.config_changes(old, new) == differences.config_changes(new, old) == ""
+        assert preset_drift(old) == preset_drift(new)
+    # another share is another experiment, under its own name
+    other = {**new, "planner": {**new["planner"],
+                                "cem": {**new["planner"]["cem"], "elite_fraction": 0.2}}}
+    assert differences.config_changes(old, other) == "elite_fraction 0.1 -> 0.2"
+    assert differences.distinct_name(name, other, old) == "cartpole-ensemble-tsinf-fast-elitefraction0.2-s0"
 
 
 def test_a_config_from_before_the_init_std_scale_is_the_same_experiment():
@@ -164,8 +218,8 @@ def test_an_epinet_checkpoint_with_the_old_config_key_loads():
 @pytest.mark.slow
 def test_a_run_directory_with_the_old_key_resumes_to_the_uninterrupted_results(tmp_path):
     """An epinet run stopped after its checkpoint of trial 1, its config.json and checkpoint
-    edited back to ``inference_dtype`` (and the config to before ``init_std_scale``), resumes
-    and ends with the rows of a run never stopped."""
+    edited back to ``inference_dtype`` (and the config to an elite count and to before
+    ``init_std_scale``), resumes and ends with the rows of a run never stopped."""
     def launch(argv):
         return runner.main(LAUNCHER, argv)
 
@@ -183,6 +237,7 @@ def test_a_run_directory_with_the_old_key_resumes_to_the_uninterrupted_results(t
     [run] = (tmp_path / "old").iterdir()
     config = json.loads((run / "config.json").read_text())
     config["model_config"] = _renamed_back(config["model_config"])
+    config["planner"]["cem"] = _elites_back(config["planner"]["cem"])
     del config["planner"]["cem"]["init_std_scale"]
     (run / "config.json").write_text(json.dumps(config, indent=2) + "\n")
     checkpoint = load_checkpoint(run / "checkpoint.pt")

@@ -99,7 +99,7 @@ def test_errors_and_spreads_are_in_units_of_the_scale():
 def test_the_plan_reports_its_final_elites():
     gen = torch.Generator().manual_seed(3)
     target = torch.linspace(-0.5, 0.5, 6).view(3, 2)
-    config = CEMConfig(population=30, elites=5, iterations=3)
+    config = CEMConfig(population=30, elite_fraction=0.17, iterations=3)
 
     def cost(a):
         return ((a - target) ** 2).sum((1, 2))
@@ -116,7 +116,7 @@ def test_the_plan_reports_its_final_elites():
 def test_the_planner_keeps_its_last_plan(cartpole):
     task, sim = cartpole
     planner = MPCPlanner(task, SimulatorModel(task), PlannerConfig(
-        horizon=3, num_particles=1, cem=CEMConfig(population=6, elites=3, iterations=2)),
+        horizon=3, num_particles=1, cem=CEMConfig(population=6, elite_fraction=0.5, iterations=2)),
         torch.Generator().manual_seed(4))
     assert planner.last_plan is None
     action = planner.act(_start(task, 4).numpy())

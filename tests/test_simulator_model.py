@@ -85,7 +85,7 @@ def test_planning_with_exact_rollouts_swings_the_cartpole_up():
     random actions within 100 steps (4 s). Reaching the top pays about 1 per step."""
     task = make_task("cartpole")
     cfg = PlannerConfig(horizon=25, num_particles=1, propagation="expectation", replan_every=5,
-                        cem=CEMConfig(population=50, elites=5, iterations=3))
+                        cem=CEMConfig(population=50, iterations=3))
     planner = MPCPlanner(task, SimulatorModel(task), cfg, torch.Generator().manual_seed(0))
     env = task.make_env()
     obs, _ = env.reset(seed=0)

@@ -205,7 +205,7 @@ def _tiny_run(trials: int, resume: dict[str, Any] | None = None) -> tuple[list[A
                                   EnsembleConfig(hidden=(16,), weight_decays=(0.0, 0.0),
                                                  epochs=2, num_members=2),
                                   streams.init)
-    planner = PlannerConfig(horizon=4, num_particles=2, cem=CEMConfig(population=8, elites=2),
+    planner = PlannerConfig(horizon=4, num_particles=2, cem=CEMConfig(population=8, elite_fraction=0.25),
                             epistemic_bonus=1.0, bonus_kind="variance",
                             terminal_value=ValueConfig(rounds=1, steps_per_round=5, hidden=(8,)))
     saved: dict[str, Any] = {}
@@ -316,7 +316,7 @@ def _first_mpc_actions(bonus: float) -> Tensor:
                                                  epochs=5),
                                   streams.init)
     planner = PlannerConfig(horizon=10, num_particles=5,
-                            cem=CEMConfig(population=20, elites=4, iterations=3),
+                            cem=CEMConfig(population=20, elite_fraction=0.2, iterations=3),
                             epistemic_bonus=bonus, terminal_value=ValueConfig())
     saved: dict[str, Any] = {}
     run_pets(task, model, planner, 1, streams,

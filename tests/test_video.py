@@ -199,7 +199,7 @@ def _tiny_run(tmp_path: Path, frame_hook: Any) -> list[float]:
     config = EnsembleConfig(num_members=2, hidden=(16, 16), weight_decays=(1e-4, 1e-4, 1e-4),
                             epochs=1)
     model = ProbabilisticEnsemble(task.model_in_dim, task.model_out_dim, config, streams.init)
-    planner = PlannerConfig(horizon=4, num_particles=2, cem=CEMConfig(population=10, elites=2,
+    planner = PlannerConfig(horizon=4, num_particles=2, cem=CEMConfig(population=10, elite_fraction=0.2,
                                                                       iterations=2))
     recorder = frame_hook(tmp_path) if frame_hook else None
     hooks = Hooks(on_trial=(lambda r: recorder.finish(r.trial)) if recorder else None,

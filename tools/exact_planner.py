@@ -9,7 +9,8 @@ same planner seed. One env step per candidate per planning step: keep the sizes 
 A setting is ``cem`` or ``icem`` (the iCEM fields of ``pets_torch.cem.ICEM_SETTINGS``), then
 optional ``:beta=B`` (noise exponent), ``:scale=S`` (initial std, times ``(high - low) / 4``),
 ``:pop=N`` (the first iteration's candidates, elites in the same proportion as
-``--population`` and ``--elites``; e.g. half of CEM's, as the fast presets' iCEM) and
+``--population`` and ``--elites``, rounded down as the launchers' (the CEM config's
+``elite_fraction``); e.g. half of CEM's, as the fast presets' iCEM) and
 ``:clip`` (clip the noise at 2 std instead of the planner's truncation, the sampler iCEM used
 before; for comparison only). Example::
 
@@ -60,9 +61,7 @@ def parse_setting(text: str, base: CEMConfig) -> Setting:
         elif key == "scale":
             cfg = replace(cfg, init_std_scale=float(value))
         elif key == "pop":
-            population = int(value)
-            elites = max(1, round(population * base.elites / base.population))
-            cfg = replace(cfg, population=population, elites=elites)
+            cfg = replace(cfg, population=int(value))
         elif key == "clip":
             clip = True
         else:
@@ -135,7 +134,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0, help="planner seed (default 0)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    base = CEMConfig(population=args.population, elites=args.elites, iterations=args.iterations)
+    # --elites as a share: CEMConfig keeps exactly --elites of --population, and that share of N
+    base = CEMConfig(population=args.population, elite_fraction=args.elites / args.population,
+                     iterations=args.iterations)
     print(f"task {args.task}, horizon {args.horizon}, population {args.population}, elites "
           f"{args.elites}, iterations {args.iterations}, {args.episodes} x {args.steps} steps, "
           f"replan every {args.replan_every}, planner seed {args.seed}")

@@ -273,7 +273,7 @@ class Overrides:
     hidden: tuple[int, ...] | None = None
     """Hidden widths of one member (and of the epinet's base)."""
     population: int | None = None
-    """CEM candidates of the first iteration; elites stay a tenth."""
+    """CEM candidates of the first iteration; the elites keep the optimiser's share of them."""
     particles: int | None = None
     """Particles per candidate."""
     horizon: int | None = None

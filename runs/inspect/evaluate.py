@@ -44,9 +44,10 @@ from runs.rundir.names import CHECKPOINT
 PLANNER_KEYS = ("optimizer", "population", "particles", "horizon", "iterations", "noise_beta",
                 "init_std_scale", "propagation")
 """What a ``--planner`` variant may set. ``optimizer`` (``cem`` or ``icem``) takes the run's
-preset's optimiser of that name and is applied first; the population sets the elites to a
-tenth, as the launchers' ``--population`` does; ``noise_beta`` is iCEM's noise exponent;
-``init_std_scale`` the scale of the std each plan starts from (1: PETS's);
+preset's optimiser of that name and is applied first; the elites keep the optimiser's share
+of the population (``elite_fraction``), as with the launchers' ``--population``;
+``noise_beta`` is iCEM's noise exponent; ``init_std_scale`` the scale of the std each plan
+starts from (1: PETS's);
 ``propagation`` is ``ts1``, ``tsinf`` or ``expectation`` (the mean over the members or
 indices as one deterministic model: the planner without the model's spread)."""
 VARIANT_KEYS = (*PLANNER_KEYS, "members")

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from pets_torch.mpc import PROPAGATIONS, SPREAD_EPISODES
-from pets_torch.optimizers import OPTIMIZERS, POPULATION_PER_ELITE
+from pets_torch.optimizers import OPTIMIZERS
 from pets_torch.precision import DTYPES
 from pets_torch.tasks import TASKS
 from pets_torch.uncertainty import BONUS_KINDS
@@ -125,7 +125,8 @@ _FLAGS: dict[str, dict[str, Any]] = {
         f"; iCEM {preset_values(lambda p: p.optimizer('icem').init_std_scale)})"),
     "--population": dict(
         type=positive_int, default=None,
-        help=f"CEM candidates per iteration, one elite per {POPULATION_PER_ELITE} of them "
+        help="CEM candidates per iteration, of which the optimiser's elite fraction "
+        f"({preset_values(lambda p: p.planner.cem.elite_fraction)}) are its elites "
         "(default: the preset's)"),
     "--particles": dict(
         type=positive_int, default=None,

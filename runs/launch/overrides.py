@@ -8,7 +8,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from pets_torch.mpc import PlannerConfig
-from pets_torch.optimizers import elites_for
 from runs.launch.presets import Preset
 
 
@@ -26,8 +25,8 @@ class PlannerOverrides:
     """Scale of the standard deviation each plan starts from (1: PETS's, a quarter of the
     action range)."""
     population: int | None = None
-    """CEM candidates N of the first iteration; the elites become a tenth
-    (:func:`pets_torch.optimizers.elites_for`)."""
+    """CEM candidates N of the first iteration; the elites keep the optimiser's share of them
+    (:attr:`pets_torch.cem.CEMConfig.elite_fraction`)."""
     iterations: int | None = None
     """CEM iterations."""
     particles: int | None = None
@@ -65,7 +64,7 @@ def override_planner(planner: PlannerConfig, preset: Preset, o: PlannerOverrides
     if o.init_std_scale is not None:
         cem = replace(cem, init_std_scale=o.init_std_scale)
     if o.population is not None:
-        cem = replace(cem, population=o.population, elites=elites_for(o.population))
+        cem = replace(cem, population=o.population)
     if o.iterations is not None:
         cem = replace(cem, iterations=o.iterations)
     horizon = o.horizon or planner.horizon

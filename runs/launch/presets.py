@@ -15,7 +15,6 @@ from pets_torch.dynamics import DynamicsModel
 from pets_torch.ensemble import EnsembleConfig
 from pets_torch.loop import Streams
 from pets_torch.mpc import PlannerConfig
-from pets_torch.optimizers import elites_for
 from pets_torch.precision import planning_dtype
 from pets_torch.tasks import TASKS
 from pets_torch.tasks.task import Task
@@ -90,7 +89,7 @@ data: it binds from 25 epochs of 3,200 transitions on, and batch 32 x 2,500 step
 the paper's 5 epochs up to 16,000 transitions (docs/benchmarks.md, "Training cost with the
 step cap")."""
 
-FAST_ICEM = with_optimizer(CEMConfig(population=100, elites=10), "icem")
+FAST_ICEM = with_optimizer(CEMConfig(population=100), "icem")
 """The fast presets' iCEM: the peer library's noise, decay and kept elites
 (:data:`pets_torch.cem.ICEM_SETTINGS`) on half the fast CEM's population, so that a plan costs
 a third of a CEM plan (docs/design.md section 5)."""
@@ -99,7 +98,7 @@ a third of a CEM plan (docs/design.md section 5)."""
 _CARTPOLE_PAPER = Preset(
     ensemble=EnsembleConfig(hidden=(500, 500, 500), weight_decays=(1e-4, 2.5e-4, 2.5e-4, 5e-4)),
     epinet=EpinetConfig(hidden=(500, 500, 500), weight_decays=(1e-4, 2.5e-4, 2.5e-4, 5e-4)),
-    planner=PlannerConfig(horizon=25, num_particles=20, cem=CEMConfig(population=400, elites=40)),
+    planner=PlannerConfig(horizon=25, num_particles=20, cem=CEMConfig(population=400)),
     trials=50,
 )
 
@@ -112,7 +111,7 @@ _CARTPOLE_FAST = Preset(
                      planning_dtype="bfloat16", max_train_steps=FAST_MAX_TRAIN_STEPS),
     epinet=replace(_CARTPOLE_PAPER.epinet, hidden=(200, 200, 200), epochs=25,
                    planning_dtype="bfloat16", max_train_steps=FAST_MAX_TRAIN_STEPS),
-    planner=PlannerConfig(horizon=25, num_particles=5, cem=CEMConfig(population=200, elites=20)),
+    planner=PlannerConfig(horizon=25, num_particles=5, cem=CEMConfig(population=200)),
     trials=15,
     icem=FAST_ICEM,
 )
@@ -125,7 +124,7 @@ def _paper(hidden: tuple[int, ...], decays: tuple[float, ...], lr: float, horizo
         ensemble=EnsembleConfig(hidden=hidden, weight_decays=decays, learning_rate=lr),
         epinet=EpinetConfig(hidden=hidden, weight_decays=decays, learning_rate=lr),
         planner=PlannerConfig(horizon=horizon, num_particles=20,
-                              cem=CEMConfig(population=population, elites=elites_for(population))),
+                              cem=CEMConfig(population=population)),
         trials=trials,
     )
 
@@ -138,7 +137,7 @@ def _fast(paper: Preset, trials: int, horizon: int | None = None) -> Preset:
         ensemble=replace(fast.ensemble, planning_dtype="bfloat16"),
         epinet=replace(fast.epinet, planning_dtype="bfloat16"),
         planner=PlannerConfig(horizon=horizon or paper.planner.horizon, num_particles=5,
-                              cem=CEMConfig(population=200, elites=20)),
+                              cem=CEMConfig(population=200)),
         trials=trials,
         icem=FAST_ICEM,
     )
@@ -184,7 +183,7 @@ _MOUNTAIN_FAST = Preset(
                      max_train_steps=FAST_MAX_TRAIN_STEPS),
     epinet=replace(_CARTPOLE_PAPER.epinet, hidden=(64, 64, 64), epochs=25,
                    max_train_steps=FAST_MAX_TRAIN_STEPS),
-    planner=PlannerConfig(horizon=30, num_particles=5, cem=CEMConfig(population=100, elites=10),
+    planner=PlannerConfig(horizon=30, num_particles=5, cem=CEMConfig(population=100),
                           replan_every=5),
     trials=15,
 )
@@ -211,7 +210,7 @@ _REACHER_FAST = PRESETS["reacher"]["fast"]
 # returns back, and more particles did not help (docs/reproduction.md, "Reacher3d: the fast
 # preset's population, not the model").
 _REACHER3D_FAST_PLANNER = replace(
-    _REACHER_FAST.planner, cem=replace(_REACHER_FAST.planner.cem, population=400, elites=40))
+    _REACHER_FAST.planner, cem=replace(_REACHER_FAST.planner.cem, population=400))
 # ... and since iCEM was measured on it, reacher3d plans with iCEM: half PETS's initial std and
 # beta 1 (the exact-rollout planners' best there), at about 330 samples per plan against
 # CEM's 2,000; on seed 0 its best of 30 trials beat CEM's (docs/benchmarks.md, "iCEM with learned

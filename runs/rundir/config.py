@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from pets_torch.optimizers import elite_count
 from runs.rundir.atomic import write_file
 from runs.rundir.errors import RunFileError
 from runs.rundir.json_files import json_bytes, read_json
@@ -32,6 +33,12 @@ ADDED_PLANNER_SETTINGS = {"init_std_scale": 1.0}
 """``planner.cem`` keys added since ``config.json`` files were first written, and the value
 every run made before had."""
 
+ELITE_FRACTION_BEFORE = 0.1
+"""The ``planner.cem.elite_fraction`` of a file from before it existed, when the file held the
+count ``elites`` instead: the launchers kept a tenth of the population, at least one, which
+this share gives today (:func:`pets_torch.optimizers.elite_count`). A count it does not give
+is read as its share of the population, which gives the count back."""
+
 ADDED_PLANNING_SETTINGS = {"bonus_kind": None, "terminal_value": None,
                            "index_spread_weight": 0.0, "index_spread_in": "all"}
 """``planner`` keys added since, and the value every run made before had: the bonus measured
@@ -44,7 +51,8 @@ ADDED_MODEL_SETTINGS = {"ensemble": {"min_logvar_gap": 0.0},
 
 def upgrade_config(config: dict[str, Any]) -> dict[str, Any]:
     """``config`` (a ``config.json``'s contents) with the settings an older file names otherwise
-    under today's names (:data:`RENAMED_MODEL_SETTINGS`), each in its place, and the settings
+    under today's names (:data:`RENAMED_MODEL_SETTINGS`; CEM's elite count as its
+    share, :data:`ELITE_FRACTION_BEFORE`), each in its place, and the settings
     added since at the values it ran with (:data:`ADDED_PLANNER_SETTINGS`,
     :data:`ADDED_PLANNING_SETTINGS`, :data:`ADDED_MODEL_SETTINGS`); the argument is
     left as it was. Every reader of a ``config.json`` goes through it, so an old run resumes,
@@ -53,7 +61,10 @@ def upgrade_config(config: dict[str, Any]) -> dict[str, Any]:
     if isinstance(planner, dict) and isinstance(planner.get("cem"), dict):
         cem = planner["cem"]
         if any(k not in cem for k in ADDED_PLANNER_SETTINGS):
-            config = {**config, "planner": {**planner, "cem": {**ADDED_PLANNER_SETTINGS, **cem}}}
+            cem = {**ADDED_PLANNER_SETTINGS, **cem}
+        cem = _elite_fraction(cem)
+        if cem is not planner["cem"]:
+            config = {**config, "planner": {**planner, "cem": cem}}
     planner = config.get("planner")
     if isinstance(planner, dict) and any(k not in planner for k in ADDED_PLANNING_SETTINGS):
         config = {**config, "planner": {**ADDED_PLANNING_SETTINGS, **planner}}
@@ -69,6 +80,21 @@ def upgrade_config(config: dict[str, Any]) -> dict[str, Any]:
     if not renames:
         return config
     return {**config, "model_config": {renames.get(k, k): v for k, v in model.items()}}
+
+
+def _elite_fraction(cem: dict[str, Any]) -> dict[str, Any]:
+    """``planner.cem`` with an older file's ``elites`` (a count) as ``elite_fraction`` in its
+    place (:data:`ELITE_FRACTION_BEFORE`); ``cem`` itself where there is nothing to rename, or
+    where the count or the population is not a positive whole number (left to the checks of
+    whoever reads the file)."""
+    elites, population = cem.get("elites"), cem.get("population")
+    if ("elite_fraction" in cem or not isinstance(elites, int)
+            or not isinstance(population, int) or min(elites, population) < 1):
+        return cem
+    same = elite_count(population, ELITE_FRACTION_BEFORE) == elites
+    fraction = ELITE_FRACTION_BEFORE if same else elites / population
+    return {("elite_fraction" if k == "elites" else k): (fraction if k == "elites" else v)
+            for k, v in cem.items()}
 
 
 def config_bytes(config: dict[str, Any]) -> bytes:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from pets_torch.optimizers import elites_for
 from runs.rundir.config import IGNORED_SETTINGS, upgrade_config
 
 PLANNER_SETTINGS = (("cem", "population", "population"), ("cem", "iterations", "iterations"),
@@ -100,8 +99,7 @@ def _text(value: Any) -> str:
 def other_changes(old: dict[str, Any], new: dict[str, Any]) -> list[tuple[str, Any, Any]]:
     """``(dotted key, old value, new value)`` of every setting where two configs differ beyond
     :func:`setting_changes` (which labels the planner's and model's it knows) and
-    :data:`IGNORED_SETTINGS`; a key one of them lacks has the value ``absent``. CEM's elites,
-    a tenth of the population, are not counted apart from the population."""
+    :data:`IGNORED_SETTINGS`; a key one of them lacks has the value ``absent``."""
     return _other_changes(upgrade_config(old), upgrade_config(new))
 
 
@@ -113,16 +111,8 @@ def _other_changes(old: dict[str, Any], new: dict[str, Any]) -> list[tuple[str, 
         x, y = a.get(key, _ABSENT), b.get(key, _ABSENT)
         if key in _LABELLED or x == y:
             continue
-        if key == "planner.cem.elites" and _derived_elites(a, x) and _derived_elites(b, y):
-            continue
         found.append((key, x, y))
     return found
-
-
-def _derived_elites(flat: dict[str, Any], elites: Any) -> bool:
-    """Whether ``elites`` is what ``--population`` sets beside the population of ``flat``."""
-    population = flat.get("planner.cem.population")
-    return isinstance(population, int) and elites == elites_for(population)
 
 
 def config_changes(old: dict[str, Any], new: dict[str, Any]) -> str:
