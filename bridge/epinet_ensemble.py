@@ -21,7 +21,7 @@ from torch import Tensor
 
 from bridge.epinet_dynamics import EpinetDynamics, check_saved_config
 from epinet_jax import EpinetConfig
-from pets_torch.dynamics import FitReport
+from pets_torch.dynamics import FitReport, balanced_assignment
 
 
 @dataclass(frozen=True)
@@ -80,17 +80,12 @@ class EpinetEnsemble:
 
     def sample_index(self, num_candidates: int, num_particles: int,
                      generator: torch.Generator) -> BasesIndex:
-        """Each candidate's P particles split evenly over the bases (a random balanced
-        assignment, as the ensemble's members), each with a fresh ``z``."""
-        b = self.num_bases
-        if num_particles % b:
-            raise ValueError(f"num_particles={num_particles} must be a multiple of "
-                             f"num_bases={b}")
-        keys = torch.rand(num_candidates, num_particles, generator=generator,
-                          device=generator.device)
-        bases = (keys.argsort(dim=1) // (num_particles // b)).reshape(-1).to(self.device)
-        return BasesIndex(bases, self.bases[0].sample_index(num_candidates, num_particles,
-                                                            generator))
+        """Each candidate's P particles split evenly over the bases by the ensemble's balanced
+        assignment (:func:`pets_torch.dynamics.balanced_assignment`), each with a fresh ``z``."""
+        bases = balanced_assignment(num_candidates, num_particles, self.num_bases, generator,
+                                    "num_bases")
+        return BasesIndex(bases.to(self.device),
+                          self.bases[0].sample_index(num_candidates, num_particles, generator))
 
     def group(self, index: BasesIndex) -> tuple[Tensor, BasesIndex]:
         """Rows sorted by base (stable), so that :meth:`predict` calls each base on one slice."""

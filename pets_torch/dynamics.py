@@ -102,3 +102,16 @@ class DynamicsModel(Protocol):
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a :meth:`get_state` dict."""
         ...
+
+
+def balanced_assignment(num_candidates: int, num_particles: int, num_groups: int,
+                        generator: torch.Generator, name: str = "num_groups") -> Tensor:
+    """A random balanced assignment of particles to ``num_groups`` G networks (an ensemble's
+    members, an epinet ensemble's bases): each candidate's P particles are a random permutation
+    of ``[0]*(P/G) + [1]*(P/G) + ...``, so every network serves ``P / G`` particles of every
+    candidate -> ``[num_candidates * P]`` int64, candidate-major, on the generator's device.
+    ValueError, naming G as ``name``, unless G divides P."""
+    if num_particles % num_groups:
+        raise ValueError(f"num_particles={num_particles} must be a multiple of {name}={num_groups}")
+    keys = torch.rand(num_candidates, num_particles, generator=generator, device=generator.device)
+    return (keys.argsort(dim=1) // (num_particles // num_groups)).reshape(-1)

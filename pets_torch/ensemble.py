@@ -9,7 +9,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from pets_torch.dynamics import FitReport
+from pets_torch.dynamics import FitReport, balanced_assignment
 from pets_torch.normalizer import Normalizer
 
 
@@ -255,15 +255,11 @@ class ProbabilisticEnsemble(nn.Module):
     def sample_index(
         self, num_candidates: int, num_particles: int, generator: torch.Generator
     ) -> EnsembleIndex:
-        """A random balanced member assignment: each candidate's P particles are a permutation of
-        ``[0]*(P/B) + [1]*(P/B) + ...``, so every member serves P/B particles of every candidate."""
-        b = self.num_members
-        if num_particles % b:
-            raise ValueError(f"num_particles={num_particles} must be a multiple of num_members={b}")
-        keys = torch.rand(num_candidates, num_particles, generator=generator, device=generator.device)
-        perm = torch.argsort(keys, dim=1)
-        members = (perm // (num_particles // b)).reshape(-1).to(self.device)
-        return EnsembleIndex(members, b)
+        """A random balanced member assignment (:func:`pets_torch.dynamics.balanced_assignment`):
+        every member serves P/B particles of every candidate."""
+        members = balanced_assignment(num_candidates, num_particles, self.num_members, generator,
+                                      "num_members")
+        return EnsembleIndex(members.to(self.device), self.num_members)
 
     def group(self, index: EnsembleIndex) -> tuple[Tensor | None, EnsembleIndex]:
         """The row order that puts particles member-major, and the index in that order: rows

@@ -5,7 +5,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from pets_torch.dynamics import DynamicsModel
+from pets_torch.dynamics import DynamicsModel, balanced_assignment
 from pets_torch.ensemble import EnsembleConfig, ProbabilisticEnsemble
 
 SMALL = EnsembleConfig(num_members=5, hidden=(32, 32), weight_decays=(1e-5, 1e-5, 1e-5))
@@ -32,6 +32,18 @@ def test_shapes_and_protocol():
     assert torch.equal(idx.order, torch.argsort(idx.members, stable=True))
     assert torch.equal(idx.order[idx.inverse], torch.arange(70))
     assert torch.equal(idx.inverse, torch.argsort(idx.order))
+
+
+def test_members_are_a_random_balanced_assignment():
+    """Each candidate's P particles are a permutation of P / B copies of every member
+    (:func:`pets_torch.dynamics.balanced_assignment`), the same draw for a seed as ever."""
+    idx = _model().sample_index(2, 10, torch.Generator().manual_seed(7))
+    assert idx.members.tolist() == [0, 3, 2, 4, 2, 0, 3, 1, 1, 4, 3, 4, 1, 1, 2, 2, 0, 3, 0, 4]
+    assert torch.equal(idx.members, balanced_assignment(2, 10, 5, torch.Generator().manual_seed(7)))
+    for candidate in idx.members.view(2, 10):
+        assert torch.bincount(candidate, minlength=5).tolist() == [2] * 5
+    with pytest.raises(ValueError, match="^num_particles=7 must be a multiple of num_groups=5$"):
+        balanced_assignment(2, 7, 5, torch.Generator())
 
 
 def test_batched_forward_equals_loop_over_members():

@@ -7,7 +7,8 @@ import torch
 
 from bridge import EpinetDynamics, EpinetEnsemble
 from epinet_jax import EpinetConfig
-from pets_torch.dynamics import DynamicsModel
+from pets_torch.dynamics import DynamicsModel, balanced_assignment
+from pets_torch.ensemble import EnsembleConfig, ProbabilisticEnsemble
 from pets_torch.uncertainty import measure
 
 CONFIG = EpinetConfig(hidden=(16, 16), weight_decays=(1e-4,) * 3, epochs=2, max_train_steps=40,
@@ -63,6 +64,23 @@ def test_each_particle_is_predicted_by_its_own_base_in_any_row_order(model):
     assert torch.allclose(u_mean, g_mean) and torch.allclose(u_logvar, g_logvar)
     with pytest.raises(ValueError, match="multiple of num_bases=3"):
         model.sample_index(4, 5, gen)
+
+
+def test_the_bases_are_drawn_as_the_ensembles_members(model):
+    """One balanced assignment for both ensembles (:func:`pets_torch.dynamics.
+    balanced_assignment`): at one seed the epinet ensemble's bases are the members a
+    probabilistic ensemble of as many members draws, then each particle's ``z`` from the
+    stream after them; the same draw as before the two shared it."""
+    index = model.sample_index(2, 6, torch.Generator().manual_seed(7))
+    assert index.bases.tolist() == [0, 2, 2, 0, 1, 1, 0, 1, 2, 0, 1, 2]
+    ensemble = ProbabilisticEnsemble(3, 2, EnsembleConfig(num_members=3, hidden=(8,),
+                                                          weight_decays=(0.0, 0.0)),
+                                     torch.Generator().manual_seed(0))
+    members = ensemble.sample_index(2, 6, torch.Generator().manual_seed(7)).members
+    assert torch.equal(index.bases, members)
+    gen = torch.Generator().manual_seed(7)
+    assert torch.equal(balanced_assignment(2, 6, 3, gen), index.bases)
+    assert torch.equal(model.bases[0].sample_index(2, 6, gen), index.z)
 
 
 def test_all_indices_are_every_bases_samples_in_turn(model):
