@@ -197,10 +197,10 @@ def test_bad_flags_are_typed_as_the_launchers_type_them(tmp_path, capsys, args, 
     assert err.startswith("python -m runs.compare: error:") and needle in err
 
 
-def test_targets_come_from_the_task_registry():
+def test_targets_come_from_the_task_registry_and_the_published_figures():
     # The target_return of each registered task that has one (pets_torch/tasks/__init__.py):
-    # cartpole's 170 is the project's bar, the PETS tasks' are the published figures
-    # (runs/data/published_pets.json), mountain car's 1 is the goal's +100 paid at all. The
+    # cartpole's 170 is the project's bar, mountain car's 1 is the goal's +100 paid at all;
+    # the other PETS tasks' are their published figures (runs/data/published_pets.json). The
     # gymnasium variants (inverted_pendulum, *_gym) have none, so compare has no default there.
     assert compare.TARGETS == {"cartpole": 170.0, "reacher3d": -40.0, "pusher": -67.0,
                                "halfcheetah": 7000.0, "mountain_car": 1.0,

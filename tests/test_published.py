@@ -22,9 +22,9 @@ import torch
 
 from pets_torch.loop import Streams, run_pets
 from pets_torch.tasks import make_task
-from runs.drive.reproduce import published
 from runs.launch.models import default_threads
 from runs.launch.presets import get_preset, make_model, on_device
+from runs.rundir.published import published_figures
 
 DEVICE = "cuda" if torch.cuda.is_available() else "cpu"
 EPINET_SHARE = 0.10
@@ -50,7 +50,7 @@ def best_return(task_name: str, preset_name: str, model_name: str, seed: int, tr
 @pytest.mark.long
 @pytest.mark.parametrize("task_name", ["cartpole", "reacher3d", "pusher", "halfcheetah"])
 def test_paper_preset_reaches_published_figure(task_name):
-    fig = published()[task_name]
+    fig = published_figures()[task_name]
     best = best_return(task_name, "paper", "ensemble", 0, fig["trials"])
     assert best >= fig["return"] - fig["tolerance"], (task_name, best)
 
@@ -59,7 +59,7 @@ def test_paper_preset_reaches_published_figure(task_name):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("task_name", ["reacher3d", "pusher"])
 def test_fast_preset_ensemble_reaches_published_figure(task_name, seed):
-    fig = published()[task_name]
+    fig = published_figures()[task_name]
     best = best_return(task_name, "fast", "ensemble", seed, fig["trials"])
     assert best >= fig["return"] - fig["tolerance"], (task_name, seed, best)
 
@@ -68,7 +68,7 @@ def test_fast_preset_ensemble_reaches_published_figure(task_name, seed):
 @pytest.mark.parametrize("seed", [0, 1])
 @pytest.mark.parametrize("task_name", ["reacher3d", "pusher"])
 def test_fast_preset_epinet_within_a_tenth_of_the_ensemble(task_name, seed):
-    trials = published()[task_name]["trials"]
+    trials = published_figures()[task_name]["trials"]
     ensemble = best_return(task_name, "fast", "ensemble", seed, trials)
     epinet = best_return(task_name, "fast", "epinet", seed, trials)
     assert epinet >= ensemble - EPINET_SHARE * abs(ensemble), (task_name, seed, epinet, ensemble)

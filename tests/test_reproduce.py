@@ -1,20 +1,50 @@
 """``runs.reproduce``: the published figures it compares against and its report line (the
 reproductions themselves are the ``long`` tier, tests/test_published.py)."""
+import ast
 import math
+from pathlib import Path
 
 import pytest
 
 from runs.drive import reproduce
-from runs.drive.reproduce import main, published, report
+from runs.drive.reproduce import main, report
+from runs.rundir.published import published_figures
 from usage import usage_error
 
 
 def test_published_figures_are_recorded_with_sources():
-    figures = published()
+    figures = published_figures()
     assert set(figures) == {"cartpole", "reacher3d", "pusher", "halfcheetah"}
     for fig in figures.values():
         assert math.isfinite(fig["return"]) and fig["trials"] > 0 and fig["tolerance"] > 0
         assert fig["source"]
+
+
+def _numbers(tree: ast.AST) -> list[tuple[int, float]]:
+    """``(line, value)`` of every number literal in ``tree``, a negated one as its negative."""
+    found, negated = [], set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+            negated.add(id(node.operand))
+            if isinstance(node.operand, ast.Constant) and type(node.operand.value) in (int, float):
+                found.append((node.lineno, -node.operand.value))
+        elif (isinstance(node, ast.Constant) and type(node.value) in (int, float)
+              and id(node) not in negated):
+            found.append((node.lineno, node.value))
+    return found
+
+
+def test_no_published_figure_is_spelled_outside_its_file():
+    """The figures live in runs/data/published_pets.json alone: no module of the packages
+    writes one of their returns as a number (the task registry, runs.compare's targets and the
+    report read the file)."""
+    returns = {float(fig["return"]) for fig in published_figures().values()}
+    root = Path(__file__).resolve().parents[1]
+    spelled = [f"{path.relative_to(root)}:{line}: {value}"
+               for package in ("pets_torch", "epinet_jax", "bridge", "runs", "tools")
+               for path in sorted((root / package).rglob("*.py"))
+               for line, value in _numbers(ast.parse(path.read_text())) if value in returns]
+    assert not spelled, spelled
 
 
 def _fake_run(tmp_path, returns):
@@ -31,7 +61,7 @@ def _fake_run(tmp_path, returns):
 
 
 def test_report_puts_best_mpc_return_beside_published_figure(tmp_path):
-    fig = published()["cartpole"]
+    fig = published_figures()["cartpole"]
     run = _fake_run(tmp_path, [500.0, 20.0, 175.5, 160.0])  # trial 0 (random) does not count
     line = report(run, fig)
     assert line.startswith("cartpole epinet fast: best return 175.5 in 3 trials")
@@ -81,7 +111,7 @@ def test_the_launcher_gets_the_published_trials_and_the_given_flags(monkeypatch,
 def test_a_best_return_after_the_published_trials_does_not_count(tmp_path):
     """Cartpole's figure is 180 within 15 trials: a run that reaches 190 only at trial 16 is
     scored on its first 15 (best 100), and says so."""
-    fig = published()["cartpole"]
+    fig = published_figures()["cartpole"]
     run = _fake_run(tmp_path, [0.0] + [100.0] * 15 + [190.0])
     line = report(run, fig)
     assert line.startswith("cartpole epinet fast: best return 100.0 in 15 trials")

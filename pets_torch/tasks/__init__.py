@@ -2,8 +2,9 @@
 
 A task is a factory in one of this package's modules, registered by one :class:`TaskEntry` in
 ``_ENTRIES``. The entry also holds what a command line shows and measures of the task (its
-family, a summary, the default variant, a target return), so that those need no list of
-their own.
+family, a summary, the default variant, the project's own target return), so that those need
+no list of their own. The published PETS figures are not here: ``runs/data/published_pets.json``
+holds them, and the tools that compare with them read that file.
 
 Importing this package is cheap: the env modules only register gymnasium ids (string entry
 points), so MuJoCo and the env classes load on the first ``gym.make``.
@@ -31,10 +32,12 @@ class TaskEntry:
     """One line for ``--help``: what the task is and how it differs from its family's others."""
     family_default: bool = False
     """Whether ``--env`` defaults to it: the PETS paper's variant, the one the published figures
-    (``tests/data/published_pets.json``) were measured on, or a family's only task."""
+    (``runs/data/published_pets.json``) were measured on, or a family's only task."""
     target_return: float | None = None
     """Episode return that counts as reaching the task, for the trials- and time-to-target
-    columns of ``runs.compare``; None where no bar is set."""
+    columns of ``runs.compare``, where the project sets a bar of its own; None: the task's
+    published PETS figure where it has one (``runs.drive.compare.TARGETS`` reads it from
+    ``runs/data/published_pets.json``), else no bar."""
 
     @property
     def name(self) -> str:
@@ -47,7 +50,7 @@ _ENTRIES = (
         cartpole.cartpole_swingup_task, "cartpole",
         "the PETS paper's swing-up, MuJoCo model in this repo",
         family_default=True,
-        target_return=170.0,  # the project's bar; the paper's figure is about 180
+        target_return=170.0,  # the project's bar, below the published figure
     ),
     TaskEntry(
         inverted_pendulum.inverted_pendulum_task, "cartpole",
@@ -56,8 +59,7 @@ _ENTRIES = (
     TaskEntry(
         reacher.reacher3d_task, "reacher",
         "the PETS paper's 7-DOF arm reaching a 3-D goal, zero gravity",
-        family_default=True,
-        target_return=-40.0,  # the published figure (tests/data/published_pets.json)
+        family_default=True,  # no bar of its own: the comparison's target is the published figure
     ),
     TaskEntry(
         reacher.reacher_gym_task, "reacher",
@@ -66,8 +68,7 @@ _ENTRIES = (
     TaskEntry(
         pusher.pusher_task, "pusher",
         "the PETS paper's pusher: 20-D obs, L1 reward on the pre-step state",
-        family_default=True,
-        target_return=-67.0,  # published
+        family_default=True,  # no bar of its own: the comparison's target is the published figure
     ),
     TaskEntry(
         pusher.pusher_gym_task, "pusher",
@@ -76,8 +77,7 @@ _ENTRIES = (
     TaskEntry(
         halfcheetah.halfcheetah_task, "halfcheetah",
         "the PETS paper's cheetah: velocity-first 18-D obs",
-        family_default=True,
-        target_return=7000.0,  # published
+        family_default=True,  # no bar of its own: the comparison's target is the published figure
     ),
     TaskEntry(
         halfcheetah.halfcheetah_gym_task, "halfcheetah",

@@ -14,7 +14,7 @@ from runs.rundir.differences import planner_settings
 from runs.rundir.errors import RunFileError
 from runs.rundir.json_files import jsonable, read_json
 from runs.rundir.names import CONFIG, RUN_JSON, TRIALS
-from runs.rundir.published import PUBLISHED, read_published
+from runs.rundir.published import PUBLISHED, published_figures
 from runs.rundir.trials import read_trials
 
 
@@ -100,10 +100,9 @@ class Record:
 
 def load_published(path: Path = PUBLISHED) -> dict[str, Published]:
     """The published figures by task."""
-    data = read_published(path)
     return {task: Published(float(v["return"]), int(v["trials"]), float(v["tolerance"]),
                             str(v.get("source", "")), float(v.get("precision", 0.0)))
-            for task, v in data.items() if not task.startswith("_")}
+            for task, v in published_figures(path).items()}
 
 
 def preset_drift(config: dict) -> str:

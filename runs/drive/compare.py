@@ -41,11 +41,15 @@ from runs.launch.models import MODELS
 from runs.launch.owners import ENV_NAMES, launcher_for
 from runs.launch.settings import RunSettings, fail, resolve
 from runs.rundir.config import IGNORED_SETTINGS
+from runs.rundir.published import published_figures
 
-TARGETS: dict[str, float] = {name: entry.target_return for name, entry in TASKS.items()
-                             if entry.target_return is not None}
-"""Return that counts as reached, per task, for the ``trials_to_*`` and ``wall_s_to_*`` columns
-(:attr:`pets_torch.tasks.TaskEntry.target_return`)."""
+_FIGURES = published_figures()
+TARGETS: dict[str, float] = {
+    name: float(_FIGURES[name]["return"]) if entry.target_return is None else entry.target_return
+    for name, entry in TASKS.items() if entry.target_return is not None or name in _FIGURES}
+"""Return that counts as reached, per task, for the ``trials_to_*`` and ``wall_s_to_*`` columns:
+the task's own bar (:attr:`pets_torch.tasks.TaskEntry.target_return`), else its published PETS
+figure (:func:`runs.rundir.published.published_figures`)."""
 COMPARE_RECORD = "compare.json"
 """``--out/compare.json``: the comparison's own command line, rewritten at every start."""
 @dataclass(frozen=True)

@@ -16,14 +16,8 @@ from runs.launch.settings import resolve
 from runs.rundir.config import upgrade_config
 from runs.rundir.json_files import read_json
 from runs.rundir.names import CONFIG, TRIALS
-from runs.rundir.published import read_published
+from runs.rundir.published import published_figures
 from runs.rundir.trials import read_trials
-
-
-def published() -> dict[str, dict]:
-    """The published figures by task (figure readings; see the file's ``_note``)."""
-    data = read_published()
-    return {k: v for k, v in data.items() if not k.startswith("_")}
 
 
 def best_return(run_dir: Path, trials: int | None = None) -> float:
@@ -51,7 +45,7 @@ def build_parser(figures: dict[str, dict]) -> CleanParser:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    figures = published()
+    figures = published_figures()
     p = build_parser(figures)
     args = p.parse_args(argv)
     fig = figures[args.task]

@@ -90,7 +90,7 @@ from runs.rundir.provenance import (
     note_code,
     resume_changes,
 )
-from runs.rundir.published import PUBLISHED, read_published
+from runs.rundir.published import PUBLISHED, published_figures, read_published
 from runs.rundir.starts import continue_run, start_beside, start_run, unfinished_runs
 from runs.rundir.trials import (
     TRIAL_COLUMNS,
@@ -110,7 +110,7 @@ __all__ = [
     "cpu_model",
     "git_commit", "impurity", "json_bytes", "jsonable", "load_checkpoint", "new_run_dir",
     "note_code", "plot_learning_curve", "read_argv", "read_config", "read_json",
-    "read_published", "read_trial_table", "read_trials", "remove_temporaries",
+    "published_figures", "read_published", "read_trial_table", "read_trials", "remove_temporaries",
     "resumable_trials", "resume_changes", "save_checkpoint", "start_beside", "start_run",
     "unfinished_runs",
     "upgrade_config",
