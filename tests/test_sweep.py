@@ -266,10 +266,12 @@ def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
 
 
 def test_the_workers_keep_xla_to_the_runs_cpus():
-    assert ray_runs.worker_env(2, 0.0) == {
+    assert ray_runs.worker_env("epinet", 2, 0.0) == {
         "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false",
         "OMP_NUM_THREADS": "2"}
-    assert ray_runs.worker_env(1, 0.5)["XLA_PYTHON_CLIENT_PREALLOCATE"] == "false"
+    assert ray_runs.worker_env("epinets", 1, 0.5)["XLA_PYTHON_CLIENT_PREALLOCATE"] == "false"
+    # a torch-only model never loads XLA: its workers' environment leaves it alone
+    assert ray_runs.worker_env("ensemble", 2, 0.5) == {"OMP_NUM_THREADS": "2"}
 
 
 def test_a_sweep_runs_a_custom_env_as_runs_custom_does(tmp_path):

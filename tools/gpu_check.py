@@ -290,13 +290,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
     from runs.inspect import bench
+    from runs.launch.models import share_gpu_with_jax
 
     args.device = args.device or bench.default_device()
     try:
         bench.check_device(args.device)
     except ValueError as err:
         p.error(str(err))
-    bench.share_gpu_with_jax(args.device)  # the launcher subprocesses inherit it
+    # wherever torch sees a GPU, whatever --device says: the CUDA tests (part 1) run on it too,
+    # and the test and launcher subprocesses inherit the setting
+    share_gpu_with_jax(bench.default_device())
     import jax
 
     header = (f"gpu_check on {bench.device_name(args.device)}: torch {torch.__version__}, "

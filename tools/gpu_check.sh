@@ -10,8 +10,7 @@ if compgen -G ".gpu-wheels/*.whl" > /dev/null; then
   "$PY" -m pip install --quiet --no-index --no-deps --upgrade --target .site .gpu-wheels/*.whl
 fi
 export PYTHONPATH="$PWD/.site:$PWD${PYTHONPATH:+:$PYTHONPATH}"
-# torch and jax share the GPU: XLA must not take 75% of its memory up front
-export XLA_PYTHON_CLIENT_PREALLOCATE=${XLA_PYTHON_CLIENT_PREALLOCATE:-false}
+# (tools.gpu_check tells JAX to share the GPU with torch, runs.launch.models.XLA_SHARED_GPU)
 missing=$("$PY" -c 'import importlib.util as u
 print(" ".join(m for m in ("torch", "jax", "haiku", "optax", "gymnasium", "mujoco", "imageio",
                            "tqdm", "pytest") if u.find_spec(m) is None))')

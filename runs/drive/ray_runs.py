@@ -14,7 +14,7 @@ import torch
 
 from runs.drive.reuse import canonical_argv, launch_argv, tagged_runs, tagger, trial_rows
 from runs.launch import runner
-from runs.launch.models import XLA_ONE_THREAD
+from runs.launch.models import model_entry
 from runs.launch.owners import ALL_LAUNCHERS
 from runs.rundir.names import COMPARE_ARGV, TRIALS
 
@@ -104,19 +104,12 @@ def execute_run(spec: RunSpec, runs_dir: str, threads: int) -> str:
     return str(run_dir)
 
 
-def worker_env(cpus_per_run: int, gpus_per_run: float) -> dict[str, str]:
-    """Environment of the Ray workers, set before jax or torch is imported there."""
-    env = {
-        # XLA ignores OMP_NUM_THREADS and sizes its pool from the machine, not the task, and
-        # has no flag for the pool's size: its work stays on the calling thread, so runs that
-        # share a machine never oversubscribe it (torch alone uses the run's CPUs)
-        "XLA_FLAGS": XLA_ONE_THREAD,
-        "OMP_NUM_THREADS": str(cpus_per_run),
-    }
-    if gpus_per_run > 0:
-        # JAX would take 75% of the GPU at import; Ray's fractions share a GPU, not its memory
-        env["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
-    return env
+def worker_env(model: str, cpus_per_run: int, gpus_per_run: float) -> dict[str, str]:
+    """Environment of the Ray workers that run ``model``, set before jax or torch is imported
+    there: the model's policy on a machine that runs share
+    (:meth:`runs.launch.models.ModelEntry.worker_env`), so that the runs on one node never
+    oversubscribe it (torch alone uses the run's CPUs)."""
+    return model_entry(model).worker_env(cpus_per_run, gpus_per_run > 0)
 
 
 def local_cpus() -> int:
@@ -238,10 +231,13 @@ def run_on_ray(states: list[RunState], runs_dir: Path, started: float, t0: float
         if reason is not None:
             print(f"python -m runs.sweep: error: {reason}", file=sys.stderr)
             return 2
-        task = ray.remote(execute_run).options(
+        remote = ray.remote(execute_run)
+        # one task kind per model: a worker's environment is its model's (set at its start)
+        tasks = {model: remote.options(
             num_cpus=o.cpus_per_run, num_gpus=o.gpus_per_run, max_retries=MAX_RETRIES,
-            runtime_env={"env_vars": worker_env(o.cpus_per_run, o.gpus_per_run)})
-        pending = {task.remote(st.spec, str(runs_dir), o.cpus_per_run): st
+            runtime_env={"env_vars": worker_env(model, o.cpus_per_run, o.gpus_per_run)})
+            for model in sorted({st.spec.model for st in states})}
+        pending = {tasks[st.spec.model].remote(st.spec, str(runs_dir), o.cpus_per_run): st
                    for st in states if st.state == "queued"}
         next_print = 0.0
         while pending:

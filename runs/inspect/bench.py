@@ -52,7 +52,7 @@ from pets_torch.mpc import PROPAGATIONS, MPCPlanner, PlannerConfig
 from pets_torch.tasks import TASKS, make_task
 from pets_torch.tasks.task import Task
 from runs.argtypes import CleanParser, finite_float, nonnegative_int, positive_int, widths
-from runs.launch.models import MODELS, default_threads, model_entry
+from runs.launch.models import MODELS, model_entry, share_gpu_with_jax
 from runs.launch.overrides import PlannerOverrides, override_planner
 from runs.launch.presets import PRESET_NAMES, Preset, get_preset, make_model, on_device
 
@@ -440,13 +440,6 @@ def check_device(device: str) -> None:
                          "use --device cpu")
 
 
-def share_gpu_with_jax(device: str) -> None:
-    """Before jax is imported: on a GPU, let XLA allocate as it goes instead of taking 75% of
-    the memory at start, which would leave torch's planner short (an explicit setting wins)."""
-    if device == "cuda":
-        os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
-
-
 def device_name(device: str) -> str:
     """The hardware behind ``device``, for the report's first line."""
     if device == "cuda":
@@ -557,7 +550,7 @@ def main(argv: Sequence[str] | None = None) -> None:
           f"per plan) P={c.num_particles} H={c.horizon} iters={c.cem.iterations} {c.propagation}")
     results = {}
     for name in models:
-        threads = args.threads if args.threads is not None else default_threads(name)
+        threads = model_entry(name).threads(args.threads)
         with torch_threads(threads):
             try:
                 r = results[name] = bench(name, args.task, preset, args.repeats, args.warmup,

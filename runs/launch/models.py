@@ -4,6 +4,13 @@ A model is one :class:`ModelEntry` in :data:`MODELS`: where its config lives in 
 it is built, and how many torch threads it runs with. The command lines, the presets, the
 benchmark and the comparison read it from here, so a further model needs no list of its own
 elsewhere (only its config in the presets, which hold every model's hyperparameters).
+
+Its entry is also the one thread policy of a run of the model: torch's threads
+(:meth:`ModelEntry.threads`), whether XLA's work stays on one thread
+(:meth:`ModelEntry.one_xla_thread`) and the environment a worker process gets for it
+(:meth:`ModelEntry.worker_env`); the runner, the tools that load a run's model, the benchmark
+and the sweep's Ray workers all apply it from here, with :data:`XLA_SHARED_GPU` where torch and
+JAX share a GPU.
 """
 from __future__ import annotations
 
@@ -44,6 +51,31 @@ class ModelEntry:
     check: Callable[[Any, PlannerConfig], None] = _no_check
     """``check(config, planner)`` raises ValueError where the planner cannot drive the model, so
     a command line fails before any run starts, not at the first plan."""
+
+    def threads(self, flag: int | None) -> int | None:
+        """torch threads for ``--threads flag``: the flag, else :attr:`default_threads`."""
+        return flag if flag is not None else self.default_threads
+
+    def one_xla_thread(self, flag: int | None, shared: bool = False) -> bool:
+        """Whether a run of ``--threads flag`` keeps XLA's work to one thread
+        (:func:`keep_xla_to_one_thread`): only a model that :attr:`uses_xla`, and only with
+        ``--threads 1`` or, ``shared``, on a machine that other runs share (Ray's workers), since
+        XLA sizes its pool from the machine, not from the run. The model's default thread count
+        on a machine of its own leaves XLA's pool as it is."""
+        return self.uses_xla and (flag == 1 or shared)
+
+    def worker_env(self, threads: int, gpu: bool) -> dict[str, str]:
+        """Environment of a process not started yet that runs this model on ``threads`` CPUs
+        beside other runs (a Ray worker): OpenMP's threads and, for a model that uses XLA, its
+        work on one thread (:meth:`one_xla_thread` of a shared machine; XLA ignores
+        ``OMP_NUM_THREADS`` and has no flag for its pool's size) and, on a ``gpu``,
+        :data:`XLA_SHARED_GPU`."""
+        env = {"OMP_NUM_THREADS": str(threads)}
+        if self.one_xla_thread(threads, shared=True):
+            env["XLA_FLAGS"] = XLA_ONE_THREAD
+        if gpu and self.uses_xla:
+            env.update(XLA_SHARED_GPU)
+        return env
 
 
 def _ensemble(task: Task, config: Any, streams: Streams, device: str) -> DynamicsModel:
@@ -115,6 +147,11 @@ def build_model(name: str, task: Task, config: Any, streams: Streams,
 XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false"
 """The XLA flag that runs XLA:CPU's work on the calling thread instead of its own pool."""
 
+XLA_SHARED_GPU = {"XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
+"""What JAX is told, before it is imported, where torch uses the same GPU: allocate as it goes,
+instead of taking 75% of the memory at start and leaving torch's planner (or another run on the
+GPU: Ray's fractions share a GPU, not its memory) short."""
+
 
 def keep_xla_to_one_thread() -> bool:
     """Add :data:`XLA_ONE_THREAD` to ``XLA_FLAGS`` so that an epinet run of ``--threads 1``
@@ -134,11 +171,12 @@ def default_threads(name: str) -> int | None:
 
 
 def one_xla_thread(threads_flag: int | None, model: str | None) -> bool:
-    """Whether ``--threads threads_flag`` asks XLA for one thread too: ``--threads 1`` given for
-    a model that computes with JAX (:attr:`ModelEntry.uses_xla`; ``model`` None: not known yet,
-    so as if it did). A model's default thread count leaves XLA's pool as it is."""
-    return threads_flag == 1 and (model is None or model not in MODELS
-                                  or model_entry(model).uses_xla)
+    """Whether ``--threads threads_flag`` asks XLA for one thread too
+    (:meth:`ModelEntry.one_xla_thread` of model ``model``; None or a model not registered: not
+    known yet, so as any registered model would)."""
+    if model is not None and model in MODELS:
+        return MODELS[model].one_xla_thread(threads_flag)
+    return any(entry.one_xla_thread(threads_flag) for entry in MODELS.values())
 
 
 def use_cpu_threads(threads: int | None, xla_too: bool) -> None:
@@ -149,3 +187,11 @@ def use_cpu_threads(threads: int | None, xla_too: bool) -> None:
         torch.set_num_threads(threads)
     if xla_too:
         keep_xla_to_one_thread()
+
+
+def share_gpu_with_jax(device: str) -> None:
+    """Before jax is imported: on a GPU (``device`` ``cuda``), :data:`XLA_SHARED_GPU` (a
+    setting already in the environment wins)."""
+    if device == "cuda":
+        for key, value in XLA_SHARED_GPU.items():
+            os.environ.setdefault(key, value)

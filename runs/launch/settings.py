@@ -68,8 +68,8 @@ class RunSettings:
     device has no bfloat16 matmuls in hardware (:func:`pets_torch.precision.planning_dtype`)."""
     one_core: bool = False
     """``--threads 1`` given for a model that computes with JAX: its XLA work stays on one
-    thread too (:func:`runs.launch.models.keep_xla_to_one_thread`); the model's default thread count
-    leaves XLA's pool as it is."""
+    thread too (:meth:`runs.launch.models.ModelEntry.one_xla_thread`); the model's default
+    thread count leaves XLA's pool as it is."""
     preset_before: Preset | None = None
     """The task's preset before the command line's overrides; the run's name tags each setting
     in which the run differs from it (:attr:`run_name`). None: the name tags nothing."""
@@ -251,14 +251,14 @@ def from_args(launcher: Launcher, args: argparse.Namespace, argv: Sequence[str],
     config, asked = preset.model_config(args.model), before[1].model_config(args.model)
     entry = model_entry(args.model)
     entry.check(config, preset.planner)
-    threads = args.threads if args.threads is not None else entry.default_threads
+    threads = entry.threads(args.threads)
     fallback = args.dtype == "auto" and asked.planning_dtype != config.planning_dtype
     return RunSettings(launcher=launcher, task=task, model=args.model, preset_name=args.preset,
                        preset=preset, seed=args.seed, device=args.device, threads=threads,
                        eval_every=args.eval_every, out=args.out, progress=not args.no_progress,
                        argv=tuple(argv), record_video=args.record_video,
                        tensorboard=not args.no_tensorboard, dtype_fallback=fallback,
-                       one_core=args.threads == 1 and entry.uses_xla, preset_before=before[1],
+                       one_core=entry.one_xla_thread(args.threads), preset_before=before[1],
                        episode_length_before=before[0].episode_length)
 
 
