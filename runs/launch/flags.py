@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from pets_torch.mpc import PROPAGATIONS, SPREAD_EPISODES
-from pets_torch.optimizers import OPTIMIZERS, POPULATION_PER_ELITE
+from pets_torch.optimizers import OPTIMIZERS
 from pets_torch.precision import DTYPES
 from pets_torch.tasks import TASKS
 from pets_torch.uncertainty import BONUS_KINDS
@@ -100,7 +100,7 @@ def help_values() -> dict[str, str]:
         "noise_beta": preset_values(lambda p: p.optimizer("icem").noise_beta),
         "cem_std": preset_values(lambda p: p.optimizer("cem").init_std_scale),
         "icem_std": preset_values(lambda p: p.optimizer("icem").init_std_scale),
-        "per_elite": str(POPULATION_PER_ELITE),
+        "elite_fraction": preset_values(lambda p: p.planner.cem.elite_fraction),
         "replan_every": preset_values(lambda p: p.planner.replan_every),
         "max_train_steps": preset_values(_model_field("max_train_steps")),
         "value_discount": f"{ValueConfig.discount:g}",
@@ -165,8 +165,8 @@ class LauncherFlags:
     """scale of the std each plan's sampling starts from, 1 = PETS's (high - low) / 4
     (default: the preset's, CEM {cem_std}; iCEM {icem_std})"""
     population: int | None = flag(type=positive_int, group="planner")
-    """CEM candidates per iteration, one elite per {per_elite} of them (default: the
-    preset's)"""
+    """CEM candidates per iteration, of which the optimiser's elite fraction
+    ({elite_fraction}) are its elites (default: the preset's)"""
     particles: int | None = flag(type=positive_int, group="planner")
     """particles per candidate, a multiple of the ensemble size (default: the preset's)"""
     horizon: int | None = flag(type=positive_int, group="planner")
