@@ -175,6 +175,19 @@ def test_summary_csv_is_numbers_and_summary_md_says_its_spread(tmp_path):
                      "| 3.0 (3.0–3.0) | 5.5 (5.0–6.0) | – | – |")
 
 
+def test_a_table_reads_the_first_trials_of_a_longer_run(tmp_path):
+    """Over 2 trials, a run of 4 counts its trials 0-2: its best and final return are trial 2's."""
+    run = tmp_path / "run"
+    run.mkdir()
+    rows = ["trial,return,wall_s,train_s,plan_ms_per_step,eval_return"]
+    rows += [f"{t},{10 * t},{t},1,5," for t in range(5)]
+    (run / "trials.csv").write_text("\n".join(rows) + "\n")
+    row = summary.summary_values("ensemble", [run], 170.0, trials=2)
+    assert row.metrics["best_return"] == row.metrics["final_return"] == [20.0]
+    assert row.metrics["wall_s"] == [2.0] and row.metrics["train_s"] == [2.0]
+    assert summary.summary_values("ensemble", [run], 170.0).metrics["final_return"] == [40.0]
+
+
 def test_a_setting_that_cannot_run_fails_before_any_run_starts(tmp_path, capsys):
     """The epinet takes 7 particles, the ensemble's 5 members do not: neither runs."""
     err = usage_error(compare.main, ["--env", "cartpole", "--models", "epinet,ensemble",

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import math
 import statistics
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,12 +41,14 @@ def summarise(model: str, runs: list[Path], target: float) -> dict[str, str]:
     return summary_values(model, runs, target).cells()
 
 
-def summary_values(model: str, runs: list[Path], target: float) -> Summary:
-    """One table row: best/final return, trials and wall time to target, costs."""
+def summary_values(model: str, runs: list[Path], target: float,
+                   trials: int | None = None) -> Summary:
+    """One table row: best/final return, trials and wall time to target, costs; over each
+    run's first ``trials`` MPC trials (None: all)."""
     best, final, reach, reach_s, wall, train, plan = [], [], [], [], [], [], []
     best_eval, eval_reach, region = [], [], []
     for run in runs:
-        rows = read_trials(run / TRIALS)
+        rows = first_rows(run, trials)
         mpc = rows[1:]
         share = region_pct(rows)
         if share is not None:
@@ -78,6 +81,13 @@ def summary_values(model: str, runs: list[Path], target: float) -> Summary:
         # a task with a marked region (the noisy TV's band): the share of MPC steps there
         **({"region_pct": region} if region else {}),
     }, len(runs))
+
+
+def first_rows(run: Path, trials: int | None) -> list[dict[str, str]]:
+    """The rows of ``run``'s ``trials.csv`` up to MPC trial ``trials`` (None: all): a table
+    over runs of N trials reads N of a reused run that went on further."""
+    rows = read_trials(run / TRIALS)
+    return rows if trials is None else rows[:trials + 1]
 
 
 def run_seed(run: Path) -> int | str:
@@ -160,8 +170,10 @@ def write_tables(out: Path, rows: list[Summary]) -> None:
     (out / "summary.md").write_text("\n".join(lines) + "\n")
 
 
-def plot_curves(out: Path, runs: dict[str, list[Path]], title: str) -> Path:
-    """``learning_curves.png``: mean return per trial with the min-max band over seeds."""
+def plot_curves(out: Path, runs: dict[str, list[Path]], title: str,
+                trials: Mapping[str, int] | None = None) -> Path:
+    """``learning_curves.png``: mean return per trial with the min-max band over seeds, each
+    label's runs up to its ``trials`` (none given: all their trials)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -170,14 +182,15 @@ def plot_curves(out: Path, runs: dict[str, list[Path]], title: str) -> Path:
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for label, dirs in runs.items():
-        curves = [[float(r["return"]) for r in read_trials(d / TRIALS)] for d in dirs]
+        logs = [first_rows(d, (trials or {}).get(label)) for d in dirs]
+        curves = [[float(r["return"]) for r in rows] for rows in logs]
         n = min(len(c) for c in curves)
         arr = np.array([c[:n] for c in curves])
         x = np.arange(n)
         line, = ax.plot(x, arr.mean(0), label=f"{label} (mean of {len(dirs)})")
         ax.fill_between(x, arr.min(0), arr.max(0), alpha=0.2)
-        evals = [{int(r["trial"]): float(r["eval_return"]) for r in read_trials(d / TRIALS)
-                  if r.get("eval_return")} for d in dirs]
+        evals = [{int(r["trial"]): float(r["eval_return"]) for r in rows if r.get("eval_return")}
+                 for rows in logs]
         shared = sorted(set.intersection(*(set(e) for e in evals)))
         if shared:  # evaluation episodes, planned without the bonus
             ax.plot(shared, [statistics.mean(e[t] for e in evals) for t in shared], "o--",
