@@ -144,7 +144,7 @@ def test_the_sweep_refuses_to_resume_a_checkpoint_that_would_run_code(finished_r
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    assert reuse.find_resumable_run(runs_dir, sweep_spec.argv, sweep_spec.settings) == run
+    assert reuse.find_resumable_run(runs_dir, sweep_spec.settings) == run
     with pytest.raises(ray_runs.RunFailed) as failed:
         ray_runs.execute_run(sweep_spec, str(runs_dir), 1)
     _refusal(str(failed.value), LAUNCHER.prog, run, "exec")

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from runs.drive import compare, summary
-from runs.rundir import read_trials
+from runs.drive import compare, reuse, summary
+from runs.rundir import COMPARE_ARGV, read_trials
 from usage import usage_error
 
 TINY = ["--episode-length", "10", "--population", "20", "--particles", "5", "--horizon", "4",
@@ -145,6 +145,62 @@ def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
     ]
     assert [run.label for run in planned] == ["ensemble β=0", "ensemble β=0.5", "epinet β=0",
                                               "epinet β=0.5"]
+
+
+def _on_disk(runs_dir: Path, name: str, config: dict, argv: list[str], rows: int,
+             checkpoint: bool = True) -> Path:
+    """A run directory as compare and sweep leave one: tag, argv, config, ``rows`` trials."""
+    run = runs_dir / name
+    run.mkdir(parents=True)
+    (run / COMPARE_ARGV).write_text(json.dumps(argv))
+    (run / "argv.json").write_text(json.dumps([*argv, "--out", str(runs_dir), "--no-progress"]))
+    (run / "config.json").write_text(json.dumps(config, indent=2))
+    lines = ["trial,return,wall_s,train_s,plan_ms_per_step,eval_return"]
+    lines += [f"{t},{10 * t},{t},1,5," for t in range(rows)]
+    (run / "trials.csv").write_text("\n".join(lines) + "\n")
+    if checkpoint:
+        (run / "checkpoint.pt").write_bytes(b"")
+    return run
+
+
+def test_a_run_is_found_by_its_settings_not_its_command_line(tmp_path):
+    """A directory an older version wrote (its tag's flags in another order, its config.json
+    under older names, made on another device) is the planned run; a run of more trials is
+    reused for fewer, not resumed to fewer; one of another setting is neither."""
+    [run] = compare.plan_runs(_args("--trials", "3", "--", "--horizon", "4"), Path("r"))
+    old = {**run.config, "device": "cuda"}
+    del old["planner"]["index_spread_weight"]  # added since, at the value older runs had
+    old["model_config"]["inference_dtype"] = old["model_config"].pop("planning_dtype")
+    tag = ["--env", "cartpole", "--horizon", "4", "--model", "ensemble", "--seed", "0",
+           "--trials", "3", "--preset", "fast"]
+    found = _on_disk(tmp_path / "a", "old", old, tag, 4)
+    assert reuse.find_finished_run(tmp_path / "a", run.config, 3) == found
+    assert reuse.find_finished_run(tmp_path / "a", run.config, 4) is None
+    assert reuse.find_resumable_run(tmp_path / "a", run.config) == found
+
+    longer = _on_disk(tmp_path / "b", "longer", {**run.config, "trials": 5}, tag, 6)
+    assert reuse.find_finished_run(tmp_path / "b", run.config, 3) == longer
+    _on_disk(tmp_path / "c", "cut", {**run.config, "trials": 5}, tag, 3)
+    assert reuse.find_finished_run(tmp_path / "c", run.config, 3) is None
+    assert reuse.find_resumable_run(tmp_path / "c", run.config) is None  # it would go on to 5
+
+    other = {**run.config, "planner": {**run.config["planner"], "horizon": 5}}
+    _on_disk(tmp_path / "d", "other", other, tag, 4)
+    assert reuse.find_finished_run(tmp_path / "d", run.config, 3) is None
+    assert reuse.find_resumable_run(tmp_path / "d", run.config) is None
+
+
+def test_a_restart_removes_only_starts_killed_before_their_first_checkpoint(tmp_path):
+    """Tagged directories of the run without a checkpoint go; its partial run, another run's
+    start, and an untagged start (a launcher's own) stay."""
+    [run, seed1] = compare.plan_runs(_args("--seeds", "0,1", "--trials", "3"), Path("r"))
+    stale = _on_disk(tmp_path, "stale", run.config, list(run.argv), 1, checkpoint=False)
+    partial = _on_disk(tmp_path, "partial", run.config, list(run.argv), 2)
+    other = _on_disk(tmp_path, "other", seed1.config, list(seed1.argv), 1, checkpoint=False)
+    mine = _on_disk(tmp_path, "mine", run.config, list(run.argv), 1, checkpoint=False)
+    (mine / COMPARE_ARGV).unlink()
+    assert reuse.remove_stale_starts(tmp_path, run.config) == [stale]
+    assert not stale.exists() and partial.is_dir() and other.is_dir() and mine.is_dir()
 
 
 def test_summary_csv_is_numbers_and_summary_md_says_its_spread(tmp_path):

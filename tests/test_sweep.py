@@ -14,6 +14,7 @@ from runs import rundir
 from runs.drive import compare, ray_runs, reuse, sweep
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
+from runs.launch.settings import resolve
 from runs.rundir import read_trials
 from usage import usage_error
 
@@ -175,53 +176,14 @@ def test_bad_flags_are_one_line_and_exit_2(tmp_path, capsys, flags, message):
     assert not (tmp_path / "runs").exists()  # refused before anything was written
 
 
-def test_canonical_argv_ignores_flag_order_but_not_values():
-    a = ["--env", "cartpole", "--seed", "1", "--trials", "5", "--eval-every", "2", "--no-tensorboard"]
-    b = ["--no-tensorboard", "--eval-every=2", "--trials", "5", "--env", "cartpole", "--seed", "1"]
-    assert reuse.canonical_argv(a) == reuse.canonical_argv(b)
-    assert reuse.canonical_argv(a) != reuse.canonical_argv([*a[:3], "2", *a[4:]])
-    # negative values stay with their flag; a repeated flag keeps its order (the last one wins)
-    assert reuse.canonical_argv(["--epistemic-bonus", "-0.5"]) == (("--epistemic-bonus", "-0.5"),)
-    assert (reuse.canonical_argv(["--seed", "1", "--seed", "2"])
-            != reuse.canonical_argv(["--seed", "2", "--seed", "1"]))
-
-
-def _fake_run(runs_dir: Path, name: str, argv: list[str], rows: int, settings: dict,
-              checkpoint: bool = True) -> Path:
-    """A run directory as the launcher leaves it: tag, config, ``rows`` trials, checkpoint."""
-    run = runs_dir / name
-    run.mkdir(parents=True)
-    (run / rundir.COMPARE_ARGV).write_text(json.dumps(argv))
-    (run / "config.json").write_text(json.dumps(settings))
-    (run / "argv.json").write_text(json.dumps(argv))
-    lines = ["trial,return"] + [f"{t},{-t}" for t in range(rows)]
-    (run / "trials.csv").write_text("\n".join(lines) + "\n")
-    if checkpoint:
-        (run / rundir.CHECKPOINT).write_bytes(b"")
-    return run
-
-
-def test_reuse_and_resume_match_the_flags_in_any_order(tmp_path):
-    settings = {"seed": 1}
-    sweep_order = ["--env", "cartpole", "--seed", "1", "--trials", "3", "--eval-every", "2",
-                   "--threads", "1"]
-    compare_order = ["--env", "cartpole", "--seed", "1", "--trials", "3", "--threads", "1",
-                     "--eval-every", "2"]
-    done = _fake_run(tmp_path, "done", sweep_order, 4, settings)
-    assert reuse.find_finished_run(tmp_path, compare_order, 3, settings) == done
-    assert reuse.find_finished_run(tmp_path, compare_order, 3, {"seed": 2}) is None
-    assert reuse.find_finished_run(tmp_path, compare_order, 4, settings) is None  # unfinished
-    assert reuse.find_resumable_run(tmp_path, compare_order, settings) == done
-
-
-def test_a_restart_removes_only_starts_killed_before_their_first_checkpoint(tmp_path):
-    argv = ["--env", "cartpole", "--seed", "0", "--trials", "3"]
-    stale = _fake_run(tmp_path, "stale", argv, 1, {}, checkpoint=False)
-    partial = _fake_run(tmp_path, "partial", argv, 2, {})
-    other = _fake_run(tmp_path, "other", [*argv[:3], "1", *argv[4:]], 1, {}, checkpoint=False)
-    reordered = ["--trials", "3", "--seed", "0", "--env", "cartpole"]
-    assert reuse.remove_stale_starts(tmp_path, reordered) == [stale]
-    assert not stale.exists() and partial.is_dir() and other.is_dir()
+def test_a_run_is_the_same_run_but_where_it_ran_and_how_long():
+    """Equal but the device; the trial count only where it is asked to be ignored."""
+    saved = {"task": "cartpole", "env_id": "x", "seed": 1, "trials": 3, "device": "cuda"}
+    assert reuse.same_run(saved, {**saved, "device": "cpu"})
+    assert not reuse.same_run(saved, {**saved, "seed": 2})
+    assert not reuse.same_run(saved, {**saved, "trials": 2})
+    assert reuse.same_run(saved, {**saved, "trials": 2}, any_trials=True)
+    assert not reuse.same_run(saved, {k: v for k, v in saved.items() if k != "seed"})
 
 
 def test_launcher_flags_are_the_sweeps_own_and_reach_every_run():
@@ -240,12 +202,11 @@ def test_launcher_flags_are_the_sweeps_own_and_reach_every_run():
 
 
 def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
-    """The tags (compare_argv.json) that existing sweeps wrote: a plan must build command lines
-    that match them, so a restarted sweep finds every run again, and compare's for the same
-    run (``--eval-every`` is the sweep's own flag, as compare's, placed where compare puts it;
-    reuse compares the flags in any order, so tags written with it among the launcher flags
-    still match). Without --trials each task's preset count is written out (paper: cartpole
-    50, mountain car 30)."""
+    """The command lines (compare_argv.json, argv.json) that existing sweeps launched: a plan
+    builds the same ones, and compare's for the same run (``--eval-every`` is the sweep's own
+    flag, as compare's, placed where compare puts it; a tag written with it among the launcher
+    flags is the same run, found by its settings). Without --trials each task's preset count
+    is written out (paper: cartpole 50, mountain car 30)."""
     s = sweep.parse_settings(["--envs", "cartpole,mountain_car", "--epistemic-bonus", "0,0.25",
                               "--seeds", "1", "--cpus-per-run", "2", "--preset", "paper",
                               "--population", "30", "--eval-every", "2", "--", "--horizon", "4"])
@@ -261,7 +222,8 @@ def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
     ]
     on_disk = ["--env", "cartpole", *head, "50", "--population", "30", "--eval-every", "2",
                "--horizon", "4", "--threads", "2"]  # as sweeps wrote it before
-    assert reuse.canonical_argv(on_disk) == reuse.canonical_argv(planned[0])
+    assert reuse.same_run(resolve(LAUNCHERS["cartpole"], on_disk).config(),
+                          sweep.plan_runs(s)[0].settings)
     assert [spec.trials for spec in sweep.plan_runs(s)] == [50, 50, 30, 30]
 
 

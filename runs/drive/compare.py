@@ -149,9 +149,9 @@ def trial_line(run: PlannedRun) -> Callable[[TrialResult], None]:
 
 
 def run_or_reuse(run: PlannedRun, runs_dir: Path) -> Path:
-    """The directory of a finished run made with the same flags and settings; else the run,
-    resumed from the checkpoint of an interrupted one, or started."""
-    done = find_finished_run(runs_dir, list(run.argv), run.trials, run.config)
+    """The directory of a finished run of the same settings; else the run, resumed from the
+    checkpoint of an interrupted one, or started."""
+    done = find_finished_run(runs_dir, run.config, run.trials)
     if done is not None:
         print(f"reusing {done}", file=sys.stderr)
         return done
@@ -186,9 +186,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     runs: dict[str, list[Path]] = {}
     for run in planned:
         runs.setdefault(run.label, []).append(run_or_reuse(run, runs_dir))
+    trials = {run.label: run.trials for run in planned}  # a reused run may have more
     target = args.target if args.target is not None else task_target(args.env, planned)
-    write_tables(out, [summary_values(m, dirs, target) for m, dirs in runs.items()])
-    plot_curves(out, runs, f"{args.env} ({args.preset} preset)")
+    write_tables(out, [summary_values(m, dirs, target, trials[m]) for m, dirs in runs.items()])
+    plot_curves(out, runs, f"{args.env} ({args.preset} preset)", trials)
     print((out / "summary.md").read_text())
     print(f"results: {out}")
 

@@ -1,6 +1,6 @@
 """The launcher command line of each run that compare, sweep and reproduce plan, built in one
-place: a finished run is reused when the command line in its tag (``compare_argv.json``)
-equals the one built today, so every tool must build the same one for the same run."""
+place, so every tool launches the same run with the same one (a run is found again by its
+settings, :mod:`runs.drive.reuse`; its tag ``compare_argv.json`` records the command line)."""
 from __future__ import annotations
 
 import argparse
@@ -86,8 +86,9 @@ def run_argv(env: str, model: str, bonus: str, seed: str, trials: int, preset: s
              threads: int | None = None) -> list[str]:
     """One run's launcher flags: the run itself, ``flags`` (further launcher flags, in their
     order), then the bonus, ``--eval-every`` and ``--threads`` where they are not their
-    defaults. ``bonus`` and ``seed`` go in as typed. The order is that of the tags of runs
-    already on disk: reuse compares flags in any order, yet a tag is written as built."""
+    defaults. ``bonus`` and ``seed`` go in as typed. The order is that of the runs already on
+    disk (their ``argv.json`` and ``compare_argv.json``): a run planned today is launched with
+    the very command line of the same run before."""
     argv = ["--env", env, "--model", model, "--seed", seed, "--preset", preset,
             "--trials", str(trials), *flags]
     if float(bonus):
@@ -101,7 +102,7 @@ def run_argv(env: str, model: str, bonus: str, seed: str, trials: int, preset: s
 
 def _verbatim(check: Callable[[str], Any]) -> Callable[[str], str]:
     """An argparse type: ``text`` checked by ``check`` and kept as typed, because it goes into
-    the runs' command lines verbatim (what reuse matches on)."""
+    the runs' command lines verbatim."""
     def parse(text: str) -> str:
         check(text)
         return text

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import torch
 
-from runs.drive.reuse import canonical_argv, launch_argv, tagged_runs, tagger, trial_rows
+from runs.drive.reuse import launch_argv, run_configs, same_run, tagger, trial_rows
 from runs.launch import runner
 from runs.launch.models import XLA_ONE_THREAD
 from runs.launch.owners import ALL_LAUNCHERS
@@ -35,8 +35,8 @@ class RunSpec:
     """Key of :data:`runs.launch.owners.ALL_LAUNCHERS` that accepts ``env``."""
     argv: tuple[str, ...]
     """The launcher command line (:func:`runs.drive.plan.run_argv`, written to
-    ``compare_argv.json``); ``--out`` and ``--no-progress`` are added only when the run is
-    launched."""
+    ``compare_argv.json`` as the record of what was planned); ``--out`` and ``--no-progress``
+    are added only when the run is launched."""
     trials: int
     """MPC trials, so a finished run has ``trials + 1`` rows (trial 0 is the random rollout)."""
     settings: dict = field(compare=False, hash=False)
@@ -157,13 +157,13 @@ def check_fits(cpus_per_run: int, gpus_per_run: float) -> str | None:
 
 
 def _refresh(states: list[RunState], runs_dir: Path, started: float) -> None:
-    """Find the directories of runs still in flight; a tag written since the sweep started
-    means the run's task has begun."""
-    tagged = tagged_runs(runs_dir)
+    """Find the directories of runs still in flight (by their settings); a tag written since
+    the sweep started means the run's task has begun."""
+    found = run_configs(runs_dir)
     for st in states:
         if st.state not in ("queued", "running"):
             continue
-        dirs = tagged.get(canonical_argv(st.spec.argv), [])
+        dirs = [d for d, saved in found if same_run(saved, st.spec.settings)]
         if not dirs:
             continue
         # several: stale starts killed before a checkpoint; the latest written is live

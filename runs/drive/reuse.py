@@ -1,69 +1,58 @@
-"""Which run of a planned command line is already on disk: a finished one to reuse, an
+"""Which run of a planned run's settings is already on disk: a finished one to reuse, an
 interrupted one to resume, or a start killed before its first checkpoint to clear away; the
-one logic of ``runs.compare`` and ``runs.sweep`` (on each Ray worker) alike."""
+one logic of ``runs.compare`` and ``runs.sweep`` (on each Ray worker) alike.
+
+A run on disk is the planned run when its ``config.json`` (read under today's names,
+:func:`runs.rundir.read_config`) equals the planned settings but where it ran
+(:data:`runs.rundir.IGNORED_SETTINGS`); a finished run of more trials than planned is reused
+too. The ``compare_argv.json`` tag is kept as the record of the command line a run was planned
+with and of when its start or resume began, not as the key."""
 from __future__ import annotations
 
 import shutil
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from runs.rundir.atomic import write_file
-from runs.rundir.config import upgrade_config
+from runs.rundir.config import IGNORED_SETTINGS, read_config
 from runs.rundir.errors import RunFileError
-from runs.rundir.json_files import argv_bytes, read_argv, read_json
+from runs.rundir.json_files import argv_bytes
 from runs.rundir.names import ARGV, CHECKPOINT, COMPARE_ARGV, CONFIG, TRIALS
 from runs.rundir.trials import read_trials
 
-
-def canonical_argv(argv: Sequence[str]) -> tuple[tuple[str, ...], ...]:
-    """``argv`` as its flags with their values, sorted by flag: two command lines that differ
-    only in the order of their flags (``--seed 1 --trials 5`` and ``--trials 5 --seed 1``, or
-    ``--trials=5``) launch the same run. A repeated flag keeps its order (the last one wins)."""
-    items: list[list[str]] = []
-    for tok in argv:
-        if tok.startswith("--"):
-            items.append(tok.split("=", 1))
-        elif items:
-            items[-1].append(tok)
-        else:  # a positional value before any flag
-            items.append([tok])
-    return tuple(sorted((tuple(i) for i in items), key=lambda item: item[0]))
+Config = Mapping[str, Any]
 
 
-def find_finished_run(runs_dir: Path, argv: Sequence[str], trials: int, settings: dict) -> Path | None:
-    """A run in ``runs_dir`` launched with ``argv`` (flags in any order) whose trials all
-    finished and whose ``config.json`` equals ``settings`` (a preset may have changed since)."""
+def same_run(saved: Config, planned: Config, any_trials: bool = False) -> bool:
+    """Whether a run of ``config.json`` ``saved`` is the planned run of ``planned``: equal but
+    where it ran, and with ``any_trials`` but its trial count too (which only ends the loop:
+    the first N trials of a longer run are those of a run of N)."""
+    def key(config: Config) -> dict[str, Any]:
+        return {k: v for k, v in config.items()
+                if k not in IGNORED_SETTINGS and not (any_trials and k == "trials")}
+
+    return key(saved) == key(planned)
+
+
+def run_configs(runs_dir: Path) -> list[tuple[Path, dict[str, Any]]]:
+    """Every directory in ``runs_dir`` with its ``config.json``, in name order; one without a
+    readable config (not a run, or one from a crafted file) is left out."""
     if not runs_dir.is_dir():
-        return None
-    wanted = canonical_argv(argv)
-    for run in sorted(runs_dir.iterdir()):
-        meta, trials_csv, config = run / COMPARE_ARGV, run / TRIALS, run / CONFIG
-        if not (meta.is_file() and trials_csv.is_file()):
-            continue
-        try:  # read as data; a tag or config that is not what compare writes is not a match
-            if canonical_argv(read_argv(meta)) != wanted or upgrade_config(read_json(config)) != settings:
-                continue
-        except RunFileError:
-            continue
-        if len(read_trials(trials_csv)) >= trials + 1:
-            return run
-    return None
-
-
-def tagged_runs(runs_dir: Path) -> dict[tuple, list[Path]]:
-    """Run directories in ``runs_dir`` by the command line in their tag
-    (:func:`canonical_argv`: flag order does not matter)."""
-    found: dict[tuple, list[Path]] = {}
-    if not runs_dir.is_dir():
-        return found
+        return []
+    found = []
     for run in sorted(runs_dir.iterdir()):
         try:
-            argv = canonical_argv(read_argv(run / COMPARE_ARGV))
-        except ValueError:  # not a tagged run, or its tag is being written
+            found.append((run, read_config(run / CONFIG)))
+        except RunFileError:
             continue
-        found.setdefault(argv, []).append(run)
     return found
+
+
+def matching_runs(runs_dir: Path, config: Config, any_trials: bool = False) -> list[Path]:
+    """The directories in ``runs_dir`` of the run of ``config`` (:func:`same_run`)."""
+    return [run for run, saved in run_configs(runs_dir) if same_run(saved, config, any_trials)]
 
 
 def trial_rows(run: Path) -> list[dict[str, str]]:
@@ -74,53 +63,52 @@ def trial_rows(run: Path) -> list[dict[str, str]]:
         return []
 
 
-def find_resumable_run(runs_dir: Path, argv: Sequence[str], settings: dict) -> Path | None:
-    """An unfinished run made with ``argv`` and ``settings`` that has a checkpoint to continue
-    from; the one furthest along if there are several."""
-    best, best_rows = None, -1
-    for run in tagged_runs(runs_dir).get(canonical_argv(argv), []):
-        if not ((run / CHECKPOINT).is_file() and (run / ARGV).is_file()):
-            continue  # killed before its first checkpoint: nothing to continue
-        try:
-            if upgrade_config(read_json(run / CONFIG)) != settings:
-                continue
-        except RunFileError:
-            continue
-        rows = len(trial_rows(run))
-        if rows > best_rows:
-            best, best_rows = run, rows
-    return best
+def find_finished_run(runs_dir: Path, config: Config, trials: int) -> Path | None:
+    """A run of ``config`` in ``runs_dir`` (any trial count) that has finished ``trials`` MPC
+    trials or more."""
+    return next((run for run in matching_runs(runs_dir, config, any_trials=True)
+                 if len(trial_rows(run)) >= trials + 1), None)
 
 
-def remove_stale_starts(runs_dir: Path, argv: Sequence[str]) -> list[Path]:
-    """Delete the directories of starts of ``argv`` killed before their first checkpoint (they
-    hold nothing a restart could continue, and would leave the fresh start a suffixed name);
-    returns what was deleted. Only tagged directories without ``checkpoint.pt`` qualify."""
-    stale = [run for run in tagged_runs(runs_dir).get(canonical_argv(argv), [])
-             if not (run / CHECKPOINT).exists()]
+def find_resumable_run(runs_dir: Path, config: Config) -> Path | None:
+    """An unfinished run of ``config`` (its trial count too: a resume goes on to the count it
+    was started with) that has a checkpoint to continue from; the one furthest along if there
+    are several."""
+    resumable = [run for run in matching_runs(runs_dir, config)
+                 if (run / CHECKPOINT).is_file() and (run / ARGV).is_file()]
+    # max keeps the first of equals: the first in name order, as the runs are listed
+    return max(resumable, key=lambda run: len(trial_rows(run)), default=None)
+
+
+def remove_stale_starts(runs_dir: Path, config: Config) -> list[Path]:
+    """Delete the directories of starts of ``config`` killed before their first checkpoint
+    (they hold nothing a restart could continue, and would leave the fresh start a suffixed
+    name); returns what was deleted. Only directories tagged by compare or sweep
+    (``compare_argv.json``) without ``checkpoint.pt`` qualify: a launcher's own start is left."""
+    stale = [run for run in matching_runs(runs_dir, config)
+             if (run / COMPARE_ARGV).is_file() and not (run / CHECKPOINT).exists()]
     for run in stale:
         shutil.rmtree(run, ignore_errors=True)
     return stale
 
 
-def launch_argv(runs_dir: Path, argv: Sequence[str], settings: dict, what: str
-                ) -> list[str]:
-    """The launcher command line that goes on with the planned run ``argv`` (``settings``: its
+def launch_argv(runs_dir: Path, argv: Sequence[str], config: Config, what: str) -> list[str]:
+    """The launcher command line that goes on with the planned run ``argv`` (``config``: its
     resolved ``config.json``) in ``runs_dir``: ``--resume`` of its interrupted run furthest
     along, else ``argv`` itself with ``--out runs_dir``, after clearing the starts killed
     before their first checkpoint. Says which on stderr, naming the run ``what``."""
-    partial = find_resumable_run(runs_dir, argv, settings)
+    partial = find_resumable_run(runs_dir, config)
     if partial is not None:
         print(f"resuming {what} in {partial}", file=sys.stderr)
         return ["--resume", str(partial), "--no-progress"]
-    for stale in remove_stale_starts(runs_dir, argv):
+    for stale in remove_stale_starts(runs_dir, config):
         print(f"removed {stale}: started and stopped before its first checkpoint", file=sys.stderr)
     print(f"running {what}", file=sys.stderr)
     return [*argv, "--out", str(runs_dir), "--no-progress"]
 
 
 def tagger(argv: Sequence[str]) -> Callable[[Path], None]:
-    """The ``on_start`` hook that tags a fresh run directory with the planned ``argv``
-    (``compare_argv.json``), by which :func:`find_finished_run` finds it again."""
+    """The ``on_start`` hook that tags a started or resumed run directory with the planned
+    ``argv`` (``compare_argv.json``): what was asked, and by its time when this start began."""
     tag = argv_bytes(list(argv))
     return lambda run_dir: write_file(run_dir / COMPARE_ARGV, tag)

@@ -1,9 +1,9 @@
 """``python -m runs.sweep``: every (task, model, bonus, seed) as one Ray task, on one machine or
 a cluster.
 
-Each run writes the run directory its launcher writes, under ``--out/runs``, tagged with
-``compare_argv.json`` as ``runs.compare`` tags its runs, so compare and the results tools read
-the sweep's runs unchanged. The launchers' flags (``--population``, ``--horizon``, ...) go to
+Each run writes the run directory its launcher writes, under ``--out/runs``, found again by
+its settings as ``runs.compare`` finds its own (:mod:`runs.drive.reuse`), so compare and the
+results tools read the sweep's runs unchanged. The launchers' flags (``--population``, ``--horizon``, ...) go to
 every run, as its own or after ``--``, but those it sets for each run itself
 (:data:`runs.drive.plan.OWNED_FLAGS`), which it refuses after ``--``. Restarting a killed
 sweep with the same command skips the finished runs and resumes the others from their
@@ -191,18 +191,20 @@ def write_summaries(s: SweepSettings, states: list[RunState], out: Path) -> dict
     written = {}
     for env in s.envs:
         runs: dict[str, list[Path]] = {}
+        trials: dict[str, int] = {}  # a reused run may have more
         for st in states:
             if st.spec.env == env and st.state in ("done", "reused") and st.run_dir is not None:
                 label = model_label(st.spec.model, st.spec.bonus, s.bonuses)
                 runs.setdefault(label, []).append(st.run_dir)
+                trials[label] = st.spec.trials
         if not runs:
             continue
         where = out / env
         where.mkdir(parents=True, exist_ok=True)
         target = compare.TARGETS.get(env, float("inf"))
-        summary.write_tables(where, [summary.summary_values(m, dirs, target)
+        summary.write_tables(where, [summary.summary_values(m, dirs, target, trials[m])
                                       for m, dirs in runs.items()])
-        summary.plot_curves(where, runs, f"{env} ({s.preset} preset)")
+        summary.plot_curves(where, runs, f"{env} ({s.preset} preset)", trials)
         written[env] = where / "summary.md"
     return written
 
@@ -218,7 +220,7 @@ def run_sweep(s: SweepSettings, argv: Sequence[str]) -> int:
     started = record.stat().st_mtime
     states = [RunState(spec) for spec in specs]
     for st in states:
-        done = find_finished_run(runs_dir, list(st.spec.argv), st.spec.trials, st.spec.settings)
+        done = find_finished_run(runs_dir, st.spec.settings, st.spec.trials)
         if done is not None:
             st.state, st.run_dir = "reused", done
     t0 = time.perf_counter()
