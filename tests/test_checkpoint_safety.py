@@ -17,7 +17,7 @@ import pytest
 import torch
 
 from pets_torch.loop import Hooks, Streams, run_pets
-from runs.drive import ray_runs, reuse, sweep
+from runs.drive import plan, ray_runs, reuse, sweep
 from runs.inspect import convert_checkpoint, evaluate, video
 from runs.inspect.run_model import state_arrays
 from runs.launch import runner
@@ -54,12 +54,12 @@ def _launcher(argv):
 
 
 @pytest.fixture(scope="module")
-def sweep_spec(tmp_path_factory) -> sweep.RunSpec:
+def sweep_spec(tmp_path_factory) -> plan.PlannedRun:
     """The sweep's plan of one tiny cartpole ensemble run of 2 trials."""
     out = tmp_path_factory.mktemp("sweep")
     flags = ["--envs", "cartpole", "--models", "ensemble", "--seeds", "0", "--trials", "2",
              "--cpus-per-run", "1", "--out", str(out), "--", *TINY]
-    [spec] = sweep.plan_runs(sweep.parse_settings(flags))
+    [spec] = plan.plan_runs(sweep.parse_settings(flags).grid, sweep.PROG)
     return spec
 
 
@@ -144,7 +144,7 @@ def test_the_sweep_refuses_to_resume_a_checkpoint_that_would_run_code(finished_r
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    assert reuse.find_resumable_run(runs_dir, sweep_spec.settings) == run
+    assert reuse.find_resumable_run(runs_dir, sweep_spec.config) == run
     with pytest.raises(ray_runs.RunFailed) as failed:
         ray_runs.execute_run(sweep_spec, str(runs_dir), 1)
     _refusal(str(failed.value), LAUNCHER.prog, run, "exec")

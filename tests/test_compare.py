@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from runs.drive import compare, reuse, summary
+from runs.drive import compare, plan, reuse, summary
 from runs.rundir import COMPARE_ARGV, read_trials
 from usage import usage_error
 
@@ -87,16 +87,17 @@ def test_an_interrupted_run_is_resumed_in_place(tmp_path, capsys, monkeypatch):
     assert returns[0] == returns[1]  # resumed to the same results
 
 
-def _args(*argv: str):
-    return compare.build_parser().parse_args(["--env", "cartpole", "--seeds", "0", *argv])
+def _plan(*argv: str) -> list[plan.PlannedRun]:
+    """What the comparison of ``argv`` (cartpole, seed 0 unless told) plans."""
+    p = compare.build_parser()
+    return compare.plan(p, p.parse_args(["--env", "cartpole", "--seeds", "0", *argv]))
 
 
 def test_the_default_out_is_named_from_the_resolved_settings():
     """Another comparison gets another directory; the same one (other threads, flags in
     another order, a flag at its default) finds its runs again."""
     def out(*argv: str):
-        args = _args(*argv)
-        return compare.default_out("cartpole", compare.plan_runs(args, Path("r")))
+        return compare.default_out("cartpole", _plan(*argv))
 
     base = out("--horizon", "5", "--trials", "3")
     assert re.fullmatch(r"results/compare-cartpole-[0-9a-f]{8}", base.as_posix())
@@ -111,9 +112,8 @@ def test_the_default_out_is_named_from_the_resolved_settings():
 def test_launcher_flags_are_the_launchers_own_and_reach_every_run():
     from runs.launch.flags import flag_keywords
 
-    args = _args("--population", "30", "--epinet-hidden", "15,15", "--no-tensorboard",
-                 "--dtype", "auto", "--models", "ensemble,epinet")
-    [ens, epi] = compare.plan_runs(args, Path("r"))
+    [ens, epi] = _plan("--population", "30", "--epinet-hidden", "15,15", "--no-tensorboard",
+                       "--dtype", "auto", "--models", "ensemble,epinet")
     assert list(epi.argv) == [
         "--env", "cartpole", "--model", "epinet", "--seed", "0", "--preset", "fast",
         "--trials", "15", "--population", "30", "--epinet-hidden", "15,15", "--no-tensorboard"]
@@ -122,18 +122,17 @@ def test_launcher_flags_are_the_launchers_own_and_reach_every_run():
     helps = {a.option_strings[0]: a.help for a in compare.build_parser()._actions
              if a.option_strings}
     keywords = flag_keywords()
-    passed = [f for f in keywords if f not in compare.OWNED_FLAGS]
+    passed = [f for f in keywords if f not in plan.OWNED_FLAGS]
     assert "--population" in passed and "--episode-length" in passed
     assert all(helps[f] == keywords[f]["help"] for f in passed)
 
 
 def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
-    """The tags (compare_argv.json) that existing runs were written with: a plan must build the
-    very same command lines, in the same order, so every such run is still found."""
-    args = _args("--models", "ensemble,epinet", "--epistemic-bonus", "0,0.5", "--seeds", "3",
-                 "--trials", "4", "--eval-every", "2", "--threads", "1", "--population", "30",
-                 "--no-tensorboard", "--dtype", "auto", "--", "--horizon", "4")
-    planned = compare.plan_runs(args, Path("r"))
+    """The command lines (argv.json, compare_argv.json) that existing runs were launched with:
+    a plan launches the same run with the very same one, in the same order."""
+    planned = _plan("--models", "ensemble,epinet", "--epistemic-bonus", "0,0.5", "--seeds", "3",
+                    "--trials", "4", "--eval-every", "2", "--threads", "1", "--population", "30",
+                    "--no-tensorboard", "--dtype", "auto", "--", "--horizon", "4")
     head = ["--env", "cartpole", "--model"]
     tail = ["--seed", "3", "--preset", "fast", "--trials", "4", "--population", "30",
             "--no-tensorboard", "--horizon", "4"]
@@ -143,8 +142,8 @@ def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
         [*head, "epinet", *tail, "--eval-every", "2", "--threads", "1"],
         [*head, "epinet", *tail, "--epistemic-bonus", "0.5", "--eval-every", "2", "--threads", "1"],
     ]
-    assert [run.label for run in planned] == ["ensemble β=0", "ensemble β=0.5", "epinet β=0",
-                                              "epinet β=0.5"]
+    assert [run.row for run in planned] == ["ensemble β=0", "ensemble β=0.5", "epinet β=0",
+                                            "epinet β=0.5"]
 
 
 def _on_disk(runs_dir: Path, name: str, config: dict, argv: list[str], rows: int,
@@ -167,7 +166,7 @@ def test_a_run_is_found_by_its_settings_not_its_command_line(tmp_path):
     """A directory an older version wrote (its tag's flags in another order, its config.json
     under older names, made on another device) is the planned run; a run of more trials is
     reused for fewer, not resumed to fewer; one of another setting is neither."""
-    [run] = compare.plan_runs(_args("--trials", "3", "--", "--horizon", "4"), Path("r"))
+    [run] = _plan("--trials", "3", "--", "--horizon", "4")
     old = {**run.config, "device": "cuda"}
     del old["planner"]["index_spread_weight"]  # added since, at the value older runs had
     old["model_config"]["inference_dtype"] = old["model_config"].pop("planning_dtype")
@@ -193,7 +192,7 @@ def test_a_run_is_found_by_its_settings_not_its_command_line(tmp_path):
 def test_a_restart_removes_only_starts_killed_before_their_first_checkpoint(tmp_path):
     """Tagged directories of the run without a checkpoint go; its partial run, another run's
     start, and an untagged start (a launcher's own) stay."""
-    [run, seed1] = compare.plan_runs(_args("--seeds", "0,1", "--trials", "3"), Path("r"))
+    [run, seed1] = _plan("--seeds", "0,1", "--trials", "3")
     stale = _on_disk(tmp_path, "stale", run.config, list(run.argv), 1, checkpoint=False)
     partial = _on_disk(tmp_path, "partial", run.config, list(run.argv), 2)
     other = _on_disk(tmp_path, "other", seed1.config, list(seed1.argv), 1, checkpoint=False)
@@ -201,6 +200,20 @@ def test_a_restart_removes_only_starts_killed_before_their_first_checkpoint(tmp_
     (mine / COMPARE_ARGV).unlink()
     assert reuse.remove_stale_starts(tmp_path, run.config) == [stale]
     assert not stale.exists() and partial.is_dir() and other.is_dir() and mine.is_dir()
+
+
+def test_a_reused_run_of_more_trials_is_tabled_over_the_trials_asked(tmp_path):
+    """Runs of 2 trials: a reused run of 4 counts its first 2 in the table and the plot."""
+    planned = _plan("--seeds", "0,1", "--trials", "2")
+    dirs = [_on_disk(tmp_path / "runs", f"s{i}", run.config, list(run.argv), rows)
+            for i, (run, rows) in enumerate(zip(planned, (3, 5)))]
+    summary_md = plan.write_summary(tmp_path, list(zip(planned, dirs)))
+    with (tmp_path / "summary.csv").open() as f:
+        [row] = list(csv.DictReader(f))
+    assert row["final_return_max"] == row["best_return_max"] == "20"  # trial 2's, not 4's
+    assert row["wall_s_max"] == "2"
+    assert "| ensemble | 2 | 20.0 (20.0–20.0) |" in summary_md.read_text()
+    assert (tmp_path / "learning_curves.png").stat().st_size > 1000
 
 
 def test_summary_csv_is_numbers_and_summary_md_says_its_spread(tmp_path):
@@ -271,7 +284,7 @@ def test_targets_come_from_the_task_registry():
     # cartpole's 170 is the project's bar, the PETS tasks' are the published figures
     # (runs/data/published_pets.json), mountain car's 1 is the goal's +100 paid at all. The
     # gymnasium variants (inverted_pendulum, *_gym) have none, so compare has no default there.
-    assert compare.TARGETS == {"cartpole": 170.0, "reacher3d": -40.0, "pusher": -67.0,
+    assert plan.TARGETS == {"cartpole": 170.0, "reacher3d": -40.0, "pusher": -67.0,
                                "halfcheetah": 7000.0, "mountain_car": 1.0,
                                "mountain_car_tv": 1.0}
 
@@ -279,11 +292,9 @@ def test_targets_come_from_the_task_registry():
 def test_the_target_is_not_scored_on_episodes_of_another_length(capsys):
     """Cartpole's 170 is a return over 200 steps: a comparison of 50-step episodes scores no
     run against it, and says why."""
-    whole = compare.plan_runs(_args(), Path("r"))
-    assert compare.task_target("cartpole", whole) == 170.0
+    assert plan.task_target("cartpole", _plan()) == 170.0
     assert capsys.readouterr().err == ""
-    short = compare.plan_runs(_args("--episode-length", "50"), Path("r"))
-    assert compare.task_target("cartpole", short) == float("inf")
+    assert plan.task_target("cartpole", _plan("--episode-length", "50")) == float("inf")
     assert capsys.readouterr().err == (
         "note: the target return 170 is for 200-step episodes; these are 50 steps, so no run "
         "is scored against it (give --target R)\n")

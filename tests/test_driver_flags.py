@@ -122,6 +122,20 @@ def test_an_ambiguous_abbreviation_is_the_launchers_error(driver, tmp_path, caps
     assert err.startswith("python -m runs.cartpole: error: ambiguous option: --e could match"), err
 
 
+@pytest.mark.parametrize("driver", DRIVERS)
+@pytest.mark.parametrize("flags, first, second", [
+    (["--epistemic-bonus", "0.5,0.50"], "β=0.5 s0", "β=0.50 s0"),
+    (["--seeds", "0,00"], "β=0 s0", "β=0 s00"),
+])
+def test_two_runs_of_equal_settings_are_refused(driver, tmp_path, capsys, flags, first, second):
+    """Typed apart, planned alike: one run, which the table would count twice."""
+    main, _ = DRIVERS[driver]
+    err = usage_error(main, ["--seeds", "0", *flags, "--out", str(tmp_path)], capsys)
+    assert err == (f"python -m runs.{driver}: error: cartpole ensemble {first} and cartpole "
+                   f"ensemble {second} are the same run (equal settings)")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_compare_refuses_a_seed_listed_twice(tmp_path, capsys):
     err = usage_error(compare.main, ["--seeds", "0,1,0", "--out", str(tmp_path)], capsys)
     assert err == "python -m runs.compare: error: --seeds lists '0' twice"

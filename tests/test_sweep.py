@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from runs import rundir
-from runs.drive import compare, ray_runs, reuse, sweep
+from runs.drive import compare, plan, ray_runs, reuse, sweep
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.settings import resolve
@@ -39,6 +39,11 @@ def _reference(out: Path, seed: int, trials: int, extra: list[str], model: str =
                    ["--model", model, "--seed", str(seed), "--trials", str(trials), *extra,
                     "--threads", "1", "--out", str(out), "--no-progress"])
     return read_trials(run / "trials.csv")
+
+
+def _plan(flags: list[str]) -> list[plan.PlannedRun]:
+    """What the sweep of ``flags`` plans."""
+    return plan.plan_runs(sweep.parse_settings(flags).grid, sweep.PROG)
 
 
 def _results(rows: list[dict]) -> list[dict]:
@@ -129,12 +134,12 @@ def test_failing_run_is_reported_and_the_others_finish(tmp_path):
     # short): the sweep resumes it and the launcher fails inside the run; seed 1 must finish.
     flags = ["--envs", "cartpole", "--seeds", "0,1", "--trials", "1", "--out", str(tmp_path),
              "--", *TINY]
-    spec = next(s for s in sweep.plan_runs(sweep.parse_settings(flags)) if s.seed == "0")
+    spec = next(s for s in _plan(flags) if s.seed == "0")
     run = tmp_path / "runs" / "cartpole-ensemble-tsinf-icem-fast-s0"
     run.mkdir(parents=True)
     (run / rundir.COMPARE_ARGV).write_text(json.dumps(list(spec.argv)))
     (run / "argv.json").write_text(json.dumps([*spec.argv, "--out", str(run.parent), "--no-progress"]))
-    (run / "config.json").write_text(json.dumps(spec.settings, indent=2))
+    (run / "config.json").write_text(json.dumps(spec.config, indent=2))
     (run / "checkpoint.pt").write_bytes(b"cut short")
 
     proc = _sweep(tmp_path, "0,1", 1, TINY)
@@ -191,10 +196,10 @@ def test_launcher_flags_are_the_sweeps_own_and_reach_every_run():
 
     s = sweep.parse_settings(["--envs", "cartpole", "--seeds", "0", "--trials", "2",
                               "--population", "30", "--eval-every", "2", "--", "--horizon", "4"])
-    assert s.extra == ("--population", "30", "--horizon", "4") and s.eval_every == 2
-    [spec] = sweep.plan_runs(s)
-    assert spec.settings["planner"]["cem"]["population"] == 30 and spec.settings["eval_every"] == 2
-    assert spec.settings["planner"]["horizon"] == 4
+    assert s.grid.flags == ("--population", "30", "--horizon", "4") and s.grid.eval_every == 2
+    [spec] = plan.plan_runs(s.grid, sweep.PROG)
+    assert spec.config["planner"]["cem"]["population"] == 30 and spec.config["eval_every"] == 2
+    assert spec.config["planner"]["horizon"] == 4
     helps = {a.option_strings[0]: a.help for a in sweep.build_parser()._actions if a.option_strings}
     assert helps["--preset"] == flag_keywords()["--preset"]["help"]
     assert helps["--population"] == flag_keywords()["--population"]["help"]
@@ -213,7 +218,8 @@ def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
     flags = ["--population", "30", "--horizon", "4"]
     head = ["--model", "ensemble", "--seed", "1", "--preset", "paper", "--trials"]
     tail = ["--eval-every", "2", "--threads", "2"]
-    planned = [list(spec.argv) for spec in sweep.plan_runs(s)]
+    runs = plan.plan_runs(s.grid, sweep.PROG)
+    planned = [list(spec.argv) for spec in runs]
     assert planned == [
         ["--env", "cartpole", *head, "50", *flags, *tail],
         ["--env", "cartpole", *head, "50", *flags, "--epistemic-bonus", "0.25", *tail],
@@ -222,9 +228,8 @@ def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
     ]
     on_disk = ["--env", "cartpole", *head, "50", "--population", "30", "--eval-every", "2",
                "--horizon", "4", "--threads", "2"]  # as sweeps wrote it before
-    assert reuse.same_run(resolve(LAUNCHERS["cartpole"], on_disk).config(),
-                          sweep.plan_runs(s)[0].settings)
-    assert [spec.trials for spec in sweep.plan_runs(s)] == [50, 50, 30, 30]
+    assert reuse.same_run(resolve(LAUNCHERS["cartpole"], on_disk).config(), runs[0].config)
+    assert [spec.trials for spec in runs] == [50, 50, 30, 30]
 
 
 def test_the_workers_keep_xla_to_the_runs_cpus():
@@ -241,8 +246,8 @@ def test_a_sweep_runs_a_custom_env_as_runs_custom_does(tmp_path):
     custom = ["--env-id", "Pendulum-v1", "--reward", "runs.examples.pendulum:pendulum_reward"]
     s = sweep.parse_settings(["--envs", "custom", "--seeds", "0", "--trials", "1", "--", *custom,
                               *TINY])
-    [spec] = sweep.plan_runs(s)
-    assert (spec.launcher, spec.settings["task"]) == ("custom", "custom_pendulum_v1")
+    [spec] = plan.plan_runs(s.grid, sweep.PROG)
+    assert (spec.env, spec.config["task"]) == ("custom", "custom_pendulum_v1")
     run = Path(ray_runs.execute_run(spec, str(tmp_path / "runs"), 1))
     assert run.name == "custom_pendulum_v1-ensemble-tsinf-fast-pop20-h5-len10-s0"
     ref = subprocess.run([sys.executable, "-m", "runs.custom", *custom, *TINY, "--trials", "1",

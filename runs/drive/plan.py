@@ -1,14 +1,32 @@
-"""The launcher command line of each run that compare, sweep and reproduce plan, built in one
-place, so every tool launches the same run with the same one (a run is found again by its
-settings, :mod:`runs.drive.reuse`; its tag ``compare_argv.json`` records the command line)."""
+"""The one planner of compare and sweep: their grid of (task, model, bonus, seed) runs, each
+turned into the launcher command line it is given and the settings that command line resolves
+to (:func:`plan_runs`), before any run starts; the launcher flags they take and refuse; and the
+table and plot over the finished runs (:func:`write_summary`), with one target rule and one
+title. compare executes the planned runs in its own process, sweep on Ray; both find a
+finished or interrupted run by its settings (:mod:`runs.drive.reuse`)."""
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 from collections.abc import Callable, Collection, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
-from runs.launch.flags import add_flag, flag_keywords
+from pets_torch.tasks import TASKS, make_task
+from runs.argtypes import csv_of, finite_float, nonnegative_int
+from runs.drive.summary import plot_curves, summary_values, write_tables
+from runs.launch.flags import add_flag, flag_keywords, model_name
+from runs.launch.models import MODELS
+from runs.launch.owners import launcher_for
+from runs.launch.settings import RunSettings, fail, resolve
+from runs.rundir.config import IGNORED_SETTINGS
 
+TARGETS: dict[str, float] = {name: entry.target_return for name, entry in TASKS.items()
+                             if entry.target_return is not None}
+"""Return that counts as reached, per task, for the ``trials_to_*`` and ``wall_s_to_*`` columns
+(:attr:`pets_torch.tasks.TaskEntry.target_return`)."""
 OWNED_FLAGS: dict[str, str] = {
     "--env": "use --env",
     "--model": "use --models",
@@ -61,26 +79,6 @@ def refuse_owned_flags(parser: argparse.ArgumentParser, tokens: Sequence[str], t
         parser.error(f"'{name}' after -- {what} set by {tool} for every run; {hints[flag]}")
 
 
-def repeated_value(values: Sequence[str]) -> str | None:
-    """The first value that ``values`` (a comma-separated option, as typed) lists twice."""
-    return next((v for v in values if values.count(v) > 1), None)
-
-
-def model_label(model: str, bonus: str, bonuses: Sequence[str]) -> str:
-    """A run's row in compare's and sweep's tables: the model, with its bonus unless every
-    run is plain PETS (``bonuses`` are all the bonuses the tool runs, as typed)."""
-    return model if all(not float(b) for b in bonuses) else f"{model} β={bonus}"
-
-
-def preset_trials(launcher: Any, env: str, model: str, preset: str, flags: Sequence[str]) -> int:
-    """The trial count of ``env``'s ``preset`` for ``model`` with ``flags``: what compare and
-    sweep run when ``--trials`` is not given, written out so that a run's tag says it."""
-    from runs.launch.runner import resolved_settings  # the launchers import torch
-
-    probe = ["--env", env, "--model", model, "--preset", preset, *flags]
-    return int(resolved_settings(launcher, probe)["trials"])
-
-
 def run_argv(env: str, model: str, bonus: str, seed: str, trials: int, preset: str,
              flags: Sequence[str] = (), eval_every: int = 0,
              threads: int | None = None) -> list[str]:
@@ -111,11 +109,32 @@ def _verbatim(check: Callable[[str], Any]) -> Callable[[str], str]:
     return parse
 
 
+def add_grid_options(parser: argparse.ArgumentParser) -> None:
+    """The options of a :class:`RunGrid` but its tasks, which compare and sweep share, and the
+    target return of their tables (:func:`write_summary`)."""
+    parser.add_argument("--models", type=csv_of(model_name), default=["ensemble"],
+                        help=f"comma-separated, from: {', '.join(MODELS)} (default: ensemble)")
+    parser.add_argument("--epistemic-bonus", type=csv_of(finite_float), default=["0"],
+                        metavar="BETAS", help="comma-separated BETA values; every model runs "
+                        "with each (default: 0)")
+    parser.add_argument("--seeds", type=csv_of(nonnegative_int), default=["0", "1", "2"],
+                        help="comma-separated (default: 0,1,2)")
+    add_flag(parser, "--preset")
+    add_flag(parser, "--eval-every")
+    add_flag(parser, "--trials", help="MPC trials per run (default: each task's preset's)")
+    parser.add_argument("--target", type=finite_float, default=None,
+                        help="return counted as reached in the tables (default: per task, "
+                        "cartpole 170; none for episodes of another length than the task's)")
+
+
 def add_launcher_flags(parser: argparse.ArgumentParser,
-                       owned: Collection[str]) -> tuple[str, ...]:
+                       owned: Collection[str] = tuple(OWNED_FLAGS)) -> tuple[str, ...]:
     """Add every launcher flag but ``owned`` to ``parser`` as the launchers define it
-    (:mod:`runs.launch.flags`: the same type, choices and help), its value kept as typed; returns
-    their names, for :func:`given_flags`."""
+    (:mod:`runs.launch.flags`: the same type, choices and help), its value kept as typed, and
+    the flags after ``--``; their names are ``launcher_flags``' default, for
+    :func:`given_flags`, and returned."""
+    parser.add_argument("extra", nargs="*",
+                        help="further launcher flags after --, passed to every run")
     group = parser.add_argument_group("launcher flags", "passed to every run (defaults: the "
                                       "launchers')")
     # the launchers' own table, so a flag added to them reaches compare and sweep unchanged
@@ -124,6 +143,7 @@ def add_launcher_flags(parser: argparse.ArgumentParser,
     for name in names:
         check = keywords[name].get("type")
         add_flag(group, name, **({} if check is None else {"type": _verbatim(check)}))
+    parser.set_defaults(launcher_flags=names)
     return names
 
 
@@ -150,3 +170,156 @@ def flag_value(argv: Sequence[str], flag: str) -> str | None:
         elif tok.startswith(flag + "="):
             value = tok.split("=", 1)[1]
     return value
+
+
+@dataclass(frozen=True)
+class RunGrid:
+    """What one compare or sweep command asks to run: every task with every model, bonus and
+    seed, with the same launcher flags."""
+
+    envs: tuple[str, ...]
+    """Task names (a launcher's ``--env`` value, or ``custom``)."""
+    models: tuple[str, ...]
+    """Dynamics models, from :data:`runs.launch.models.MODELS`."""
+    bonuses: tuple[str, ...]
+    """``--epistemic-bonus`` values as typed: they go into each run's command line verbatim."""
+    seeds: tuple[str, ...]
+    """Seeds as typed (non-negative integers)."""
+    preset: str
+    """A name of :data:`runs.launch.presets.PRESET_NAMES`."""
+    trials: int | None
+    """MPC trials per run; None takes each task's preset count (written into the command line)."""
+    flags: tuple[str, ...] = ()
+    """Further launcher flags for every run: those given as the tool's own options, then those
+    after ``--``."""
+    eval_every: int = 0
+    """Every this many trials an evaluation episode planned without the bonus (0: none)."""
+    threads: int | None = None
+    """torch CPU threads per run; None keeps each model's default."""
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """One (task, model, bonus, seed) run of a grid, resolved before any run starts."""
+
+    env: str
+    """The task name, for the launcher that runs or resumes it."""
+    model: str
+    bonus: str
+    """As typed."""
+    seed: str
+    """As typed."""
+    row: str
+    """The run's row in the tables: the model, with the bonus where a grid has several."""
+    argv: tuple[str, ...]
+    """The launcher flags (:func:`run_argv`); ``--out`` and ``--no-progress`` are added only
+    when the run is launched."""
+    settings: RunSettings = field(compare=False, repr=False)
+    """What ``argv`` resolves to (:func:`runs.launch.settings.resolve`)."""
+
+    @property
+    def trials(self) -> int:
+        """MPC trials, so a finished run has ``trials + 1`` rows (trial 0 is the random rollout)."""
+        return self.settings.preset.trials
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The ``config.json`` the run writes; a run on disk with it is this run
+        (:func:`runs.drive.reuse.same_run`)."""
+        return self.settings.config()
+
+    @property
+    def label(self) -> str:
+        """The run in one line of progress: task, model, bonus and seed."""
+        return f"{self.env} {self.model} β={self.bonus} s{self.seed}"
+
+
+def grid_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace,
+                   envs: Sequence[str], tool: str, threads: int | None,
+                   instead: Mapping[str, str] | None = None) -> RunGrid:
+    """The grid of a tool's parsed ``args`` (:func:`add_grid_options`, :func:`add_launcher_flags`)
+    over ``envs``, with ``threads`` per run; its launcher flags are those given as the tool's
+    own options, then those after ``--``. A comma-separated option that lists a value twice, or
+    a flag after ``--`` that the tool sets itself (:func:`refuse_owned_flags`), exits 2 with
+    one line."""
+    lists = {"--envs": envs, "--models": args.models, "--epistemic-bonus": args.epistemic_bonus,
+             "--seeds": args.seeds}
+    for flag, values in lists.items():
+        dup = next((v for v in values if values.count(v) > 1), None)
+        if dup is not None:
+            parser.error(f"{flag} lists '{dup}' twice")
+    refuse_owned_flags(parser, args.extra, tool, instead)
+    flags = (*given_flags(args, args.launcher_flags), *args.extra)
+    return RunGrid(tuple(envs), tuple(args.models), tuple(args.epistemic_bonus),
+                   tuple(args.seeds), args.preset, args.trials, flags, args.eval_every, threads)
+
+
+def plan_runs(grid: RunGrid, prog: str) -> list[PlannedRun]:
+    """Every run of ``grid``, tasks first, then models, bonuses and seeds, each resolved and
+    checked: a setting that cannot run exits 2 here with the launcher's one-line error, and
+    two runs of equal settings (bonuses ``0.5,0.50``) with ``prog``'s, before any run starts.
+    Without ``grid.trials``, each task's preset count for the model is written into the runs'
+    command lines. A run's row is its model, with its bonus unless every run is plain PETS."""
+    planned = []
+    plain = all(not float(b) for b in grid.bonuses)
+    for env in grid.envs:
+        launcher = launcher_for(env)
+        for model in grid.models:
+            probe = ["--env", env, "--model", model, "--preset", grid.preset, *grid.flags]
+            trials = grid.trials or resolve(launcher, probe).preset.trials
+            for bonus in grid.bonuses:
+                for seed in grid.seeds:
+                    argv = run_argv(env, model, bonus, seed, trials, grid.preset, grid.flags,
+                                    grid.eval_every, grid.threads)
+                    planned.append(PlannedRun(env, model, bonus, seed,
+                                              model if plain else f"{model} β={bonus}",
+                                              tuple(argv), resolve(launcher, argv)))
+    seen: dict[str, PlannedRun] = {}
+    for run in planned:
+        key = json.dumps(where_free(run.config), sort_keys=True)
+        if key in seen:
+            fail(prog, f"{seen[key].label} and {run.label} are the same run (equal settings)")
+        seen[key] = run
+    return planned
+
+
+def where_free(config: Mapping[str, Any]) -> dict[str, Any]:
+    """``config`` without the settings that say where a run ran
+    (:data:`runs.rundir.IGNORED_SETTINGS`)."""
+    return {k: v for k, v in config.items() if k not in IGNORED_SETTINGS}
+
+
+def task_target(env: str, planned: Sequence[PlannedRun]) -> float:
+    """The task's target return (:data:`TARGETS`), or infinity (no run reaches it) where the
+    task has none (a custom env), or with a note where the runs' episodes are not the task's
+    length: a return over other episodes is not comparable with it."""
+    target = TARGETS.get(env, float("inf"))
+    if target == float("inf"):
+        return target
+    length = planned[0].settings.task.episode_length if planned else None
+    task_length = make_task(env).episode_length
+    if length is not None and length != task_length:
+        print(f"note: the target return {target:g} is for {task_length}-step episodes; these "
+              f"are {length} steps, so no run is scored against it (give --target R)",
+              file=sys.stderr)
+        return float("inf")
+    return target
+
+
+def write_summary(where: Path, finished: Sequence[tuple[PlannedRun, Path]],
+                  target: float | None = None) -> Path:
+    """The table (``summary.csv``, ``summary.md``) and learning curves over ``finished``, the
+    runs of one task with their directories, in ``where``: a row per :attr:`PlannedRun.row`,
+    each over its runs' first ``trials`` (a reused run may have more); ``target`` (None: the
+    task's, :func:`task_target`) counts as reached. Returns ``summary.md``'s path."""
+    runs: dict[str, list[Path]] = {}
+    trials: dict[str, int] = {}
+    for run, run_dir in finished:
+        runs.setdefault(run.row, []).append(run_dir)
+        trials[run.row] = run.trials
+    first = finished[0][0]
+    if target is None:
+        target = task_target(first.env, [run for run, _ in finished])
+    write_tables(where, [summary_values(row, dirs, target, trials[row]) for row, dirs in runs.items()])
+    plot_curves(where, runs, f"{first.env} ({first.settings.preset_name} preset)", trials)
+    return where / "summary.md"

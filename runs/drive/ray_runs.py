@@ -7,15 +7,14 @@ import io
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
-from runs.drive.reuse import launch_argv, run_configs, same_run, tagger, trial_rows
-from runs.launch import runner
+from runs.drive.plan import PlannedRun
+from runs.drive.reuse import run_configs, run_or_reuse, same_run, trial_rows
 from runs.launch.models import XLA_ONE_THREAD
-from runs.launch.owners import ALL_LAUNCHERS
 from runs.rundir.names import COMPARE_ARGV, TRIALS
 
 MAX_RETRIES = 2
@@ -23,36 +22,11 @@ MAX_RETRIES = 2
 run's checkpoint, because the task looks for it itself."""
 
 
-@dataclass(frozen=True)
-class RunSpec:
-    """One (task, model, bonus, seed) run of the sweep, as its Ray task gets it."""
-
-    env: str
-    model: str
-    bonus: str
-    seed: str
-    launcher: str
-    """Key of :data:`runs.launch.owners.ALL_LAUNCHERS` that accepts ``env``."""
-    argv: tuple[str, ...]
-    """The launcher command line (:func:`runs.drive.plan.run_argv`, written to
-    ``compare_argv.json`` as the record of what was planned); ``--out`` and ``--no-progress``
-    are added only when the run is launched."""
-    trials: int
-    """MPC trials, so a finished run has ``trials + 1`` rows (trial 0 is the random rollout)."""
-    settings: dict = field(compare=False, hash=False)
-    """The resolved ``config.json`` the run must have to be reused or resumed."""
-
-    @property
-    def label(self) -> str:
-        """The run's line in the progress table."""
-        return f"{self.env} {self.model} β={self.bonus} s{self.seed}"
-
-
 @dataclass
 class RunState:
     """Where one run stands, as the progress table shows it."""
 
-    spec: RunSpec
+    run: PlannedRun
     state: str = "queued"
     """queued, running, done, reused or failed."""
     run_dir: Path | None = None
@@ -82,20 +56,17 @@ class _Tail(io.TextIOBase):
         return lines[-1] if lines else ""
 
 
-def execute_run(spec: RunSpec, runs_dir: str, threads: int) -> str:
-    """One run, as a Ray task's body: resume the run's checkpoint if it has one, else start it;
-    returns the run directory. Raises ``RunFailed`` with a one-line reason."""
+def execute_run(run: PlannedRun, runs_dir: str, threads: int) -> str:
+    """One run, as a Ray task's body (:func:`runs.drive.reuse.run_or_reuse`, as compare runs
+    it): resume the run's checkpoint if it has one, else start it; returns the run directory.
+    Raises ``RunFailed`` with a one-line reason."""
     # A Ray worker is reused across tasks and may keep another task's thread count.
     torch.set_num_threads(threads)
-    l = ALL_LAUNCHERS[spec.launcher]
-    runs = Path(runs_dir)
-    # Looked for here, not in the driver, so Ray's rerun after a lost worker resumes too.
-    argv = launch_argv(runs, spec.argv, spec.settings, spec.label)
-    tag = tagger(spec.argv)
     tail = _Tail(sys.stderr)
     try:
+        # looked for here, not in the driver, so Ray's rerun after a lost worker resumes too
         with contextlib.redirect_stderr(tail), contextlib.redirect_stdout(io.StringIO()):
-            run_dir = runner.main(l, argv, on_start=tag, note_unfinished=False)
+            run_dir = run_or_reuse(run, Path(runs_dir), run.label)
     except SystemExit as err:  # the launcher's one-line flag errors (exit 2), Ctrl-C (130)
         raise RunFailed(tail.last_line() or f"exit code {err.code}") from None
     except Exception as err:  # noqa: BLE001 - any error of the run is reported, not fatal
@@ -163,7 +134,7 @@ def _refresh(states: list[RunState], runs_dir: Path, started: float) -> None:
     for st in states:
         if st.state not in ("queued", "running"):
             continue
-        dirs = [d for d, saved in found if same_run(saved, st.spec.settings)]
+        dirs = [d for d, saved in found if same_run(saved, st.run.config)]
         if not dirs:
             continue
         # several: stale starts killed before a checkpoint; the latest written is live
@@ -189,14 +160,14 @@ def format_table(states: list[RunState], elapsed_s: float) -> str:
     head = (f"sweep {elapsed_s:.0f} s: {len(states)} runs, {counts['done'] + counts['reused']} done "
             f"({counts['reused']} reused), {counts['running']} running, {counts['queued']} queued, "
             f"{counts['failed']} failed")
-    width = max(len(st.spec.label) for st in states)
+    width = max(len(st.run.label) for st in states)
     lines = [head, f"{'run':<{width}}  {'state':<7}  {'trial':>7}  {'return':>10}  directory or error"]
     for st in states:
         rows = trial_rows(st.run_dir) if st.run_dir is not None else []
-        trial = f"{rows[-1]['trial']}/{st.spec.trials}" if rows else "-"
+        trial = f"{rows[-1]['trial']}/{st.run.trials}" if rows else "-"
         ret = f"{float(rows[-1]['return']):.1f}" if rows and rows[-1]["return"] else "-"
         where = st.error if st.state == "failed" else (st.run_dir.name if st.run_dir else "")
-        lines.append(f"{st.spec.label:<{width}}  {st.state:<7}  {trial:>7}  {ret:>10}  {where}")
+        lines.append(f"{st.run.label:<{width}}  {st.state:<7}  {trial:>7}  {ret:>10}  {where}")
     return "\n".join(lines)
 
 
@@ -241,7 +212,7 @@ def run_on_ray(states: list[RunState], runs_dir: Path, started: float, t0: float
         task = ray.remote(execute_run).options(
             num_cpus=o.cpus_per_run, num_gpus=o.gpus_per_run, max_retries=MAX_RETRIES,
             runtime_env={"env_vars": worker_env(o.cpus_per_run, o.gpus_per_run)})
-        pending = {task.remote(st.spec, str(runs_dir), o.cpus_per_run): st
+        pending = {task.remote(st.run, str(runs_dir), o.cpus_per_run): st
                    for st in states if st.state == "queued"}
         next_print = 0.0
         while pending:

@@ -1,6 +1,7 @@
 """Which run of a planned run's settings is already on disk: a finished one to reuse, an
-interrupted one to resume, or a start killed before its first checkpoint to clear away; the
-one logic of ``runs.compare`` and ``runs.sweep`` (on each Ray worker) alike.
+interrupted one to resume, or a start killed before its first checkpoint to clear away; and
+the one body that goes on with a planned run (:func:`run_or_reuse`), in ``runs.compare``'s
+process and on each of ``runs.sweep``'s Ray workers alike.
 
 A run on disk is the planned run when its ``config.json`` (read under today's names,
 :func:`runs.rundir.read_config`) equals the planned settings but where it ran
@@ -15,8 +16,13 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from pets_torch.loop import TrialResult
+from runs.drive.plan import PlannedRun, where_free
+from runs.launch import runner
+from runs.launch.owners import launcher_for
+from runs.launch.settings import resolve
 from runs.rundir.atomic import write_file
-from runs.rundir.config import IGNORED_SETTINGS, read_config
+from runs.rundir.config import read_config
 from runs.rundir.errors import RunFileError
 from runs.rundir.json_files import argv_bytes
 from runs.rundir.names import ARGV, CHECKPOINT, COMPARE_ARGV, CONFIG, TRIALS
@@ -30,8 +36,7 @@ def same_run(saved: Config, planned: Config, any_trials: bool = False) -> bool:
     where it ran, and with ``any_trials`` but its trial count too (which only ends the loop:
     the first N trials of a longer run are those of a run of N)."""
     def key(config: Config) -> dict[str, Any]:
-        return {k: v for k, v in config.items()
-                if k not in IGNORED_SETTINGS and not (any_trials and k == "trials")}
+        return {k: v for k, v in where_free(config).items() if not (any_trials and k == "trials")}
 
     return key(saved) == key(planned)
 
@@ -92,19 +97,18 @@ def remove_stale_starts(runs_dir: Path, config: Config) -> list[Path]:
     return stale
 
 
-def launch_argv(runs_dir: Path, argv: Sequence[str], config: Config, what: str) -> list[str]:
-    """The launcher command line that goes on with the planned run ``argv`` (``config``: its
-    resolved ``config.json``) in ``runs_dir``: ``--resume`` of its interrupted run furthest
-    along, else ``argv`` itself with ``--out runs_dir``, after clearing the starts killed
-    before their first checkpoint. Says which on stderr, naming the run ``what``."""
-    partial = find_resumable_run(runs_dir, config)
+def launch_argv(runs_dir: Path, run: PlannedRun, what: str) -> list[str]:
+    """The launcher command line that goes on with ``run`` in ``runs_dir``: ``--resume`` of its
+    interrupted run furthest along, else its own with ``--out runs_dir``, after clearing the
+    starts killed before their first checkpoint. Says which on stderr, naming the run ``what``."""
+    partial = find_resumable_run(runs_dir, run.config)
     if partial is not None:
         print(f"resuming {what} in {partial}", file=sys.stderr)
         return ["--resume", str(partial), "--no-progress"]
-    for stale in remove_stale_starts(runs_dir, config):
+    for stale in remove_stale_starts(runs_dir, run.config):
         print(f"removed {stale}: started and stopped before its first checkpoint", file=sys.stderr)
     print(f"running {what}", file=sys.stderr)
-    return [*argv, "--out", str(runs_dir), "--no-progress"]
+    return [*run.argv, "--out", str(runs_dir), "--no-progress"]
 
 
 def tagger(argv: Sequence[str]) -> Callable[[Path], None]:
@@ -112,3 +116,16 @@ def tagger(argv: Sequence[str]) -> Callable[[Path], None]:
     ``argv`` (``compare_argv.json``): what was asked, and by its time when this start began."""
     tag = argv_bytes(list(argv))
     return lambda run_dir: write_file(run_dir / COMPARE_ARGV, tag)
+
+
+def run_or_reuse(run: PlannedRun, runs_dir: Path, what: str,
+                 on_trial: Callable[[TrialResult], None] | None = None) -> Path:
+    """The directory of ``run`` in ``runs_dir``: a finished run of its settings, reused; else
+    the run, resumed from the checkpoint of an interrupted one, or started. ``what`` names it in
+    the line on stderr that says which; ``on_trial`` sees each trial run here."""
+    done = find_finished_run(runs_dir, run.config, run.trials)
+    if done is not None:
+        print(f"reusing {done}", file=sys.stderr)
+        return done
+    settings = resolve(launcher_for(run.env), launch_argv(runs_dir, run, what))
+    return runner.run(settings, on_start=tagger(run.argv), on_trial=on_trial)
