@@ -312,6 +312,7 @@ def write_summary(where: Path, finished: Sequence[tuple[PlannedRun, Path]],
     runs of one task with their directories, in ``where``: a row per :attr:`PlannedRun.row`,
     each over its runs' first ``trials`` (a reused run may have more); ``target`` (None: the
     task's, :func:`task_target`) counts as reached. Returns ``summary.md``'s path."""
+    where.mkdir(parents=True, exist_ok=True)
     runs: dict[str, list[Path]] = {}
     trials: dict[str, int] = {}
     for run, run_dir in finished:

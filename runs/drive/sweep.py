@@ -32,7 +32,6 @@ from runs.argtypes import (
     require_writable,
 )
 from runs.drive.plan import (
-    PlannedRun,
     RunGrid,
     add_grid_options,
     add_launcher_flags,
@@ -124,20 +123,6 @@ def parse_settings(argv: Sequence[str] | None) -> SweepSettings:
                          a.out, a.target)
 
 
-def write_summaries(s: SweepSettings, states: list[RunState], out: Path) -> dict[str, Path]:
-    """Per task, compare's table and learning curves of the finished runs, in ``out/<task>/``
-    (:func:`runs.drive.plan.write_summary`); returns the ``summary.md`` written per task."""
-    written = {}
-    for env in s.grid.envs:
-        finished: list[tuple[PlannedRun, Path]] = [
-            (st.run, st.run_dir) for st in states
-            if st.run.env == env and st.state in ("done", "reused") and st.run_dir is not None]
-        if finished:
-            (out / env).mkdir(parents=True, exist_ok=True)
-            written[env] = write_summary(out / env, finished, s.target)
-    return written
-
-
 def run_sweep(s: SweepSettings, argv: Sequence[str]) -> int:
     """Run the sweep to the end; 0 if every run finished, 1 if any failed."""
     planned = plan_runs(s.grid, PROG)
@@ -158,8 +143,11 @@ def run_sweep(s: SweepSettings, argv: Sequence[str]) -> int:
         if stopped is not None:
             return stopped
     print(format_table(states, time.perf_counter() - t0), flush=True)
-    for env, path in write_summaries(s, states, out).items():
-        print(f"{env}: {path}")
+    for env in s.grid.envs:  # each task's table and curves over its finished runs
+        finished = [(st.run, st.run_dir) for st in states if st.run.env == env
+                    and st.state in ("done", "reused") and st.run_dir is not None]
+        if finished:
+            print(f"{env}: {write_summary(out / env, finished, s.target)}")
     failed = [st for st in states if st.state == "failed"]
     for st in failed:
         where = f" (in {st.run_dir})" if st.run_dir is not None else ""
