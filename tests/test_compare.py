@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from runs.drive import compare, summary
-from runs.rundir import read_trials
+from runs.drive import compare, plan, reuse, summary
+from runs.rundir import COMPARE_ARGV, read_trials
 from usage import usage_error
 
 TINY = ["--episode-length", "10", "--population", "20", "--particles", "5", "--horizon", "4",
@@ -87,16 +87,17 @@ def test_an_interrupted_run_is_resumed_in_place(tmp_path, capsys, monkeypatch):
     assert returns[0] == returns[1]  # resumed to the same results
 
 
-def _args(*argv: str):
-    return compare.build_parser().parse_args(["--env", "cartpole", "--seeds", "0", *argv])
+def _plan(*argv: str) -> list[plan.PlannedRun]:
+    """What the comparison of ``argv`` (cartpole, seed 0 unless told) plans."""
+    p = compare.build_parser()
+    return compare.plan(p, p.parse_args(["--env", "cartpole", "--seeds", "0", *argv]))
 
 
 def test_the_default_out_is_named_from_the_resolved_settings():
     """Another comparison gets another directory; the same one (other threads, flags in
     another order, a flag at its default) finds its runs again."""
     def out(*argv: str):
-        args = _args(*argv)
-        return compare.default_out("cartpole", compare.plan_runs(args, Path("r")))
+        return compare.default_out("cartpole", _plan(*argv))
 
     base = out("--horizon", "5", "--trials", "3")
     assert re.fullmatch(r"results/compare-cartpole-[0-9a-f]{8}", base.as_posix())
@@ -111,9 +112,8 @@ def test_the_default_out_is_named_from_the_resolved_settings():
 def test_launcher_flags_are_the_launchers_own_and_reach_every_run():
     from runs.launch.flags import flag_keywords
 
-    args = _args("--population", "30", "--epinet-hidden", "15,15", "--no-tensorboard",
-                 "--dtype", "auto", "--models", "ensemble,epinet")
-    [ens, epi] = compare.plan_runs(args, Path("r"))
+    [ens, epi] = _plan("--population", "30", "--epinet-hidden", "15,15", "--no-tensorboard",
+                       "--dtype", "auto", "--models", "ensemble,epinet")
     assert list(epi.argv) == [
         "--env", "cartpole", "--model", "epinet", "--seed", "0", "--preset", "fast",
         "--trials", "15", "--population", "30", "--epinet-hidden", "15,15", "--no-tensorboard"]
@@ -122,18 +122,17 @@ def test_launcher_flags_are_the_launchers_own_and_reach_every_run():
     helps = {a.option_strings[0]: a.help for a in compare.build_parser()._actions
              if a.option_strings}
     keywords = flag_keywords()
-    passed = [f for f in keywords if f not in compare.OWNED_FLAGS]
+    passed = [f for f in keywords if f not in plan.OWNED_FLAGS]
     assert "--population" in passed and "--episode-length" in passed
     assert all(helps[f] == keywords[f]["help"] for f in passed)
 
 
 def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
-    """The tags (compare_argv.json) that existing runs were written with: a plan must build the
-    very same command lines, in the same order, so every such run is still found."""
-    args = _args("--models", "ensemble,epinet", "--epistemic-bonus", "0,0.5", "--seeds", "3",
-                 "--trials", "4", "--eval-every", "2", "--threads", "1", "--population", "30",
-                 "--no-tensorboard", "--dtype", "auto", "--", "--horizon", "4")
-    planned = compare.plan_runs(args, Path("r"))
+    """The command lines (argv.json, compare_argv.json) that existing runs were launched with:
+    a plan launches the same run with the very same one, in the same order."""
+    planned = _plan("--models", "ensemble,epinet", "--epistemic-bonus", "0,0.5", "--seeds", "3",
+                    "--trials", "4", "--eval-every", "2", "--threads", "1", "--population", "30",
+                    "--no-tensorboard", "--dtype", "auto", "--", "--horizon", "4")
     head = ["--env", "cartpole", "--model"]
     tail = ["--seed", "3", "--preset", "fast", "--trials", "4", "--population", "30",
             "--no-tensorboard", "--horizon", "4"]
@@ -143,8 +142,78 @@ def test_the_runs_command_lines_are_those_of_the_runs_already_on_disk():
         [*head, "epinet", *tail, "--eval-every", "2", "--threads", "1"],
         [*head, "epinet", *tail, "--epistemic-bonus", "0.5", "--eval-every", "2", "--threads", "1"],
     ]
-    assert [run.label for run in planned] == ["ensemble β=0", "ensemble β=0.5", "epinet β=0",
-                                              "epinet β=0.5"]
+    assert [run.row for run in planned] == ["ensemble β=0", "ensemble β=0.5", "epinet β=0",
+                                            "epinet β=0.5"]
+
+
+def _on_disk(runs_dir: Path, name: str, config: dict, argv: list[str], rows: int,
+             checkpoint: bool = True) -> Path:
+    """A run directory as compare and sweep leave one: tag, argv, config, ``rows`` trials."""
+    run = runs_dir / name
+    run.mkdir(parents=True)
+    (run / COMPARE_ARGV).write_text(json.dumps(argv))
+    (run / "argv.json").write_text(json.dumps([*argv, "--out", str(runs_dir), "--no-progress"]))
+    (run / "config.json").write_text(json.dumps(config, indent=2))
+    lines = ["trial,return,wall_s,train_s,plan_ms_per_step,eval_return"]
+    lines += [f"{t},{10 * t},{t},1,5," for t in range(rows)]
+    (run / "trials.csv").write_text("\n".join(lines) + "\n")
+    if checkpoint:
+        (run / "checkpoint.pt").write_bytes(b"")
+    return run
+
+
+def test_a_run_is_found_by_its_settings_not_its_command_line(tmp_path):
+    """A directory an older version wrote (its tag's flags in another order, its config.json
+    under older names, made on another device) is the planned run; a run of more trials is
+    reused for fewer, not resumed to fewer; one of another setting is neither."""
+    [run] = _plan("--trials", "3", "--", "--horizon", "4")
+    old = {**run.config, "device": "cuda"}
+    del old["planner"]["index_spread_weight"]  # added since, at the value older runs had
+    old["model_config"]["inference_dtype"] = old["model_config"].pop("planning_dtype")
+    tag = ["--env", "cartpole", "--horizon", "4", "--model", "ensemble", "--seed", "0",
+           "--trials", "3", "--preset", "fast"]
+    found = _on_disk(tmp_path / "a", "old", old, tag, 4)
+    assert reuse.find_finished_run(tmp_path / "a", run.config, 3) == found
+    assert reuse.find_finished_run(tmp_path / "a", run.config, 4) is None
+    assert reuse.find_resumable_run(tmp_path / "a", run.config) == found
+
+    longer = _on_disk(tmp_path / "b", "longer", {**run.config, "trials": 5}, tag, 6)
+    assert reuse.find_finished_run(tmp_path / "b", run.config, 3) == longer
+    _on_disk(tmp_path / "c", "cut", {**run.config, "trials": 5}, tag, 3)
+    assert reuse.find_finished_run(tmp_path / "c", run.config, 3) is None
+    assert reuse.find_resumable_run(tmp_path / "c", run.config) is None  # it would go on to 5
+
+    other = {**run.config, "planner": {**run.config["planner"], "horizon": 5}}
+    _on_disk(tmp_path / "d", "other", other, tag, 4)
+    assert reuse.find_finished_run(tmp_path / "d", run.config, 3) is None
+    assert reuse.find_resumable_run(tmp_path / "d", run.config) is None
+
+
+def test_a_restart_removes_only_starts_killed_before_their_first_checkpoint(tmp_path):
+    """Tagged directories of the run without a checkpoint go; its partial run, another run's
+    start, and an untagged start (a launcher's own) stay."""
+    [run, seed1] = _plan("--seeds", "0,1", "--trials", "3")
+    stale = _on_disk(tmp_path, "stale", run.config, list(run.argv), 1, checkpoint=False)
+    partial = _on_disk(tmp_path, "partial", run.config, list(run.argv), 2)
+    other = _on_disk(tmp_path, "other", seed1.config, list(seed1.argv), 1, checkpoint=False)
+    mine = _on_disk(tmp_path, "mine", run.config, list(run.argv), 1, checkpoint=False)
+    (mine / COMPARE_ARGV).unlink()
+    assert reuse.remove_stale_starts(tmp_path, run.config) == [stale]
+    assert not stale.exists() and partial.is_dir() and other.is_dir() and mine.is_dir()
+
+
+def test_a_reused_run_of_more_trials_is_tabled_over_the_trials_asked(tmp_path):
+    """Runs of 2 trials: a reused run of 4 counts its first 2 in the table and the plot."""
+    planned = _plan("--seeds", "0,1", "--trials", "2")
+    dirs = [_on_disk(tmp_path / "runs", f"s{i}", run.config, list(run.argv), rows)
+            for i, (run, rows) in enumerate(zip(planned, (3, 5)))]
+    summary_md = plan.write_summary(tmp_path, list(zip(planned, dirs)))
+    with (tmp_path / "summary.csv").open() as f:
+        [row] = list(csv.DictReader(f))
+    assert row["final_return_max"] == row["best_return_max"] == "20"  # trial 2's, not 4's
+    assert row["wall_s_max"] == "2"
+    assert "| ensemble | 2 | 20.0 (20.0–20.0) |" in summary_md.read_text()
+    assert (tmp_path / "learning_curves.png").stat().st_size > 1000
 
 
 def test_summary_csv_is_numbers_and_summary_md_says_its_spread(tmp_path):
@@ -175,6 +244,19 @@ def test_summary_csv_is_numbers_and_summary_md_says_its_spread(tmp_path):
                      "| 3.0 (3.0–3.0) | 5.5 (5.0–6.0) | – | – |")
 
 
+def test_a_table_reads_the_first_trials_of_a_longer_run(tmp_path):
+    """Over 2 trials, a run of 4 counts its trials 0-2: its best and final return are trial 2's."""
+    run = tmp_path / "run"
+    run.mkdir()
+    rows = ["trial,return,wall_s,train_s,plan_ms_per_step,eval_return"]
+    rows += [f"{t},{10 * t},{t},1,5," for t in range(5)]
+    (run / "trials.csv").write_text("\n".join(rows) + "\n")
+    row = summary.summary_values("ensemble", [run], 170.0, trials=2)
+    assert row.metrics["best_return"] == row.metrics["final_return"] == [20.0]
+    assert row.metrics["wall_s"] == [2.0] and row.metrics["train_s"] == [2.0]
+    assert summary.summary_values("ensemble", [run], 170.0).metrics["final_return"] == [40.0]
+
+
 def test_a_setting_that_cannot_run_fails_before_any_run_starts(tmp_path, capsys):
     """The epinet takes 7 particles, the ensemble's 5 members do not: neither runs."""
     err = usage_error(compare.main, ["--env", "cartpole", "--models", "epinet,ensemble",
@@ -202,7 +284,7 @@ def test_targets_come_from_the_task_registry_and_the_published_figures():
     # cartpole's 170 is the project's bar, mountain car's 1 is the goal's +100 paid at all;
     # the other PETS tasks' are their published figures (runs/data/published_pets.json). The
     # gymnasium variants (inverted_pendulum, *_gym) have none, so compare has no default there.
-    assert compare.TARGETS == {"cartpole": 170.0, "reacher3d": -40.0, "pusher": -67.0,
+    assert plan.TARGETS == {"cartpole": 170.0, "reacher3d": -40.0, "pusher": -67.0,
                                "halfcheetah": 7000.0, "mountain_car": 1.0,
                                "mountain_car_tv": 1.0}
 
@@ -210,11 +292,9 @@ def test_targets_come_from_the_task_registry_and_the_published_figures():
 def test_the_target_is_not_scored_on_episodes_of_another_length(capsys):
     """Cartpole's 170 is a return over 200 steps: a comparison of 50-step episodes scores no
     run against it, and says why."""
-    whole = compare.plan_runs(_args(), Path("r"))
-    assert compare.task_target("cartpole", whole) == 170.0
+    assert plan.task_target("cartpole", _plan()) == 170.0
     assert capsys.readouterr().err == ""
-    short = compare.plan_runs(_args("--episode-length", "50"), Path("r"))
-    assert compare.task_target("cartpole", short) == float("inf")
+    assert plan.task_target("cartpole", _plan("--episode-length", "50")) == float("inf")
     assert capsys.readouterr().err == (
         "note: the target return 170 is for 200-step episodes; these are 50 steps, so no run "
         "is scored against it (give --target R)\n")
