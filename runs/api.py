@@ -28,7 +28,7 @@ import gymnasium as gym
 from pets_torch.loop import Hooks, Streams, TrialResult, run_pets
 from pets_torch.tasks.task import RewardFn, TerminationFn
 from runs.launch import runner
-from runs.launch.custom import (
+from runs.launch.custom_launcher import (
     LAUNCHER,
     UNNAMED,
     CustomFlags,

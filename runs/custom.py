@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import cast
 
 from runs.argtypes import command_name
-from runs.launch.custom import LAUNCHER, PROG, CustomRunSettings
+from runs.launch.custom_launcher import LAUNCHER, PROG, CustomRunSettings
 from runs.launch.settings import resolve
 
 

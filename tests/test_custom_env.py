@@ -18,12 +18,12 @@ import pytest
 import torch
 
 from pets_torch.loop import TrialResult
-from pets_torch.tasks.custom import task_name
+from pets_torch.tasks.custom_env import task_name
 from runs import api
 from runs import custom as custom_command
 from runs.examples.pendulum import pendulum_reward
 from runs.inspect import evaluate, video
-from runs.launch import custom
+from runs.launch import custom_launcher
 from runs.launch.flags import launcher_parser
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.owners import launcher_for
@@ -240,7 +240,7 @@ def test_reward_that_differs_from_the_env_warns_with_how_much(capsys, tmp_path):
         api.run("Pendulum-v1", pendulum_reward, **TINY_API)
     assert not [w for w in caught if "random transitions" in str(w.message)]
     # on the command line: one line on stderr, and the run goes on
-    settings = resolve(custom.LAUNCHER, ["--env-id", "Pendulum-v1", "--reward",
+    settings = resolve(custom_launcher.LAUNCHER, ["--env-id", "Pendulum-v1", "--reward",
                                                 "test_custom_env:reward_shifted", *TINY])
     (line,) = settings.probe_warnings
     assert "max abs difference 0.5" in line
@@ -362,10 +362,11 @@ def test_api_yields_each_trial_as_it_ends():
 
 def test_custom_launcher_takes_every_task_launcher_flag():
     theirs = {o for a in launcher_parser(LAUNCHERS["cartpole"])._actions for o in a.option_strings}
-    ours = {o for a in custom.custom_parser(custom.LAUNCHER)._actions for o in a.option_strings}
+    parser = custom_launcher.custom_parser(custom_launcher.LAUNCHER)
+    ours = {o for a in parser._actions for o in a.option_strings}
     assert theirs <= ours
     assert ours - theirs == {"--env-id", "--reward", "--termination", "--env-kwargs"}
-    assert launcher_for(task_name("Pendulum-v1")) is custom.LAUNCHER
+    assert launcher_for(task_name("Pendulum-v1")) is custom_launcher.LAUNCHER
     with pytest.raises(ValueError, match="task 'pendulum' is not one of"):
         launcher_for("pendulum")
 
@@ -439,7 +440,7 @@ def test_the_usage_guides_example_names_its_reward_for_the_tools(tmp_path, monke
 
     run = api.run("Pendulum-v1", theirs, out=tmp_path / "results", **TINY_API)
     assert run.settings.config()["reward"] == "my_rewards:pendulum_reward"
-    assert custom.load_function("my_rewards:pendulum_reward", "--reward") is theirs
+    assert custom_launcher.load_function("my_rewards:pendulum_reward", "--reward") is theirs
 
 
 def test_a_reward_no_tool_can_import_again_is_refused_before_the_first_trial(tmp_path):

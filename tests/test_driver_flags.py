@@ -13,7 +13,7 @@ import pytest
 
 from runs.drive import compare, summary, sweep
 from runs.drive.plan import OWNED_FLAGS, owned_flag
-from runs.launch.custom import custom_parser
+from runs.launch.custom_launcher import custom_parser
 from runs.launch.flags import flag_keywords, launcher_parser
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.owners import CUSTOM_LAUNCHER

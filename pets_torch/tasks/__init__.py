@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from pets_torch.tasks import cartpole, halfcheetah, inverted_pendulum, mountain_car, pusher, reacher
-from pets_torch.tasks.custom import CUSTOM_PREFIX
+from pets_torch.tasks.custom_env import CUSTOM_PREFIX
 from pets_torch.tasks.task import Task
 
 

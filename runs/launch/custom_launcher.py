@@ -22,7 +22,7 @@ from typing import Any
 import gymnasium as gym
 import torch
 
-from pets_torch.tasks.custom import copying_factory, custom_task, probe, time_limit
+from pets_torch.tasks.custom_env import copying_factory, custom_task, probe, time_limit
 from pets_torch.tasks.task import RewardFn, TerminationFn
 from runs.argtypes import CleanParser
 from runs.launch.flags import LauncherFlags, add_fields, flag, launcher_parser

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pets_torch.tasks import TASKS
-from pets_torch.tasks.custom import CUSTOM_PREFIX
+from pets_torch.tasks.custom_env import CUSTOM_PREFIX
 
 
 @dataclass(frozen=True)
@@ -31,7 +31,7 @@ class Launcher:
 
 
 CUSTOM_PROG = "python -m runs.custom"
-"""The command that runs an env of one's own (:mod:`runs.launch.custom`)."""
+"""The command that runs an env of one's own (:mod:`runs.launch.custom_launcher`)."""
 
 
 def _launchers() -> dict[str, Launcher]:

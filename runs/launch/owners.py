@@ -3,7 +3,7 @@ or, for an env of one's own, ``python -m runs.custom``'s; what ``--resume`` and 
 rebuild a run ask."""
 from __future__ import annotations
 
-from runs.launch.custom import LAUNCHER as CUSTOM_LAUNCHER
+from runs.launch.custom_launcher import LAUNCHER as CUSTOM_LAUNCHER
 from runs.launch.launchers import LAUNCHERS, Launcher, prog_for
 
 ALL_LAUNCHERS: dict[str, Launcher] = {**LAUNCHERS, "custom": CUSTOM_LAUNCHER}
