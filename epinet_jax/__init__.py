@@ -12,7 +12,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from epinet_jax.config import EpinetConfig
+from epinet_jax.hyperparameters import EpinetConfig
 
 _JAX_NAMES: dict[str, tuple[str, ...]] = {
     "network": ("Epinet", "EpinetState", "IndexDistribution", "Params", "upgrade_params",

@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from epinet_jax.config import EpinetConfig
+from epinet_jax.hyperparameters import EpinetConfig
 
 Params = dict
 """``{"base": haiku params, "epinet": haiku params}``: the trainable parameters."""

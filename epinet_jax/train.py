@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from epinet_jax.config import EpinetConfig
+from epinet_jax.hyperparameters import EpinetConfig
 from epinet_jax.network import Epinet, EpinetState, Params
 
 OptState = Any

@@ -1,7 +1,7 @@
 """Whether a model's uncertainty grows where its errors do, along the planner's own sequences.
 
 What a planner needs is uncertainty where its candidates go, not on the data (docs/design.md
-section 13): a model scored well on held-out transitions (:mod:`pets_torch.quality`) can still
+section 13): a model scored well on held-out transitions (:mod:`pets_torch.model_scores`) can still
 be confidently wrong a few steps into the sequences CEM settles on. Here a set of action
 sequences (the planner's final elites at one state: :attr:`pets_torch.mpc.MPCPlanner.last_plan`)
 goes through the model as the planner sends it and through the simulator, step by step:
@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from pets_torch.dynamics import DynamicsModel
-from pets_torch.quality import spearman
+from pets_torch.model_scores import spearman
 from pets_torch.simulator_model import SimulatorModel
 from pets_torch.tasks.task import Task
 

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from pets_torch.cem import CEMConfig, cem_optimize, truncated_normal
-from runs.launch.names import optimizer_of
+from runs.launch.run_names import optimizer_of
 
 
 def test_finds_quadratic_optimum():

@@ -141,7 +141,7 @@ def test_runs_imports_only_downwards() -> None:
 def test_the_rundir_module_is_torch_free() -> None:
     """The record tools read run directories without torch (or matplotlib) installed."""
     code = ("import sys; sys.modules['torch'] = sys.modules['matplotlib'] = None\n"
-            "import runs.rundir, runs.argtypes, runs.launch.names, runs.drive.summary")
+            "import runs.rundir, runs.argtypes, runs.launch.run_names, runs.drive.summary")
     result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                             text=True, timeout=120)
     assert result.returncode == 0, result.stderr

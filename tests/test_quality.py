@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from pets_torch.quality import (
+from pets_torch.model_scores import (
     calibration,
     consecutive_sets,
     dyadic_sets,

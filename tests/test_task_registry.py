@@ -284,7 +284,7 @@ def test_pusher_reward_is_on_the_pre_step_state() -> None:
 
 def test_pusher_goal_is_pusher_xmls() -> None:
     """The goal the reward is measured to is where gymnasium's pusher.xml puts its goal body."""
-    from pets_torch.envs.pusher import gymnasium_asset
+    from pets_torch.envs.pets_pusher import gymnasium_asset
 
     spec = mujoco.MjSpec.from_file(gymnasium_asset("pusher.xml"))
     np.testing.assert_array_equal(spec.body("goal").pos, PUSHER.goal_pos)
@@ -456,8 +456,8 @@ def test_importing_tasks_defers_new_envs() -> None:
         "import sys, pets_torch.tasks, gymnasium as gym;"
         "ids = ('PETSHalfCheetah-v0', 'PETSReacher3D-v0', 'PETSPusher-v0');"
         "assert all(i in gym.registry for i in ids);"
-        "mods = ('pets_torch.envs.halfcheetah', 'pets_torch.envs.reacher3d',"
-        " 'pets_torch.envs.pusher');"
+        "mods = ('pets_torch.envs.pets_halfcheetah', 'pets_torch.envs.reacher3d',"
+        " 'pets_torch.envs.pets_pusher');"
         "assert not any(m in sys.modules for m in mods);"
         "assert 'mujoco' not in sys.modules"
     )

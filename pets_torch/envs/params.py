@@ -103,7 +103,7 @@ CARTPOLE_SWINGUP = CartpoleSwingUpParams(
 
 HALFCHEETAH = EnvParams(
     env_id="PETSHalfCheetah-v0",
-    entry_point="pets_torch.envs.halfcheetah:PETSHalfCheetahEnv",
+    entry_point="pets_torch.envs.pets_halfcheetah:PETSHalfCheetahEnv",
     obs_dim=18,
     act_dim=6,
     action_bound=1.0,  # half_cheetah.xml's ctrlrange
@@ -130,7 +130,7 @@ REACHER3D = Reacher3DParams(
 
 PUSHER = PusherParams(
     env_id="PETSPusher-v0",
-    entry_point="pets_torch.envs.pusher:PETSPusherEnv",
+    entry_point="pets_torch.envs.pets_pusher:PETSPusherEnv",
     obs_dim=20,
     act_dim=7,
     action_bound=2.0,

@@ -37,7 +37,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from numpy.typing import NDArray
 
 from pets_torch.envs.params import REACHER3D
-from pets_torch.envs.pusher import _initialize_from_spec, gymnasium_asset, init_arm_env
+from pets_torch.envs.pets_pusher import _initialize_from_spec, gymnasium_asset, init_arm_env
 
 GOAL_MEAN = (0.0, 0.25, 0.0)
 GOAL_STD = 0.1

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from runs.argtypes import CleanParser
-from runs.launch.names import config_run_name
+from runs.launch.run_names import config_run_name
 from runs.rundir.atomic import write_file
 from runs.rundir.config import upgrade_config
 from runs.rundir.differences import config_changes, distinct_name
@@ -241,7 +241,7 @@ def source_of(run_dir: Path, repo: Path) -> str:
 
 
 def record_name(config: dict[str, Any]) -> str:
-    """A record's name from its settings: :func:`runs.launch.names.config_run_name` with a tag
+    """A record's name from its settings: :func:`runs.launch.run_names.config_run_name` with a tag
     before the seed for every setting in which the run differs from today's preset of its
     task, model, optimiser, propagation and bonus, but for the trial count and the planning
     dtype (:data:`runs.curate.today.ASIDE`): ``reacher3d-ensemble-tsinf-fast-pop200-s0``."""

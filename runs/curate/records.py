@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from runs.curate.record import DEFAULT_DEST, RecordError, RunMeta
-from runs.launch.names import optimizer_of
+from runs.launch.run_names import optimizer_of
 from runs.rundir.config import upgrade_config
 from runs.rundir.differences import planner_settings
 from runs.rundir.errors import RunFileError

@@ -39,9 +39,9 @@ def todays_config(task: str, model: str, seed: int, flags: tuple[str, ...] = ()
 
 def named_flags(config: dict[str, Any]) -> tuple[str, ...]:
     """The flags that give a run the parts of its name beyond task, model, preset and seed
-    (:func:`runs.launch.names.run_name`): its optimiser, propagation, bonus and terminal
+    (:func:`runs.launch.run_names.run_name`): its optimiser, propagation, bonus and terminal
     value (whose own settings then count against ``--terminal-value``'s defaults)."""
-    from runs.launch.names import optimizer_of
+    from runs.launch.run_names import optimizer_of
 
     planner = config.get("planner") or {}
     flags = ["--optimizer", optimizer_of(planner.get("cem") or {})]

@@ -5,7 +5,7 @@ replayed up to T, as ``runs.evaluate --trial`` does) is scored on the transition
 T .. T + ``--heldout`` - 1 of the run itself, or of ``--data OTHER_RUN`` (a run of the same task):
 MSE, marginal NLL, joint NLL at tau over random, dyadic and consecutive-step sets, the
 epistemic and aleatoric variance, and the calibration of the epistemic variance against the
-mean's squared error (pets_torch/quality.py). Both models go through one code path.
+mean's squared error (pets_torch/model_scores.py). Both models go through one code path.
 
 With ``--final`` the run's checkpoint model (the one its next trial would have planned with:
 no fits replayed) is scored too, on ``--data``'s trials from ``--from A`` on: transitions of
@@ -26,7 +26,7 @@ from pathlib import Path
 import torch
 
 from pets_torch.buffer import ReplayBuffer, model_data
-from pets_torch.quality import Scores, score
+from pets_torch.model_scores import Scores, score
 from runs.argtypes import CleanParser, positive_int, positive_ints, require_writable
 from runs.inspect.run_model import load_run_model, run_model_name
 from runs.launch.models import one_xla_thread, use_cpu_threads

@@ -23,9 +23,9 @@ from runs.argtypes import command_name
 from runs.launch.flags import LauncherFlags, launcher_parser
 from runs.launch.launchers import Launcher, prog_for
 from runs.launch.models import model_entry
-from runs.launch.names import run_name
 from runs.launch.overrides import PlannerOverrides, override_planner
 from runs.launch.presets import Preset, get_preset, on_device
+from runs.launch.run_names import run_name
 from runs.rundir import ARGV, CONFIG, jsonable, read_argv, read_config
 from runs.rundir.config import from_saved
 from runs.rundir.differences import distinct_name
@@ -90,7 +90,7 @@ class RunSettings:
 
     @cached_property
     def run_name(self) -> str:
-        """The run directory's name (:func:`runs.launch.names.run_name`), with a tag before the
+        """The run directory's name (:func:`runs.launch.run_names.run_name`), with a tag before the
         seed for every setting the command line changed from the preset
         (:func:`runs.rundir.differences.distinct_name`, as a record's name has them):
         ``cartpole-ensemble-tsinf-icem-fast-pop20-h5-len10-s0``. The device, the trial count
@@ -105,7 +105,7 @@ class RunSettings:
         return distinct_name(name, _untagged(self.config()), _untagged(plain.config()))
 
     def _named_only(self) -> RunSettings | None:
-        """These settings with only what :func:`runs.launch.names.run_name` says kept from the
+        """These settings with only what :func:`runs.launch.run_names.run_name` says kept from the
         command line (optimiser, propagation, bonus, terminal value), every other setting at
         :attr:`preset_before`'s value; None where that preset is unknown."""
         base = self.preset_before
