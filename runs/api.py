@@ -3,7 +3,7 @@
 ``run(env, reward_fn)`` checks everything first (one-line ValueError), then returns a
 :class:`PetsRun`, an iterator that runs PETS trial by trial as it is iterated and yields each
 trial's :class:`~pets_torch.loop.TrialResult` as it ends. It builds the typed flags of
-``python -m runs.custom`` (:class:`runs.launch.custom.CustomFlags`) with no command line in
+``python -m runs.custom`` (:class:`runs.launch.custom_launcher.CustomFlags`) with no command line in
 between, resolves them as that command does, and with ``out`` writes the launchers' run
 directory, which ``python -m runs.custom --resume``, ``runs.evaluate``, ``runs.video``,
 ``runs.record`` and TensorBoard read. A run directory rebuilds its env and functions by name:
@@ -138,7 +138,7 @@ def _run_in_memory(settings: CustomRunSettings, on_trial: Callable[[TrialResult]
 
 
 def function_name(fn: Callable[..., Any]) -> str:
-    """``module:qualname`` when importing that gives ``fn`` back, else :data:`runs.launch.custom.UNNAMED`
+    """``module:qualname`` when importing that gives ``fn`` back, else :data:`runs.launch.custom_launcher.UNNAMED`
     text that says what it is (a lambda, a closure, a function of ``__main__``)."""
     module, qualname = getattr(fn, "__module__", None), getattr(fn, "__qualname__", None)
     if module and qualname and module != "__main__" and "<" not in qualname:
@@ -156,7 +156,7 @@ def function_name(fn: Callable[..., Any]) -> str:
 
 def _env_name(env: gym.Env) -> tuple[str, dict[str, Any]]:
     """``(id, kwargs)`` that ``gymnasium.make`` rebuilds ``env`` from (the same wrappers), or
-    :data:`runs.launch.custom.UNNAMED` text and no kwargs."""
+    :data:`runs.launch.custom_launcher.UNNAMED` text and no kwargs."""
     spec = getattr(env, "spec", None)
     if spec is not None and spec.id:
         try:
@@ -173,7 +173,7 @@ def _env_name(env: gym.Env) -> tuple[str, dict[str, Any]]:
 
 def _mapping_fields(values: Mapping[str, Any] | None, keys: tuple[str, ...],
                     what: str) -> dict[str, Any]:
-    """``values`` as :class:`~runs.launch.custom.CustomFlags` fields (a sequence of widths a
+    """``values`` as :class:`~runs.launch.custom_launcher.CustomFlags` fields (a sequence of widths a
     tuple); ValueError naming a key that is not one of ``keys``."""
     for key in values or {}:
         if key not in keys:

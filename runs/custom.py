@@ -1,5 +1,5 @@
 """``python -m runs.custom --env-id ID --reward module:function``: PETS on an env of one's own
-(:mod:`runs.launch.custom` builds its flags and settings)."""
+(:mod:`runs.launch.custom_launcher` builds its flags and settings)."""
 from __future__ import annotations
 
 import sys

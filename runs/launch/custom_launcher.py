@@ -183,7 +183,7 @@ def custom_settings(launcher: Launcher, args: argparse.Namespace, argv: Sequence
 
     ValueError of one line before anything runs: an env that cannot be made or that PETS cannot
     plan in, a function that does not import, or one that raises or returns the wrong shape,
-    dtype or device on the probe batch (:func:`pets_torch.tasks.custom.probe`)."""
+    dtype or device on the probe batch (:func:`pets_torch.tasks.custom_env.probe`)."""
     source = source or source_from_args(args)
     label = f"--env-id {source.env_id}"
     env = source.env if source.env is not None else make_env(source.env_id, dict(source.env_kwargs))
