@@ -96,18 +96,37 @@ def _resume_error(run_dir: Path) -> str:
     return proc.stderr
 
 
-def test_resume_refuses_a_run_whose_settings_changed_since(tmp_path):
-    """A preset changed since the run started: continuing would mix two settings in one run."""
+def test_resume_goes_on_with_the_settings_of_its_config_json(tmp_path, capsys):
+    """A preset changed since the run started: the run goes on with the settings its
+    finished trials had (its config.json), not today's, and a note names the first that
+    today's presets would change."""
     import json
+
+    from runs.launch.settings import resolve
 
     run_dir = _fake_run_dir(tmp_path, {})
     config = json.loads((run_dir / "config.json").read_text())
     config["planner"]["cem"]["population"] += 1
+    config["model_config"]["epochs"] += 2
+    (run_dir / "config.json").write_text(json.dumps(config))
+    settings = resolve(LAUNCHERS["cartpole"], ["--resume", str(run_dir)])
+    assert settings.preset.planner.cem.population == 21
+    assert settings.model_config.epochs == config["model_config"]["epochs"]
+    assert settings.config() == config
+    err = capsys.readouterr().err
+    assert "today's presets give another 'planner.cem.population' (saved 21, today 20)" in err
+    assert json.loads((run_dir / "config.json").read_text()) == config  # left as it was
+
+
+def test_resume_refuses_a_config_json_with_a_setting_this_version_lacks(tmp_path):
+    import json
+
+    run_dir = _fake_run_dir(tmp_path, {})
+    config = json.loads((run_dir / "config.json").read_text())
+    config["planner"]["cem"]["temperature"] = 2.0
     (run_dir / "config.json").write_text(json.dumps(config))
     err = _resume_error(run_dir)
-    assert "differs from what its flags resolve to today at 'planner.cem.population'" in err
-    assert "(saved 21, today 20)" in err
-    assert json.loads((run_dir / "config.json").read_text()) == config  # left as it was
+    assert "'planner.cem.temperature' is not a setting of this version's CEMConfig" in err
 
 
 def test_resume_refuses_a_checkpoint_without_todays_random_streams(tmp_path):
