@@ -179,8 +179,10 @@ def test_env_without_time_limit_needs_an_episode_length():
 def test_api_bad_settings_are_one_line():
     with pytest.raises(ValueError, match="^planner key 'pop' is not one of propagation, "):
         api.run("Pendulum-v1", pendulum_reward, planner={"pop": 10})
-    with pytest.raises(ValueError, match="^argument --model: invalid choice: 'mlp'"):
+    with pytest.raises(ValueError, match="^model 'mlp' is not one of ensemble, epinet, epinets$"):
         api.run("Pendulum-v1", pendulum_reward, model="mlp")
+    with pytest.raises(ValueError, match="^population: 0 must be >= 1$"):
+        api.run("Pendulum-v1", pendulum_reward, planner={"population": 0})
     with pytest.raises(ValueError, match="^num_particles=7 must be a multiple of num_members=5$"):
         api.run("Pendulum-v1", pendulum_reward, planner={"particles": 7})
     with pytest.raises(ValueError, match="^env must be a gymnasium id or a gymnasium.Env, not a int$"):

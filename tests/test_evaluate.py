@@ -10,6 +10,7 @@ from runs.inspect import evaluate, run_model
 from runs.inspect.run_model import state_arrays
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
+from runs.launch.settings import without_flag
 from usage import usage_error
 
 TINY = ["--trials", "1", "--episode-length", "10", "--population", "20", "--particles", "5",
@@ -70,7 +71,7 @@ def other_seed(tmp_path_factory) -> Path:
     launcher = LAUNCHERS["cartpole"]
     out = tmp_path_factory.mktemp("other")
     return runner.main(launcher,
-                    [*TINY, "--trials", "2", "--seed", "1", "--out", str(out)])
+                    [*without_flag(TINY, "--trials"), "--trials", "2", "--seed", "1", "--out", str(out)])
 
 
 def same_state(a, b) -> bool:
@@ -83,7 +84,7 @@ def same_state(a, b) -> bool:
 def test_replayed_fits_give_the_checkpoints_model_bit_for_bit(tmp_path, model):
     launcher = LAUNCHERS["cartpole"]
     run = runner.main(launcher,
-                   [*TINY, "--trials", "3", "--model", model, "--out", str(tmp_path)])
+                   [*without_flag(TINY, "--trials"), "--trials", "3", "--model", model, "--out", str(tmp_path)])
     _, saved = run_model.load_run_model(run)
     _, replayed = run_model.load_run_model(run, 3)
     _, earlier = run_model.load_run_model(run, 2)
@@ -183,7 +184,8 @@ def test_replanning_dtype_is_the_runs_unless_the_cpu_lacks_bfloat16(tmp_path, mo
 
     launcher = LAUNCHERS["cartpole"]
     run = runner.main(launcher,
-                   [*TINY, "--trials", "2", "--dtype", "bfloat16", "--out", str(tmp_path)])
+                   [*without_flag(TINY, "--trials"), "--trials", "2", "--dtype", "bfloat16",
+                    "--out", str(tmp_path)])
     capsys.readouterr()
     monkeypatch.setattr(precision, "native_bfloat16", lambda device: True)
     settings, model16 = run_model.load_run_model(run, 2)

@@ -15,6 +15,7 @@ from runs import rundir
 from runs.curate import record
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
+from runs.launch.settings import without_flag
 from runs.rundir import read_trials, write_config
 
 TINY = ["--trials", "3", "--episode-length", "25", "--population", "20", "--particles", "5",
@@ -385,7 +386,7 @@ def test_a_second_start_of_the_same_settings_names_the_unfinished_run(tmp_path, 
 
     monkeypatch.setattr(runner, "run_pets", interrupted)
     flags = [*TINY, "--no-tensorboard", "--out", str(tmp_path)]
-    for argv in (flags, flags, [*flags, "--seed", "8"]):
+    for argv in (flags, flags, [*without_flag(flags, "--seed"), "--seed", "8"]):
         with pytest.raises(SystemExit):
             runner.main(LAUNCHERS["cartpole"], argv)
     first, second, other = sorted(tmp_path.iterdir(), key=lambda p: p.stat().st_mtime_ns)

@@ -100,12 +100,14 @@ def walk(argv: Sequence[str]) -> Walk:
 
 
 def main(argv: Sequence[str] | None = None) -> Walk:
+    from runs.launch.settings import without_flag
+
     flags = list(sys.argv[1:] if argv is None else argv)
     with tempfile.TemporaryDirectory() as out:
         # the run directory, made before the loop is reached, goes into the temporary folder
-        # (a later --out wins): the walk leaves nothing behind
-        w = walk([*(flags or ["--trials", "1", "--no-progress", "--no-tensorboard"]),
-                  "--out", out])
+        # in place of any --out given: the walk leaves nothing behind
+        given = flags or ["--trials", "1", "--no-progress", "--no-tensorboard"]
+        w = walk([*without_flag(given, "--out"), "--out", out])
     print(f"{len(w.stays)} stays in {w.rooms} rooms, {len(w.returns)} returns to a room already "
           f"left, {len(w.climbs)} climbs back up")
     print(" -> ".join(m.removeprefix("runs.") for m in w.stays))

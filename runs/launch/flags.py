@@ -53,7 +53,7 @@ def _shown(value: Any) -> str:
         return "none"
     if isinstance(value, tuple):
         return ",".join(_shown(v) for v in value)
-    return str(value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def _listed(names: list[str]) -> str:
@@ -279,10 +279,12 @@ class LauncherFlags:
         return self
 
     def argv(self) -> list[str]:
-        """The command line that gives these flags: every flag away from its default, in
-        ``--help``'s order (``argv.json``'s record of a run the Python API started)."""
+        """The command line that gives these flags: every flag away from its default, a
+        subclass's own first (a custom env's), then in ``--help``'s order (``argv.json``'s
+        record of a run the Python API started)."""
         out: list[str] = []
-        for f in fields(self):
+        own = [f for f in fields(self) if f.name not in LauncherFlags.__dataclass_fields__]
+        for f in [*own, *(f for f in fields(self) if f not in own)]:
             value, keywords = getattr(self, f.name), f.metadata["keywords"]
             if value == f.default and not f.metadata["launcher"]:
                 continue

@@ -284,7 +284,7 @@ def _lookup(config: dict[str, Any], key: str) -> Any:
     return value
 
 
-def _without_flag(argv: Sequence[str], flag: str) -> list[str]:
+def without_flag(argv: Sequence[str], flag: str) -> list[str]:
     """``argv`` without its ``flag VALUE`` (or ``flag=VALUE``)."""
     out, skip = [], False
     for arg in argv:
@@ -323,13 +323,13 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
         raise ValueError(f"--resume {run_dir}: its {ARGV} is itself a --resume")
     dtype = args.dtype if args.dtype != "auto" else _lookup(saved, "model_config.planning_dtype")
     if args.dtype != "auto":
-        saved_argv = [*_without_flag(saved_argv, "--dtype"), "--dtype", args.dtype]
+        saved_argv = [*without_flag(saved_argv, "--dtype"), "--dtype", args.dtype]
     # the flags' own checks and the launcher's (a custom env's functions) run as for a fresh
     # start; what they resolve to today is then replaced by what the run ran with
     saved_args = replace(saved_args, dtype=dtype or "float32")
     if args.trials is not None:
         saved_args = replace(saved_args, trials=args.trials)
-        saved_argv = [*_without_flag(saved_argv, "--trials"), "--trials", str(args.trials)]
+        saved_argv = [*without_flag(saved_argv, "--trials"), "--trials", str(args.trials)]
     settings = (launcher.settings or from_args)(launcher, saved_args, saved_argv)
     settings = with_saved_config(settings, saved, run_dir)
     if args.trials is not None:
