@@ -14,94 +14,28 @@ import os
 import shutil
 import sys
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 from runs.argtypes import CleanParser
+from runs.curate.records import DEFAULT_DEST, Machine, RecordError, RunMeta
 from runs.launch.run_names import config_run_name
 from runs.rundir.atomic import write_file
 from runs.rundir.config import upgrade_config
 from runs.rundir.differences import config_changes, distinct_name
 from runs.rundir.errors import RunFileError, RunWriteError
 from runs.rundir.json_files import json_bytes, read_argv, read_json
-from runs.rundir.names import ARGV, CODE_JSON, CONFIG, LEARNING_CURVE, RECORDS, RUN_JSON, TRIALS
+from runs.rundir.names import ARGV, CODE_JSON, CONFIG, LEARNING_CURVE, RUN_JSON, TRIALS
 from runs.rundir.provenance import REPO, cpu_model, git_commit, resume_changes
 from runs.rundir.trials import plot_learning_curve, read_trial_table
 
-DEFAULT_DEST = RECORDS
 COPIED = (CONFIG, TRIALS, LEARNING_CURVE)
 """The files a record copies from its run directory."""
 NEEDED_COLUMNS = ("trial", "return", "wall_s")
 RESULTS_FOLDER = "results"
 """The folder the launchers write runs under by default (``--out``): a record's ``source``
 outside the repository keeps the path from the last one on (:func:`source_of`)."""
-
-
-class RecordError(ValueError):
-    """A run directory (or record) that cannot be read; the message is one line."""
-
-
-@dataclass(frozen=True)
-class Machine:
-    """Where the record was made (run ``runs.record`` on the machine that made the run)."""
-
-    cpu: str | None
-    cores: int
-    """Cores this process may use (its CPU affinity), not the machine's total."""
-    gpu: str | None
-
-
-@dataclass(frozen=True)
-class RunMeta:
-    """What ``run.json`` holds."""
-
-    run: str
-    task: str
-    source: str
-    """The run directory recorded, without the folders of the machine that made it
-    (:func:`source_of`): relative to the repository root when the run lies inside it
-    (``results/repro/cartpole-ensemble-tsinf-fast-s0``), else from its last ``results``
-    folder on, else the run directory's name."""
-    commit: str | None
-    """The code that ran the run, from its ``code.json`` (written by the launcher at the start);
-    for a run without one, the recording checkout's HEAD."""
-    dirty: bool | None
-    """Uncommitted changes in that code (outside the records)."""
-    date: str
-    """When recorded, UTC ISO 8601."""
-    last_trial_at: str
-    """When ``trials.csv`` was last written (the last finished trial), UTC ISO 8601."""
-    machine: Machine
-    torch_threads: int | None
-    torch_threads_note: str
-    wall_s: float
-    """``wall_s`` of the last finished trial (a resumed run's excludes the pause)."""
-    trials: int
-    """MPC trials finished (trial 0, the random rollout, not counted)."""
-    resumed: bool
-    restarted: bool
-    learning_curve: str
-    """``copied``, or ``redrawn`` from trials.csv when the run's plot was missing or older."""
-    resumed_with: tuple[str, ...] = ()
-    """Commits other than ``commit`` that continued the run after a ``--resume``."""
-    planning_dtype_changes: tuple[str, ...] = ()
-    """``float32 after trial 11``: a ``--resume --dtype`` that planned the later trials in
-    another dtype than ``config.json``'s first trials (which then says the last one)."""
-    cpu_changes: tuple[str, ...] = ()
-    """``AMD EPYC (family 25 model 1, AVX2) after trial 11``: a resume on another CPU kind than
-    the one before it (``machine`` is where the record was made)."""
-
-    def to_json(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_json(cls, data: dict[str, Any]) -> RunMeta:
-        return cls(**{**data, "machine": Machine(**data["machine"]),
-                      "resumed_with": tuple(data.get("resumed_with", ())),
-                      "planning_dtype_changes": tuple(data.get("planning_dtype_changes", ())),
-                      "cpu_changes": tuple(data.get("cpu_changes", ()))})
 
 
 def run_code(run_dir: Path, repo: Path, exclude: Path | None = None,

@@ -3,19 +3,87 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from runs.curate.record import DEFAULT_DEST, RecordError, RunMeta
 from runs.launch.run_names import optimizer_of
 from runs.rundir.config import upgrade_config
 from runs.rundir.differences import planner_settings
 from runs.rundir.errors import RunFileError
 from runs.rundir.json_files import jsonable, read_json
-from runs.rundir.names import CONFIG, RUN_JSON, TRIALS
+from runs.rundir.names import CONFIG, RECORDS, RUN_JSON, TRIALS
 from runs.rundir.published import PUBLISHED, published_figures
 from runs.rundir.trials import read_trials
+
+DEFAULT_DEST = RECORDS
+"""Where ``runs.record`` writes records and ``runs.report`` reads them."""
+
+
+class RecordError(ValueError):
+    """A run directory (or record) that cannot be read; the message is one line."""
+
+
+@dataclass(frozen=True)
+class Machine:
+    """Where the record was made (run ``runs.record`` on the machine that made the run)."""
+
+    cpu: str | None
+    cores: int
+    """Cores this process may use (its CPU affinity), not the machine's total."""
+    gpu: str | None
+
+
+@dataclass(frozen=True)
+class RunMeta:
+    """What ``run.json`` holds."""
+
+    run: str
+    task: str
+    source: str
+    """The run directory recorded, without the folders of the machine that made it
+    (:func:`source_of`): relative to the repository root when the run lies inside it
+    (``results/repro/cartpole-ensemble-tsinf-fast-s0``), else from its last ``results``
+    folder on, else the run directory's name."""
+    commit: str | None
+    """The code that ran the run, from its ``code.json`` (written by the launcher at the start);
+    for a run without one, the recording checkout's HEAD."""
+    dirty: bool | None
+    """Uncommitted changes in that code (outside the records)."""
+    date: str
+    """When recorded, UTC ISO 8601."""
+    last_trial_at: str
+    """When ``trials.csv`` was last written (the last finished trial), UTC ISO 8601."""
+    machine: Machine
+    torch_threads: int | None
+    torch_threads_note: str
+    wall_s: float
+    """``wall_s`` of the last finished trial (a resumed run's excludes the pause)."""
+    trials: int
+    """MPC trials finished (trial 0, the random rollout, not counted)."""
+    resumed: bool
+    restarted: bool
+    learning_curve: str
+    """``copied``, or ``redrawn`` from trials.csv when the run's plot was missing or older."""
+    resumed_with: tuple[str, ...] = ()
+    """Commits other than ``commit`` that continued the run after a ``--resume``."""
+    planning_dtype_changes: tuple[str, ...] = ()
+    """``float32 after trial 11``: a ``--resume --dtype`` that planned the later trials in
+    another dtype than ``config.json``'s first trials (which then says the last one)."""
+    cpu_changes: tuple[str, ...] = ()
+    """``AMD EPYC (family 25 model 1, AVX2) after trial 11``: a resume on another CPU kind than
+    the one before it (``machine`` is where the record was made)."""
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> RunMeta:
+        return cls(**{**data, "machine": Machine(**data["machine"]),
+                      "resumed_with": tuple(data.get("resumed_with", ())),
+                      "planning_dtype_changes": tuple(data.get("planning_dtype_changes", ())),
+                      "cpu_changes": tuple(data.get("cpu_changes", ()))})
+
 
 
 @dataclass(frozen=True)

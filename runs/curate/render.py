@@ -22,8 +22,7 @@ from runs.curate.headline_md import (
     method_note,
 )
 from runs.curate.markdown import DASH, num, rel, span, table
-from runs.curate.record import Machine, RunMeta
-from runs.curate.records import Published, Record
+from runs.curate.records import Machine, Published, Record, RunMeta
 from runs.curate.scores import Headline
 from runs.curate.verdict import hybrid_section
 from runs.drive.summary import region_pct

@@ -28,8 +28,7 @@ from runs.curate.headline_md import (
 )
 from runs.curate.markdown import rel
 from runs.curate.plot import plot_headline, plot_task
-from runs.curate.record import DEFAULT_DEST, RecordError
-from runs.curate.records import load_published, load_records
+from runs.curate.records import DEFAULT_DEST, RecordError, load_published, load_records
 from runs.curate.render import MARKERS, readme_summary, render_report, replace_between_markers
 from runs.curate.scores import headline
 from runs.rundir.published import PUBLISHED
