@@ -24,6 +24,17 @@ def command_name(prog: str) -> str:
     return script if Path(sys.argv[0]).name == script else prog
 
 
+def command(main: Callable[[], Any]) -> Callable[[], int | None]:
+    """``main`` (a tool's ``main(argv=None)``) as a console script's function: a tool returns
+    what it found to Python callers (scores, the file it wrote), and only an int it returns is
+    an exit status, never a list or a bool."""
+    def run() -> int | None:
+        result = main()
+        return result if type(result) is int else None
+
+    return run
+
+
 class CleanParser(argparse.ArgumentParser):
     """argparse whose errors are one line on stderr and exit code 2 (no usage dump); its help,
     usage and errors name the console script where that is how the command was run

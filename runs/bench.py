@@ -567,3 +567,6 @@ def main(argv: Sequence[str] | None = None) -> None:
         ratio = results["epinet"].ms_per_action / results["ensemble"].ms_per_action
         print(f"  epinet / ensemble planning time: {ratio:.2f}x")
 
+
+if __name__ == "__main__":
+    main()

@@ -94,3 +94,7 @@ def main(argv: Sequence[str] | None = None) -> None:
                                    trial_line(run))) for run in planned]
     print(write_summary(out, finished, args.target).read_text())
     print(f"results: {out}")
+
+
+if __name__ == "__main__":
+    main()

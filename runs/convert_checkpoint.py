@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from runs.argtypes import CleanParser
+from runs.argtypes import CleanParser, command
 from runs.launch.settings import fail
 from runs.rundir.checkpoint import PLAIN, impurity, load_checkpoint, save_checkpoint
 from runs.rundir.errors import RunFileError
@@ -112,3 +112,10 @@ def main(argv: Sequence[str] | None = None) -> bool:
     print(f"{path}: converted" if converted else f"{path}: already in today's format; left as it was")
     return converted
 
+
+console = command(main)
+"""The console script ``pets-convert-checkpoint``: :func:`main`, its return value kept from the exit status."""
+
+
+if __name__ == "__main__":
+    console()

@@ -33,7 +33,7 @@ from pets_torch.ensemble import ProbabilisticEnsemble
 from pets_torch.loop import run_episode
 from pets_torch.mpc import PROPAGATIONS, MPCPlanner, PlannerConfig
 from pets_torch.precision import DTYPES
-from runs.argtypes import CleanParser, nonnegative_int, positive_int, require_writable
+from runs.argtypes import CleanParser, command, nonnegative_int, positive_int, require_writable
 from runs.inspect.run_model import DTYPE_HELP, load_run_model, load_run_value, run_model_name
 from runs.launch.models import model_entry, one_xla_thread, use_cpu_threads
 from runs.launch.overrides import PlannerOverrides, override_planner
@@ -282,3 +282,10 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
             fail(p.prog, f"--out {args.out}: cannot write there ({err.strerror or err})")
     return results
 
+
+console = command(main)
+"""The console script ``pets-evaluate``: :func:`main`, its return value kept from the exit status."""
+
+
+if __name__ == "__main__":
+    console()

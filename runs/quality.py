@@ -27,7 +27,7 @@ import torch
 
 from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.model_scores import Scores, score
-from runs.argtypes import CleanParser, positive_int, positive_ints, require_writable
+from runs.argtypes import CleanParser, command, positive_int, positive_ints, require_writable
 from runs.inspect.run_model import load_run_model, run_model_name
 from runs.launch.models import one_xla_thread, use_cpu_threads
 from runs.rundir.checkpoint import load_checkpoint
@@ -237,3 +237,10 @@ def main(argv: Sequence[str] | None = None) -> list[ModelScore]:
         plot_calibration(results, args.out / "calibration.png")
     return results
 
+
+console = command(main)
+"""The console script ``pets-quality``: :func:`main`, its return value kept from the exit status."""
+
+
+if __name__ == "__main__":
+    console()

@@ -319,3 +319,6 @@ def main(argv: Sequence[str] | None = None) -> None:
     except (RecordError, OSError) as err:
         p.error(str(err))
 
+
+if __name__ == "__main__":
+    main()

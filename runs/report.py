@@ -173,3 +173,6 @@ def _same(path: Path, default: Path) -> bool:
     are)."""
     return path.resolve() == default.resolve()
 
+
+if __name__ == "__main__":
+    main()

@@ -74,3 +74,6 @@ def report(run_dir: Path, fig: dict) -> str:
             f"{min(len(rows) - 1, fig['trials'])} trials; published about {fig['return']:g} within {fig['trials']} "
             f"trials (tolerance {fig['tolerance']:g}): {'reached' if ok else 'not reached'}")
 
+
+if __name__ == "__main__":
+    main()

@@ -42,7 +42,7 @@ from pets_torch.rollout_check import (
     replayed_state,
 )
 from pets_torch.simulator_model import SIMULATED_TASKS, SimulatorModel
-from runs.argtypes import CleanParser, positive_int, positive_ints, require_writable
+from runs.argtypes import CleanParser, command, positive_int, positive_ints, require_writable
 from runs.inspect.run_model import DTYPE_HELP, load_run_model, load_run_value, run_model_name
 from runs.launch.models import one_xla_thread, use_cpu_threads
 from runs.launch.settings import fail
@@ -270,3 +270,10 @@ def main(argv: Sequence[str] | None = None) -> list[StateCheck]:
             fail(p.prog, f"--out {args.out}: cannot write there ({err.strerror or err})")
     return results
 
+
+console = command(main)
+"""The console script ``pets-rollouts``: :func:`main`, its return value kept from the exit status."""
+
+
+if __name__ == "__main__":
+    console()

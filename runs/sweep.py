@@ -159,3 +159,7 @@ def run_sweep(s: SweepSettings, argv: Sequence[str]) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     given = list(sys.argv[1:] if argv is None else argv)
     return run_sweep(parse_settings(given), given)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

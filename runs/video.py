@@ -20,6 +20,7 @@ from pets_torch.precision import DTYPES
 from pets_torch.tasks.task import Task
 from runs.argtypes import (
     CleanParser,
+    command,
     finite_float,
     nonnegative_int,
     positive_int,
@@ -151,3 +152,10 @@ def main(argv: Sequence[str] | None = None) -> Path:
     print(f"{out}: return {ret:.1f}")
     return out
 
+
+console = command(main)
+"""The console script ``pets-video``: :func:`main`, its return value kept from the exit status."""
+
+
+if __name__ == "__main__":
+    console()

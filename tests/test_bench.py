@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from pets_torch.loop import Streams
-from runs.inspect import bench
+from runs import bench
 from runs.launch.presets import get_preset, make_model
 
 

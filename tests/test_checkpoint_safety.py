@@ -17,8 +17,8 @@ import pytest
 import torch
 
 from pets_torch.loop import Hooks, Streams, run_pets
-from runs.drive import plan, ray_runs, reuse, sweep
-from runs.inspect import convert_checkpoint, evaluate, video
+from runs import convert_checkpoint, evaluate, sweep, video
+from runs.drive import plan, ray_runs, reuse
 from runs.inspect.run_model import state_arrays
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from runs.drive import compare, plan, reuse, summary
+from runs import compare
+from runs.drive import plan, reuse, summary
 from runs.rundir import COMPARE_ARGV, read_trials
 from usage import usage_error
 

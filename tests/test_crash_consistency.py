@@ -22,7 +22,7 @@ import torch
 
 from pets_torch.loop import Streams
 from runs import rundir
-from runs.inspect.convert_checkpoint import same
+from runs.convert_checkpoint import same
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.presets import make_model

@@ -19,10 +19,9 @@ import torch
 
 from pets_torch.loop import TrialResult
 from pets_torch.tasks.custom_env import task_name
-from runs import api
+from runs import api, evaluate, video
 from runs import custom as custom_command
 from runs.examples.pendulum import pendulum_reward
-from runs.inspect import evaluate, video
 from runs.launch import custom_launcher
 from runs.launch.flags import launcher_parser
 from runs.launch.launchers import LAUNCHERS

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from runs.drive import compare, summary, sweep
+from runs import compare, sweep
+from runs.drive import summary
 from runs.drive.plan import OWNED_FLAGS, owned_flag
 from runs.launch.custom_launcher import custom_parser
 from runs.launch.flags import flag_keywords, launcher_parser

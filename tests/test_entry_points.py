@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from runs.curate import report
+from runs import report
 from runs.launch.flags import launcher_parser
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.settings import fail

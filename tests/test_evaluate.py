@@ -6,7 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runs.inspect import evaluate, run_model
+from runs import evaluate
+from runs.inspect import run_model
 from runs.inspect.run_model import state_arrays
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS

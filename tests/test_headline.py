@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from rliable import metrics
 
-from runs.curate import headline, record, report, scores, stats
+from runs import record, report
+from runs.curate import headline, scores, stats
 from runs.curate.records import Published, load_published, load_records
 from test_record_report import fake_run
 

@@ -2,8 +2,7 @@
 gives the presets' own values as the defaults."""
 import pytest
 
-from runs.drive import compare, sweep
-from runs.inspect import bench, evaluate
+from runs import bench, compare, evaluate, sweep
 from runs.launch.flags import launcher_parser, preset_values
 from runs.launch.launchers import LAUNCHERS
 

@@ -117,7 +117,7 @@ def _rank(module: str) -> int:
 
 def test_runs_has_no_import_cycle() -> None:
     graph = _runs_imports()
-    assert {"runs.launch.runner", "runs.rundir", "runs.curate.report"} <= set(graph)
+    assert {"runs.launch.runner", "runs.rundir", "runs.report"} <= set(graph)
     done: set[str] = set()
 
     def visit(module: str, path: list[str]) -> None:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from runs.inspect.convert_checkpoint import same
+from runs.convert_checkpoint import same
 from runs.rundir import COMPARE_ARGV, load_checkpoint, read_trials
 
 TIMING = {"train_s", "plan_ms_per_step", "episode_s", "wall_s"}

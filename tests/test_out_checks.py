@@ -6,9 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from runs import evaluate, quality, report, rollouts, video
 from runs.argtypes import cannot_write
-from runs.curate import report
-from runs.inspect import evaluate, quality, rollouts, video
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 from tools import gpu_check, plot_noisy_tv

@@ -7,7 +7,7 @@ from dataclasses import replace
 import pytest
 
 from pets_torch.tasks import TASKS
-from runs.inspect import bench, evaluate
+from runs import bench, evaluate
 from runs.launch.flags import launcher_parser
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.overrides import PlannerOverrides, as_flag, override_planner

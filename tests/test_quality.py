@@ -15,7 +15,7 @@ from pets_torch.model_scores import (
     score,
 )
 from pets_torch.uncertainty import predictive_nll
-from runs.inspect import quality
+from runs import quality
 from usage import tiny_cartpole_run, usage_error
 
 SIGMA = 0.1

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from runs.curate import headline, record, scores
+from runs import record
+from runs.curate import headline, scores
 from runs.curate.records import load_published, load_record, load_records
 from runs.rundir.errors import RunFileError
 from runs.rundir.trials import read_trials

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from runs import rundir
-from runs.curate import figures, record, render, report, verdict
+from runs import record, report, rundir
+from runs.curate import figures, render, verdict
 from runs.curate.records import load_published, load_record, load_records, preset_drift
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.presets import get_preset

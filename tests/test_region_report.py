@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import csv
 
-from runs.curate import record, render
+from runs import record
+from runs.curate import render
 from runs.curate.records import load_record
 from runs.rundir.trials import TRIAL_COLUMNS
 from test_record_report import fake_run

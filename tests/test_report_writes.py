@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from runs.curate import report
+from runs import report
 from usage import usage_error
 
 REPO = Path(__file__).resolve().parent.parent

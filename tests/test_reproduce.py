@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from runs.drive import reproduce
-from runs.drive.reproduce import main, report
+from runs import reproduce
+from runs.reproduce import main, report
 from runs.rundir.published import published_figures
 from usage import usage_error
 

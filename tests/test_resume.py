@@ -11,8 +11,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from runs import rundir
-from runs.curate import record
+from runs import record, rundir
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 from runs.rundir import read_trials, write_config

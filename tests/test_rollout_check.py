@@ -21,7 +21,7 @@ from pets_torch.rollout_check import (
 )
 from pets_torch.simulator_model import SimulatorModel
 from pets_torch.tasks import make_task
-from runs.inspect import rollouts
+from runs import rollouts
 from usage import tiny_cartpole_run, usage_error
 
 

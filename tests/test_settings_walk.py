@@ -7,7 +7,7 @@ from tools.settings_walk import Walk, floor, main
 
 def test_floors_follow_the_layering():
     assert [floor(m) for m in ("runs.rundir.atomic", "runs.argtypes", "runs.launch.settings",
-                               "runs.inspect.bench", "runs.curate.record", "runs.cartpole")] == \
+                               "runs.bench", "runs.record", "runs.cartpole")] == \
         [0, 0, 1, 2, 3, 9]
 
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from runs import rundir
-from runs.drive import compare, plan, ray_runs, reuse, sweep
+from runs import compare, rundir, sweep
+from runs.drive import plan, ray_runs, reuse
 from runs.launch import runner
 from runs.launch.launchers import LAUNCHERS
 from runs.launch.settings import resolve

@@ -177,7 +177,7 @@ def test_command_line_sets_value_and_kind() -> None:
 def test_a_value_run_is_named_value_and_tagged_by_its_own_settings_only() -> None:
     """The directory says ``-value``; a record tags only the value settings that differ from
     ``--terminal-value``'s defaults, not the whole value config against a planner without one."""
-    from runs.curate.record import record_name
+    from runs.record import record_name
 
     plain = resolve(LAUNCHERS["mountain_car"], ["--terminal-value", "--epistemic-bonus", "1",
                                                 "--eval-every", "3"])
@@ -227,7 +227,7 @@ def test_run_with_value_resumes_as_it_would_have_gone_on() -> None:
 def test_the_tools_plan_with_the_checkpoints_value(tmp_path) -> None:
     """runs.evaluate plans a value run with the value its checkpoint holds (before, the planner
     refused to plan without one); a replayed trial's model has no value to go with it: one line."""
-    from runs.inspect import evaluate
+    from runs import evaluate
     from runs.inspect.run_model import load_run_model, load_run_value
     from runs.launch import runner
     from runs.rundir import load_checkpoint

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 import torch
 
-import runs.inspect.video as video
 import runs.launch.video_log as video_log
+import runs.video as video
 from pets_torch.buffer import ReplayBuffer
 from pets_torch.cem import CEMConfig
 from pets_torch.ensemble import EnsembleConfig, ProbabilisticEnsemble

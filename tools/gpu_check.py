@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from runs.inspect.bench import BenchResult
+    from runs.bench import BenchResult
 
 TASKS = ("cartpole", "pusher")
 PRESETS = ("fast", "paper")
@@ -142,7 +142,7 @@ def run_benches(report: Report, args: argparse.Namespace) -> dict[tuple[str, ...
     ``(task, preset, dtype, model)``."""
     import torch
 
-    from runs.inspect import bench
+    from runs import bench
     from runs.launch.models import default_threads
 
     o = bench.Overrides(args.members, args.hidden, args.population, args.particles,
@@ -289,7 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     require_writable(p, "--out", args.out)  # the default too, before an hour of checks
     import torch
 
-    from runs.inspect import bench
+    from runs import bench
     from runs.launch.models import share_gpu_with_jax
 
     args.device = args.device or bench.default_device()

@@ -44,7 +44,7 @@ def _in_turn(calls: tuple[Callable[[], object], Callable[[], object]],
 
 def plan_ms(task: str, model: str, kappa: float, repeats: int) -> dict[str, tuple[float, float]]:
     """Median ms at weight 0 and at ``kappa`` of a plan and of one scoring of a population."""
-    from runs.inspect.bench import fitted_planner  # after the threads are set
+    from runs.bench import fitted_planner  # after the threads are set
 
     preset = get_preset(task, "fast")
     planner = replace(preset.planner, replan_every=1, cem=replace(preset.planner.cem,

@@ -36,7 +36,7 @@ class TaskEntry:
     target_return: float | None = None
     """Episode return that counts as reaching the task, for the trials- and time-to-target
     columns of ``runs.compare``, where the project sets a bar of its own; None: the task's
-    published PETS figure where it has one (``runs.drive.compare.TARGETS`` reads it from
+    published PETS figure where it has one (``runs.compare.TARGETS`` reads it from
     ``runs/data/published_pets.json``), else no bar."""
 
     @property

@@ -3,7 +3,7 @@
 :func:`make_video_recorder` gives a :class:`VideoRecorder` (or None, after one line saying what
 is missing) to pass as ``run_pets``'s ``Hooks.frame_hook``; it streams every N-th trial's frames
 to ``RUN_DIR/video_trialTTT.mp4`` through imageio-ffmpeg's own ffmpeg. Replays of a saved model
-are :mod:`runs.inspect.video`'s.
+are :mod:`runs.video`'s.
 
 MuJoCo renders offscreen through EGL or OSMesa, chosen with ``MUJOCO_GL``. PyOpenGL fixes its
 platform at its first import, so a backend that fails in this process cannot be swapped for

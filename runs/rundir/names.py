@@ -21,7 +21,7 @@ COMPARE_ARGV = "compare_argv.json"
 """A run's command line as ``runs.compare`` (or the sweep) built it, in its directory; what
 reuse matches on."""
 RUN_JSON = "run.json"
-"""A record's own file (:class:`runs.curate.record.RunMeta`): the commit, the date, the machine,
+"""A record's own file (:class:`runs.record.RunMeta`): the commit, the date, the machine,
 the trials run; beside the record's copies of :data:`CONFIG`, :data:`TRIALS` and
 :data:`LEARNING_CURVE`."""
 RECORDS = Path("docs") / "results"
