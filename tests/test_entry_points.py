@@ -33,7 +33,11 @@ def test_every_command_has_a_console_script_named_after_it() -> None:
     commands = sorted(p.stem for p in (ROOT / "runs").glob("*.py")
                       if 'if __name__ == "__main__":' in p.read_text())
     assert len(commands) == 17
-    expected = {f"pets-{name.replace('_', '-')}": f"runs.{name}:main" for name in commands}
+    # a tool that returns what it found to Python callers is installed as its console(), which
+    # keeps that from the exit status (runs.argtypes.command)
+    entry = {name: "console" if hasattr(importlib.import_module(f"runs.{name}"), "console")
+             else "main" for name in commands}
+    expected = {f"pets-{name.replace('_', '-')}": f"runs.{name}:{entry[name]}" for name in commands}
     assert _console_scripts() == expected
 
 
@@ -46,7 +50,8 @@ def test_each_target_imports_and_runs_without_arguments() -> None:
                     if p.default is p.empty and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
         assert not required, f"{script}: {target} needs {required}"
         # the wrapper calls sys.exit(fn()): None is 0, an int its status, anything else exit 1
-        assert sig.return_annotation in (None, int), f"{script}: {target} -> {sig.return_annotation}"
+        assert sig.return_annotation in (None, int, int | None), \
+            f"{script}: {target} -> {sig.return_annotation}"
 
 
 def test_a_console_script_names_itself_in_its_usage_and_errors(monkeypatch, capsys) -> None:

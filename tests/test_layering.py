@@ -162,3 +162,37 @@ def test_run_directory_files_are_named_in_rundir_only() -> None:
                if isinstance(node, ast.Constant) and node.value in files]
     assert files >= {"argv.json", "trials.csv", "compare_argv.json", "run.json"}
     assert not spelled, spelled
+
+
+def test_no_two_modules_share_a_file_name() -> None:
+    """A file name says its module's job: two files of one name across the packages (a command
+    beside its tool, a task beside its env, two configs) would be two jobs under one name."""
+    paths: dict[str, list[str]] = {}
+    for package in ("runs", "pets_torch", "bridge", "epinet_jax"):
+        for path in sorted((ROOT / package).rglob("*.py")):
+            # a launcher's command is named for the task family it runs (runs/cartpole.py runs
+            # pets_torch/tasks/cartpole.py's tasks): one subject, the documented command name
+            if path.parent == ROOT / "runs" and path.stem in LAUNCHER_MODULES:
+                continue
+            if path.name not in ("__init__.py", "__main__.py"):
+                paths.setdefault(path.name, []).append(str(path.relative_to(ROOT)))
+    assert len(paths) > 60
+    assert not {name: where for name, where in paths.items() if len(where) > 1}
+
+
+def test_a_tool_is_its_commands_module() -> None:
+    """``python -m runs.NAME`` of a tool runs the module that does its work, not a module that
+    forwards to one elsewhere: no module at the top of runs/ is only imports and a call."""
+    import ast
+
+    for path in sorted((ROOT / "runs").glob("*.py")):
+        tree = ast.parse(path.read_text())
+        defined = [n for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))]
+        calls = sum(isinstance(n, ast.Call) for d in defined for n in ast.walk(d))
+        if path.stem in LAUNCHER_MODULES or path.name == "__init__.py":
+            continue
+        assert defined and calls > 3, f"{path.name} only forwards"
+
+
+LAUNCHER_MODULES = ("cartpole", "reacher", "pusher", "halfcheetah", "mountain_car", "custom")
+"""The launchers' commands: each names its family's launcher for the one runner."""
