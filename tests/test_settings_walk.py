@@ -7,8 +7,8 @@ from tools.settings_walk import Walk, floor, main
 
 def test_floors_follow_the_layering():
     assert [floor(m) for m in ("runs.rundir.atomic", "runs.argtypes", "runs.launch.settings",
-                               "runs.bench", "runs.record", "runs.cartpole")] == \
-        [0, 0, 1, 2, 3, 9]
+                               "runs.inspect.run_model", "runs.curate.records", "runs.record",
+                               "runs.cartpole")] == [0, 0, 1, 2, 3, 9, 9]
 
 
 def test_a_run_s_settings_walk_down_without_climbing_back(capsys):

@@ -22,8 +22,7 @@ from runs.launch.settings import RunSettings, resolve
 from runs.rundir.checkpoint import load_checkpoint
 from runs.rundir.config import read_config
 from runs.rundir.errors import RunFileError
-from runs.rundir.json_files import read_argv
-from runs.rundir.names import ARGV, CHECKPOINT, CONFIG, TRIALS
+from runs.rundir.names import CHECKPOINT, CONFIG, TRIALS
 from runs.rundir.trials import read_trials
 
 DTYPE_HELP = ("planning dtype of the model's matmuls: auto = the run's own, float32 where it "
@@ -104,7 +103,6 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
     data's run, ``changes`` without ``trial`` or that the model config cannot take, or a run
     whose saved command line does not resolve today (a reward that no longer imports)."""
     config = read_config(run_dir / CONFIG)
-    argv = read_argv(run_dir / ARGV)
     if data_dir is not None:
         if not ((data_dir / CHECKPOINT).is_file() and (data_dir / CONFIG).is_file()):
             raise ValueError(f"--data {data_dir}: no {CHECKPOINT} and {CONFIG} (not a run directory?)")
@@ -123,8 +121,10 @@ def load_run_model(run_dir: Path, trial: int | None = None, device: str | None =
             print(f"note: planning in {dtype}, not the run's {run_dtype(config)}: {device} has "
                   "no bfloat16 matmuls in hardware; pass --dtype bfloat16 to plan in bfloat16 "
                   "anyway (emulated, many times slower)", file=sys.stderr)
-    # the last --dtype counts; an error is this tool's one line, not the launcher's exit
-    settings = resolve(launcher_for(config["task"]), [*argv, "--dtype", dtype], raising=True)
+    # the run's own settings, from its config.json, as --resume reads them; an error is this
+    # tool's one line, not the launcher's exit
+    settings = resolve(launcher_for(config["task"]), ["--resume", str(run_dir), "--dtype", dtype],
+                       raising=True)
     if changes:
         if trial is None:
             raise ValueError(f"--set '{changes}' changes the model whose fits are replayed, and "

@@ -1,7 +1,7 @@
 """The launchers' command line, declared once as a dataclass: :class:`LauncherFlags`.
 
 Each field is the flag ``--field-name``; its docstring is the flag's ``--help`` (``{name}``
-filled from :func:`help_values`, the presets' own values, and ``%(default)s`` by argparse) and
+filled from :data:`HELP_VALUES`, the presets' own values, and ``%(default)s`` by argparse) and
 its metadata how argparse reads it (:func:`flag`). ``python -m runs.<family>`` takes all of
 them (:func:`launcher_parser`, which parses into a :class:`LauncherFlags`); the tools that drive
 the launchers (compare, sweep, reproduce) add the ones they pass on with :func:`add_flag`, so a
@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from pets_torch.mpc import PROPAGATIONS, SPREAD_EPISODES
 from pets_torch.optimizers import OPTIMIZERS
@@ -89,10 +89,9 @@ def _model_field(name: str) -> Callable[[Preset], Any]:
     return value
 
 
-@cache
-def help_values() -> dict[str, str]:
+def _help_values() -> dict[str, str]:
     """The values the flags' help names by ``{key}``: the registered models and the presets'
-    own settings, read from the registries when a parser is first built."""
+    own settings, read from the registries."""
     return {
         "models": "; ".join(f"{k} = {e.summary}" for k, e in MODELS.items()),
         "propagation": preset_values(lambda p: p.planner.propagation),
@@ -113,6 +112,10 @@ def help_values() -> dict[str, str]:
         "threads": ", ".join(f"{e.default_threads or 'all cores'} for the {k}"
                              for k, e in MODELS.items()),
     }
+
+
+HELP_VALUES: dict[str, str] = _help_values()
+"""The help's ``{key}`` values, read once at import: a parser is then built from text alone."""
 
 
 def flag(default: Any = None, *, type: Callable[[str], Any] | None = None,
@@ -355,7 +358,7 @@ def flag_keywords() -> dict[str, dict[str, Any]]:
 
 def _keywords(f: Any, cls: type = LauncherFlags) -> dict[str, Any]:
     """``add_argument`` keywords of field ``f`` of ``cls``: its metadata and its help."""
-    return {**f.metadata["keywords"], "help": field_docs(cls)[f.name].format(**help_values())}
+    return {**f.metadata["keywords"], "help": field_docs(cls)[f.name].format(**HELP_VALUES)}
 
 
 def add_flag(parser: argparse.ArgumentParser | argparse._ArgumentGroup, name: str,
@@ -377,6 +380,29 @@ def add_fields(parser: argparse.ArgumentParser | argparse._ArgumentGroup, cls: t
         if switch:
             keywords["default"] = False
         parser.add_argument(flag_name(f.name), action=_Once, switch=switch, **keywords)
+
+
+def read_command_line(launcher: Launcher, argv: Sequence[str], raising: bool = False
+                      ) -> tuple[argparse.ArgumentParser, LauncherFlags]:
+    """``launcher``'s parser and ``argv`` parsed by it into the dataclass of its flags
+    (:attr:`Launcher.flags`); a bad flag exits 2 in one line, or with ``raising`` is a
+    ValueError of that line."""
+    parser = (launcher.parser or launcher_parser)(launcher)
+    if raising:
+        parser.error = _raise  # type: ignore[method-assign]
+    return parser, parse_flags(parser, argv, launcher.flags or LauncherFlags)
+
+
+def _raise(message: str) -> NoReturn:
+    """A parser's ``error`` that raises its message (:func:`read_command_line`'s ``raising``)."""
+    raise ValueError(message)
+
+
+def parse_flags(parser: argparse.ArgumentParser, argv: Sequence[str],
+                flags: type[LauncherFlags] = LauncherFlags) -> LauncherFlags:
+    """``argv`` parsed by ``parser`` (:func:`launcher_parser`'s) into ``flags``, the dataclass
+    the parser was made from."""
+    return flags.from_namespace(parser.parse_args(list(argv)))
 
 
 def launcher_parser(launcher: Launcher, flags: type[LauncherFlags] = LauncherFlags

@@ -20,7 +20,7 @@ from pets_torch.tasks import make_task
 from pets_torch.tasks.task import Task
 from pets_torch.value import ValueConfig
 from runs.argtypes import command_name
-from runs.launch.flags import LauncherFlags, launcher_parser
+from runs.launch.flags import LauncherFlags, parse_flags, read_command_line
 from runs.launch.launchers import Launcher, prog_for
 from runs.launch.models import model_entry
 from runs.launch.overrides import PlannerOverrides, override_planner
@@ -318,7 +318,7 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     saved = read_config(paths[1])
     _check_owner(launcher, run_dir, saved.get("task"))
     saved_argv = read_argv(paths[0])  # read as data: a run directory may come from anyone
-    saved_args = _flags_class(launcher).from_namespace(parser.parse_args(saved_argv))
+    saved_args = parse_flags(parser, saved_argv, _flags_class(launcher))
     if saved_args.resume is not None:
         raise ValueError(f"--resume {run_dir}: its {ARGV} is itself a --resume")
     dtype = args.dtype if args.dtype != "auto" else _lookup(saved, "model_config.planning_dtype")
@@ -389,11 +389,8 @@ def resolve(launcher: Launcher, argv: Sequence[str] | None = None, *,
     exits with one line on stderr and code 2, before the run starts; with ``raising``, it is a
     ValueError of that line instead, for a tool that rebuilds a run from its directory and
     says the error as its own (``runs.evaluate``, ``runs.video``)."""
-    parser = (launcher.parser or launcher_parser)(launcher)
-    if raising:
-        parser.error = _raise  # type: ignore[method-assign]
     given = list(sys.argv[1:] if argv is None else argv)
-    args = _flags_class(launcher).from_namespace(parser.parse_args(given))
+    parser, args = read_command_line(launcher, given, raising)
     try:
         settings = (_resumed(launcher, parser, args) if args.resume is not None
                     else (launcher.settings or from_args)(launcher, args, given))
@@ -409,11 +406,6 @@ def resolve(launcher: Launcher, argv: Sequence[str] | None = None, *,
 def _flags_class(launcher: Launcher) -> type[LauncherFlags]:
     """The dataclass ``launcher``'s command line parses into."""
     return launcher.flags or LauncherFlags
-
-
-def _raise(message: str) -> NoReturn:
-    """A parser's ``error`` that raises its message (:func:`resolve`'s ``raising``)."""
-    raise ValueError(message)
 
 
 def fail(prog: str, message: str) -> NoReturn:
