@@ -252,7 +252,8 @@ def run(env: str | gym.Env, reward_fn: RewardFn, *, model: str = "ensemble",
         trials=trials, episode_length=episode_length, threads=threads,
         no_tensorboard=not tensorboard, out=where or Path("results"),
         **_mapping_fields(planner, PLANNER_KEYS, "planner"),
-        **_mapping_fields(training, TRAINING_KEYS, "training")).checked()
+        **_mapping_fields(training, TRAINING_KEYS, "training"))
+    flags.checked()
     # argv.json records the command line that would start the same run
     settings = custom_settings(LAUNCHER, flags, flags.argv(), source)
     for line in settings.probe_warnings:

@@ -163,20 +163,22 @@ def make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
                          f"{': ' + lines[0] if lines else ''})") from None
 
 
-def source_from_args(args: argparse.Namespace) -> EnvSource:
+def source_from_args(args: CustomFlags) -> EnvSource:
     """The env and functions a command line names; ValueError (one line) when a name does not
     import."""
-    for name, value in (("--env-id", args.env_id), ("--reward", args.reward)):
+    env_id, reward = args.env_id, args.reward
+    for name, value in (("--env-id", env_id), ("--reward", reward)):
         if value is None:
             raise ValueError(f"{name} is required (or --resume RUN_DIR)")
+    assert env_id is not None and reward is not None  # refused above
     termination = (None if args.termination is None
                    else load_function(args.termination, "--termination"))
-    return EnvSource(env_id=args.env_id, reward_fn=load_function(args.reward, "--reward"),
-                     reward=args.reward, termination_fn=termination, termination=args.termination,
+    return EnvSource(env_id=env_id, reward_fn=load_function(reward, "--reward"),
+                     reward=reward, termination_fn=termination, termination=args.termination,
                      env_kwargs=tuple(sorted((args.env_kwargs or {}).items())))
 
 
-def custom_settings(launcher: Launcher, args: argparse.Namespace, argv: Sequence[str],
+def custom_settings(launcher: Launcher, args: CustomFlags, argv: Sequence[str],
                     source: EnvSource | None = None) -> CustomRunSettings:
     """The settings of a parsed ``runs.custom`` command line (:attr:`Launcher.settings`), with
     the env and functions of ``source`` (default: those the command line names).

@@ -331,7 +331,9 @@ class _Once(argparse.Action):
 
     def __init__(self, *args: Any, switch: bool = False, **kwargs: Any) -> None:
         self.switch = switch
-        super().__init__(*args, **({"nargs": 0} if switch else {}), **kwargs)
+        if switch:
+            kwargs["nargs"] = 0
+        super().__init__(*args, **kwargs)
 
     def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
                  values: Any, option: str | None = None) -> None:

@@ -205,9 +205,9 @@ def _index_spread(args: LauncherFlags, propagation: str) -> dict[str, Any]:
 def _terminal_value(args: LauncherFlags, preset: ValueConfig | None) -> ValueConfig | None:
     """The terminal value ``--terminal-value``, ``--value-discount`` and ``--value-lambda`` ask
     for (over the preset's, if it has one); a value setting without a value is refused."""
-    given = {"discount": args.value_discount, "lam": args.value_lambda}
     flags = {"discount": "--value-discount", "lam": "--value-lambda"}
-    given = {k: v for k, v in given.items() if v is not None}
+    given: dict[str, float] = {k: v for k, v in (("discount", args.value_discount),
+                                                  ("lam", args.value_lambda)) if v is not None}
     if not args.terminal_value and preset is None:
         if given:
             name = next(iter(given))
@@ -218,7 +218,9 @@ def _terminal_value(args: LauncherFlags, preset: ValueConfig | None) -> ValueCon
         raise ValueError(f"--value-discount {given['discount']:g} is not in (0, 1]")
     if given.get("lam", 0.0) > 1.0:
         raise ValueError(f"--value-lambda {given['lam']:g} is not in [0, 1]")
-    return replace(preset or ValueConfig(), **given)
+    base = preset or ValueConfig()
+    return replace(base, discount=given.get("discount", base.discount),
+                   lam=given.get("lam", base.lam))
 
 
 def _with_fields(config: Any, values: dict[str, Any]) -> Any:
@@ -312,6 +314,7 @@ def _resumed(launcher: Launcher, parser: argparse.ArgumentParser,
     slower; ``code.json`` notes from which trial on. A run directory without ``checkpoint.pt``
     yet (killed before trial 0 ended) is resumed too: it starts over there."""
     run_dir = args.resume
+    assert run_dir is not None  # only called for --resume
     paths = [run_dir / ARGV, run_dir / CONFIG]
     if not all(p.is_file() for p in paths):
         raise ValueError(f"--resume {run_dir}: not a run directory with {ARGV} and {CONFIG}")
@@ -360,10 +363,11 @@ def with_saved_config(settings: RunSettings, saved: dict[str, Any], run_dir: Pat
                      **{field: model_config})
     resumed = replace(settings, preset=preset, eval_every=saved["eval_every"],
                       task=replace(settings.task, episode_length=saved["episode_length"]))
-    key = first_difference(_untagged(saved), _untagged(settings.config()))
-    if key is not None:
-        print(f"note: --resume {run_dir}: today's presets give another '{key}' (saved "
-              f"{json.dumps(_lookup(saved, key))}, today {json.dumps(_lookup(settings.config(), key))}"
+    differs = first_difference(_untagged(saved), _untagged(settings.config()))
+    if differs is not None:
+        today = json.dumps(_lookup(settings.config(), differs))
+        print(f"note: --resume {run_dir}: today's presets give another '{differs}' (saved "
+              f"{json.dumps(_lookup(saved, differs))}, today {today}"
               f"); the run goes on with its {CONFIG}", file=sys.stderr)
     return resumed
 
