@@ -64,6 +64,15 @@ def test_flags_built_in_python_are_checked_as_typed_ones(changes, shown):
         LauncherFlags(**changes).checked()
 
 
+def test_a_custom_envs_flags_parse_back_from_their_argv():
+    from runs.launch.custom_launcher import LAUNCHER, custom_parser
+
+    flags = CustomFlags(env="custom", env_id="Pendulum-v1", reward="m:f",
+                        env_kwargs={"g": 9.5, "max_episode_steps": 50}, seed=2)
+    parsed = CustomFlags.from_namespace(custom_parser(LAUNCHER).parse_args(flags.argv()))
+    assert parsed == flags and flags.argv()[:2] == ["--env-id", "Pendulum-v1"]
+
+
 def test_the_api_groups_are_the_flags_it_maps():
     assert "population" in CustomFlags.group("planner")
     assert "epinet_hidden" in CustomFlags.group("training")

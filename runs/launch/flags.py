@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import ast
 import inspect
+import json
 import textwrap
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
@@ -297,7 +298,10 @@ class LauncherFlags:
 
 
 def _as_text(value: Any) -> str:
-    """``value`` as a command line writes it, every digit kept: ``0.5``, ``50,50``, ``3``."""
+    """``value`` as a command line writes it, every digit kept: ``0.5``, ``50,50``, ``3``, a
+    JSON object (``--env-kwargs``)."""
+    if isinstance(value, dict):
+        return json.dumps(value, sort_keys=True)
     if isinstance(value, (tuple, list)):
         return ",".join(str(v) for v in value)
     return str(value)
