@@ -8,7 +8,7 @@ import sys
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 MODULE_PREFIX = "python -m runs."
 """How the documented commands begin; setup.cfg installs each as the console script
@@ -35,10 +35,46 @@ def command(main: Callable[[], Any]) -> Callable[[], int | None]:
     return run
 
 
+def fail(prog: str, message: str) -> NoReturn:
+    """Stop command ``prog`` as its flag errors do: one line on stderr, exit code 2 (``prog``
+    as the user typed it, :func:`command_name`)."""
+    print(f"{command_name(prog)}: error: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def write_out(prog: str, out: Path, write: Callable[[], object]) -> None:
+    """Call ``write``, which writes a command's ``--out``; a write that fails there (a full
+    disk, a file in the way) stops ``prog`` in one line instead of a traceback."""
+    try:
+        write()
+    except OSError as err:
+        fail(prog, f"--out {out}: cannot write there ({err.strerror or err})")
+
+
 class CleanParser(argparse.ArgumentParser):
     """argparse whose errors are one line on stderr and exit code 2 (no usage dump); its help,
     usage and errors name the console script where that is how the command was run
     (:func:`command_name`)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._outs: list[tuple[str, str, str]] = []
+
+    def add_out(self, *names: str, kind: str = "file", **kwargs: Any) -> argparse.Action:
+        """An output flag (``--out``), a path checked as soon as the command line is parsed:
+        one line naming it and why unless it can be written as ``kind`` (:func:`cannot_write`),
+        before any work. ``kwargs`` as :meth:`add_argument`'s."""
+        action = self.add_argument(*names, type=Path, **kwargs)
+        self._outs.append((action.option_strings[0] if action.option_strings else action.dest,
+                           action.dest, kind))
+        return action
+
+    def parse_args(self, args: Sequence[str] | None = None,  # type: ignore[override]
+                   namespace: argparse.Namespace | None = None) -> argparse.Namespace:
+        parsed = super().parse_args(args, namespace)
+        for flag, dest, kind in self._outs:
+            require_writable(self, flag, getattr(parsed, dest), kind)
+        return parsed
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"{command_name(self.prog)}: error: {message}\n")

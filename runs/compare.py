@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from pets_torch.loop import TrialResult
-from runs.argtypes import CleanParser
+from runs.argtypes import CleanParser, fail
 from runs.drive.plan import (
     PlannedRun,
     add_grid_options,
@@ -31,7 +31,6 @@ from runs.drive.plan import (
 from runs.drive.reuse import run_or_reuse
 from runs.launch.flags import add_flag
 from runs.launch.owners import ENV_NAMES
-from runs.launch.settings import fail
 
 COMPARE_RECORD = "compare.json"
 """``--out/compare.json``: the comparison's own command line, rewritten at every start."""

@@ -18,8 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from runs.argtypes import CleanParser, command
-from runs.launch.settings import fail
+from runs.argtypes import CleanParser, command, fail
 from runs.rundir.checkpoint import PLAIN, impurity, load_checkpoint, save_checkpoint
 from runs.rundir.errors import RunFileError
 from runs.rundir.names import CHECKPOINT

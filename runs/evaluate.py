@@ -32,13 +32,17 @@ from pets_torch.dynamics import DynamicsModel
 from pets_torch.ensemble import ProbabilisticEnsemble
 from pets_torch.loop import run_episode
 from pets_torch.mpc import PROPAGATIONS, MPCPlanner, PlannerConfig
-from pets_torch.precision import DTYPES
-from runs.argtypes import CleanParser, command, nonnegative_int, positive_int, require_writable
-from runs.inspect.run_model import DTYPE_HELP, load_run_model, load_run_value, run_model_name
-from runs.launch.models import model_entry, one_xla_thread, use_cpu_threads
+from runs.argtypes import (
+    CleanParser,
+    command,
+    nonnegative_int,
+    positive_int,
+    write_out,
+)
+from runs.inspect.run_model import add_model_flags, load_run_model, load_run_value, use_run_threads
+from runs.launch.models import model_entry
 from runs.launch.overrides import PlannerOverrides, override_planner
 from runs.launch.presets import Preset
-from runs.launch.settings import fail
 from runs.rundir.names import CHECKPOINT
 
 PLANNER_KEYS = ("optimizer", "population", "particles", "horizon", "iterations", "noise_beta",
@@ -242,21 +246,18 @@ def build_parser() -> CleanParser:
     p.add_argument("--data", type=Path, default=None, metavar="OTHER_RUN",
                    help="replay the run's fits (its configuration, initialisation and training "
                    "stream) on this run's transitions, a run of the same task")
-    p.add_argument("--threads", type=positive_int, default=None,
-                   help="CPU threads for torch; 1 keeps an epinet's XLA work on one thread too")
-    p.add_argument("--dtype", default="auto", choices=("auto", *DTYPES), help=DTYPE_HELP)
-    p.add_argument("--out", type=Path, default=None,
-                   help="also write the results as JSON here")
+    add_model_flags(p)
+    p.add_out("--out", default=None,
+              help="also write the results as JSON here")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
     p = build_parser()
     args = p.parse_args(argv)
-    require_writable(p, "--out", args.out)
     if not (args.run_dir / CHECKPOINT).is_file():
         p.error(f"{args.run_dir}: no {CHECKPOINT} (not a run directory?)")
-    use_cpu_threads(args.threads, one_xla_thread(args.threads, run_model_name(args.run_dir)))
+    use_run_threads(args.threads, args.run_dir)
     try:
         results = evaluate(args.run_dir, args.planner, args.episodes, args.seed,
                            trial=args.trial, data_dir=args.data, dtype=args.dtype)
@@ -265,22 +266,22 @@ def main(argv: Sequence[str] | None = None) -> list[Evaluation]:
     print(model_caption(args.run_dir, args.trial, args.data))
     print(format_table(results))
     if args.out is not None:
-        try:
-            args.out.parent.mkdir(parents=True, exist_ok=True)
-            args.out.write_text(json.dumps(
-                {"run_dir": str(args.run_dir), "episodes": args.episodes, "seed": args.seed,
-                 "trial": args.trial, "data": None if args.data is None else str(args.data),
-                 "results": [{"planner": r.label, "optimizer": r.planner.cem.optimizer,
-                              "propagation": r.planner.propagation,
-                              "population": r.planner.cem.population,
-                              "particles": r.planner.num_particles, "horizon": r.planner.horizon,
-                              "iterations": r.planner.cem.iterations, "members": r.members,
-                              "dtype": r.dtype,
-                              "ms_per_step": r.ms_per_step,
-                              "returns": list(r.returns)} for r in results]}, indent=1) + "\n")
-        except OSError as err:
-            fail(p.prog, f"--out {args.out}: cannot write there ({err.strerror or err})")
+        write_out(p.prog, args.out, lambda: _write(args.out, args, results))
     return results
+
+
+def _write(out: Path, args: Any, results: list[Evaluation]) -> None:
+    """``--out``'s JSON: the command's settings and each planner's returns."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(
+        {"run_dir": str(args.run_dir), "episodes": args.episodes, "seed": args.seed,
+         "trial": args.trial, "data": None if args.data is None else str(args.data),
+         "results": [{"planner": r.label, "optimizer": r.planner.cem.optimizer,
+                      "propagation": r.planner.propagation, "population": r.planner.cem.population,
+                      "particles": r.planner.num_particles, "horizon": r.planner.horizon,
+                      "iterations": r.planner.cem.iterations, "members": r.members,
+                      "dtype": r.dtype, "ms_per_step": r.ms_per_step,
+                      "returns": list(r.returns)} for r in results]}, indent=1) + "\n")
 
 
 console = command(main)

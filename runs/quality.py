@@ -27,13 +27,19 @@ import torch
 
 from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.model_scores import Scores, score
-from runs.argtypes import CleanParser, command, positive_int, positive_ints, require_writable
-from runs.inspect.run_model import load_run_model, run_model_name
-from runs.launch.models import one_xla_thread, use_cpu_threads
+from runs.argtypes import (
+    CleanParser,
+    command,
+    positive_int,
+    positive_ints,
+    write_out,
+)
+from runs.inspect.run_model import add_model_flags, load_run_model, use_run_threads
 from runs.rundir.checkpoint import load_checkpoint
 from runs.rundir.config import read_config
 from runs.rundir.errors import RunFileError
 from runs.rundir.names import CHECKPOINT, CONFIG, TRIALS
+from runs.rundir.png import save_figure
 from runs.rundir.trials import read_trials
 
 
@@ -171,14 +177,8 @@ def plot_calibration(results: Sequence[ModelScore], path: Path) -> Path:
     ax.plot([lo, hi], [lo, hi], "k:", label="calibrated")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("predicted epistemic variance (bin mean)")
-    ax.set_ylabel("squared error of the index-mean (bin mean)")
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, ax, path, "predicted epistemic variance (bin mean)",
+                       "squared error of the index-mean (bin mean)", "", legend_size=7)
 
 
 def build_parser() -> CleanParser:
@@ -204,18 +204,16 @@ def build_parser() -> CleanParser:
                    help="index samples of an epinet (an ensemble uses its members; default: "
                    "%(default)s)")
     p.add_argument("--seed", type=int, default=0, help="index samples and random sets")
-    p.add_argument("--threads", type=positive_int, default=None, help="CPU threads for torch; 1 "
-                   "keeps an epinet's XLA work on one thread too")
-    p.add_argument("--out", type=Path, default=None,
-                   help="write quality.md, quality.json and calibration.png into this directory")
+    add_model_flags(p, dtype=False)
+    p.add_out("--out", kind="dir", default=None,
+              help="write quality.md, quality.json and calibration.png into this directory")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> list[ModelScore]:
     p = build_parser()
     args = p.parse_args(argv)
-    require_writable(p, "--out", args.out, "dir")
-    use_cpu_threads(args.threads, one_xla_thread(args.threads, run_model_name(args.run_dirs[0])))
+    use_run_threads(args.threads, args.run_dirs[0])
     try:
         trials = list(args.trials)
         if not trials and not args.final:
@@ -230,12 +228,16 @@ def main(argv: Sequence[str] | None = None) -> list[ModelScore]:
     table = format_table(results)
     print(table)
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "quality.md").write_text(table + "\n")
-        (args.out / "quality.json").write_text(json.dumps(
-            [asdict(r) for r in results], indent=1) + "\n")
-        plot_calibration(results, args.out / "calibration.png")
+        write_out(p.prog, args.out, lambda: _write(args.out, table, results))
     return results
+
+
+def _write(out: Path, table: str, results: list[ModelScore]) -> None:
+    """``--out``'s directory: the table, the JSON and the calibration plot."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "quality.md").write_text(table + "\n")
+    (out / "quality.json").write_text(json.dumps([asdict(r) for r in results], indent=1) + "\n")
+    plot_calibration(results, out / "calibration.png")
 
 
 console = command(main)

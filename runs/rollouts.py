@@ -32,7 +32,6 @@ import torch
 
 from pets_torch.buffer import ReplayBuffer
 from pets_torch.mpc import MPCPlanner
-from pets_torch.precision import DTYPES
 from pets_torch.rollout_check import (
     PARTIAL_OBSERVATION_TASKS,
     RolloutCheck,
@@ -42,14 +41,19 @@ from pets_torch.rollout_check import (
     replayed_state,
 )
 from pets_torch.simulator_model import SIMULATED_TASKS, SimulatorModel
-from runs.argtypes import CleanParser, command, positive_int, positive_ints, require_writable
-from runs.inspect.run_model import DTYPE_HELP, load_run_model, load_run_value, run_model_name
-from runs.launch.models import one_xla_thread, use_cpu_threads
-from runs.launch.settings import fail
+from runs.argtypes import (
+    CleanParser,
+    command,
+    positive_int,
+    positive_ints,
+    write_out,
+)
+from runs.inspect.run_model import add_model_flags, load_run_model, load_run_value, use_run_threads
 from runs.rundir.checkpoint import load_checkpoint
 from runs.rundir.config import read_config
 from runs.rundir.errors import RunFileError
 from runs.rundir.names import CHECKPOINT, CONFIG, TRIALS
+from runs.rundir.png import save_figure
 from runs.rundir.trials import read_trials
 
 REPLAY_TOLERANCE = 1e-3
@@ -205,15 +209,8 @@ def plot(results: Sequence[StateCheck], path: Path, title: str) -> Path:
         positive = positive and bool((err > 0).all() and (spread > 0).all())
     if positive:  # errors span decades over a horizon; a log axis needs every value > 0
         ax.set_yscale("log")
-    ax.set_xlabel("step of the rollout")
-    ax.set_ylabel("stds of the data (rms over dimensions)")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, ax, path, "step of the rollout", "stds of the data (rms over dimensions)",
+                       title, title_size=9, legend_size=7)
 
 
 def build_parser() -> CleanParser:
@@ -233,21 +230,18 @@ def build_parser() -> CleanParser:
                    help="draw the aleatoric noise every step, as the planner does (default: "
                    "each index's mean, so the spread is the epistemic one)")
     p.add_argument("--seed", type=int, default=0, help="planning and particles (default: 0)")
-    p.add_argument("--threads", type=positive_int, default=None,
-                   help="CPU threads for torch; 1 keeps an epinet's XLA work on one thread too")
-    p.add_argument("--dtype", default="auto", choices=("auto", *DTYPES), help=DTYPE_HELP)
-    p.add_argument("--out", type=Path, default=None,
-                   help="write rollouts.md, rollouts.json and rollouts.png into this directory")
+    add_model_flags(p)
+    p.add_out("--out", kind="dir", default=None,
+              help="write rollouts.md, rollouts.json and rollouts.png into this directory")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> list[StateCheck]:
     p = build_parser()
     args = p.parse_args(argv)
-    require_writable(p, "--out", args.out, "dir")
     if not ((args.run_dir / CHECKPOINT).is_file() and (args.run_dir / CONFIG).is_file()):
         p.error(f"{args.run_dir}: no {CHECKPOINT} and {CONFIG} (not a run directory?)")
-    use_cpu_threads(args.threads, one_xla_thread(args.threads, run_model_name(args.run_dir)))
+    use_run_threads(args.threads, args.run_dir)
     try:
         steps = sorted(set(args.steps))
         results = check_run(args.run_dir, args.trial, args.states, args.particles, args.noise,
@@ -259,16 +253,16 @@ def main(argv: Sequence[str] | None = None) -> list[StateCheck]:
           "spreads in stds of the data it was fitted on\n")
     print(text)
     if args.out is not None:
-        try:
-            args.out.mkdir(parents=True, exist_ok=True)
-            (args.out / "rollouts.md").write_text(text + "\n")
-            (args.out / "rollouts.json").write_text(
-                json.dumps(as_json(args.run_dir, args.trial, results), indent=1) + "\n")
-            plot(results, args.out / "rollouts.png",
-                 f"{args.run_dir.name}, trial {args.trial}: error (solid), spread (dashed)")
-        except OSError as err:
-            fail(p.prog, f"--out {args.out}: cannot write there ({err.strerror or err})")
+        write_out(p.prog, args.out, lambda: _write(args.out, text, args.run_dir, args.trial, results))
     return results
+
+
+def _write(out: Path, text: str, run_dir: Path, trial: int, results: list[StateCheck]) -> None:
+    """``--out``'s directory: the tables, the JSON and the plot."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "rollouts.md").write_text(text + "\n")
+    (out / "rollouts.json").write_text(json.dumps(as_json(run_dir, trial, results), indent=1) + "\n")
+    plot(results, out / "rollouts.png", f"{run_dir.name}, trial {trial}: error (solid), spread (dashed)")
 
 
 console = command(main)

@@ -29,7 +29,6 @@ from runs.argtypes import (
     one_of,
     positive_float,
     positive_int,
-    require_writable,
 )
 from runs.drive.plan import (
     RunGrid,
@@ -99,8 +98,8 @@ def build_parser() -> CleanParser:
     p.add_argument("--address", default=None,
                    help="join a running Ray cluster: auto or HOST:PORT (default: start Ray here "
                    "with all of this machine's cores)")
-    p.add_argument("--out", type=Path, default=Path("results/sweep"),
-                   help="sweep directory; runs go in OUT/runs (default: %(default)s)")
+    p.add_out("--out", kind="dir", default=Path("results/sweep"),
+              help="sweep directory; runs go in OUT/runs (default: %(default)s)")
     p.add_argument("--refresh", type=positive_float, default=5.0, metavar="S",
                    help="seconds between progress tables (default: %(default)s)")
     add_launcher_flags(p)
@@ -118,7 +117,6 @@ def parse_settings(argv: Sequence[str] | None) -> SweepSettings:
         p.error("--gpus-per-run > 0 needs --device cuda (the runs would not use the GPU)")
     if cuda and a.gpus_per_run == 0:
         p.error("'--device cuda' needs --gpus-per-run > 0 (Ray hides GPUs from tasks that reserve none)")
-    require_writable(p, "--out", a.out, "dir")
     return SweepSettings(grid, RayOptions(a.cpus_per_run, a.gpus_per_run, a.address, a.refresh),
                          a.out, a.target)
 

@@ -16,7 +16,6 @@ import torch
 from pets_torch.buffer import ReplayBuffer
 from pets_torch.loop import run_episode
 from pets_torch.mpc import MPCPlanner
-from pets_torch.precision import DTYPES
 from pets_torch.tasks.task import Task
 from runs.argtypes import (
     CleanParser,
@@ -24,10 +23,8 @@ from runs.argtypes import (
     finite_float,
     nonnegative_int,
     positive_int,
-    require_writable,
 )
-from runs.inspect.run_model import DTYPE_HELP, load_run_model, load_run_value, run_model_name
-from runs.launch.models import one_xla_thread, use_cpu_threads
+from runs.inspect.run_model import add_model_flags, load_run_model, load_run_value, use_run_threads
 from runs.launch.video_log import (
     frame_fps,
     mp4_writer,
@@ -117,8 +114,8 @@ def main(argv: Sequence[str] | None = None) -> Path:
         "GIF or MP4 with MuJoCo's offscreen renderer.")
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR",
                    help="a run directory (config.json, argv.json, trials.csv, checkpoint.pt)")
-    p.add_argument("--out", type=Path, required=True,
-                   help="output file; .gif for a looping GIF, .mp4 for H.264 video")
+    p.add_out("--out", required=True,
+              help="output file; .gif for a looping GIF, .mp4 for H.264 video")
     p.add_argument("--trial", type=positive_int, default=None, metavar="K",
                    help="replay the run's fits up to trial K (>= 1) instead of using the "
                    "checkpoint's model: the agent as it was at trial K")
@@ -134,16 +131,13 @@ def main(argv: Sequence[str] | None = None) -> Path:
     p.add_argument("--steps", type=positive_int, default=None,
                    help="stop the episode after this many steps (default: the task's length)")
     p.add_argument("--device", default=None, help="torch device (default: the run's)")
-    p.add_argument("--threads", type=positive_int, default=None,
-                   help="CPU threads for torch; 1 keeps an epinet's XLA work on one thread too")
-    p.add_argument("--dtype", default="auto", choices=("auto", *DTYPES), help=DTYPE_HELP)
+    add_model_flags(p)
     args = p.parse_args(argv)
-    require_writable(p, "--out", args.out)
     if args.zoom < 1:
         p.error(f"--zoom {args.zoom:g} must be >= 1")
     if not (args.run_dir / CHECKPOINT).is_file():
         p.error(f"{args.run_dir}: no {CHECKPOINT} (not a run directory?)")
-    use_cpu_threads(args.threads, one_xla_thread(args.threads, run_model_name(args.run_dir)))
+    use_run_threads(args.threads, args.run_dir)
     try:
         out, ret = replay(args.run_dir, args.out, args.trial, args.seed, args.scale, args.stride,
                           args.zoom, args.steps, args.device, args.dtype)

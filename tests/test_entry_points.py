@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 
 from runs import report
+from runs.argtypes import fail
 from runs.launch.flags import launcher_parser
 from runs.launch.launchers import LAUNCHERS
-from runs.launch.settings import fail
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -33,9 +33,14 @@ class GroupSummary:
 
     task: str
     model: str
+    """The model as the tables name it (:attr:`runs.curate.records.Record.label`): its name
+    and what sets its runs apart from plain PETS (``epinet, β=1``)."""
     preset: str
+    """``fast`` or ``paper``."""
     seeds: tuple[int, ...]
+    """The runs' seeds, in the order of the fields below."""
     trials: tuple[int, ...]
+    """MPC trials each run made."""
     best: tuple[float, ...]
     """Best return of each run with an MPC trial."""
     published: Published | None

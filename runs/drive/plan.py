@@ -15,12 +15,12 @@ from pathlib import Path
 from typing import Any
 
 from pets_torch.tasks import TASKS, make_task
-from runs.argtypes import csv_of, finite_float, nonnegative_int
+from runs.argtypes import csv_of, fail, finite_float, nonnegative_int
 from runs.drive.summary import plot_curves, summary_values, write_tables
 from runs.launch.flags import add_flag, flag_keywords, model_name
 from runs.launch.models import MODELS
 from runs.launch.owners import launcher_for
-from runs.launch.settings import RunSettings, fail, resolve
+from runs.launch.settings import RunSettings, resolve
 from runs.rundir.config import IGNORED_SETTINGS
 from runs.rundir.published import published_figures
 

@@ -13,6 +13,7 @@ from pathlib import Path
 from runs.rundir.errors import RunFileError
 from runs.rundir.json_files import read_json
 from runs.rundir.names import CONFIG, TRIALS
+from runs.rundir.png import save_figure
 from runs.rundir.trials import read_trials
 
 
@@ -195,13 +196,5 @@ def plot_curves(out: Path, runs: dict[str, list[Path]], title: str,
         if shared:  # evaluation episodes, planned without the bonus
             ax.plot(shared, [statistics.mean(e[t] for e in evals) for t in shared], "o--",
                     color=line.get_color(), label=f"{label}, evaluation (no bonus)")
-    ax.set_xlabel("trial (0 = random actions)")
-    ax.set_ylabel("return")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    path = out / "learning_curves.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, ax, out / "learning_curves.png", "trial (0 = random actions)",
+                       "return", title)

@@ -2,6 +2,7 @@
 ``runs.evaluate``)."""
 from __future__ import annotations
 
+import argparse
 import sys
 from dataclasses import fields, replace
 from pathlib import Path
@@ -13,9 +14,10 @@ import torch
 from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Streams, check_resumable
-from pets_torch.precision import planning_dtype
+from pets_torch.precision import DTYPES, planning_dtype
 from pets_torch.value import TerminalValue
-from runs.launch.models import model_entry
+from runs.argtypes import positive_int
+from runs.launch.models import model_entry, one_xla_thread, use_cpu_threads
 from runs.launch.owners import launcher_for
 from runs.launch.presets import make_model
 from runs.launch.settings import RunSettings, resolve
@@ -28,6 +30,21 @@ from runs.rundir.trials import read_trials
 DTYPE_HELP = ("planning dtype of the model's matmuls: auto = the run's own, float32 where it "
               "was bfloat16 and this device has no bfloat16 hardware (default: %(default)s)")
 """``--dtype``'s help in the tools that replan a run (:func:`load_run_model`'s ``dtype``)."""
+
+
+def add_model_flags(parser: argparse.ArgumentParser, dtype: bool = True) -> None:
+    """The flags of every tool that loads a run's model: ``--threads`` and, for those that
+    plan with it, ``--dtype`` (:func:`load_run_model`'s)."""
+    parser.add_argument("--threads", type=positive_int, default=None,
+                        help="CPU threads for torch; 1 keeps an epinet's XLA work on one thread too")
+    if dtype:
+        parser.add_argument("--dtype", default="auto", choices=("auto", *DTYPES), help=DTYPE_HELP)
+
+
+def use_run_threads(threads: int | None, run_dir: Path) -> None:
+    """Set the threads ``--threads`` asks for before ``run_dir``'s model is loaded, XLA's too
+    where that model computes with JAX (:func:`runs.launch.models.one_xla_thread`)."""
+    use_cpu_threads(threads, one_xla_thread(threads, run_model_name(run_dir)))
 
 
 def run_model_name(run_dir: Path) -> str | None:

@@ -12,9 +12,10 @@ from typing import Any
 
 from pets_torch.dynamics import DynamicsModel
 from pets_torch.loop import Hooks, Streams, TrialResult, check_resumable, run_pets
+from runs.argtypes import fail
 from runs.launch.launchers import Launcher
 from runs.launch.models import build_model, use_cpu_threads
-from runs.launch.settings import RunSettings, fail, resolve
+from runs.launch.settings import RunSettings, resolve
 from runs.launch.tensorboard_log import TENSORBOARD_DIR, TensorBoardLog
 from runs.launch.video_log import VideoRecorder, make_video_recorder
 from runs.rundir.atomic import remove_temporaries

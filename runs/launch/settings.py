@@ -13,13 +13,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from functools import cached_property
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 from pets_torch.mpc import PlannerConfig
 from pets_torch.tasks import make_task
 from pets_torch.tasks.task import Task
 from pets_torch.value import ValueConfig
-from runs.argtypes import command_name
+from runs.argtypes import fail
 from runs.launch.flags import LauncherFlags, parse_flags, read_command_line
 from runs.launch.launchers import Launcher, prog_for
 from runs.launch.models import model_entry
@@ -410,10 +410,3 @@ def resolve(launcher: Launcher, argv: Sequence[str] | None = None, *,
 def _flags_class(launcher: Launcher) -> type[LauncherFlags]:
     """The dataclass ``launcher``'s command line parses into."""
     return launcher.flags or LauncherFlags
-
-
-def fail(prog: str, message: str) -> NoReturn:
-    """Stop command ``prog`` as its flag errors do: one line on stderr, exit code 2 (``prog``
-    as the user typed it, :func:`runs.argtypes.command_name`)."""
-    print(f"{command_name(prog)}: error: {message}", file=sys.stderr)
-    raise SystemExit(2)

@@ -38,7 +38,9 @@ The modules, one concern each; every name is re-exported here:
 - :mod:`runs.rundir.provenance`: ``code.json``, the commit and the CPU;
 - :mod:`runs.rundir.starts`: the files a fresh run starts with and those a resume rewrites
   (:func:`start_run`, :func:`continue_run`);
-- :mod:`runs.rundir.published`: the published PETS figures (``runs/data/published_pets.json``).
+- :mod:`runs.rundir.published`: the published PETS figures (``runs/data/published_pets.json``);
+- :mod:`runs.rundir.png`: a figure of the commands saved as PNG by the one writer
+  (:func:`save_figure`).
 """
 from __future__ import annotations
 
@@ -81,6 +83,7 @@ from runs.rundir.names import (
     RUN_JSON,
     TRIALS,
 )
+from runs.rundir.png import save_figure
 from runs.rundir.provenance import (
     REPO,
     code_bytes,
@@ -111,7 +114,8 @@ __all__ = [
     "git_commit", "impurity", "json_bytes", "jsonable", "load_checkpoint", "new_run_dir",
     "note_code", "plot_learning_curve", "read_argv", "read_config", "read_json",
     "published_figures", "read_published", "read_trial_table", "read_trials", "remove_temporaries",
-    "resumable_trials", "resume_changes", "save_checkpoint", "start_beside", "start_run",
+    "resumable_trials", "resume_changes", "save_checkpoint", "save_figure", "start_beside",
+    "start_run",
     "unfinished_runs",
     "upgrade_config",
     "write_config",

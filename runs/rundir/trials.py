@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 from runs.rundir.atomic import write_file
 from runs.rundir.errors import RunFileError
 from runs.rundir.names import CHECKPOINT, LEARNING_CURVE, TRIALS
+from runs.rundir.png import save_figure
 
 if TYPE_CHECKING:
     from pets_torch.loop import TrialResult
@@ -208,15 +209,5 @@ def plot_learning_curve(run_dir: Path, title: str) -> Path:
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(trials, returns, "o-", label="return")
     ax.plot(trials, best, "--", label="best so far")
-    ax.set_xlabel("trial (0 = random actions)")
-    ax.set_ylabel("return")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend()
-    out = run_dir / LEARNING_CURVE
-    fig.tight_layout()
-    png = io.BytesIO()
-    fig.savefig(png, format="png", dpi=100)
-    plt.close(fig)
-    write_file(out, png.getvalue())
-    return out
+    return save_figure(fig, ax, run_dir / LEARNING_CURVE, "trial (0 = random actions)", "return",
+                       title)
