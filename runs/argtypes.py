@@ -56,6 +56,22 @@ class CleanParser(argparse.ArgumentParser):
     usage and errors name the console script where that is how the command was run
     (:func:`command_name`)."""
 
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{command_name(self.prog)}: error: {message}\n")
+
+    def format_usage(self) -> str:
+        self.prog = command_name(self.prog)
+        return super().format_usage()
+
+    def format_help(self) -> str:
+        self.prog = command_name(self.prog)
+        return super().format_help()
+
+
+class ToolParser(CleanParser):
+    """The parser of a tool that writes files: its output flags (:meth:`add_out`) are checked
+    as soon as the command line is parsed, before any work."""
+
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._outs: list[tuple[str, str, str]] = []
@@ -75,17 +91,6 @@ class CleanParser(argparse.ArgumentParser):
         for flag, dest, kind in self._outs:
             require_writable(self, flag, getattr(parsed, dest), kind)
         return parsed
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"{command_name(self.prog)}: error: {message}\n")
-
-    def format_usage(self) -> str:
-        self.prog = command_name(self.prog)
-        return super().format_usage()
-
-    def format_help(self) -> str:
-        self.prog = command_name(self.prog)
-        return super().format_help()
 
 
 def cannot_write(path: Path, kind: str = "file") -> str | None:

@@ -33,7 +33,7 @@ from pets_torch.ensemble import ProbabilisticEnsemble
 from pets_torch.loop import run_episode
 from pets_torch.mpc import PROPAGATIONS, MPCPlanner, PlannerConfig
 from runs.argtypes import (
-    CleanParser,
+    ToolParser,
     command,
     nonnegative_int,
     positive_int,
@@ -227,8 +227,8 @@ def model_caption(run_dir: Path, trial: int | None = None, data_dir: Path | None
     return f"model: {run_dir}'s checkpoint"
 
 
-def build_parser() -> CleanParser:
-    p = CleanParser(prog="python -m runs.evaluate", description=__doc__.split("\n\n")[0])
+def build_parser() -> ToolParser:
+    p = ToolParser(prog="python -m runs.evaluate", description=__doc__.split("\n\n")[0])
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR",
                    help="a run directory (config.json, argv.json, trials.csv, checkpoint.pt)")
     p.add_argument("--planner", action="append", default=[], metavar="KEY=VALUE,...",

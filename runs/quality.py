@@ -28,7 +28,7 @@ import torch
 from pets_torch.buffer import ReplayBuffer, model_data
 from pets_torch.model_scores import Scores, score
 from runs.argtypes import (
-    CleanParser,
+    ToolParser,
     command,
     positive_int,
     positive_ints,
@@ -181,8 +181,8 @@ def plot_calibration(results: Sequence[ModelScore], path: Path) -> Path:
                        "squared error of the index-mean (bin mean)", "", legend_size=7)
 
 
-def build_parser() -> CleanParser:
-    p = CleanParser(prog="python -m runs.quality", description=__doc__.split("\n\n")[0])
+def build_parser() -> ToolParser:
+    p = ToolParser(prog="python -m runs.quality", description=__doc__.split("\n\n")[0])
     p.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR", help="run directories")
     p.add_argument("--trials", type=positive_ints, default=(), metavar="T,T,...",
                    help="score the model that planned each of these trials")

@@ -42,7 +42,7 @@ from pets_torch.rollout_check import (
 )
 from pets_torch.simulator_model import SIMULATED_TASKS, SimulatorModel
 from runs.argtypes import (
-    CleanParser,
+    ToolParser,
     command,
     positive_int,
     positive_ints,
@@ -213,8 +213,8 @@ def plot(results: Sequence[StateCheck], path: Path, title: str) -> Path:
                        title, title_size=9, legend_size=7)
 
 
-def build_parser() -> CleanParser:
-    p = CleanParser(prog="python -m runs.rollouts", description=__doc__.split("\n\n")[0])
+def build_parser() -> ToolParser:
+    p = ToolParser(prog="python -m runs.rollouts", description=__doc__.split("\n\n")[0])
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR",
                    help="a run directory (config.json, argv.json, trials.csv, checkpoint.pt)")
     p.add_argument("--trial", type=positive_int, required=True, metavar="T",

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from runs.argtypes import (
-    CleanParser,
+    ToolParser,
     csv_of,
     nonnegative_float,
     one_of,
@@ -81,9 +81,9 @@ def ray_gpus(text: str) -> float:
     return value
 
 
-def build_parser() -> CleanParser:
+def build_parser() -> ToolParser:
     """The sweep's flags."""
-    p = CleanParser(prog=PROG, description="Run every (task, model, "
+    p = ToolParser(prog=PROG, description="Run every (task, model, "
                         "bonus, seed) as one Ray task, on this machine or a Ray cluster; a "
                         "restart skips finished runs and resumes the others.")
     p.add_argument("--envs", type=csv_of(one_of(TASK_NAMES)), default=["cartpole"],

@@ -18,7 +18,7 @@ from pets_torch.loop import run_episode
 from pets_torch.mpc import MPCPlanner
 from pets_torch.tasks.task import Task
 from runs.argtypes import (
-    CleanParser,
+    ToolParser,
     command,
     finite_float,
     nonnegative_int,
@@ -108,7 +108,7 @@ def replay(run_dir: Path, out: Path, trial: int | None = None, seed: int | None 
 def main(argv: Sequence[str] | None = None) -> Path:
     """``python -m runs.video RUN_DIR --out FILE``: render one planned episode of a run.
     Errors are one line and exit code 2, as the launchers'."""
-    p = CleanParser(
+    p = ToolParser(
         prog="python -m runs.video",
         description="Plan one episode with a run's model (its checkpoint.pt) and render it to a "
         "GIF or MP4 with MuJoCo's offscreen renderer.")

@@ -66,3 +66,27 @@ def test_a_launcher_refuses_an_out_it_cannot_write_before_any_trial(blocked, cap
                        ["--trials", "1", "--no-progress", "--out", str(blocked / "runs")], capsys)
     assert line == (f"python -m runs.cartpole: error: --out {blocked / 'runs'}: cannot write a "
                     "run directory there (Not a directory)")
+
+
+def test_tool_parser_checks_its_outs_default_included(blocked, capsys):
+    from runs.argtypes import ToolParser
+
+    p = ToolParser(prog="python -m runs.example")
+    p.add_out("--out", kind="dir", default=blocked)
+    with pytest.raises(SystemExit) as stop:
+        p.parse_args([])
+    assert stop.value.code == 2
+    assert capsys.readouterr().err == (f"python -m runs.example: error: --out {blocked}: cannot "
+                                       "write there (a file of that name is in the way)\n")
+    assert p.parse_args(["--out", str(blocked.parent / "fresh")]).out == blocked.parent / "fresh"
+
+
+def test_write_out_turns_a_failed_write_into_one_line(blocked, capsys):
+    from runs.argtypes import write_out
+
+    with pytest.raises(SystemExit) as stop:
+        write_out("python -m runs.example", blocked, lambda: (blocked / "x.json").write_text("{}"))
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"python -m runs.example: error: --out {blocked}: cannot write there (")
+    assert err.count("\n") == 1
