@@ -53,7 +53,7 @@ from pets_torch.tasks import TASKS, make_task
 from pets_torch.tasks.task import Task
 from runs.argtypes import CleanParser, finite_float, nonnegative_int, positive_int, widths
 from runs.launch.models import MODELS, model_entry, share_gpu_with_jax
-from runs.launch.overrides import PlannerOverrides, override_planner
+from runs.launch.overrides import override_planner
 from runs.launch.presets import PRESET_NAMES, Preset, get_preset, make_model, on_device
 
 
@@ -291,10 +291,10 @@ class Overrides:
 
 def apply_overrides(preset: Preset, o: Overrides) -> Preset:
     """``preset`` resized by ``o``; every iteration runs (``min_variance = 0``)."""
-    planner = override_planner(preset.planner, preset, PlannerOverrides(
-        optimizer=o.optimizer or preset.default_optimizer, population=o.population,
-        iterations=o.iterations, particles=o.particles, horizon=o.horizon,
-        propagation=o.propagation, replan_every=1))
+    planner = override_planner(preset.planner, preset, {
+        "optimizer": o.optimizer or preset.default_optimizer, "population": o.population,
+        "iterations": o.iterations, "particles": o.particles, "horizon": o.horizon,
+        "propagation": o.propagation, "replan_every": 1})
     planner = replace(planner, cem=replace(planner.cem, min_variance=0.0))
     ens, epi = preset.ensemble, preset.epinet
     if o.hidden is not None:

@@ -41,7 +41,7 @@ from runs.argtypes import (
 )
 from runs.inspect.run_model import add_model_flags, load_run_model, load_run_value, use_run_threads
 from runs.launch.models import model_entry
-from runs.launch.overrides import PlannerOverrides, override_planner
+from runs.launch.overrides import override_planner
 from runs.launch.presets import Preset
 from runs.rundir.names import CHECKPOINT
 
@@ -124,13 +124,13 @@ def planner_variant(base: PlannerConfig, text: str, preset: Preset) -> PlannerCo
     if values.get("propagation", base.propagation) not in PROPAGATIONS:
         raise ValueError(f"--planner '{text}': propagation={values['propagation']} is not one of "
                          f"{', '.join(PROPAGATIONS)}")
-    overrides = PlannerOverrides(
-        optimizer=values.get("optimizer"),
-        noise_beta=(_float_value(text, values, "noise_beta", positive=False)
-                    if "noise_beta" in values else None),
-        init_std_scale=(_float_value(text, values, "init_std_scale", positive=True)
-                        if "init_std_scale" in values else None),
-        propagation=values.get("propagation"), **sizes)
+    overrides = {
+        "optimizer": values.get("optimizer"),
+        "noise_beta": (_float_value(text, values, "noise_beta", positive=False)
+                       if "noise_beta" in values else None),
+        "init_std_scale": (_float_value(text, values, "init_std_scale", positive=True)
+                           if "init_std_scale" in values else None),
+        "propagation": values.get("propagation"), **sizes}
     try:
         return override_planner(base, preset, overrides, spell=_as_item)
     except ValueError as err:

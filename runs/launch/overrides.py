@@ -1,42 +1,44 @@
 """The one set of rules by which a command changes a preset's planner: the launchers' flags
 (``--population 400``), ``runs.bench``'s and ``runs.evaluate``'s ``--planner population=400``
 all resolve through :func:`override_planner`, so that one override means one planner
-everywhere and a combination one command refuses no other accepts."""
+everywhere and a combination one command refuses no other accepts. An override is a field-path
+replacement on the config tree (:data:`PLANNER_PATHS`, :func:`with_paths`): the configs' own
+checks then decide what may plan."""
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Mapping
+from dataclasses import replace
+from typing import Any
 
 from pets_torch.mpc import PlannerConfig
 from runs.launch.presets import Preset
 
+PLANNER_PATHS: dict[str, str] = {
+    "noise_beta": "cem.noise_beta", "init_std_scale": "cem.init_std_scale",
+    "population": "cem.population", "iterations": "cem.iterations",
+    "particles": "num_particles", "horizon": "horizon", "propagation": "propagation",
+    "replan_every": "replan_every",
+}
+"""Where each planner override goes in :class:`~pets_torch.mpc.PlannerConfig`, as a field path;
+``optimizer`` (``cem`` or ``icem``) is the one that is not a field: it takes the preset's
+optimiser of that name before the others apply."""
 
-@dataclass(frozen=True)
-class PlannerOverrides:
-    """Planner settings that replace a planner's own; ``None`` keeps its value."""
 
-    optimizer: str | None = None
-    """``cem`` or ``icem``: the preset's optimiser of that name, applied before the fields
-    below; ``None`` keeps the planner's optimiser."""
-    noise_beta: float | None = None
-    """iCEM's noise exponent β (coloured noise of power spectrum 1/f^β); only with ``icem``,
-    since plain CEM samples white noise."""
-    init_std_scale: float | None = None
-    """Scale of the standard deviation each plan starts from (1: PETS's, a quarter of the
-    action range)."""
-    population: int | None = None
-    """CEM candidates N of the first iteration; the elites keep the optimiser's share of them
-    (:attr:`pets_torch.cem.CEMConfig.elite_fraction`)."""
-    iterations: int | None = None
-    """CEM iterations."""
-    particles: int | None = None
-    """Particles P per candidate."""
-    horizon: int | None = None
-    """Plan length H; a replan interval longer than it shrinks to fit."""
-    propagation: str | None = None
-    """``ts1``, ``tsinf`` or ``expectation``."""
-    replan_every: int | None = None
-    """Steps between replans; at most the horizon."""
+def with_paths(config: Any, values: Mapping[str, Any]) -> Any:
+    """Dataclass ``config`` with each dotted field path of ``values`` (``cem.population``)
+    replaced, each dataclass of the tree rebuilt once with all its changes, so that its checks
+    see the new settings together (a shorter horizon and the replan interval that fits it)."""
+    direct: dict[str, Any] = {}
+    nested: dict[str, dict[str, Any]] = {}
+    for path, value in values.items():
+        head, _, rest = path.partition(".")
+        if rest:
+            nested.setdefault(head, {})[rest] = value
+        else:
+            direct[head] = value
+    for head, inner in nested.items():
+        direct[head] = with_paths(getattr(config, head), inner)
+    return replace(config, **direct)
 
 
 Spell = Callable[[str, object], str]
@@ -50,27 +52,23 @@ def as_flag(key: str, value: object) -> str:
         f"--{key.replace('_', '-')} {value}"
 
 
-def override_planner(planner: PlannerConfig, preset: Preset, o: PlannerOverrides,
+def override_planner(planner: PlannerConfig, preset: Preset, overrides: Mapping[str, Any],
                      spell: Spell = as_flag) -> PlannerConfig:
-    """``planner`` (a run's, or ``preset.planner``) with the overrides ``o``; ValueError with
-    one line, the overrides written by ``spell``, for a combination that cannot plan."""
-    cem = planner.cem if o.optimizer is None else preset.optimizer(o.optimizer)
-    if o.noise_beta is not None:
-        if cem.optimizer != "icem":
-            raise ValueError(f"{spell('noise_beta', o.noise_beta)} needs "
-                             f"{spell('optimizer', 'icem')} (got {spell('optimizer', cem.optimizer)}"
-                             ", which samples white noise)")
-        cem = replace(cem, noise_beta=o.noise_beta)
-    if o.init_std_scale is not None:
-        cem = replace(cem, init_std_scale=o.init_std_scale)
-    if o.population is not None:
-        cem = replace(cem, population=o.population)
-    if o.iterations is not None:
-        cem = replace(cem, iterations=o.iterations)
-    horizon = o.horizon or planner.horizon
-    # PlannerConfig refuses a replan interval longer than the horizon, in one line
-    return replace(planner, cem=cem, horizon=horizon,
-                   num_particles=o.particles or planner.num_particles,
-                   propagation=o.propagation or planner.propagation,
-                   # a planner's replan interval shrinks to fit a shorter horizon
-                   replan_every=o.replan_every or min(planner.replan_every, horizon))
+    """``planner`` (a run's, or ``preset.planner``) with ``overrides`` (keys ``optimizer`` and
+    those of :data:`PLANNER_PATHS`; a None value keeps the planner's); ValueError with one
+    line, the overrides written by ``spell``, for a combination that cannot plan. A horizon
+    shorter than the planner's replan interval shrinks that interval to fit, unless it is given
+    too (then :class:`~pets_torch.mpc.PlannerConfig` refuses one that does not fit)."""
+    given = {k: v for k, v in overrides.items() if v is not None}
+    unknown = sorted(set(given) - {"optimizer", *PLANNER_PATHS})
+    if unknown:
+        raise ValueError(f"not a planner override: {', '.join(unknown)}")
+    optimizer = given.pop("optimizer", None)
+    cem = planner.cem if optimizer is None else preset.optimizer(optimizer)
+    if "noise_beta" in given and cem.optimizer != "icem":
+        raise ValueError(f"{spell('noise_beta', given['noise_beta'])} needs "
+                         f"{spell('optimizer', 'icem')} (got {spell('optimizer', cem.optimizer)}"
+                         ", which samples white noise)")
+    if "horizon" in given:
+        given.setdefault("replan_every", min(planner.replan_every, given["horizon"]))
+    return with_paths(replace(planner, cem=cem), {PLANNER_PATHS[k]: v for k, v in given.items()})

@@ -23,7 +23,7 @@ from runs.argtypes import fail
 from runs.launch.flags import LauncherFlags, parse_flags, read_command_line
 from runs.launch.launchers import Launcher, prog_for
 from runs.launch.models import model_entry
-from runs.launch.overrides import PlannerOverrides, override_planner
+from runs.launch.overrides import PLANNER_PATHS, override_planner
 from runs.launch.presets import Preset, get_preset, on_device
 from runs.launch.run_names import run_name
 from runs.rundir import ARGV, CONFIG, jsonable, read_argv, read_config
@@ -150,12 +150,9 @@ def _untagged(config: dict[str, Any]) -> dict[str, Any]:
 def resolve_preset(args: LauncherFlags, preset: Preset) -> Preset:
     """Apply command-line overrides to a preset."""
     # no --optimizer keeps the planner's (which is the preset's optimiser of its name)
-    overrides = PlannerOverrides(
-        optimizer=args.optimizer, noise_beta=args.noise_beta,
-        init_std_scale=args.init_std_scale, population=args.population,
-        particles=args.particles, horizon=args.horizon, propagation=args.propagation,
-        replan_every=args.replan_every)
-    planned = override_planner(preset.planner, preset, overrides)
+    planned = override_planner(preset.planner, preset, {
+        key: getattr(args, key) for key in ("optimizer", *PLANNER_PATHS)
+        if hasattr(args, key)})  # the launchers have no --iterations
     planner = replace(planned, epistemic_bonus=args.epistemic_bonus, bonus_kind=_bonus_kind(args),
                       terminal_value=_terminal_value(args, preset.planner.terminal_value),
                       **_index_spread(args, planned.propagation))
