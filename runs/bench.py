@@ -38,7 +38,7 @@ import os
 import statistics
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -52,6 +52,7 @@ from pets_torch.mpc import PROPAGATIONS, MPCPlanner, PlannerConfig
 from pets_torch.tasks import TASKS, make_task
 from pets_torch.tasks.task import Task
 from runs.argtypes import CleanParser, finite_float, nonnegative_int, positive_int, widths
+from runs.launch.flags import add_fields, flag
 from runs.launch.models import MODELS, model_entry, share_gpu_with_jax
 from runs.launch.overrides import override_planner
 from runs.launch.presets import PRESET_NAMES, Preset, get_preset, make_model, on_device
@@ -266,27 +267,31 @@ def check_bridge(act: Callable[[], object], device: str) -> BridgeCheck:
 
 @dataclass(frozen=True)
 class Overrides:
-    """Planner and model sizes that replace the preset's (``None`` keeps it)."""
+    """Planner and model sizes that replace the preset's (``None`` keeps it). Each field is the
+    bench's flag ``--field`` and its docstring the flag's help (:func:`runs.launch.flags.add_fields`)."""
 
-    members: int | None = None
-    """B, ensemble members."""
-    hidden: tuple[int, ...] | None = None
-    """Hidden widths of one member (and of the epinet's base)."""
-    population: int | None = None
-    """CEM candidates of the first iteration; the elites keep the optimiser's share of them."""
-    particles: int | None = None
-    """Particles per candidate."""
-    horizon: int | None = None
-    """Plan length."""
-    iterations: int | None = None
-    """CEM iterations (all are run: the early stop is off in the bench)."""
-    propagation: str | None = None
-    """``ts1``, ``tsinf`` or ``expectation``."""
-    dtype: str | None = None
-    """Planning dtype of both models' matmuls, ``float32`` or ``bfloat16`` (the epinet's
-    base network; its heads stay float32)."""
-    optimizer: str | None = None
-    """``cem`` or ``icem``; ``None``: the preset's."""
+    members: int | None = flag(type=positive_int)
+    """ensemble members B (default: the preset's)"""
+    hidden: tuple[int, ...] | None = flag(type=widths)
+    """hidden widths of one member and of the epinet's base, e.g. 200,200,200,200 (default: the
+    preset's)"""
+    population: int | None = flag(type=positive_int)
+    """CEM candidates of the first iteration; the elites keep the optimiser's share of them
+    (default: the preset's)"""
+    particles: int | None = flag(type=positive_int)
+    """particles per candidate (default: the preset's)"""
+    horizon: int | None = flag(type=positive_int)
+    """planning horizon in steps (default: the preset's)"""
+    iterations: int | None = flag(type=positive_int)
+    """CEM iterations per plan, all of them run: the bench turns the early stop off (default:
+    the preset's)"""
+    propagation: str | None = flag(choices=PROPAGATIONS)
+    """trajectory sampling (default: the preset's)"""
+    dtype: str | None = flag(choices=("float32", "bfloat16"))
+    """planning dtype of both models' matmuls (the epinet's base network; its heads stay
+    float32) (default: the launchers' --dtype auto on this device)"""
+    optimizer: str | None = flag(choices=OPTIMIZERS)
+    """cem, or icem with the preset's iCEM settings (default: the preset's)"""
 
 
 def apply_overrides(preset: Preset, o: Overrides) -> Preset:
@@ -463,25 +468,7 @@ def build_parser() -> CleanParser:
     p.add_argument("--preset", default="fast", choices=PRESET_NAMES,
                    help="the task's preset, before the size flags below (default: %(default)s)")
     p.add_argument("--models", default="ensemble,epinet", help="comma-separated (default: %(default)s)")
-    p.add_argument("--members", type=positive_int, default=None,
-                   help="ensemble members B (default: the preset's)")
-    p.add_argument("--hidden", type=widths, default=None,
-                   help="hidden widths, e.g. 200,200,200,200 (default: the preset's)")
-    p.add_argument("--population", type=positive_int, default=None,
-                   help="CEM candidates per iteration (default: the preset's)")
-    p.add_argument("--particles", type=positive_int, default=None,
-                   help="particles per candidate (default: the preset's)")
-    p.add_argument("--horizon", type=positive_int, default=None,
-                   help="planning horizon in steps (default: the preset's)")
-    p.add_argument("--iterations", type=positive_int, default=None,
-                   help="CEM iterations per plan (default: the preset's)")
-    p.add_argument("--propagation", choices=PROPAGATIONS, default=None,
-                   help="trajectory sampling (default: the preset's)")
-    p.add_argument("--dtype", choices=("float32", "bfloat16"), default=None,
-                   help="planning dtype of the matmuls (the epinet's base network; its heads "
-                        "stay float32) (default: the launchers' --dtype auto on this device)")
-    p.add_argument("--optimizer", choices=OPTIMIZERS, default=None,
-                   help="cem, or icem with the preset's iCEM settings (default: the preset's)")
+    add_fields(p, Overrides)
     p.add_argument("--threads", type=positive_int, default=None,
                    help="torch threads (default: the launchers' choice per model)")
     p.add_argument("--repeats", type=positive_int, default=5,
@@ -535,8 +522,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         if name not in MODELS:
             p.error(f"model '{name}' is not one of {', '.join(MODELS)}")
     device = args.device or default_device()
-    o = Overrides(args.members, args.hidden, args.population, args.particles, args.horizon,
-                  args.iterations, args.propagation, args.dtype, args.optimizer)
+    o = Overrides(**{f.name: getattr(args, f.name) for f in fields(Overrides)})
     try:
         check_device(device)
         preset = bench_preset(args.task, args.preset, o, device)
