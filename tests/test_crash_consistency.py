@@ -44,7 +44,10 @@ from runs.rundir import (
 from usage import usage_error
 
 FLAGS = ["--trials", "2", "--episode-length", "10", "--population", "20", "--particles", "5",
-         "--horizon", "5", "--no-progress", "--threads", "1", "--seed", "7"]
+         "--horizon", "5", "--no-progress", "--threads", "1", "--seed", "7", "--dtype", "float32"]
+"""The runs every test here makes. ``--dtype float32``: one planning dtype on every CPU, and
+no note on stderr where ``--dtype auto`` would fall back from bfloat16 (a CPU without its
+matmuls), so that a failed write's one line is all the error output there is."""
 CMD = [sys.executable, "-m", "runs.cartpole"]
 PROG = "python -m runs.cartpole"
 LAUNCHER = LAUNCHERS["cartpole"]
