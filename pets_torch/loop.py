@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -171,8 +171,8 @@ def check_resumable(state: dict[str, Any]) -> None:
 
 
 class _EvalEpisodes:
-    """The ``eval_every`` episodes: planned without the epistemic bonus (but with the index
-    spread of ``index_spread_in`` ``eval``), in an env of their own, from a stream of their
+    """The ``eval_every`` episodes: planned with :meth:`PlannerConfig.for_evaluation` (no
+    epistemic bonus, no index spread of ``index_spread_in`` ``train``), in an env of their own, from a stream of their
     own; their transitions are not kept."""
 
     def __init__(self, task: Task, model: DynamicsModel, planner_config: PlannerConfig,
@@ -180,8 +180,8 @@ class _EvalEpisodes:
                  value: TerminalValue | None) -> None:
         self.task, self.every = task, every
         # the terminal value stays: it is the task's return, not a bonus
-        plain = replace(planner_config, epistemic_bonus=0.0, bonus_kind=None)
-        self.planner = MPCPlanner(task, model, plain, streams.evaluate, device, value)
+        self.planner = MPCPlanner(task, model, planner_config.for_evaluation(), streams.evaluate,
+                                  device, value)
         self.env = task.make_env()
         self.env.reset(seed=streams.env_seed + 1)
 
@@ -342,7 +342,8 @@ def run_pets(
     the horizon's end. ``hooks`` see each step and trial and receive a checkpoint after
     every trial; passing one back as ``resume`` continues after its trial with the same results
     as an uninterrupted run (on CPU). The training episodes plan with
-    :meth:`PlannerConfig.for_training` (the index spread only where it is for all episodes).
+    :meth:`PlannerConfig.for_training` (no index spread where it is for the evaluation
+    episodes only).
     Returns the trials run by this call.
     """
     if planner_config.index_spread_in == "eval" and not eval_every:

@@ -17,7 +17,7 @@ from pets_torch.uncertainty import BONUS_KINDS, bonus_measure
 from pets_torch.value import ValueConfig
 
 PROPAGATIONS = ("ts1", "tsinf", "expectation")
-SPREAD_EPISODES = ("all", "eval")
+SPREAD_EPISODES = ("all", "train", "eval")
 """Values of :attr:`PlannerConfig.index_spread_in`: which of a run's episodes the spread
 weight plans."""
 
@@ -61,8 +61,10 @@ class PlannerConfig:
     section 11.5); < 0 is pessimistic (risk-averse), > 0 optimistic (an upper confidence
     bound), 0 is PETS's score. TS-infinity only: it keeps each particle's index for the plan."""
     index_spread_in: str = "all"
-    """Which episodes of a run plan with ``index_spread_weight``: ``all``, or ``eval`` (only
-    the evaluation episodes, ``eval_every``; the training episodes plan with PETS's score)."""
+    """Which episodes of a run plan with ``index_spread_weight``: ``all``; ``train`` (the
+    training episodes only, the evaluation episodes of ``eval_every`` plan with PETS's score, as
+    they plan without the epistemic bonus: an optimistic score explores, evaluation exploits);
+    or ``eval`` (the evaluation episodes only; the training episodes plan with PETS's score)."""
 
     def __post_init__(self) -> None:
         if self.propagation not in PROPAGATIONS:
@@ -90,9 +92,17 @@ class PlannerConfig:
     def for_training(self) -> PlannerConfig:
         """The settings a run's training episodes plan with: these, but PETS's score where the
         index spread is for the evaluation episodes only (``index_spread_in`` ``eval``)."""
-        if self.index_spread_in == "all":
-            return self
-        return replace(self, index_spread_weight=0.0, index_spread_in="all")
+        if self.index_spread_in == "eval":
+            return replace(self, index_spread_weight=0.0, index_spread_in="all")
+        return self
+
+    def for_evaluation(self) -> PlannerConfig:
+        """The settings a run's evaluation episodes plan with: these without the epistemic
+        bonus, and without the index spread where it is for the training episodes only."""
+        plain = replace(self, epistemic_bonus=0.0, bonus_kind=None)
+        if self.index_spread_in == "train":
+            return replace(plain, index_spread_weight=0.0, index_spread_in="all")
+        return plain
 
 
 def rollout_returns(

@@ -161,8 +161,10 @@ def test_the_planner_refuses_a_weight_it_cannot_apply() -> None:
             PlannerConfig(propagation=propagation, index_spread_weight=-1.0)
     with pytest.raises(ValueError, match="needs an index_spread_weight != 0"):
         PlannerConfig(index_spread_in="eval")
-    with pytest.raises(ValueError, match="is not one of all, eval"):
-        PlannerConfig(index_spread_in="train", index_spread_weight=1.0)
+    with pytest.raises(ValueError, match="needs an index_spread_weight != 0"):
+        PlannerConfig(index_spread_in="train")
+    with pytest.raises(ValueError, match="is not one of all, train, eval"):
+        PlannerConfig(index_spread_in="test", index_spread_weight=1.0)
     with pytest.raises(ValueError, match="need propagation tsinf"):
         task = make_task("cartpole")
         rollout_returns(task, _model("ensemble", task), torch.zeros(4), torch.zeros(2, H, 1), 1,
@@ -170,6 +172,10 @@ def test_the_planner_refuses_a_weight_it_cannot_apply() -> None:
     eval_only = PlannerConfig(index_spread_weight=1.0, index_spread_in="eval")
     assert eval_only.for_training() == PlannerConfig()
     assert PlannerConfig(index_spread_weight=1.0).for_training().index_spread_weight == 1.0
+    train_only = PlannerConfig(index_spread_weight=1.0, index_spread_in="train", epistemic_bonus=2.0)
+    assert train_only.for_training() == train_only
+    assert train_only.for_evaluation() == PlannerConfig()
+    assert PlannerConfig(index_spread_weight=-1.0).for_evaluation().index_spread_weight == -1.0
 
 
 def _tiny_run(planner: PlannerConfig, eval_every: int = 1) -> list[Any]:
@@ -206,6 +212,17 @@ def test_eval_only_plans_the_evaluation_episodes_alone_with_the_spread(monkeypat
         _tiny_run(replace(base, index_spread_weight=-2.0, index_spread_in="eval"), eval_every=0)
 
 
+def test_train_only_plans_the_training_episodes_alone_with_the_spread() -> None:
+    """``index_spread_in`` ``train``: the training episodes are those of the spread everywhere,
+    and the evaluation episodes plan with PETS's score (their returns differ from it)."""
+    base = PlannerConfig(horizon=H, num_particles=P, cem=CEMConfig(population=12, elite_fraction=0.25,
+                                                                   iterations=2))
+    everywhere = _tiny_run(replace(base, index_spread_weight=2.0))
+    train_only = _tiny_run(replace(base, index_spread_weight=2.0, index_spread_in="train"))
+    assert [r.ret for r in train_only] == [r.ret for r in everywhere]
+    assert [r.eval_return for r in train_only][1:] != [r.eval_return for r in everywhere][1:]
+
+
 def test_the_flags_reach_the_planner_the_name_and_config_json() -> None:
     settings = resolve(LAUNCHERS["mountain_car"], ["--index-spread-weight", "-1.5",
                                                    "--index-spread-in", "eval", "--eval-every", "2"])
@@ -230,7 +247,8 @@ def test_the_flags_reach_the_planner_the_name_and_config_json() -> None:
 @pytest.mark.parametrize("argv, needle", [
     (["--index-spread-weight", "nan"], "--index-spread-weight"),
     (["--index-spread-weight", "x"], "--index-spread-weight"),
-    (["--index-spread-in", "train"], "invalid choice: 'train'"),
+    (["--index-spread-in", "test"], "invalid choice: 'test'"),
+    (["--index-spread-in", "train"], "--index-spread-in train needs --index-spread-weight KAPPA != 0"),
     (["--index-spread-weight", "-1", "--propagation", "ts1"],
      "--index-spread-weight -1 needs --propagation tsinf (got ts1)"),
     (["--index-spread-in", "eval", "--eval-every", "1"],

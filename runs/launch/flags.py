@@ -208,8 +208,9 @@ class LauncherFlags:
     > 0 optimistic (an upper confidence bound); needs tsinf propagation (default:
     %(default)s, the mean over particles as PETS)"""
     index_spread_in: str | None = flag(choices=SPREAD_EPISODES, group="planner")
-    """which episodes plan with --index-spread-weight: all, or eval (only the --eval-every
-    evaluation episodes; training plans as PETS) (default: all)"""
+    """which episodes plan with --index-spread-weight: all; train (the --eval-every evaluation
+    episodes plan as PETS, as they plan without the bonus); or eval (only the evaluation
+    episodes; training plans as PETS) (default: all)"""
     eval_every: int = flag(0, type=nonnegative_int, metavar="N")
     """every N trials also run an evaluation episode planned without the bonus, logged as
     eval_return and not added to the data (default: %(default)s, never)"""

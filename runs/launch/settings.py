@@ -190,9 +190,10 @@ def _index_spread(args: LauncherFlags, propagation: str) -> dict[str, Any]:
     if weight and propagation != "tsinf":
         raise ValueError(f"--index-spread-weight {weight:g} needs --propagation tsinf (got "
                          f"{propagation}): only TS-infinity keeps each particle's index for a plan")
+    if args.index_spread_in and args.index_spread_in != "all" and not weight:
+        raise ValueError(f"--index-spread-in {args.index_spread_in} needs --index-spread-weight "
+                         "KAPPA != 0")
     if args.index_spread_in == "eval":
-        if not weight:
-            raise ValueError("--index-spread-in eval needs --index-spread-weight KAPPA != 0")
         if not args.eval_every:
             raise ValueError("--index-spread-in eval needs --eval-every N (without evaluation "
                              "episodes nothing plans with the spread)")
