@@ -20,7 +20,7 @@ import json
 import math
 import statistics
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -46,14 +46,17 @@ from runs.launch.presets import Preset
 from runs.rundir.names import CHECKPOINT
 
 PLANNER_KEYS = ("optimizer", "population", "particles", "horizon", "iterations", "noise_beta",
-                "init_std_scale", "propagation")
+                "init_std_scale", "propagation", "kappa", "bonus")
 """What a ``--planner`` variant may set. ``optimizer`` (``cem`` or ``icem``) takes the run's
 preset's optimiser of that name and is applied first; the elites keep the optimiser's share
 of the population (``elite_fraction``), as with the launchers' ``--population``;
 ``noise_beta`` is iCEM's noise exponent; ``init_std_scale`` the scale of the std each plan
 starts from (1: PETS's);
 ``propagation`` is ``ts1``, ``tsinf`` or ``expectation`` (the mean over the members or
-indices as one deterministic model: the planner without the model's spread)."""
+indices as one deterministic model: the planner without the model's spread); ``kappa`` the
+index-spread weight of the plan score (``PlannerConfig.index_spread_weight``: < 0 pessimistic,
+TS-infinity only) and ``bonus`` the per-step epistemic weight (``epistemic_bonus``: < 0
+penalises the model's disagreement), both any finite number."""
 VARIANT_KEYS = (*PLANNER_KEYS, "members")
 """What a ``--planner`` variant may set: the planner's keys and, for an ensemble run,
 ``members``, the number of its members the planner uses (the first ones)."""
@@ -131,10 +134,24 @@ def planner_variant(base: PlannerConfig, text: str, preset: Preset) -> PlannerCo
         "init_std_scale": (_float_value(text, values, "init_std_scale", positive=True)
                            if "init_std_scale" in values else None),
         "propagation": values.get("propagation"), **sizes}
+    weights = {field: _signed_value(text, values, key) for key, field in
+               (("kappa", "index_spread_weight"), ("bonus", "epistemic_bonus")) if key in values}
     try:
-        return override_planner(base, preset, overrides, spell=_as_item)
+        planner = override_planner(base, preset, overrides, spell=_as_item)
+        return replace(planner, **weights) if weights else planner
     except ValueError as err:
         raise ValueError(f"--planner '{text}': {err}") from None
+
+
+def _signed_value(text: str, values: dict[str, str], key: str) -> float:
+    """``values[key]`` as a finite float of either sign; ValueError naming it otherwise."""
+    try:
+        value = float(values[key])
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise ValueError(f"--planner '{text}': {key}={values[key]} is not a finite number")
+    return value
 
 
 def _as_item(key: str, value: object) -> str:
@@ -205,13 +222,14 @@ def evaluate(run_dir: Path, variants: Sequence[str], episodes: int, seed: int,
 def format_table(results: Sequence[Evaluation]) -> str:
     """Markdown: one row per planner, its sizes, the mean and each episode's return."""
     lines = ["| planner | optimizer | propagation | population | particles | horizon | iterations "
-             "| members | dtype | ms / step | mean return | returns |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "| members | kappa | bonus | dtype | ms / step | mean return | returns |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in results:
         c = r.planner
         lines.append(f"| {r.label} | {c.cem.optimizer} | {c.propagation} | {c.cem.population} | "
                      f"{c.num_particles} | {c.horizon} | "
-                     f"{c.cem.iterations} | {'–' if r.members is None else r.members} | {r.dtype} | "
+                     f"{c.cem.iterations} | {'–' if r.members is None else r.members} | "
+                     f"{c.index_spread_weight:g} | {c.epistemic_bonus:g} | {r.dtype} | "
                      f"{r.ms_per_step:.0f} | {r.mean:.1f} | "
                      + ", ".join(f"{x:.1f}" for x in r.returns) + " |")
     return "\n".join(lines)
@@ -235,7 +253,9 @@ def build_parser() -> ToolParser:
                    help=f"a planner variant to compare, keys from {', '.join(VARIANT_KEYS)}, "
                    "e.g. population=400,particles=20 or optimizer=icem,noise_beta=1, or "
                    "members=1 (an ensemble run's first member alone) or propagation=expectation (the "
-                   "mean model, without its spread); repeat for several")
+                   "mean model, without its spread) or kappa=-1 (a pessimistic plan score over "
+                   "the epistemic indices) or bonus=-1 (a penalty on their disagreement per "
+                   "step); repeat for several")
     p.add_argument("--episodes", type=positive_int, default=3, help="per planner (default: 3)")
     p.add_argument("--seed", type=nonnegative_int, default=1000,
                    help="reset and planning seed of the first episode, then +1 per episode "
@@ -280,6 +300,8 @@ def _write(out: Path, args: Any, results: list[Evaluation]) -> None:
                       "propagation": r.planner.propagation, "population": r.planner.cem.population,
                       "particles": r.planner.num_particles, "horizon": r.planner.horizon,
                       "iterations": r.planner.cem.iterations, "members": r.members,
+                      "kappa": r.planner.index_spread_weight,
+                      "bonus": r.planner.epistemic_bonus,
                       "dtype": r.dtype, "ms_per_step": r.ms_per_step,
                       "returns": list(r.returns)} for r in results]}, indent=1) + "\n")
 

@@ -118,15 +118,26 @@ def test_propagation_variant_plans_the_mean_model(run_dir):
     assert also.members == 2  # one particle per candidate: any number of members plans
 
 
+def test_pessimistic_variants_score_or_penalise_the_spread(run_dir):
+    """``kappa`` and ``bonus`` set the planner's index-spread weight and per-step epistemic
+    weight, the rest of it the run's; each plans other actions from the same resets."""
+    [own, kappa, bonus] = evaluate.evaluate(run_dir, ["kappa=-2", "bonus=-1,kappa=0"], 1, seed=4)
+    assert (own.planner.index_spread_weight, own.planner.epistemic_bonus) == (0.0, 0.0)
+    assert kappa.planner == replace(own.planner, index_spread_weight=-2.0)
+    assert bonus.planner == replace(own.planner, epistemic_bonus=-1.0)
+    assert len({own.returns, kappa.returns, bonus.returns}) == 3
+
+
 def test_table_and_json(run_dir, tmp_path, capsys):
     out = tmp_path / "eval.json"
     results = evaluate.main([str(run_dir), "--planner", "iterations=2", "--episodes", "1",
                              "--out", str(out)])
     table = capsys.readouterr().out
     assert table.splitlines()[0] == f"model: {run_dir}'s checkpoint"
-    assert "| iterations=2 | cem | tsinf | 20 | 5 | 5 | 2 | 5 |" in table
+    assert "| iterations=2 | cem | tsinf | 20 | 5 | 5 | 2 | 5 | 0 | 0 | " in table
     assert f"{results[1].returns[0]:.1f} |" in table
     assert out.read_text().count('"planner"') == 2 and '"members": 5' in out.read_text()
+    assert '"kappa": 0.0' in out.read_text()
 
 
 @pytest.mark.parametrize("flags, message", [
@@ -147,6 +158,9 @@ def test_table_and_json(run_dir, tmp_path, capsys):
     (["--planner", "members=6"], "members=6 must be in 1..5"),
     (["--planner", "members=two"], "members=two is not an integer"),
     (["--planner", "members=2"], "particles=5 must be a multiple of members=2"),
+    (["--planner", "kappa=x"], "kappa=x is not a finite number"),
+    (["--planner", "bonus=inf"], "bonus=inf is not a finite number"),
+    (["--planner", "propagation=ts1,kappa=-1"], "needs propagation tsinf"),
     (["--episodes", "0"], "--episodes"),
 ])
 def test_bad_variants_are_one_line_and_exit_2(run_dir, capsys, flags, message):
