@@ -9,13 +9,15 @@ where the two differ only in the score, not in which candidates CEM goes on to s
 turns in one process puts both under the same load, so the ratio holds where the absolute
 times do not.
 
-``python -m tools.index_spread_cost [TASK [MODEL [KAPPA [REPEATS]]]]``, defaults ``cartpole
-ensemble -1 20``; one torch thread, XLA on one thread.
+``python -m tools.index_spread_cost [TASK [MODEL [KAPPA [REPEATS]]]] [--bonus BETA]``,
+defaults ``cartpole ensemble -1 20``; one torch thread, XLA on one thread. ``--bonus BETA`` also
+times, the same way, a planner with the per-step epistemic bonus ``BETA`` (weight 0) against
+weight 0 without it: what the other form of the bonus costs per plan.
 """
 from __future__ import annotations
 
+import argparse
 import statistics
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
@@ -42,8 +44,10 @@ def _in_turn(calls: tuple[Callable[[], object], Callable[[], object]],
     return statistics.median(times[0]), statistics.median(times[1])
 
 
-def plan_ms(task: str, model: str, kappa: float, repeats: int) -> dict[str, tuple[float, float]]:
-    """Median ms at weight 0 and at ``kappa`` of a plan and of one scoring of a population."""
+def plan_ms(task: str, model: str, kappa: float, repeats: int,
+            bonus: float | None = None) -> dict[str, tuple[float, float]]:
+    """Median ms at weight 0 and at ``kappa`` of a plan and of one scoring of a population;
+    with ``bonus``, also of a plan at weight 0 and one with that per-step bonus."""
     from runs.bench import fitted_planner  # after the threads are set
 
     preset = get_preset(task, "fast")
@@ -68,19 +72,31 @@ def plan_ms(task: str, model: str, kappa: float, repeats: int) -> dict[str, tupl
     def score(mpc: MPCPlanner) -> Callable[[], object]:
         return lambda: torch.inference_mode()(mpc.cost)(obs, population)
 
-    return {"plan": _in_turn((plan(mpcs[0]), plan(mpcs[1])), repeats),
-            "scoring": _in_turn((score(mpcs[0]), score(mpcs[1])), 5 * repeats)}
+    times = {"plan": _in_turn((plan(mpcs[0]), plan(mpcs[1])), repeats),
+             "scoring": _in_turn((score(mpcs[0]), score(mpcs[1])), 5 * repeats)}
+    if bonus is not None:
+        bonused = fitted_planner(model, task, preset, replace(planner, epistemic_bonus=bonus),
+                                 "cpu")[2]
+        times[f"plan with bonus {bonus:g}"] = _in_turn((plan(mpcs[0]), plan(bonused)), repeats)
+    return times
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    args = list(sys.argv[1:] if argv is None else argv)
-    task, model = (args + ["cartpole", "ensemble"][len(args):])[:2]
-    kappa = float(args[2]) if len(args) > 2 else -1.0
-    repeats = int(args[3]) if len(args) > 3 else 20
+    p = argparse.ArgumentParser(prog="python -m tools.index_spread_cost",
+                                description=__doc__.split("\n\n")[0])
+    p.add_argument("task", nargs="?", default="cartpole")
+    p.add_argument("model", nargs="?", default="ensemble")
+    p.add_argument("kappa", nargs="?", type=float, default=-1.0)
+    p.add_argument("repeats", nargs="?", type=int, default=20)
+    p.add_argument("--bonus", type=float, default=None, metavar="BETA")
+    args = p.parse_args(argv)
     use_cpu_threads(1, xla_too=True)
-    for what, (plain, spread) in plan_ms(task, model, kappa, repeats).items():
-        print(f"{task} {model}, one {what}: {plain:.2f} ms at weight 0, {spread:.2f} ms at "
-              f"{kappa:g}: ratio {spread / plain:.3f}")
+    times = plan_ms(args.task, args.model, args.kappa, args.repeats, args.bonus)
+    for what, (plain, other) in times.items():
+        with_what = what.removeprefix("plan ") if what.startswith("plan with") else f"at {args.kappa:g}"
+        kind = "plan" if what.startswith("plan") else what
+        print(f"{args.task} {args.model}, one {kind}: {plain:.2f} ms at weight 0, {other:.2f} ms "
+              f"{with_what}: ratio {other / plain:.3f}")
 
 
 if __name__ == "__main__":
