@@ -12,7 +12,8 @@ times do not.
 ``python -m tools.index_spread_cost [TASK [MODEL [KAPPA [REPEATS]]]] [--bonus BETA]``,
 defaults ``cartpole ensemble -1 20``; one torch thread, XLA on one thread. ``--bonus BETA`` also
 times, the same way, a planner with the per-step epistemic bonus ``BETA`` (weight 0) against
-weight 0 without it: what the other form of the bonus costs per plan.
+weight 0 without it: what the other form of the bonus costs per plan. The planning dtype is the
+preset's as ``--dtype auto`` makes it (float32 where the CPU has no bfloat16 matmuls).
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ import torch
 
 from pets_torch.mpc import MPCPlanner
 from runs.launch.models import use_cpu_threads
-from runs.launch.presets import get_preset
+from runs.launch.presets import get_preset, on_device
 
 
 def _in_turn(calls: tuple[Callable[[], object], Callable[[], object]],
@@ -50,7 +51,8 @@ def plan_ms(task: str, model: str, kappa: float, repeats: int,
     with ``bonus``, also of a plan at weight 0 and one with that per-step bonus."""
     from runs.bench import fitted_planner  # after the threads are set
 
-    preset = get_preset(task, "fast")
+    # as --dtype auto plans: a bfloat16 preset in float32 where the CPU would emulate it
+    preset = on_device(get_preset(task, "fast"), "cpu")
     planner = replace(preset.planner, replan_every=1, cem=replace(preset.planner.cem,
                                                                   min_variance=0.0))
     plain = fitted_planner(model, task, preset, planner, "cpu")
