@@ -2,6 +2,8 @@
 down the layers, without going back to a room they had finished with more than a few times."""
 from __future__ import annotations
 
+import pytest
+
 from tools.settings_walk import Walk, floor, main
 
 
@@ -24,6 +26,29 @@ def test_a_run_s_settings_walk_down_without_climbing_back(capsys):
     first_rundir = min(i for i, m in enumerate(w.stays) if m.startswith("runs.rundir.atomic"))
     assert last_settings < first_rundir
     assert "0 climbs back up" in capsys.readouterr().out
+
+
+def test_down_to_cem_the_walk_passes_the_first_trial_s_hooks(capsys):
+    """``--to cem``: on through the random trial and the first fit to the first plan; the
+    loop's calls back into the runner (a trial's row, its checkpoint) are the only new rooms."""
+    to_loop = main([])
+    w = main(["--to", "cem"])
+    assert w.stays[:len(to_loop.stays)] == to_loop.stays
+    after = w.stays[len(to_loop.stays):]
+    assert {"runs.rundir.trials", "runs.rundir.checkpoint"} <= set(after)
+    assert w.climbs == ()
+    # 14 when this was written: the trial's row and its checkpoint both write through
+    # runs.rundir.atomic, which the run directory's start had used
+    assert len(w.returns) <= 14, w.returns
+    capsys.readouterr()
+
+
+def test_an_unknown_stop_is_one_line_and_exit_2(capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["--to", "mpc"])
+    assert stop.value.code == 2
+    assert capsys.readouterr().err.strip() == ("python -m tools.settings_walk: error: --to mpc "
+                                               "is not one of loop, cem")
 
 
 def test_the_walk_leaves_no_run_directory_behind(tmp_path, monkeypatch, capsys):

@@ -1,9 +1,11 @@
 """The walk a run's settings make through ``runs/`` before the PETS loop starts.
 
-``python -m tools.settings_walk [LAUNCHER FLAGS]`` runs ``python -m runs.cartpole`` with the
-flags (default: a tiny fresh run), into a temporary directory whatever ``--out`` says, records
-every call into a ``runs`` module until the runner calls ``pets_torch.loop.run_pets``, and
-prints the walk:
+``python -m tools.settings_walk [--to loop|cem] [LAUNCHER FLAGS]`` runs ``python -m
+runs.cartpole`` with the flags (default: a tiny fresh run), into a temporary directory whatever
+``--out`` says, records every call into a ``runs`` module until the runner calls
+``pets_torch.loop.run_pets`` (``--to loop``, the default) or until the first MPC trial's planner
+calls CEM (``--to cem``: through the random trial, the first fit and the loop's calls back into
+the runner's hooks, which write the trial's row and checkpoint), and prints the walk:
 
 - a *stay* is a stretch of consecutive calls inside one module (a room);
 - a *return* is a stay in a room the walk had already left: been in before, and no call in
@@ -58,10 +60,19 @@ class _Arrived(Exception):
     """The runner called the PETS loop: the walk is over."""
 
 
-def walk(argv: Sequence[str]) -> Walk:
-    """The walk of ``python -m runs.cartpole argv`` up to the loop."""
+STOPS = ("loop", "cem")
+"""Where a walk may end: where the runner calls the PETS loop, or where a plan calls CEM."""
+
+
+def walk(argv: Sequence[str], to: str = "loop") -> Walk:
+    """The walk of ``python -m runs.cartpole argv`` up to the loop or CEM (``to``)."""
+    import pets_torch.mpc
     from runs.launch import runner
     from runs.launch.launchers import LAUNCHERS
+
+    if to not in STOPS:
+        raise ValueError(f"--to {to} is not one of {', '.join(STOPS)}")
+    stop = (runner, "run_pets") if to == "loop" else (pets_torch.mpc, "plan_actions")
 
     def arrive(*args: Any, **kwargs: Any) -> None:
         raise _Arrived
@@ -88,7 +99,7 @@ def walk(argv: Sequence[str]) -> Walk:
             stays.append(module)
         stack.append(module)
 
-    with patch.object(runner, "run_pets", arrive):
+    with patch.object(*stop, arrive):
         sys.setprofile(profile)
         try:
             runner.main(LAUNCHERS["cartpole"], list(argv))
@@ -103,11 +114,18 @@ def main(argv: Sequence[str] | None = None) -> Walk:
     from runs.launch.settings import without_flag
 
     flags = list(sys.argv[1:] if argv is None else argv)
+    to = "loop"
+    if flags[:1] == ["--to"] and len(flags) > 1:
+        to, flags = flags[1], flags[2:]
+        if to not in STOPS:
+            print(f"python -m tools.settings_walk: error: --to {to} is not one of "
+                  f"{', '.join(STOPS)}", file=sys.stderr)
+            raise SystemExit(2)
     with tempfile.TemporaryDirectory() as out:
         # the run directory, made before the loop is reached, goes into the temporary folder
         # in place of any --out given: the walk leaves nothing behind
         given = flags or ["--trials", "1", "--no-progress", "--no-tensorboard"]
-        w = walk([*without_flag(given, "--out"), "--out", out])
+        w = walk([*without_flag(given, "--out"), "--out", out], to)
     print(f"{len(w.stays)} stays in {w.rooms} rooms, {len(w.returns)} returns to a room already "
           f"left, {len(w.climbs)} climbs back up")
     print(" -> ".join(m.removeprefix("runs.") for m in w.stays))
