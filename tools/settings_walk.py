@@ -22,6 +22,7 @@ Nothing is timed; the walk is the same on every machine.
 """
 from __future__ import annotations
 
+import argparse
 import sys
 import tempfile
 from collections.abc import Sequence
@@ -113,14 +114,13 @@ def walk(argv: Sequence[str], to: str = "loop") -> Walk:
 def main(argv: Sequence[str] | None = None) -> Walk:
     from runs.launch.settings import without_flag
 
-    flags = list(sys.argv[1:] if argv is None else argv)
-    to = "loop"
-    if flags[:1] == ["--to"] and len(flags) > 1:
-        to, flags = flags[1], flags[2:]
-        if to not in STOPS:
-            print(f"python -m tools.settings_walk: error: --to {to} is not one of "
-                  f"{', '.join(STOPS)}", file=sys.stderr)
-            raise SystemExit(2)
+    p = argparse.ArgumentParser(prog="python -m tools.settings_walk", allow_abbrev=False,
+                                description="The walk a run's settings make through runs/; "
+                                "every other flag goes to python -m runs.cartpole")
+    p.add_argument("--to", choices=STOPS, default="loop",
+                   help="where the walk ends: the PETS loop or the first plan's CEM call")
+    known, flags = p.parse_known_args(sys.argv[1:] if argv is None else argv)
+    to = known.to
     with tempfile.TemporaryDirectory() as out:
         # the run directory, made before the loop is reached, goes into the temporary folder
         # in place of any --out given: the walk leaves nothing behind
