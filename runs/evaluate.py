@@ -134,11 +134,15 @@ def planner_variant(base: PlannerConfig, text: str, preset: Preset) -> PlannerCo
         "init_std_scale": (_float_value(text, values, "init_std_scale", positive=True)
                            if "init_std_scale" in values else None),
         "propagation": values.get("propagation"), **sizes}
-    weights = {field: _signed_value(text, values, key) for key, field in
-               (("kappa", "index_spread_weight"), ("bonus", "epistemic_bonus")) if key in values}
+    kappa = _signed_value(text, values, "kappa") if "kappa" in values else None
+    bonus = _signed_value(text, values, "bonus") if "bonus" in values else None
     try:
         planner = override_planner(base, preset, overrides, spell=_as_item)
-        return replace(planner, **weights) if weights else planner
+        if kappa is None and bonus is None:
+            return planner
+        return replace(planner,
+                       index_spread_weight=planner.index_spread_weight if kappa is None else kappa,
+                       epistemic_bonus=planner.epistemic_bonus if bonus is None else bonus)
     except ValueError as err:
         raise ValueError(f"--planner '{text}': {err}") from None
 
